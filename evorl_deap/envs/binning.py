@@ -1,0 +1,203 @@
+"""Uniform binning of an observation space into a flat set of cells.
+
+One ``Binning`` is shared by the rewardless-state wrapper (which marks cells rewardless) and
+the tabular Q-learner (whose states default to the same cells, the paper's setup). Unbounded
+dimensions are clipped to a finite range: either given by the user or, for the paper's
+environments, the documented defaults in ``DEFAULT_RANGES``. Values outside the range fall
+into the outermost cell of that dimension.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+__all__ = ["Binning", "DEFAULT_BINS", "DEFAULT_RANGES", "default_ranges", "make_binning"]
+
+#: Ranges for the paper's environments, per observation dimension. CartPole's position and
+#: angle use the termination bounds (2.4 m, 12 degrees); its velocities, which gymnasium leaves
+#: unbounded, use ranges that cover nearly all states a balancing or failing pole visits.
+#: Acrobot and MountainCar are bounded; their spaces' own bounds are used.
+DEFAULT_RANGES: dict[str, tuple[tuple[float, float], ...]] = {
+    "CartPole": ((-2.4, 2.4), (-3.0, 3.0), (-0.2095, 0.2095), (-3.5, 3.5)),
+}
+
+#: Bins per dimension for the paper's environments: CartPole 10^4 cells (FINDINGS.md), Acrobot
+#: 6^6 = 46,656 cells (10^6 would make a Q-table per individual too large), MountainCar 16^2 =
+#: 256 cells (the paper's Figure 4).
+DEFAULT_BINS: dict[str, int] = {"CartPole": 10, "Acrobot": 6, "MountainCar": 16}
+
+_FALLBACK_BINS = 10
+
+
+def _family(env_id: str | None) -> str | None:
+    if not env_id:
+        return None
+    return env_id.split("/")[-1].split("-")[0]
+
+
+def default_ranges(env_id: str | None) -> tuple[tuple[float, float], ...] | None:
+    """The documented clipping ranges for ``env_id`` (e.g. ``"CartPole-v1"``), or ``None``."""
+    return DEFAULT_RANGES.get(_family(env_id) or "")
+
+
+@dataclass(frozen=True)
+class Binning:
+    """Uniform cells over ``[low, high]`` per dimension, flattened in C order.
+
+    :param low: lower edge per dimension.
+    :param high: upper edge per dimension (``high > low``).
+    :param counts: number of cells per dimension (each >= 1).
+    :param discrete: ``True`` for a ``Discrete`` space, where each state is its own cell.
+    """
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    counts: tuple[int, ...]
+    discrete: bool = False
+
+    def __post_init__(self) -> None:
+        if not (len(self.low) == len(self.high) == len(self.counts)) or not self.counts:
+            raise ValueError(
+                f"low, high and counts must have one entry per dimension; got "
+                f"{len(self.low)}, {len(self.high)} and {len(self.counts)}"
+            )
+        for d, (lo, hi, c) in enumerate(zip(self.low, self.high, self.counts)):
+            if not (np.isfinite(lo) and np.isfinite(hi)) or lo >= hi:
+                raise ValueError(
+                    f"range of dimension {d} must be finite with low < high; got ({lo}, {hi})"
+                )
+            if int(c) != c or c < 1:
+                raise ValueError(f"bins must be integers >= 1; dimension {d} got {c!r}")
+        strides = np.ones(len(self.counts), dtype=np.int64)
+        for d in range(len(self.counts) - 2, -1, -1):
+            strides[d] = strides[d + 1] * self.counts[d + 1]
+        object.__setattr__(self, "_strides", strides)
+        object.__setattr__(self, "_low_a", np.asarray(self.low, dtype=np.float64))
+        object.__setattr__(
+            self,
+            "_scale_a",
+            np.asarray(self.counts, dtype=np.float64)
+            / (np.asarray(self.high, dtype=np.float64) - self._low_a),
+        )
+        object.__setattr__(self, "_max_a", np.asarray(self.counts, dtype=np.int64) - 1)
+        # Plain Python copies for the scalar path: numpy scalars cost 10x per element.
+        object.__setattr__(
+            self,
+            "_scalar",
+            tuple(
+                zip(
+                    self.low,
+                    self._scale_a.tolist(),
+                    [c - 1 for c in self.counts],
+                    strides.tolist(),
+                )
+            ),
+        )
+
+    @property
+    def n_bins(self) -> int:
+        """Total number of cells."""
+        return int(np.prod(self.counts))
+
+    @property
+    def ndim(self) -> int:
+        return len(self.counts)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Cells per dimension, the shape of :meth:`reshape`'d masks and tables."""
+        return tuple(int(c) for c in self.counts)
+
+    def index(self, obs) -> int:
+        """Flat cell index of one observation."""
+        if self.discrete:
+            return int(obs) - int(self.low[0])
+        values = obs.tolist() if isinstance(obs, np.ndarray) else list(obs)
+        if len(values) != len(self._scalar):
+            raise ValueError(
+                f"obs must have {len(self._scalar)} values; got shape {np.shape(obs)}"
+            )
+        flat = 0
+        for x, (lo, scale, top, stride) in zip(values, self._scalar):
+            i = int((x - lo) * scale) if x > lo else 0
+            flat += (top if i > top else i) * stride
+        return flat
+
+    def index_batch(self, obs) -> np.ndarray:
+        """Flat cell indices of a batch of observations, shape ``(n,)``."""
+        obs = np.asarray(obs)
+        if self.discrete:
+            return obs.reshape(-1).astype(np.int64) - int(self.low[0])
+        if obs.ndim != 2 or obs.shape[1] != self.ndim:
+            raise ValueError(f"obs must have shape (n, {self.ndim}); got {obs.shape}")
+        cells = np.floor((obs - self._low_a) * self._scale_a)
+        cells = np.clip(cells, 0, self._max_a).astype(np.int64)
+        return cells @ self._strides
+
+    def cell_edges(self, dim: int) -> np.ndarray:
+        """The ``counts[dim] + 1`` cell edges of one dimension (for plots)."""
+        return np.linspace(self.low[dim], self.high[dim], self.counts[dim] + 1)
+
+
+def make_binning(
+    observation_space: spaces.Space,
+    bins: int | Sequence[int] | None = None,
+    ranges: Sequence[tuple[float, float] | None] | None = None,
+    env_id: str | None = None,
+) -> Binning:
+    """Build the :class:`Binning` of an observation space.
+
+    :param observation_space: a ``Box`` (any shape, flattened) or ``Discrete`` space.
+    :param bins: one count for every dimension, or one per dimension; default from
+        ``DEFAULT_BINS`` for the paper's environments, else 10.
+    :param ranges: ``(low, high)`` per dimension, or ``None`` entries to use the space's own
+        finite bounds; needed for unbounded dimensions of environments without defaults.
+    :param env_id: used to look up documented defaults for bins and ranges.
+    """
+    if isinstance(observation_space, spaces.Discrete):
+        start = int(observation_space.start)
+        return Binning((float(start),), (float(start + observation_space.n),),
+                       (int(observation_space.n),), discrete=True)
+    if not isinstance(observation_space, spaces.Box):
+        raise ValueError(
+            f"observation_space must be a Box or Discrete space to be binned; got "
+            f"{type(observation_space).__name__}"
+        )
+    low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
+    high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
+    ndim = low.size
+    if ranges is None:
+        ranges = default_ranges(env_id)
+    if ranges is not None:
+        if len(ranges) != ndim:
+            raise ValueError(
+                f"ranges must have {ndim} entries (one per dimension); got {len(ranges)}"
+            )
+        for d, r in enumerate(ranges):
+            if r is not None:
+                lo, hi = float(r[0]), float(r[1])
+                if lo >= hi:
+                    raise ValueError(f"ranges[{d}] must have low < high; got ({lo}, {hi})")
+                low[d], high[d] = lo, hi
+    for d in range(ndim):
+        if not (np.isfinite(low[d]) and np.isfinite(high[d])):
+            raise ValueError(
+                f"dimension {d} of the observation space is unbounded; pass ranges= with a "
+                f"(low, high) for it"
+            )
+    if bins is None:
+        bins = DEFAULT_BINS.get(_family(env_id) or "", _FALLBACK_BINS)
+    if isinstance(bins, (int, np.integer)):
+        counts = (int(bins),) * ndim
+    else:
+        counts = tuple(bins)
+        if len(counts) != ndim:
+            raise ValueError(f"bins must be an int or have {ndim} entries; got {len(counts)}")
+    for c in counts:
+        if not isinstance(c, (int, np.integer)) or c < 1:
+            raise ValueError(f"bins must be integers >= 1; got {bins!r}")
+    return Binning(tuple(low.tolist()), tuple(high.tolist()), tuple(int(c) for c in counts))
