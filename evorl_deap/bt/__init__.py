@@ -1,0 +1,43 @@
+"""Behaviour trees as DEAP primitive sets: the instinct half of Evo-RL.
+
+Build a typed set with :func:`make_pset`, grow trees with :func:`gen_bt`, vary them with
+:func:`cx_bt` / :func:`mut_bt`, compile them with :func:`compile_bt` into an
+:class:`Instinct` (a scalar and a batched tick), and read them with :func:`render`.
+"""
+
+from evorl_deap.bt.compile import Instinct, compile_bt, decode_tree
+from evorl_deap.bt.generate import gen_bt
+from evorl_deap.bt.nodes import LEARN, Status, tick
+from evorl_deap.bt.pset import (
+    ALL_NODES,
+    DEFAULT_NODES,
+    Behaviour,
+    BTSpec,
+    Feature,
+    get_spec,
+    make_pset,
+)
+from evorl_deap.bt.render import render
+from evorl_deap.bt.variation import MUTATIONS, cx_bt, mut_bt, tree_height
+
+__all__ = [
+    "ALL_NODES",
+    "BTSpec",
+    "Behaviour",
+    "DEFAULT_NODES",
+    "Feature",
+    "Instinct",
+    "LEARN",
+    "MUTATIONS",
+    "Status",
+    "compile_bt",
+    "cx_bt",
+    "decode_tree",
+    "gen_bt",
+    "get_spec",
+    "make_pset",
+    "mut_bt",
+    "render",
+    "tick",
+    "tree_height",
+]
