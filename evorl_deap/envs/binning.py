@@ -84,6 +84,13 @@ class Binning:
             / (np.asarray(self.high, dtype=np.float64) - self._low_a),
         )
         object.__setattr__(self, "_max_a", np.asarray(self.counts, dtype=np.int64) - 1)
+        # Column forms for index_batch, which works on (ndim, n) so every numpy call runs over
+        # n contiguous values (broadcasting a short row over (n, ndim) is several times slower).
+        # The flat index is a float dot product, exact while n_bins < 2**53.
+        object.__setattr__(self, "_low_c", self._low_a[:, None].copy())
+        object.__setattr__(self, "_scale_c", self._scale_a[:, None].copy())
+        object.__setattr__(self, "_max_c", self._max_a.astype(np.float64)[:, None])
+        object.__setattr__(self, "_strides_f", strides.astype(np.float64))
         # Plain Python copies for the scalar path: numpy scalars cost 10x per element.
         object.__setattr__(
             self,
@@ -134,9 +141,17 @@ class Binning:
             return obs.reshape(-1).astype(np.int64) - int(self.low[0])
         if obs.ndim != 2 or obs.shape[1] != self.ndim:
             raise ValueError(f"obs must have shape (n, {self.ndim}); got {obs.shape}")
-        cells = np.floor((obs - self._low_a) * self._scale_a)
-        cells = np.clip(cells, 0, self._max_a).astype(np.int64)
-        return cells @ self._strides
+        if self.n_bins >= 2**53:
+            cells = np.floor((obs - self._low_a) * self._scale_a)
+            cells = np.minimum(np.fmax(cells, 0), self._max_a).astype(np.int64)
+            return cells @ self._strides
+        cells = np.array(obs.T, dtype=np.float64, order="C")
+        cells -= self._low_c
+        cells *= self._scale_c
+        np.floor(cells, out=cells)
+        np.fmax(cells, 0.0, out=cells)  # NaN -> cell 0, as the scalar path
+        np.minimum(cells, self._max_c, out=cells)
+        return (self._strides_f @ cells).astype(np.int64)
 
     def cell_edges(self, dim: int) -> np.ndarray:
         """The ``counts[dim] + 1`` cell edges of one dimension (for plots)."""

@@ -1,0 +1,161 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from evorl_deap.envs import (
+    AcrobotVectorEnv,
+    MountainCarVectorEnv,
+    RewardlessVectorEnv,
+    make_env,
+    make_vec_env,
+    rewardless_batch,
+)
+
+PAPER_IDS = ["CartPole-v0", "CartPole-v1", "Acrobot-v1", "MountainCar-v0"]
+
+
+@pytest.mark.parametrize(
+    "env_id, backend, limit, threshold",
+    [
+        ("CartPole-v0", "CartPoleVectorEnv", 200, 195.0),
+        ("CartPole-v1", "CartPoleVectorEnv", 500, 475.0),
+        ("Acrobot-v1", "AcrobotVectorEnv", 500, -100.0),
+        ("MountainCar-v0", "MountainCarVectorEnv", 200, -110.0),
+        ("Pendulum-v1", "SyncVectorEnv", 200, None),
+    ],
+)
+def test_backends_limits_and_next_step_autoreset(env_id, backend, limit, threshold):
+    env = make_vec_env(env_id, 3, rewardless=0.2, seed=0)
+    assert isinstance(env, RewardlessVectorEnv)
+    inner = env.unwrapped
+    assert type(inner).__name__ == backend
+    assert inner.spec.max_episode_steps == limit and inner.spec.reward_threshold == threshold
+    assert inner.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, info = env.reset()
+    assert obs.shape == (3, *env.single_observation_space.shape)
+    assert info["rewardless"].shape == (3,)
+
+
+def test_cartpole_v0_keeps_its_200_step_limit():
+    env = make_vec_env("CartPole-v0", 2, seed=0)
+    env.reset()
+    steps = 0
+    # Alternate pushes keep the pole up long enough to reach the limit.
+    while True:
+        _, _, term, trunc, _ = env.step(np.array([steps % 2, steps % 2]))
+        steps += 1
+        if term.any() or trunc.any():
+            break
+    assert steps <= 200 and (term.any() or steps == 200)
+
+
+@pytest.mark.parametrize("env_id", PAPER_IDS)
+def test_batched_masking_marks_exactly_rows_in_masked_bins(env_id):
+    env = make_vec_env(env_id, 64, rewardless=0.5, seed=3)
+    obs, info = env.reset()
+    assert np.array_equal(info["rewardless"], env.is_rewardless(obs))
+    rng = np.random.default_rng(0)
+    marked = 0
+    for _ in range(60):
+        obs, reward, term, trunc, info = env.step(rng.integers(0, env.single_action_space.n, 64))
+        expected = np.array([env.is_rewardless(o) for o in obs])
+        assert np.array_equal(info["rewardless"], expected)
+        assert np.array_equal(info["rewardless"], rewardless_batch(env.binning, env.mask, obs))
+        assert np.array_equal(info["bin"], env.binning.index_batch(obs))
+        assert np.array_equal(reward, np.where(expected, 0.0, info["true_reward"]))
+        assert reward.dtype == info["true_reward"].dtype
+        marked += expected.sum()
+    assert 0 < marked < 60 * 64
+
+
+@pytest.mark.parametrize("env_id", PAPER_IDS)
+def test_vector_mask_equals_single_env_mask_for_same_seed(env_id):
+    single = make_env(env_id, 0.3, mask_seed=11)
+    vec = make_vec_env(env_id, 2, 0.3, mask_seed=11)
+    assert single.binning == vec.binning and np.array_equal(single.mask, vec.mask)
+    assert vec.fraction == 0.3 and vec.n_rewardless == round(0.3 * vec.binning.n_bins)
+
+
+def test_autoreset_step_has_zero_reward_and_alive_mask_gives_true_returns():
+    n, limit = 8, 25
+    env = RewardlessVectorEnv(MountainCarVectorEnv(n, max_episode_steps=limit), 0.3, seed=1)
+    env.reset(seed=0)
+    alive = np.ones(n, dtype=bool)
+    returns = np.zeros(n)
+    seen_autoreset = False
+    for t in range(limit + 3):
+        _, reward, term, trunc, info = env.step(np.full(n, 2))
+        if t == limit:  # the step after truncation is the autoreset step
+            assert np.all(info["true_reward"] == 0.0) and np.all(reward == 0.0)
+            assert not (term | trunc).any()
+            seen_autoreset = True
+        returns += np.where(alive, info["true_reward"], 0.0)
+        alive &= ~(term | trunc)
+    assert seen_autoreset and np.all(returns == -limit)
+
+
+def test_make_vec_env_seed_and_mask_seed():
+    a = make_vec_env("Acrobot-v1", 4, 0.3, seed=5)
+    b = make_vec_env("Acrobot-v1", 4, 0.3, seed=5)
+    ref = AcrobotVectorEnv(4)
+    oa, ob, oref = a.reset()[0], b.reset()[0], ref.reset(seed=5)[0]
+    assert np.array_equal(oa, ob) and np.array_equal(oa, oref)
+    assert np.array_equal(a.action_space.sample(), b.action_space.sample())
+    c = make_vec_env("Acrobot-v1", 4, 0.3, seed=6, mask_seed=5)
+    assert np.array_equal(c.mask, a.mask)
+    assert not np.array_equal(c.reset()[0], oa)
+
+
+def test_vector_and_single_env_agree_row_for_row():
+    vec = make_vec_env("MountainCar-v0", 3, 0.4, seed=20, mask_seed=1)
+    singles = [make_env("MountainCar-v0", 0.4, seed=20 + i, mask_seed=1) for i in range(3)]
+    obs, info = vec.reset()
+    for i, s in enumerate(singles):
+        o, inf = s.reset()
+        assert np.array_equal(obs[i], o) and info["rewardless"][i] == inf["rewardless"]
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        a = rng.integers(0, 3, 3)
+        obs, reward, _, _, info = vec.step(a)
+        for i, s in enumerate(singles):
+            o, r, _, _, inf = s.step(int(a[i]))
+            assert np.array_equal(obs[i], o) and reward[i] == r
+            assert info["rewardless"][i] == inf["rewardless"]
+
+
+@pytest.mark.parametrize("num_envs", [0, -1, 1.5, True])
+def test_bad_num_envs(num_envs):
+    with pytest.raises(ValueError, match="num_envs"):
+        make_vec_env("CartPole-v1", num_envs)
+
+
+@pytest.mark.parametrize("bad", [-0.5, 1.01])
+def test_bad_rewardless_fraction(bad):
+    with pytest.raises(ValueError, match="rewardless"):
+        make_vec_env("Acrobot-v1", 2, rewardless=bad)
+    with pytest.raises(ValueError, match="fraction"):
+        RewardlessVectorEnv(AcrobotVectorEnv(2), bad)
+
+
+def test_bad_bins_and_ranges_on_vector_env():
+    with pytest.raises(ValueError, match="bins"):
+        make_vec_env("MountainCar-v0", 2, 0.3, bins=0)
+    with pytest.raises(ValueError, match="low < high"):
+        make_vec_env("MountainCar-v0", 2, 0.3, ranges=[(0.5, 0.5), None])
+
+
+def test_custom_bins_and_ranges_reach_the_vector_binning():
+    env = make_vec_env("MountainCar-v0", 2, 0.25, bins=(4, 8), ranges=[(-1.0, 0.5), None],
+                       mask_seed=0)
+    assert env.binning.counts == (4, 8) and env.binning.low[0] == -1.0
+    assert env.mask.sum() == 8
+
+
+def test_gym_make_kwargs_pass_through():
+    env = make_env("MountainCar-v0", 0.1, seed=0, max_episode_steps=5)
+    env.reset()
+    for _ in range(4):
+        assert not env.step(1)[3]
+    assert env.step(1)[3]
+    assert isinstance(env.unwrapped, gym.envs.classic_control.MountainCarEnv)
