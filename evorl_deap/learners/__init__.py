@@ -1,0 +1,32 @@
+"""Learners that learn only where the instinct is silent: tabular Q, DQN, PPO.
+
+Configs (``QLearner``, ``DQNLearner``, ``PPOLearner``) are small frozen, picklable dataclasses;
+``config.build(observation_space, action_space, seed=...)`` makes the live learner, which
+follows the :class:`Learner` protocol. ``run_episode`` / ``train`` are the instinct boundary.
+"""
+
+from evorl_deap.learners.base import Learner
+from evorl_deap.learners.dqn import DQNAgent, DQNLearner
+from evorl_deap.learners.ppo import PPOAgent, PPOLearner
+from evorl_deap.learners.qlearning import QLearner, TabularQAgent
+from evorl_deap.learners.runner import EpisodeStats, run_episode, train
+from evorl_deap.learners.schedule import linear_by_age
+from evorl_deap.learners.state import average_states, load_state, perturb_state, save_state
+
+__all__ = [
+    "DQNAgent",
+    "DQNLearner",
+    "EpisodeStats",
+    "Learner",
+    "PPOAgent",
+    "PPOLearner",
+    "QLearner",
+    "TabularQAgent",
+    "average_states",
+    "linear_by_age",
+    "load_state",
+    "perturb_state",
+    "run_episode",
+    "save_state",
+    "train",
+]

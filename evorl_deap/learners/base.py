@@ -1,0 +1,203 @@
+"""The learner protocol and the helpers every learner shares.
+
+A learner is built from a small frozen config (``QLearner()``, ``DQNLearner()``,
+``PPOLearner()``) and an environment's spaces. It sees the world as a semi-MDP: one
+transition runs from a state where it acted to the next state where it acts again (the
+instinct's steps in between are part of the environment), so ``observe`` takes the discounted
+sum of the rewards in between and the discount ``gamma**k`` for the ``k`` env steps spanned.
+The learned behaviour is a flat ``dict`` of numpy arrays (plus a 0-d ``"age"``), which is
+what the mate averages and the mutation perturbs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from gymnasium import spaces
+
+__all__ = [
+    "Learner",
+    "RewardlessMode",
+    "average_arrays",
+    "check_state",
+    "perturb_arrays",
+]
+
+#: ``"skip"``: a transition that crossed a rewardless state is not used for an update (no
+#: feedback); ``"zero"``: it is used with the reward the environment gave (0.0 there).
+RewardlessMode = str
+REWARDLESS_MODES = ("skip", "zero")
+SCHEDULES = ("constant", "age")
+
+
+@runtime_checkable
+class Learner(Protocol):
+    """What the runner and the evolution loop need from a live learner."""
+
+    config: Any
+
+    def act(self, obs: Any, explore: bool = True) -> int:
+        """One action for ``obs``; exploratory if ``explore`` (infancy), else greedy."""
+        ...
+
+    def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
+        """Greedy actions for a batch of observations, int64 of shape ``(n,)``."""
+        ...
+
+    def observe(
+        self,
+        obs: Any,
+        action: int,
+        reward: float,
+        next_obs: Any,
+        discount: float,
+        terminated: bool,
+        feedback: bool = True,
+    ) -> None:
+        """One semi-MDP transition (see the module docstring); ``feedback=False`` if any of
+        its env steps landed in a rewardless state."""
+        ...
+
+    def end_episode(self) -> None:
+        """Called after each training episode: advances the age and the schedules."""
+        ...
+
+    def finish(self) -> None:
+        """Called at the end of training (an infancy): flush pending updates."""
+        ...
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """The inheritable learned state: plain CPU numpy arrays, including ``"age"``."""
+        ...
+
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Load a state from :meth:`get_state` (ValueError on wrong keys or shapes)."""
+        ...
+
+
+def check_choice(name: str, value: object, allowed: Sequence[str]) -> None:
+    """Raise ValueError unless ``value`` is one of ``allowed``."""
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {list(allowed)}; got {value!r}")
+
+
+def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
+    """Raise ValueError unless ``value`` is a number > 0 (or >= 0 if ``allow_zero``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number; got {type(value).__name__}")
+    if not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {bound}; got {value!r}")
+
+
+def check_unit(name: str, value: float) -> None:
+    """Raise ValueError unless ``0 <= value <= 1``."""
+    check_positive(name, value, allow_zero=True)
+    if value > 1:
+        raise ValueError(f"{name} must be in [0, 1]; got {value!r}")
+
+
+def check_common(config: Any) -> None:
+    """Validate the fields every learner config has."""
+    check_unit("gamma", config.gamma)
+    check_choice("rewardless", config.rewardless, REWARDLESS_MODES)
+    if hasattr(config, "num_threads"):
+        if not isinstance(config.num_threads, int) or config.num_threads < 1:
+            raise ValueError(f"num_threads must be an int >= 1; got {config.num_threads!r}")
+    check_positive("perturb_sigma", config.perturb_sigma, allow_zero=True)
+
+
+def discrete_actions(action_space: spaces.Space, learner: str) -> int:
+    """Number of actions of a ``Discrete`` action space; TypeError for any other space."""
+    if not isinstance(action_space, spaces.Discrete):
+        raise TypeError(
+            f"action_space must be gymnasium.spaces.Discrete for {learner}; got "
+            f"{type(action_space).__name__} (continuous actions are not supported)"
+        )
+    if int(action_space.start) != 0:
+        raise ValueError(
+            f"action_space must start at 0 for {learner}; got start={int(action_space.start)}"
+        )
+    return int(action_space.n)
+
+
+def check_state(
+    state: Mapping[str, np.ndarray], expected: Mapping[str, tuple[int, ...]]
+) -> dict[str, np.ndarray]:
+    """Check that ``state`` has exactly the keys and shapes of ``expected``.
+
+    :returns: a dict of float arrays (copies) in ``expected``'s key order.
+    :raises ValueError: naming the missing/unexpected keys, or the key and both shapes.
+    """
+    if not isinstance(state, Mapping):
+        raise TypeError(f"state must be a mapping of arrays; got {type(state).__name__}")
+    missing = [k for k in expected if k not in state]
+    extra = [k for k in state if k not in expected]
+    if missing or extra:
+        raise ValueError(f"state keys do not match: missing {missing}, unexpected {extra}")
+    out = {}
+    for key, shape in expected.items():
+        arr = np.asarray(state[key])
+        if arr.shape != tuple(shape):
+            raise ValueError(
+                f"state[{key!r}] has shape {arr.shape}; this learner expects {tuple(shape)}"
+            )
+        out[key] = np.array(arr, dtype=np.float64 if key in ("age", "q", "visits") else None)
+    return out
+
+
+def average_arrays(states: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Element-wise mean of every array over ``states`` (the paper's mate).
+
+    :raises ValueError: for an empty sequence or states with different keys/shapes.
+    """
+    if isinstance(states, Mapping) or len(states) == 0:
+        raise ValueError("states must be a non-empty sequence of state dicts")
+    first = states[0]
+    for i, s in enumerate(states[1:], start=1):
+        if set(s) != set(first):
+            raise ValueError(
+                f"states[{i}] has keys {sorted(s)}; states[0] has {sorted(first)}"
+            )
+        for k in first:
+            if np.shape(s[k]) != np.shape(first[k]):
+                raise ValueError(
+                    f"states[{i}][{k!r}] has shape {np.shape(s[k])}; states[0] has "
+                    f"{np.shape(first[k])}"
+                )
+    out = {}
+    for k in first:
+        ref = np.asarray(first[k])
+        dtype = ref.dtype if np.issubdtype(ref.dtype, np.floating) else np.float64
+        out[k] = np.mean([np.asarray(s[k], dtype=np.float64) for s in states], axis=0).astype(
+            dtype
+        )
+    return out
+
+
+def perturb_arrays(
+    state: Mapping[str, np.ndarray],
+    keys: Sequence[str],
+    rng: np.random.Generator,
+    indpb: float,
+    sigma: float,
+) -> dict[str, np.ndarray]:
+    """A new state with N(0, ``sigma``) noise on each element of ``keys`` w.p. ``indpb``.
+
+    Arrays not in ``keys`` (visits, age) are copied unchanged.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
+    check_unit("indpb", indpb)
+    check_positive("sigma", sigma, allow_zero=True)
+    out = {k: np.array(v, copy=True) for k, v in state.items()}
+    for k in keys:
+        if k not in out:
+            raise ValueError(f"state has no key {k!r}; keys are {sorted(out)}")
+        arr = out[k]
+        mask = rng.random(arr.shape) < indpb
+        noise = rng.normal(0.0, sigma, size=arr.shape)
+        out[k] = np.where(mask, arr + noise, arr).astype(arr.dtype)
+    return out

@@ -1,0 +1,242 @@
+"""Tabular Q-learning over binned observations, the paper's Q-learner.
+
+The table has one row per cell of a :class:`~evorl_deap.envs.binning.Binning`; by default the
+cells are the environment's rewardless bins (same bins and ranges), the paper's setup and the
+only pairing that reproduces its RL-only deterioration (FINDINGS.md). The update is the
+semi-MDP one-step rule ``q[s, a] += lr * (r + discount * max(q[s']) - q[s, a])`` (no bootstrap
+after a termination), array-indexed so that many tables can later be stacked and updated with
+fancy indexing.
+
+Under ``rewardless="skip"`` (default) a transition without feedback changes nothing, so a
+move into a rewardless cell keeps ``q_init``: with CartPole's +1 rewards that is below a real
+failure's target (1.0), and the learner learns to avoid such holes (FINDINGS.md). The initial
+value therefore matters and is the config field ``q_init``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+from evorl_deap.envs.binning import Binning, make_binning
+from evorl_deap.learners.base import (
+    SCHEDULES,
+    average_arrays,
+    check_choice,
+    check_common,
+    check_positive,
+    check_state,
+    check_unit,
+    discrete_actions,
+    perturb_arrays,
+)
+from evorl_deap.learners.schedule import scheduled_value
+
+__all__ = ["QLearner", "TabularQAgent"]
+
+MERGES = ("mean", "visits")
+
+
+@dataclass(frozen=True)
+class QLearner:
+    """Configuration of a tabular Q-learner (build a live one with :meth:`build`).
+
+    The default explores by lineage age (ours, FINDINGS.md); the paper's constant epsilon is
+    ``QLearner(epsilon_schedule="constant", epsilon=0.1)``.
+    """
+
+    #: Discount per environment step.
+    gamma: float = 0.99
+    #: Step size of the tabular update.
+    learning_rate: float = 0.2
+    #: Initial value of every Q entry (see the module docstring for why it matters).
+    q_init: float = 0.0
+    #: ``"age"``: epsilon decays linearly with the lineage age; ``"constant"``: the paper's.
+    epsilon_schedule: str = "age"
+    #: Epsilon of the ``"constant"`` schedule.
+    epsilon: float = 0.1
+    #: Epsilon at age 0 under the ``"age"`` schedule.
+    epsilon_start: float = 1.0
+    #: Epsilon from age ``epsilon_decay_episodes`` on under the ``"age"`` schedule.
+    epsilon_end: float = 0.05
+    #: Episodes of lineage age over which epsilon decays (FINDINGS: 200-500 works).
+    epsilon_decay_episodes: float = 400.0
+    #: ``"skip"``: transitions without feedback are not used; ``"zero"``: used with reward 0.
+    rewardless: str = "skip"
+    #: Bins per dimension of the table's own cells (``None``: the environment's binning).
+    bins: int | tuple[int, ...] | None = None
+    #: ``(low, high)`` per dimension of the table's own cells (``None``: the env's ranges).
+    ranges: tuple[tuple[float, float] | None, ...] | None = None
+    #: Default standard deviation of :meth:`perturb`'s noise, in reward units.
+    perturb_sigma: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_common(self)
+        check_positive("learning_rate", self.learning_rate)
+        if self.learning_rate > 1:
+            raise ValueError(f"learning_rate must be in (0, 1]; got {self.learning_rate!r}")
+        if not np.isfinite(self.q_init):
+            raise ValueError(f"q_init must be finite; got {self.q_init!r}")
+        check_choice("epsilon_schedule", self.epsilon_schedule, SCHEDULES)
+        for name in ("epsilon", "epsilon_start", "epsilon_end"):
+            check_unit(name, getattr(self, name))
+        check_positive("epsilon_decay_episodes", self.epsilon_decay_episodes, allow_zero=True)
+
+    def build(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        *,
+        seed: int | None = None,
+        binning: Binning | None = None,
+        env_id: str | None = None,
+    ) -> TabularQAgent:
+        """A live learner for these spaces.
+
+        :param binning: the environment's (rewardless) binning; the table's cells default to it.
+        :param env_id: used for the documented default bins and ranges when ``binning`` is None.
+        :param seed: seeds the learner's own random generator.
+        """
+        n_actions = discrete_actions(action_space, "QLearner")
+        if binning is not None and not isinstance(binning, Binning):
+            raise TypeError(f"binning must be a Binning or None; got {type(binning).__name__}")
+        if binning is None or self.bins is not None or self.ranges is not None:
+            if binning is not None and self.ranges is None and not binning.discrete:
+                ranges = tuple(zip(binning.low, binning.high))
+            else:
+                ranges = self.ranges
+            bins = self.bins
+            if bins is None and binning is not None:
+                bins = binning.counts
+            binning = make_binning(observation_space, bins=bins, ranges=ranges, env_id=env_id)
+        return TabularQAgent(self, binning, n_actions, seed)
+
+    def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
+        """Merge parents' states into a child's (the mate).
+
+        ``"mean"``: element-wise mean of ``q``, ``visits`` and ``age`` (the paper's).
+        ``"visits"`` (ours): ``q = sum_i v_i q_i / sum_i v_i`` per entry, ``q_init`` where no
+        parent visited it, so an entry one parent never updated does not halve what the other
+        learned; ``visits`` and ``age`` are still the mean, so the child's counts stay on the
+        parents' scale rather than growing with every generation.
+        """
+        check_choice("merge", merge, MERGES)
+        out = average_arrays(states)
+        if merge == "visits":
+            v = np.stack([np.asarray(s["visits"], dtype=np.float64) for s in states])
+            q = np.stack([np.asarray(s["q"], dtype=np.float64) for s in states])
+            total = v.sum(axis=0)
+            weighted = (v * q).sum(axis=0)
+            out["q"] = np.where(
+                total > 0, weighted / np.where(total > 0, total, 1.0), self.q_init
+            )
+        return out
+
+    def perturb(
+        self,
+        state: Mapping[str, np.ndarray],
+        rng: np.random.Generator,
+        indpb: float,
+        sigma: float | None = None,
+    ) -> dict:
+        """A new state with N(0, sigma) noise on each Q entry with probability ``indpb``.
+
+        ``visits`` and ``age`` are copied unchanged; ``sigma`` defaults to ``perturb_sigma``.
+        """
+        return perturb_arrays(
+            state, ("q",), rng, indpb, self.perturb_sigma if sigma is None else sigma
+        )
+
+
+class TabularQAgent:
+    """A live tabular Q-learner; see :class:`QLearner` for the settings."""
+
+    def __init__(self, config: QLearner, binning: Binning, n_actions: int, seed: int | None):
+        self.config = config
+        self.binning = binning
+        self.n_actions = n_actions
+        self._rng = np.random.default_rng(seed)
+        self._q = np.full((binning.n_bins, n_actions), float(config.q_init))
+        self._visits = np.zeros((binning.n_bins, n_actions))
+        self._age = 0.0
+        self._skip = config.rewardless == "skip"
+        self._lr = float(config.learning_rate)
+        # One-slot cache: the runner passes the same observation object to observe() as
+        # next_obs and then to act(), so each step bins one observation only.
+        self._last_obs: object = None
+        self._last_cell = 0
+        self._update_epsilon()
+
+    @property
+    def epsilon(self) -> float:
+        """The current exploration rate."""
+        return self._eps
+
+    @property
+    def age(self) -> float:
+        """Lineage age: infancy episodes trained by this state's ancestors and itself."""
+        return self._age
+
+    def _update_epsilon(self) -> None:
+        c = self.config
+        self._eps = scheduled_value(
+            c.epsilon_schedule, c.epsilon, self._age, c.epsilon_start, c.epsilon_end,
+            c.epsilon_decay_episodes,
+        )
+
+    def _cell(self, obs) -> int:
+        if obs is self._last_obs:
+            return self._last_cell
+        cell = self.binning.index(obs)
+        self._last_obs = obs
+        self._last_cell = cell
+        return cell
+
+    def act(self, obs, explore: bool = True) -> int:
+        cell = self._cell(obs)
+        if explore and self._rng.random() < self._eps:
+            return int(self._rng.random() * self.n_actions)
+        return int(self._q[cell].argmax())
+
+    def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
+        cells = self.binning.index_batch(obs2d)
+        return self._q[cells].argmax(axis=1).astype(np.int64)
+
+    def observe(self, obs, action, reward, next_obs, discount, terminated, feedback=True) -> None:
+        if self._skip and not feedback:
+            return
+        c = self._cell(obs)
+        if terminated:
+            target = float(reward)
+        else:
+            # max over a Python list: numpy's reduction costs ~1.5 us per call on a short row.
+            target = float(reward) + float(discount) * max(self._q[self._cell(next_obs)].tolist())
+        q = self._q
+        a = int(action)
+        q[c, a] += self._lr * (target - q[c, a])
+        self._visits[c, a] += 1.0
+
+    def end_episode(self) -> None:
+        self._age += 1.0
+        self._update_epsilon()
+
+    def finish(self) -> None:
+        """Nothing is pending in tabular Q-learning."""
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        return {
+            "q": self._q.copy(),
+            "visits": self._visits.copy(),
+            "age": np.array(self._age, dtype=np.float64),
+        }
+
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        shape = self._q.shape
+        checked = check_state(state, {"q": shape, "visits": shape, "age": ()})
+        self._q = checked["q"]
+        self._visits = checked["visits"]
+        self._age = float(checked["age"])
+        self._update_epsilon()
