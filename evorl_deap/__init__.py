@@ -3,8 +3,93 @@
 Behaviour trees evolved by genetic programming are an agent's *instinct*; a reinforcement
 learner trained during each fitness evaluation (the agent's *infancy*) decides wherever the
 instinct is silent, and children inherit the average of their parents' learned weights.
+
+The names below are the public surface (DESIGN.md); subpackages hold the rest:
+``evorl_deap.bt`` (behaviour trees), ``evorl_deap.envs`` (rewardless and batched
+environments), ``evorl_deap.learners`` and ``evorl_deap.evolution``.
 """
 
 __version__ = "0.1.0.dev0"
 
-__all__ = ["__version__"]
+from evorl_deap.bt import (  # noqa: E402
+    BTSpec,
+    Instinct,
+    Status,
+    compile_bt,
+    cx_bt,
+    gen_bt,
+    make_pset,
+    mut_bt,
+    render,
+)
+from evorl_deap.envs import (  # noqa: E402
+    RewardlessStates,
+    RewardlessVectorEnv,
+    make_env,
+    make_vec_env,
+    plot_rewardless_mask,
+)
+from evorl_deap.evolution import (  # noqa: E402
+    PRESETS,
+    CheckpointError,
+    EvaluationError,
+    default_stats,
+    ea_evorl,
+    ea_only,
+    evaluate,
+    evolve,
+    make_toolbox,
+    mate,
+    mutate,
+    rl_only,
+)
+from evorl_deap.learners import (  # noqa: E402
+    DQNLearner,
+    EpisodeStats,
+    Learner,
+    PPOLearner,
+    QLearner,
+    load_state,
+    run_episode,
+    save_state,
+    train,
+)
+
+__all__ = [
+    "BTSpec",
+    "CheckpointError",
+    "DQNLearner",
+    "EpisodeStats",
+    "EvaluationError",
+    "Instinct",
+    "Learner",
+    "PPOLearner",
+    "PRESETS",
+    "QLearner",
+    "RewardlessStates",
+    "RewardlessVectorEnv",
+    "Status",
+    "__version__",
+    "compile_bt",
+    "cx_bt",
+    "default_stats",
+    "ea_evorl",
+    "ea_only",
+    "evaluate",
+    "evolve",
+    "gen_bt",
+    "load_state",
+    "make_env",
+    "make_pset",
+    "make_toolbox",
+    "make_vec_env",
+    "mate",
+    "mut_bt",
+    "mutate",
+    "plot_rewardless_mask",
+    "render",
+    "rl_only",
+    "run_episode",
+    "save_state",
+    "train",
+]

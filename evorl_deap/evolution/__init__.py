@@ -1,0 +1,37 @@
+"""The Evo-RL loop: fitness with infancy, inheriting variation, ea_evorl, baselines, maps."""
+
+from evorl_deap.evolution.baselines import SilentInstinct, ea_only, rl_only
+from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
+from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl
+from evorl_deap.evolution.operators import mate, mutate
+from evorl_deap.evolution.parallel import ProcessMap, RayMap, make_map
+from evorl_deap.evolution.seeding import derive_seed
+from evorl_deap.evolution.toolbox import PRESETS, Preset, Settings, evolve, make_toolbox
+
+__all__ = [
+    "CheckpointError",
+    "EvaluationError",
+    "EvaluationResult",
+    "INHERITANCE",
+    "PRESETS",
+    "Preset",
+    "ProcessMap",
+    "RayMap",
+    "Settings",
+    "SilentInstinct",
+    "default_stats",
+    "derive_seed",
+    "ea_evorl",
+    "ea_only",
+    "evaluate",
+    "evolve",
+    "load_checkpoint",
+    "make_map",
+    "make_toolbox",
+    "mate",
+    "maturity",
+    "mutate",
+    "rl_only",
+    "save_checkpoint",
+]

@@ -1,0 +1,121 @@
+"""The paper's baselines at equal budget: EA-only and RL-only.
+
+EA-only is :func:`~evorl_deap.ea_evorl` with no learner (trees without ``learn``; silent ticks
+take the pset's default action), each evaluation counted as one training episode, as the paper
+counts 2,000 generations of 30. RL-only is the learner alone on the rewardless environment for
+the whole budget, scored greedily on the true reward every ``eval_every`` episodes. Both write
+the Evo-RL logbook's columns, so the three methods plot on one axis of training episodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from deap import tools
+
+from evorl_deap.envs import make_env
+from evorl_deap.evolution.evaluate import maturity
+from evorl_deap.evolution.seeding import derive_seed
+from evorl_deap.evolution.toolbox import evolve, make_toolbox, resolve_learner
+from evorl_deap.learners import train
+
+__all__ = ["SilentInstinct", "ea_only", "rl_only"]
+
+
+class SilentInstinct:
+    """An instinct that never claims a state: the learner decides everywhere."""
+
+    def __call__(self, obs) -> None:
+        return None
+
+    def batch(self, obs):
+        n = len(obs)
+        return np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=bool)
+
+
+def ea_only(env_id: str, budget: int, seed: int | None = None, *, preset: str = "paper",
+            verbose: bool = False, **kwargs):
+    """EA-only at a budget of ``budget`` evaluations (one "training episode" each).
+
+    :returns: ``(population, logbook, hall_of_fame)``.
+    """
+    toolbox = make_toolbox(env_id, learner=None, seed=seed, preset=preset,
+                           **{k: kwargs.pop(k) for k in list(kwargs) if k in _TOOLBOX_KW})
+    try:
+        ngen = budget // toolbox.settings.params.population_size + 1
+        return evolve(toolbox, ngen=ngen, budget=budget, verbose=verbose, **kwargs)
+    finally:
+        toolbox.close()
+
+
+_TOOLBOX_KW = {"workers", "ray_address", "bins", "ranges", "population_size", "eval_episodes",
+               "tournsize", "cxpb", "mutpb", "init_depth", "pset_kwargs"}
+
+
+def rl_only(
+    env_id: str,
+    learner="q",
+    budget: int = 60_000,
+    rewardless: float = 0.0,
+    seed: int | None = None,
+    *,
+    eval_every: int = 300,
+    eval_episodes: int = 100,
+    exploration: str | None = None,
+    bins=None,
+    ranges=None,
+    stop_when_solved: bool = False,
+    verbose: bool = False,
+):
+    """Train one learner alone for ``budget`` episodes on the rewardless environment.
+
+    :param eval_every: training episodes between greedy evaluations on the true reward
+        (default 300: one Evo-RL generation of the paper, so the curves share points).
+    :returns: ``(learned_state, logbook)``; the logbook's ``fitness`` chapter holds the mean
+        greedy return (a population of one: avg = min = max).
+    """
+    if int(budget) != budget or budget < 1:
+        raise ValueError(f"budget must be an integer >= 1; got {budget!r}")
+    if int(eval_every) != eval_every or eval_every < 1:
+        raise ValueError(f"eval_every must be an integer >= 1; got {eval_every!r}")
+    config = resolve_learner(learner, exploration)
+    if config is None:
+        raise ValueError("rl_only needs a learner; got None (use ea_only for EA-only)")
+    base = 0 if seed is None else seed
+    mask_seed = base
+    env = make_env(env_id, rewardless, seed=derive_seed(base, 0), mask_seed=mask_seed,
+                   bins=bins, ranges=ranges)
+    live = config.build(env.observation_space, env.action_space, seed=derive_seed(base, 1),
+                        binning=env.binning, env_id=env_id)
+    instinct = SilentInstinct()
+    logbook = tools.Logbook()
+    logbook.header = ["gen", "nevals", "episodes", "steps", "eval_steps", "fitness", "instinct",
+                      "size"]
+    episodes = steps = eval_steps = 0
+    point = 0
+    try:
+        while episodes < budget:
+            chunk = min(eval_every, budget - episodes)
+            stats = train(env, live, chunk, None, seed=derive_seed(base, 2) if point == 0 else None)
+            live.finish()
+            episodes += chunk
+            steps += sum(e.steps for e in stats)
+            returns, es, _ = maturity(instinct, live, env_id, eval_episodes,
+                                      derive_seed(base, 3, point), bins=bins, ranges=ranges)
+            eval_steps += es
+            mean = float(returns.mean())
+            logbook.record(
+                gen=point, nevals=1, episodes=episodes, steps=steps, eval_steps=eval_steps,
+                fitness={"avg": mean, "std": 0.0, "min": mean, "max": mean},
+                instinct={"avg": 0.0, "min": 0.0, "max": 0.0},
+                size={"avg": 0.0, "max": 0.0},
+            )
+            if verbose:
+                print(f"episodes {episodes:>7d}  steps {steps:>9d}  greedy return {mean:9.2f}",
+                      flush=True)
+            point += 1
+            if stop_when_solved and env.spec.reward_threshold is not None \
+                    and mean >= env.spec.reward_threshold:
+                break
+    finally:
+        env.close()
+    return live.get_state(), logbook

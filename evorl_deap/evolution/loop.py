@@ -1,0 +1,289 @@
+"""``ea_evorl``: DEAP's ``eaSimple`` reshaped for the paper's life cycle.
+
+Three differences from ``eaSimple`` matter. Every individual of every generation is newborn and
+lives a whole life (infancy and maturity), clones included: re-evaluating only changed
+individuals would freeze unchanged learners. The learned state comes back from ``toolbox.map``
+explicitly, so no map loses it. And the run can be checkpointed, interrupted and resumed to the
+exact result of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+from deap import tools
+
+from evorl_deap.evolution.checkpoint import (
+    fingerprint,
+    load_checkpoint,
+    random_states,
+    restore_random_states,
+    save_checkpoint,
+)
+from evorl_deap.evolution.evaluate import Newborn, evaluate_job
+from evorl_deap.evolution.seeding import derive_seed
+
+__all__ = ["ea_evorl", "default_stats", "INHERITANCE"]
+
+#: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
+#: ``"baldwinian"``: every infancy starts fresh, only the instinct is inherited.
+INHERITANCE = ("lamarckian", "baldwinian")
+
+
+def _fitness(ind) -> float:
+    return ind.fitness.values[0]
+
+
+def _instinct_ratio(ind) -> float:
+    return float((getattr(ind, "stats", None) or {}).get("instinct_ratio", 0.0))
+
+
+def default_stats() -> tools.MultiStatistics:
+    """Fitness, instinct-ratio and tree-size statistics: the logbook's default chapters."""
+    fitness = tools.Statistics(_fitness)
+    fitness.register("avg", np.mean)
+    fitness.register("std", np.std)
+    fitness.register("min", np.min)
+    fitness.register("max", np.max)
+    instinct = tools.Statistics(_instinct_ratio)
+    instinct.register("avg", np.mean)
+    instinct.register("min", np.min)
+    instinct.register("max", np.max)
+    size = tools.Statistics(len)
+    size.register("avg", np.mean)
+    size.register("max", np.max)
+    return tools.MultiStatistics(fitness=fitness, instinct=instinct, size=size)
+
+
+def _stable_repr(obj) -> str:
+    """A repr without memory addresses, so a resumed process computes the same fingerprint."""
+    if isinstance(obj, partial):
+        args = ", ".join(_stable_repr(a) for a in obj.args)
+        kws = ", ".join(f"{k}={_stable_repr(v)}" for k, v in sorted(obj.keywords.items()))
+        return f"partial({_stable_repr(obj.func)}, {args}, {kws})"
+    if hasattr(obj, "bt_spec"):
+        return repr(obj.bt_spec)
+    if callable(obj) and hasattr(obj, "__qualname__"):
+        return f"{getattr(obj, '__module__', '')}.{obj.__qualname__}"
+    text = repr(obj)
+    return type(obj).__qualname__ if " at 0x" in text else text
+
+
+def _evaluate_all(population, toolbox, gen: int, seed: int | None) -> tuple[int, int, int]:
+    """Evaluate every individual through ``toolbox.map`` and write the results back."""
+    seeds = [
+        derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
+        for i in range(len(population))
+    ]
+    jobs = [
+        (gen, i, Newborn(ind, getattr(ind, "learned", None)), s)
+        for i, (ind, s) in enumerate(zip(population, seeds))
+    ]
+    results = list(toolbox.map(partial(evaluate_job, toolbox.evaluate), jobs))
+    episodes = steps = eval_steps = 0
+    for ind, res in zip(population, results):
+        ind.fitness.values = res.fitness
+        ind.learned = res.learned
+        ind.stats = res.stats
+        episodes += int(res.stats.get("train_episodes", 0))
+        steps += int(res.stats.get("train_steps", 0))
+        eval_steps += int(res.stats.get("eval_steps", 0))
+    return episodes, steps, eval_steps
+
+
+def _vary(population, toolbox, cxpb: float, mutpb: float):
+    """eaSimple's varAnd, without invalidating fitness: everyone is re-evaluated anyway."""
+    offspring = [toolbox.clone(ind) for ind in population]
+    for i in range(1, len(offspring), 2):
+        if random.random() < cxpb:
+            offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
+    for i in range(len(offspring)):
+        if random.random() < mutpb:
+            (offspring[i],) = toolbox.mutate(offspring[i])
+    return offspring
+
+
+def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every):
+    if not population:
+        raise ValueError("population must hold at least one individual; got an empty one")
+    for name, p in (("cxpb", cxpb), ("mutpb", mutpb)):
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
+    if int(ngen) != ngen or ngen < 0:
+        raise ValueError(f"ngen must be an integer >= 0; got {ngen!r}")
+    if inheritance not in INHERITANCE:
+        raise ValueError(f"inheritance must be one of {INHERITANCE}; got {inheritance!r}")
+    if int(elitism) != elitism or not 0 <= elitism <= len(population):
+        raise ValueError(f"elitism must be an integer in [0, {len(population)}]; got {elitism!r}")
+    if budget is not None and budget < 1:
+        raise ValueError(f"budget must be >= 1 training episode or None; got {budget!r}")
+    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
+
+
+def ea_evorl(
+    population,
+    toolbox,
+    cxpb: float,
+    mutpb: float,
+    ngen: int,
+    stats=None,
+    halloffame=None,
+    verbose: bool = __debug__,
+    *,
+    seed: int | None = None,
+    inheritance: str = "lamarckian",
+    elitism: int = 0,
+    budget: int | None = None,
+    stop_when_solved: bool = False,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_every: int = 1,
+    resume: bool = False,
+    config=None,
+    on_generation=None,
+):
+    """The Evo-RL loop, shaped like ``deap.algorithms.eaSimple``.
+
+    Generation 0 evaluates ``population``; each later generation selects
+    (``toolbox.select``), clones, mates (``toolbox.mate``, probability ``cxpb`` per pair) and
+    mutates (``toolbox.mutate``, probability ``mutpb``) and then evaluates *every* offspring:
+    each one is newborn and trains its learner in its own infancy.
+
+    :param population: individuals with ``fitness`` and ``learned`` attributes.
+    :param toolbox: provides ``evaluate`` (called as ``evaluate(ind, seed=...)``, returning
+        the fitness tuple and setting ``ind.learned`` and ``ind.stats``), ``mate``,
+        ``mutate``, ``select``, ``clone`` and ``map``.
+    :param stats: a DEAP ``Statistics``; default :func:`default_stats` (fitness, instinct
+        ratio, tree size).
+    :param halloffame: a DEAP ``HallOfFame``; its copies keep their learned state.
+    :param seed: seeds Python's ``random`` at the start and derives every evaluation's seed from
+        (seed, generation, index), so serial and parallel maps give one logbook. ``None``:
+        evaluation seeds are drawn from ``random``.
+    :param inheritance: ``"lamarckian"`` (the paper: learned states are passed on) or
+        ``"baldwinian"`` (every infancy starts fresh).
+    :param elitism: copies of the best ``elitism`` individuals replace the first offspring (off
+        by default, as in the paper; the copies are re-trained like every other newborn).
+    :param budget: stop before a generation that would push the cumulative training episodes
+        past ``budget`` (the paper: 60,000).
+    :param stop_when_solved: stop after a generation whose best individual is ``solved``.
+    :param checkpoint: a file written atomically every ``checkpoint_every`` generations, at the
+        end, and on ``KeyboardInterrupt``.
+    :param resume: continue from ``checkpoint`` if it exists; the result equals that of an
+        uninterrupted run. Refused if the checkpoint's configuration differs.
+    :param config: anything whose ``repr`` identifies the run's settings (default: the loop's
+        own arguments and ``toolbox.evaluate``); stored in and checked against checkpoints.
+    :param on_generation: called as ``on_generation(gen, population, logbook)`` after each
+        generation (progress bars, early plots).
+    :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals``, cumulative
+        training ``episodes`` and ``steps``, ``eval_steps`` and the statistics' chapters.
+    """
+    _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every)
+    if stats is None:
+        stats = default_stats()
+    digest = fingerprint((
+        len(population), cxpb, mutpb, seed, inheritance, elitism,
+        _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
+    ))
+
+    logbook = tools.Logbook()
+    logbook.header = ["gen", "nevals", "episodes", "steps", "eval_steps"] + (
+        stats.fields if stats else []
+    )
+    start_gen = 0
+    episodes = steps = eval_steps = 0
+    resumed = False
+    if resume and checkpoint is not None and Path(checkpoint).exists():
+        state = load_checkpoint(checkpoint, digest)
+        population[:] = state["population"]
+        if halloffame is not None and state["halloffame"] is not None:
+            halloffame.clear()
+            halloffame.update(state["halloffame"])
+        logbook = state["logbook"]
+        start_gen = state["gen"]
+        episodes, steps, eval_steps = state["episodes"], state["steps"], state["eval_steps"]
+        restore_random_states(state["random"])
+        resumed = True
+        if verbose:
+            print(f"resumed from {checkpoint} at generation {start_gen}")
+    elif seed is not None:
+        random.seed(seed)
+
+    def snapshot(gen):
+        return {
+            "gen": gen,
+            "population": population,
+            "halloffame": list(halloffame) if halloffame is not None else None,
+            "logbook": logbook,
+            "episodes": episodes,
+            "steps": steps,
+            "eval_steps": eval_steps,
+            "random": random_states(),
+        }
+
+    def record(gen, nevals):
+        row = stats.compile(population) if stats else {}
+        logbook.record(gen=gen, nevals=nevals, episodes=episodes, steps=steps,
+                       eval_steps=eval_steps, **row)
+        if verbose:
+            print(logbook.stream, flush=True)
+
+    def solved() -> bool:
+        return any((getattr(ind, "stats", None) or {}).get("solved", False)
+                   for ind in population)
+
+    last = None
+    try:
+        if not resumed:
+            e, s, es = _evaluate_all(population, toolbox, 0, seed)
+            episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
+            if halloffame is not None:
+                halloffame.update(population)
+            record(0, len(population))
+            last = snapshot(0)
+            if checkpoint is not None:
+                save_checkpoint(checkpoint, last, digest)
+            if on_generation is not None:
+                on_generation(0, population, logbook)
+        else:
+            last = snapshot(start_gen)
+        gen_cost = None
+        for gen in range(start_gen + 1, ngen + 1):
+            if stop_when_solved and solved():
+                break
+            if budget is not None:
+                gen_cost = gen_cost or max(episodes // max(gen, 1), 1)
+                if episodes + gen_cost > budget:
+                    break
+            offspring = toolbox.select(population, len(population))
+            offspring = _vary(offspring, toolbox, cxpb, mutpb)
+            if elitism:
+                offspring[:elitism] = [toolbox.clone(ind)
+                                       for ind in tools.selBest(population, elitism)]
+            if inheritance == "baldwinian":
+                for ind in offspring:
+                    ind.learned = None
+            e, s, es = _evaluate_all(offspring, toolbox, gen, seed)
+            gen_cost = e
+            population[:] = offspring
+            episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
+            if halloffame is not None:
+                halloffame.update(population)
+            record(gen, len(offspring))
+            last = snapshot(gen)
+            if checkpoint is not None and gen % checkpoint_every == 0:
+                save_checkpoint(checkpoint, last, digest)
+            if on_generation is not None:
+                on_generation(gen, population, logbook)
+    except KeyboardInterrupt:
+        if checkpoint is not None and last is not None:
+            save_checkpoint(checkpoint, last, digest)
+            if verbose:
+                print(f"interrupted: checkpoint of generation {last['gen']} in {checkpoint}")
+        raise
+    if checkpoint is not None and last is not None:
+        save_checkpoint(checkpoint, last, digest)
+    return population, logbook

@@ -1,0 +1,231 @@
+"""``make_toolbox``: a ready Evo-RL composition, with the paper's preset and ours.
+
+A DEAP user composes a ``base.Toolbox`` by hand; this module does the same with our pieces for
+users who would rather not. ``preset="paper"`` is the paper's Section 5 protocol exactly;
+``preset="default"`` adds only the improvements FINDINGS.md measured, each one switchable:
+
+* ``exploration="age"`` (ours): the learner's exploration decays with its lineage's age, the
+  number of infancy episodes its ancestors trained, instead of the paper's constant epsilon;
+* ``merge="visits"`` (ours, tabular Q only): the mate's Q-table merge weights each parent's
+  entry by its visit count instead of the paper's plain mean.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from deap import base, creator, gp, tools
+
+from evorl_deap.bt import gen_bt, make_pset
+from evorl_deap.envs import make_env
+from evorl_deap.evolution.evaluate import evaluate
+from evorl_deap.evolution.loop import ea_evorl
+from evorl_deap.evolution.operators import mate, mutate
+from evorl_deap.evolution.parallel import make_map
+from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
+
+__all__ = ["PRESETS", "Preset", "Settings", "evolve", "make_toolbox", "resolve_learner"]
+
+LEARNERS = {"q": QLearner, "dqn": DQNLearner, "ppo": PPOLearner}
+
+
+@dataclass(frozen=True)
+class Preset:
+    """The settings a preset fixes (the paper's Section 5 values unless marked ours)."""
+
+    #: Crossover probability per pair.
+    cxpb: float = 0.5
+    #: Tree mutation probability per individual.
+    mutpb: float = 0.15
+    #: Probability that a mutated individual's learned state is perturbed.
+    learned_mutpb: float = 0.2
+    #: Probability that each element of a perturbed learned state changes.
+    learned_indpb: float = 0.1
+    #: Tournament size of the selection.
+    tournsize: int = 3
+    #: Individuals per generation.
+    population_size: int = 30
+    #: Generations after generation 0 (200 x 30 x 10 = 60,000 training episodes).
+    ngen: int = 199
+    #: Training episodes per individual and generation.
+    infancy_episodes: int = 10
+    #: Greedy evaluation episodes that make the fitness.
+    eval_episodes: int = 100
+    #: ``"constant"`` (the paper) or ``"age"`` (ours): the learner's exploration schedule.
+    exploration: str = "constant"
+    #: ``"mean"`` (the paper) or ``"visits"`` (ours, Q-tables only): how the mate merges.
+    merge: str = "mean"
+    #: Depth range of the initial trees (half-and-half generation).
+    init_depth: tuple[int, int] = (1, 3)
+
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(),
+    "default": Preset(exploration="age", merge="visits"),
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything ``make_toolbox`` resolved; ``evolve`` and reports read it."""
+
+    env_id: str
+    method: str
+    learner: Any
+    rewardless: float
+    seed: int | None
+    preset: str
+    params: Preset
+    workers: int | None = 1
+    ray_address: str | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def resolve_learner(learner, exploration: str | None = None):
+    """A learner config from ``"q" | "dqn" | "ppo" | None`` or a config object, with the
+    exploration schedule set where the config has one."""
+    if learner is None:
+        return None
+    if isinstance(learner, str):
+        if learner not in LEARNERS:
+            raise ValueError(f"learner must be one of {sorted(LEARNERS)} or None; got {learner!r}")
+        learner = LEARNERS[learner]()
+    if exploration is not None and hasattr(learner, "epsilon_schedule"):
+        learner = dataclasses.replace(learner, epsilon_schedule=exploration)
+    return learner
+
+
+def _ensure_creator() -> None:
+    if not hasattr(creator, "FitnessMax"):
+        creator.create("FitnessMax", base.Fitness, weights=(1.0,))
+    if not hasattr(creator, "Agent"):
+        creator.create("Agent", gp.PrimitiveTree, fitness=creator.FitnessMax, learned=None,
+                       stats=None)
+
+
+def make_toolbox(
+    env_id: str,
+    learner="q",
+    rewardless: float = 0.0,
+    seed: int | None = None,
+    *,
+    preset: str = "default",
+    workers: int | None = 1,
+    ray_address: str | None = None,
+    start_method: str | None = None,
+    bins=None,
+    ranges=None,
+    pset_kwargs: dict | None = None,
+    **overrides,
+) -> base.Toolbox:
+    """A toolbox ready for :func:`~evorl_deap.ea_evorl` (or :func:`evolve`).
+
+    :param env_id: a gymnasium id (the paper's: CartPole-v0, Acrobot-v1, MountainCar-v0).
+    :param learner: ``"q"``, ``"dqn"``, ``"ppo"``, a learner config, or ``None`` (EA-only:
+        trees without the ``learn`` node, silent ticks take the pset's default action).
+    :param rewardless: share of rewardless state bins during infancy.
+    :param seed: the run seed; also chooses the rewardless bins (the same for every individual).
+    :param preset: ``"paper"`` or ``"default"`` (see the module docstring).
+    :param workers: processes for ``toolbox.map`` (1: the builtin ``map``).
+    :param ray_address: run evaluations as Ray tasks on this cluster (``"auto"``, or
+        ``"local"`` to start one here).
+    :param overrides: any :class:`Preset` field, e.g. ``population_size=10``,
+        ``exploration="constant"``.
+    :returns: a ``deap.base.Toolbox`` with ``pset``, ``expr``, ``individual``, ``population``,
+        ``evaluate``, ``mate``, ``mutate``, ``select``, ``map`` and ``close`` registered, and
+        the resolved :class:`Settings` as ``toolbox.settings``.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}; got {preset!r}")
+    unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(Preset)})
+    if unknown:
+        raise TypeError(f"unknown make_toolbox option(s) {unknown}; Preset fields are allowed")
+    if not 0.0 <= rewardless <= 1.0:
+        raise ValueError(f"rewardless must be in [0, 1]; got {rewardless!r}")
+    params = dataclasses.replace(PRESETS[preset], **overrides)
+    config = resolve_learner(learner, params.exploration)
+    merge = params.merge if isinstance(config, QLearner) else "mean"
+    if merge != params.merge:
+        params = dataclasses.replace(params, merge=merge)
+    method = "ea" if config is None else {QLearner: "eq", DQNLearner: "edqn",
+                                          PPOLearner: "eppo"}.get(type(config), "custom")
+
+    probe = make_env(env_id)
+    try:
+        pset_kwargs = dict(pset_kwargs or {})
+        if ranges is not None:
+            pset_kwargs.setdefault("ranges", ranges)
+        if config is None and "nodes" not in pset_kwargs:
+            pset_kwargs["nodes"] = _nodes_without_learn(probe)
+        pset = make_pset(probe, **pset_kwargs)
+    finally:
+        probe.close()
+
+    _ensure_creator()
+    toolbox = base.Toolbox()
+    toolbox.pset = pset
+    toolbox.settings = Settings(env_id, method, config, rewardless, seed, preset, params,
+                                workers, ray_address)
+    lo, hi = params.init_depth
+    toolbox.register("expr", gen_bt, pset=pset, min_=lo, max_=hi)
+    toolbox.register("individual", tools.initIterate, creator.Agent, toolbox.expr)
+    toolbox.register("population", tools.initRepeat, list, toolbox.individual)
+    toolbox.register(
+        "evaluate", evaluate, pset=pset, env_id=env_id, learner=config, rewardless=rewardless,
+        infancy_episodes=params.infancy_episodes, eval_episodes=params.eval_episodes,
+        mask_seed=0 if seed is None else seed, bins=bins, ranges=ranges,
+    )
+    toolbox.register("mate", mate, learner=config, merge=merge)
+    toolbox.register("mutate", mutate, pset=pset, learner=config,
+                     learned_mutpb=params.learned_mutpb, learned_indpb=params.learned_indpb)
+    toolbox.register("select", tools.selTournament, tournsize=params.tournsize)
+    pmap = make_map(workers, ray_address, start_method)
+    toolbox.register("map", pmap)
+    toolbox.register("close", getattr(pmap, "close", _noop))
+    return toolbox
+
+
+def _noop() -> None:
+    """Nothing to close for the builtin map."""
+
+
+def _nodes_without_learn(env) -> tuple[str, ...]:
+    spec = make_pset(env).bt_spec
+    return tuple(n for n in spec.nodes if n != "learn")
+
+
+def evolve(
+    toolbox: base.Toolbox,
+    ngen: int | None = None,
+    *,
+    budget: int | None = None,
+    halloffame: int = 1,
+    verbose: bool = True,
+    population=None,
+    **kwargs,
+):
+    """Run :func:`~evorl_deap.ea_evorl` with the toolbox's resolved settings.
+
+    :param ngen: generations after generation 0 (default: the preset's).
+    :param budget: training-episode budget (stops before exceeding it).
+    :param halloffame: size of the hall of fame returned.
+    :param kwargs: passed to ``ea_evorl`` (``checkpoint``, ``resume``, ``inheritance``, ...).
+    :returns: ``(population, logbook, hall_of_fame)``.
+    """
+    s: Settings = toolbox.settings
+    p = s.params
+    if population is None:
+        population = toolbox.population(n=p.population_size)
+    hof = tools.HallOfFame(halloffame)
+    kwargs.setdefault("config", _run_config(s))
+    pop, logbook = ea_evorl(
+        population, toolbox, p.cxpb, p.mutpb, p.ngen if ngen is None else ngen,
+        halloffame=hof, verbose=verbose, seed=s.seed, budget=budget, **kwargs,
+    )
+    return pop, logbook, hof
+
+
+def _run_config(s: Settings) -> tuple:
+    return (s.env_id, s.method, repr(s.learner), s.rewardless, s.seed, repr(s.params))

@@ -1,0 +1,41 @@
+import numpy as np
+import pytest
+
+from evorl_deap.evolution.baselines import SilentInstinct, ea_only, rl_only
+
+
+def test_ea_only_respects_the_budget_exactly():
+    _, log, hof = ea_only("CartPole-v0", budget=20, seed=0, population_size=4, eval_episodes=3)
+    assert log.select("episodes") == [4, 8, 12, 16, 20]
+    assert hof[0].learned is None
+
+
+def test_rl_only_respects_the_budget_exactly_and_shares_columns():
+    state, log = rl_only("CartPole-v0", "q", budget=7, rewardless=0.3, seed=0, eval_every=3,
+                         eval_episodes=3)
+    assert log.select("episodes") == [3, 6, 7]
+    assert float(state["age"]) == 7.0
+    assert set(log[0]) >= {"gen", "nevals", "episodes", "steps", "eval_steps"}
+    assert log.chapters["fitness"].select("max") == log.chapters["fitness"].select("avg")
+    assert log.chapters["instinct"].select("avg") == [0.0, 0.0, 0.0]
+
+
+def test_rl_only_same_seed_same_result():
+    a, la = rl_only("CartPole-v0", "q", budget=4, seed=2, eval_every=2, eval_episodes=2)
+    b, lb = rl_only("CartPole-v0", "q", budget=4, seed=2, eval_every=2, eval_episodes=2)
+    assert la == lb
+    np.testing.assert_array_equal(a["q"], b["q"])
+
+
+def test_silent_instinct_claims_nothing():
+    acts, claimed = SilentInstinct().batch(np.zeros((3, 4)))
+    assert SilentInstinct()(np.zeros(4)) is None
+    assert not claimed.any() and (acts == -1).all()
+
+
+@pytest.mark.parametrize("kwargs", [dict(budget=0), dict(eval_every=0), dict(learner=None)])
+def test_rl_only_bad_input(kwargs):
+    args = dict(learner="q", budget=3)
+    args.update(kwargs)
+    with pytest.raises(ValueError):
+        rl_only("CartPole-v0", **args)

@@ -1,0 +1,27 @@
+"""A real local Ray instance (2 CPUs), started by the test: Ray runs keep the learned state."""
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from evorl_deap.evolution.parallel import RayMap  # noqa: E402
+
+from .test_loop import run, same_populations  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_ray_gives_the_serial_result(local_ray, tiny_toolbox):
+    s_pop, s_log = run(tiny_toolbox())
+    tb = tiny_toolbox()
+    tb.register("map", RayMap())
+    r_pop, r_log = run(tb)
+    assert r_log == s_log
+    same_populations(s_pop, r_pop)
+    assert all(ind.learned is not None and np.any(ind.learned["visits"]) for ind in r_pop)

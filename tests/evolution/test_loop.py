@@ -1,0 +1,168 @@
+import random
+from functools import partial
+
+import numpy as np
+import pytest
+from deap import tools
+
+from evorl_deap.evolution import ea_evorl
+from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint
+from evorl_deap.evolution.evaluate import EvaluationError
+from evorl_deap.evolution.parallel import ProcessMap
+
+
+def run(toolbox, ngen=2, **kwargs):
+    random.seed(0)
+    pop = toolbox.population(n=toolbox.settings.params.population_size)
+    s = toolbox.settings.params
+    kwargs.setdefault("seed", 11)
+    hof = kwargs.pop("halloffame", None)
+    return ea_evorl(pop, toolbox, s.cxpb, s.mutpb, ngen, halloffame=hof, verbose=False, **kwargs)
+
+
+def same_populations(a, b):
+    assert [str(x) for x in a] == [str(y) for y in b]
+    assert [x.fitness.values for x in a] == [y.fitness.values for y in b]
+    for x, y in zip(a, b):
+        assert x.learned.keys() == y.learned.keys()
+        for k in x.learned:
+            np.testing.assert_array_equal(x.learned[k], y.learned[k])
+
+
+def test_logbook_columns_and_budget_units(tiny_toolbox):
+    tb = tiny_toolbox()
+    pop, log = run(tb, ngen=2)
+    assert log.select("gen") == [0, 1, 2]
+    assert log.select("nevals") == [6, 6, 6]  # every individual is newborn, every generation
+    assert log.select("episodes") == [12, 24, 36]  # 6 individuals x 2 infancy episodes
+    steps = log.select("steps")
+    assert steps[0] > 0 and steps == sorted(steps)
+    for chapter in ("fitness", "instinct", "size"):
+        assert set(log.chapters[chapter][0]) >= {"avg", "max"}
+    assert all(float(ind.learned["age"]) > 0 for ind in pop)
+
+
+def test_same_seed_same_logbook(tiny_toolbox):
+    a_pop, a_log = run(tiny_toolbox())
+    b_pop, b_log = run(tiny_toolbox())
+    assert a_log == b_log
+    same_populations(a_pop, b_pop)
+
+
+@pytest.mark.parametrize("start_method", ["fork", "spawn"])
+def test_process_pool_gives_the_serial_result(tiny_toolbox, start_method):
+    s_pop, s_log = run(tiny_toolbox())
+    tb = tiny_toolbox()
+    with ProcessMap(2, start_method) as pmap:
+        tb.register("map", pmap)
+        p_pop, p_log = run(tb)
+    assert p_log == s_log
+    same_populations(s_pop, p_pop)
+
+
+def recording_evaluate(inner, seen, individual, seed=None):
+    seen.append(None if individual.learned is None else dict(individual.learned))
+    return inner(individual, seed=seed)
+
+
+@pytest.mark.parametrize("inheritance", ["lamarckian", "baldwinian"])
+def test_inheritance(tiny_toolbox, inheritance):
+    tb = tiny_toolbox()
+    seen = []
+    tb.register("evaluate", partial(recording_evaluate, tb.evaluate, seen))
+    pop, _ = run(tb, ngen=1, inheritance=inheritance)
+    born_gen1 = seen[6:]
+    assert len(born_gen1) == 6
+    if inheritance == "lamarckian":
+        # Parents trained 2 episodes each; clones and children start from their (merged) state.
+        assert all(s is not None and float(s["age"]) == 2.0 for s in born_gen1)
+        assert all(float(ind.learned["age"]) == 4.0 for ind in pop)
+    else:
+        assert all(s is None for s in born_gen1)
+        assert all(float(ind.learned["age"]) == 2.0 for ind in pop)
+
+
+def test_hall_of_fame_keeps_learned_state(tiny_toolbox):
+    hof = tools.HallOfFame(2)
+    pop, _ = run(tiny_toolbox(), ngen=1, halloffame=hof)
+    assert len(hof) == 2 and all(h.learned is not None for h in hof)
+    best = max(pop, key=lambda ind: ind.fitness.values)
+    assert hof[0].fitness.values >= best.fitness.values
+
+
+def test_elitism_keeps_the_best_tree(tiny_toolbox):
+    tb = tiny_toolbox()
+    seen = []
+
+    def on_gen(gen, population, logbook):
+        seen.append([(str(ind), ind.fitness.values) for ind in population])
+
+    run(tb, ngen=2, elitism=1, on_generation=on_gen)
+    for prev, cur in zip(seen, seen[1:]):
+        best = max(prev, key=lambda t: t[1])[0]
+        assert best in [t for t, _ in cur]
+
+
+def interrupt_at(gen_to_stop, gen, population, logbook):
+    if gen == gen_to_stop:
+        raise KeyboardInterrupt
+
+
+def test_resume_after_interrupt_equals_uninterrupted(tiny_toolbox, tmp_path):
+    full_pop, full_log = run(tiny_toolbox(), ngen=3)
+    ckpt = tmp_path / "run.ckpt"
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny_toolbox(), ngen=3, checkpoint=ckpt, on_generation=partial(interrupt_at, 1))
+    assert load_checkpoint(ckpt)["gen"] == 1
+    res_pop, res_log = run(tiny_toolbox(), ngen=3, checkpoint=ckpt, resume=True)
+    assert res_log == full_log
+    same_populations(full_pop, res_pop)
+
+
+def test_resume_from_another_configuration_is_refused(tiny_toolbox, tmp_path):
+    ckpt = tmp_path / "run.ckpt"
+    run(tiny_toolbox(), ngen=1, checkpoint=ckpt)
+    with pytest.raises(CheckpointError, match="another configuration"):
+        run(tiny_toolbox(rewardless=0.1), ngen=2, checkpoint=ckpt, resume=True)
+
+
+def failing_evaluate(inner, fail_gen, individual, seed=None):
+    age = 0 if individual.learned is None else float(individual.learned["age"])
+    if age >= 2 * fail_gen:
+        raise RuntimeError("boom")
+    return inner(individual, seed=seed)
+
+
+def test_worker_exception_names_generation_and_tree(tiny_toolbox, tmp_path):
+    tb = tiny_toolbox()
+    tb.register("evaluate", partial(failing_evaluate, tb.evaluate, 2))
+    ckpt = tmp_path / "run.ckpt"
+    with ProcessMap(2, "fork") as pmap:
+        tb.register("map", pmap)
+        with pytest.raises(EvaluationError, match=r"generation 2, individual \d+ \(.+\): "
+                                                   r"RuntimeError: boom"):
+            run(tb, ngen=3, checkpoint=ckpt)
+    assert load_checkpoint(ckpt)["gen"] == 1
+
+
+def test_budget_stops_before_exceeding(tiny_toolbox):
+    _, log = run(tiny_toolbox(), ngen=10, budget=40)
+    assert log.select("episodes")[-1] == 36  # 3 generations of 12; a 4th would pass 40
+
+
+def test_bad_arguments(tiny_toolbox):
+    tb = tiny_toolbox()
+    pop = tb.population(n=2)
+    for kwargs, match in [
+        (dict(cxpb=1.5), "cxpb"),
+        (dict(inheritance="darwin"), "inheritance"),
+        (dict(elitism=5), "elitism"),
+        (dict(budget=0), "budget"),
+    ]:
+        args = dict(cxpb=0.5, mutpb=0.1, ngen=1)
+        args.update(kwargs)
+        with pytest.raises(ValueError, match=match):
+            ea_evorl(pop, tb, args.pop("cxpb"), args.pop("mutpb"), args.pop("ngen"), **args)
+    with pytest.raises(ValueError, match="population"):
+        ea_evorl([], tb, 0.5, 0.1, 1)
+

@@ -1,0 +1,69 @@
+import pytest
+
+from evorl_deap.evolution.toolbox import PRESETS, evolve, make_toolbox
+from evorl_deap.learners import DQNLearner, QLearner
+
+
+def test_paper_preset_is_the_papers_protocol():
+    p = PRESETS["paper"]
+    assert (p.tournsize, p.cxpb, p.mutpb, p.learned_mutpb, p.learned_indpb) == (
+        3, 0.5, 0.15, 0.2, 0.1)
+    assert (p.population_size, p.infancy_episodes, p.eval_episodes) == (30, 10, 100)
+    assert (p.ngen + 1) * p.population_size * p.infancy_episodes == 60_000
+    assert (p.exploration, p.merge) == ("constant", "mean")
+
+
+def test_default_preset_adds_our_improvements():
+    tb = make_toolbox("CartPole-v0", "q")
+    assert tb.settings.params.exploration == "age"
+    assert tb.settings.params.merge == "visits"
+    assert tb.settings.learner.epsilon_schedule == "age"
+    assert tb.mate.keywords["merge"] == "visits"
+
+
+def test_paper_preset_learner_explores_constantly():
+    tb = make_toolbox("CartPole-v0", "q", preset="paper")
+    assert tb.settings.learner.epsilon_schedule == "constant"
+    assert tb.mate.keywords["merge"] == "mean"
+
+
+def test_visit_merge_only_for_q_tables():
+    tb = make_toolbox("CartPole-v0", "dqn")
+    assert isinstance(tb.settings.learner, DQNLearner)
+    assert tb.mate.keywords["merge"] == "mean"
+
+
+def test_ea_only_trees_have_no_learn_node():
+    tb = make_toolbox("CartPole-v0", None)
+    assert "learn" not in tb.pset.bt_spec.nodes
+    assert tb.settings.method == "ea"
+
+
+def test_overrides_and_methods():
+    tb = make_toolbox("Acrobot-v1", QLearner(), population_size=4, exploration="constant")
+    assert tb.settings.params.population_size == 4
+    assert tb.settings.method == "eq"
+    assert len(tb.population(n=4)) == 4
+
+
+def test_evolve_runs_and_returns_hall_of_fame():
+    tb = make_toolbox("CartPole-v0", "q", seed=1, population_size=4, infancy_episodes=1,
+                      eval_episodes=2)
+    pop, log, hof = evolve(tb, ngen=1, verbose=False)
+    assert len(pop) == 4 and len(hof) == 1 and log.select("episodes") == [4, 8]
+
+
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        (dict(preset="fast"), ValueError, "preset"),
+        (dict(learner="sarsa"), ValueError, "learner"),
+        (dict(rewardless=-0.1), ValueError, "rewardless"),
+        (dict(popsize=3), TypeError, "popsize"),
+    ],
+)
+def test_bad_input(kwargs, exc, match):
+    args = dict(learner="q")
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        make_toolbox("CartPole-v0", **args)
