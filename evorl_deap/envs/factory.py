@@ -9,7 +9,9 @@ and ``seed`` seeds the environment's first reset and its action space (one per e
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import warnings
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -28,6 +30,17 @@ PAPER_ENV_IDS: tuple[str, ...] = ("CartPole-v0", "CartPole-v1", "Acrobot-v1", "M
 _BATCHED = {"Acrobot-v1": AcrobotVectorEnv, "MountainCar-v0": MountainCarVectorEnv}
 # Ids whose registered vector entry point is gymnasium's numpy CartPoleVectorEnv.
 _CARTPOLE = ("CartPole-v0", "CartPole-v1")
+
+
+@contextlib.contextmanager
+def _quiet_if_paper(env_id: str) -> Iterator[None]:
+    """Silence gymnasium's "out of date" warning for the paper's CartPole-v0, which is used
+    on purpose (its 200-step limit and 195 threshold are the paper's)."""
+    with warnings.catch_warnings():
+        if env_id in PAPER_ENV_IDS:
+            warnings.filterwarnings("ignore", message=".*is out of date",
+                                    category=DeprecationWarning)
+        yield
 
 
 def make_env(
@@ -51,7 +64,8 @@ def make_env(
     :param gym_kwargs: passed to ``gym.make``.
     """
     check_fraction(rewardless, "rewardless")
-    env = gym.make(env_id, **gym_kwargs)
+    with _quiet_if_paper(env_id):
+        env = gym.make(env_id, **gym_kwargs)
     wrapped = RewardlessStates(
         env, rewardless, bins=bins, ranges=ranges,
         seed=seed if mask_seed is None else mask_seed, reset_seed=seed,
@@ -99,7 +113,8 @@ def make_vec_env(
         env = _BATCHED[env_id](num_envs, max_episode_steps=spec.max_episode_steps, **spec.kwargs)
         env.spec = spec
     elif env_id in _CARTPOLE:
-        env = gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point")
+        with _quiet_if_paper(env_id):
+            env = gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point")
     else:
         env = gym.make_vec(env_id, num_envs, vectorization_mode="sync")
     wrapped = RewardlessVectorEnv(

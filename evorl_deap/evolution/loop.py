@@ -59,6 +59,14 @@ def default_stats() -> tools.MultiStatistics:
     return tools.MultiStatistics(fitness=fitness, instinct=instinct, size=size)
 
 
+def _set_headers(logbook: tools.Logbook, stats) -> None:
+    """Columns for the printed stream: the counters, then each chapter's own statistics."""
+    logbook.header = ["gen", "nevals", "episodes", "steps"] + (stats.fields if stats else [])
+    if isinstance(stats, tools.MultiStatistics):
+        for name, chapter in stats.items():
+            logbook.chapters[name].header = chapter.fields
+
+
 def _stable_repr(obj) -> str:
     """A repr without memory addresses, so a resumed process computes the same fingerprint."""
     if isinstance(obj, partial):
@@ -190,9 +198,7 @@ def ea_evorl(
     ))
 
     logbook = tools.Logbook()
-    logbook.header = ["gen", "nevals", "episodes", "steps", "eval_steps"] + (
-        stats.fields if stats else []
-    )
+    _set_headers(logbook, stats)
     start_gen = 0
     episodes = steps = eval_steps = 0
     resumed = False
