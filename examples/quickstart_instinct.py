@@ -1,9 +1,10 @@
 """Quickstart: evolve an instinct-only behaviour tree for CartPole-v1 with plain DEAP.
 
 The pset comes from ``make_pset``; everything else is the textbook DEAP loop
-(``algorithms.eaSimple``). Fitness is the mean return of 10 episodes of the instinct alone;
-where the tree is silent (or says ``learn``, with no learner here) the pset's documented
-default action is taken.
+(``algorithms.eaSimple``). Fitness is the mean return of 10 episodes of the instinct alone,
+played side by side in gymnasium's numpy ``CartPoleVectorEnv`` and decided by the compiled
+tree's batched tick (``Instinct.batch``). There is no learner, so the set has no ``learn``
+node, and where the tree is silent the pset's documented default action is taken.
 
 Usage: ``python examples/quickstart_instinct.py [--quick] [--seed N]``
 """
@@ -19,26 +20,32 @@ from deap import algorithms, base, creator, gp, tools
 
 from evorl_deap.bt import compile_bt, cx_bt, gen_bt, make_pset, mut_bt, render
 
+EPISODES = 10
 
-def episode_returns(tree, pset, env, episodes: int, seed: int) -> float:
-    """Mean return of ``episodes`` episodes of the instinct alone."""
+
+def episode_returns(tree, pset, env, seed: int) -> float:
+    """Mean return of one episode in each of ``env``'s sub-environments, instinct alone."""
     instinct = compile_bt(tree, pset)
     default = pset.bt_spec.default_action
-    total = 0.0
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        done = False
-        while not done:
-            action = instinct(obs)
-            obs, reward, terminated, truncated, _ = env.step(default if action is None
-                                                             else action)
-            total += float(reward)
-            done = terminated or truncated
-    return total / episodes
+    obs, _ = env.reset(seed=seed)
+    alive = np.ones(env.num_envs, dtype=bool)
+    total = np.zeros(env.num_envs)
+    while alive.any():
+        actions, claimed = instinct.batch(obs)
+        obs, reward, terminated, truncated, _ = env.step(np.where(claimed, actions, default))
+        # The vector env resets a finished episode on the next step: count live ones only.
+        total += np.where(alive, reward, 0.0)
+        alive &= ~(terminated | truncated)
+    return float(total.mean())
 
 
-def evaluate(individual, pset, env, episodes: int, seed: int) -> tuple[float]:
-    return (episode_returns(individual, pset, env, episodes, seed),)
+def evaluate(individual, pset, env, seed: int, cache: dict) -> tuple[float]:
+    """Fitness of one tree; ``cache`` holds the returns of trees already seen (by text):
+    variation often gives back a parent's tree, and an evaluation is deterministic."""
+    text = str(individual)
+    if text not in cache:
+        cache[text] = episode_returns(individual, pset, env, seed)
+    return (cache[text],)
 
 
 def main() -> None:
@@ -50,17 +57,18 @@ def main() -> None:
 
     random.seed(args.seed)
     np.random.seed(args.seed)
-    env = gym.make("CartPole-v1")
-    pset = make_pset(env)
+    env = gym.make_vec("CartPole-v1", num_envs=EPISODES, vectorization_mode="vector_entry_point")
+    # The id brings CartPole's velocity ranges; no learner here, so no ``learn`` node.
+    pset = make_pset(gym.make("CartPole-v1"), nodes=("sequence", "selector", "invert", "le", "gt"))
 
     if not hasattr(creator, "Instinct"):
         creator.create("FitnessMax", base.Fitness, weights=(1.0,))
         creator.create("Instinct", gp.PrimitiveTree, fitness=creator.FitnessMax)
     toolbox = base.Toolbox()
-    toolbox.register("expr", gen_bt, pset=pset, min_=2, max_=5)
+    toolbox.register("expr", gen_bt, pset=pset, min_=2, max_=4)
     toolbox.register("individual", tools.initIterate, creator.Instinct, toolbox.expr)
     toolbox.register("population", tools.initRepeat, list, toolbox.individual)
-    toolbox.register("evaluate", evaluate, pset=pset, env=env, episodes=10, seed=args.seed)
+    toolbox.register("evaluate", evaluate, pset=pset, env=env, seed=args.seed, cache={})
     toolbox.register("select", tools.selTournament, tournsize=3)
     toolbox.register("mate", cx_bt, max_height=8)
     toolbox.register("mutate", mut_bt, pset=pset, max_height=8)
@@ -70,14 +78,14 @@ def main() -> None:
     stats = tools.Statistics(lambda ind: ind.fitness.values[0])
     stats.register("mean", np.mean)
     stats.register("max", np.max)
-    algorithms.eaSimple(pop, toolbox, cxpb=0.5, mutpb=0.3, ngen=ngen, stats=stats,
+    algorithms.eaSimple(pop, toolbox, cxpb=0.5, mutpb=0.5, ngen=ngen, stats=stats,
                         halloffame=hof, verbose=True)
     best = hof[0]
     print("\nbest instinct:", str(best))
     print(render(best, pset))
-    score = episode_returns(best, pset, env, 10, args.seed + 1000)
+    score = episode_returns(best, pset, env, args.seed + 1000)
     print(f"score: {best.fitness.values[0]:.1f} (training episodes), "
-          f"{score:.1f} (10 fresh episodes)")
+          f"{score:.1f} ({EPISODES} fresh episodes)")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ Build a typed set with :func:`make_pset`, grow trees with :func:`gen_bt`, vary t
 """
 
 from evorl_deap.bt.compile import Instinct, compile_bt, decode_tree
-from evorl_deap.bt.generate import gen_bt
+from evorl_deap.bt.generate import count_dead, gen_bt
 from evorl_deap.bt.nodes import LEARN, Status, tick
 from evorl_deap.bt.pset import (
     ALL_NODES,
@@ -31,6 +31,7 @@ __all__ = [
     "MUTATIONS",
     "Status",
     "compile_bt",
+    "count_dead",
     "cx_bt",
     "decode_tree",
     "gen_bt",

@@ -3,8 +3,13 @@
 DEAP's typed generators raise ``IndexError`` whenever a type has no terminal at the depth
 they reach (DEAP #7, #237, #579); our float thresholds have none by design. ``gen_bt`` fills
 every slot itself: a ``Behaviour`` slot at the depth limit gets an action or ``learn``, a
-condition's threshold is drawn after its feature, inside that feature's range, and rounded
-to 4 significant digits so that ``str(tree)`` reads back exactly.
+condition's threshold is drawn after its feature, inside that feature's range (peaked at its
+middle), and rounded to 4 significant digits so that ``str(tree)`` reads back exactly.
+
+The one idea a reader needs: every slot has a role (:data:`FREE`, :data:`INNER`,
+:data:`WRAPPED`) that says which nodes may fill it without creating dead code, code that can
+never change a decision (:func:`count_dead`). Generation and :mod:`~evorl_deap.bt.variation`
+both respect it, so the search spends no evaluations on trees that differ only there.
 """
 
 from __future__ import annotations
@@ -15,12 +20,14 @@ from typing import Any
 
 from deap import gp
 
-from evorl_deap.bt.nodes import CONDITIONS
+from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
 from evorl_deap.bt.pset import Behaviour, BTSpec, Feature, get_spec
 
-__all__ = ["draw_threshold", "gen_bt", "make_threshold", "round_threshold"]
+__all__ = ["child_roles", "count_dead", "draw_threshold", "gen_bt", "make_threshold",
+           "round_threshold"]
 
 _SIG_DIGITS = 4
+_REDRAWS = 50
 
 
 def round_threshold(value: float, low: float, high: float, integer: bool = False) -> float:
@@ -39,14 +46,20 @@ def round_threshold(value: float, low: float, high: float, integer: bool = False
 
 
 def draw_threshold(spec: BTSpec, feature: int | None, rng: Any = random) -> float:
-    """A threshold drawn uniformly inside ``feature``'s range (the union of all ranges when
-    ``feature`` is ``None``: a lone float slot, e.g. from ``gp.mutUniform``)."""
+    """A threshold inside ``feature``'s range (the union of all ranges when ``feature`` is
+    ``None``: a lone float slot, e.g. from ``gp.mutUniform``), drawn from a symmetric
+    triangular density peaked at the range's middle.
+
+    Ranges are wide on purpose (they bound every state the environment can reach), while the
+    states a controller must tell apart lie mostly near the middle: CartPole's balancing pole
+    keeps its angular velocity within about +-1 of a [-3.5, 3.5] range.
+    """
     if feature is None:
         low = min(r[0] for r in spec.ranges)
         high = max(r[1] for r in spec.ranges)
     else:
         low, high = spec.ranges[feature]
-    return round_threshold(rng.uniform(low, high), low, high, spec.discrete_obs)
+    return round_threshold(rng.triangular(low, high), low, high, spec.discrete_obs)
 
 
 def make_threshold(value: float) -> gp.Terminal:
@@ -63,7 +76,8 @@ def _check_limit(name: str, value: Any) -> int:
 class _Parts:
     """The pset's nodes split by role, in the pset's registration order."""
 
-    __slots__ = ("internal", "conditions", "structural", "leaves", "features", "spec")
+    __slots__ = ("internal", "conditions", "structural", "composites", "decorators", "leaves",
+                 "features", "spec")
 
     def __init__(self, pset: gp.PrimitiveSetTyped) -> None:
         self.spec = spec = get_spec(pset)
@@ -71,10 +85,97 @@ class _Parts:
         self.internal = [pset.mapping[n] for n in names]
         self.conditions = [pset.mapping[n] for n in names if n in CONDITIONS]
         self.structural = [pset.mapping[n] for n in names if n not in CONDITIONS]
+        self.composites = [pset.mapping[n] for n in names if n in COMPOSITES]
+        self.decorators = [pset.mapping[n] for n in names if n in DECORATORS]
         self.leaves = [pset.mapping[a] for a in spec.action_names]
         if "learn" in spec.nodes:
             self.leaves.append(pset.mapping["learn"])
         self.features = [pset.mapping[f] for f in spec.feature_names]
+
+
+#: Slot roles. A ``FREE`` slot takes any node. An ``INNER`` slot (a non-last child of a
+#: composite) must not hold an action or ``learn``: it would claim every tick and make its
+#: later siblings dead code. A ``WRAPPED`` slot (a decorator's child) additionally takes no
+#: decorator: ``invert(a1)`` acts exactly like ``a1``, ``invert(invert(c))`` like ``c``.
+FREE, INNER, WRAPPED = 0, 1, 2
+_PARALLELS = ("parallel_all", "parallel_one")
+
+
+def child_roles(node: Any) -> list[int]:
+    """The slot role of each ``Behaviour`` child of ``node``, left to right."""
+    if node.name in _PARALLELS:
+        # Every child is ticked: one bare action would claim every tick.
+        return [INNER] * node.arity
+    if node.name in COMPOSITES:
+        return [INNER] * (node.arity - 1) + [FREE]
+    if node.name in DECORATORS:
+        return [WRAPPED]
+    return []
+
+
+def _always_claims(tree: Any, begin: int) -> tuple[bool, int]:
+    """Whether the subtree at ``begin`` claims every tick (and where it ends)."""
+    node = tree[begin]
+    if node.arity == 0:
+        return True, begin + 1
+    if node.name in CONDITIONS:
+        return False, begin + 3
+    kids = []
+    j = begin + 1
+    for _ in range(node.arity):
+        claims, j = _always_claims(tree, j)
+        kids.append(claims)
+    if node.name in DECORATORS:
+        return kids[0], j
+    if node.name in _PARALLELS:
+        return any(kids), j
+    return kids[0], j
+
+
+def _can_claim(tree: Any, begin: int, end: int) -> bool:
+    return any(tree[k].arity == 0 and tree[k].ret is Behaviour for k in range(begin, end))
+
+
+def count_dead(tree: Any) -> int:
+    """Nodes that can never change a decision: the later children of a composite after a
+    child that claims every tick (in a parallel, also the children that hold no action),
+    and a decorator whose child claims every tick.
+
+    :param tree: a behaviour tree (prefix list) from a :func:`make_pset` set.
+    :returns: the number of such nodes (0 for a tree without dead code).
+    """
+    dead = 0
+    i = 0
+    n = len(tree)
+    while i < n:
+        node = tree[i]
+        if node.name in CONDITIONS:
+            i += 3
+            continue
+        if node.arity and node.ret is Behaviour:
+            j = i + 1
+            claimed = False
+            silent = 0  # parallel children before the claim that can only set a status
+            for _ in range(node.arity):
+                claims, end = _always_claims(tree, j)
+                if claimed:
+                    dead += end - j
+                elif not claims and node.name in _PARALLELS and not _can_claim(tree, j, end):
+                    silent += end - j
+                claimed = claimed or claims
+                j = end
+            if claimed and node.name in _PARALLELS:
+                dead += silent
+            if node.name in DECORATORS and claimed:
+                dead += 1
+        i += 1
+    return dead
+
+
+def _has_condition_and_claim(expr: list) -> bool:
+    return any(n.name in CONDITIONS for n in expr) and any(
+        n.arity == 0 and n.ret is Behaviour for n in expr
+    )
 
 
 def _condition(parts: _Parts, prim: gp.Primitive, rng: Any) -> list:
@@ -82,7 +183,25 @@ def _condition(parts: _Parts, prim: gp.Primitive, rng: Any) -> list:
     return [prim, parts.features[f], make_threshold(draw_threshold(parts.spec, f, rng))]
 
 
-def _generate(parts: _Parts, min_: int, height: int, grow: bool, type_: Any, rng: Any) -> list:
+def _choices(parts: _Parts, role: int, room: int, depth: int, min_: int, grow: bool) -> list:
+    """The nodes a slot may take, given the height left below it (``room``)."""
+    structural = parts.composites if role == WRAPPED else parts.structural
+    leaves = parts.leaves if role == FREE else []
+    # A composite or decorator needs room for a condition below it (room >= 2), and a
+    # condition needs room for its feature (room >= 1).
+    if room >= 2 and structural and (depth < min_ or not grow):
+        options = structural
+    elif room >= 2:
+        options = structural + parts.conditions + leaves
+    elif room == 1:
+        options = leaves if not grow and leaves else parts.conditions + leaves
+    else:
+        options = leaves
+    return options or parts.leaves
+
+
+def _generate(parts: _Parts, min_: int, height: int, grow: bool, type_: Any, rng: Any,
+              role: int = FREE) -> list:
     if type_ is Feature:
         return [rng.choice(parts.features)]
     if type_ is float:
@@ -92,29 +211,19 @@ def _generate(parts: _Parts, min_: int, height: int, grow: bool, type_: Any, rng
             f"type_ must be None, Behaviour, Feature or float for a behaviour-tree pset; "
             f"got {type_!r}"
         )
-    n_int, n_leaf = len(parts.internal), len(parts.leaves)
     expr: list = []
-    stack = [0]
+    stack = [(0, role)]
     while stack:
-        depth = stack.pop()
-        if depth >= height or n_int == 0:
-            pick_leaf = True
-        elif grow and depth >= min_:
-            pick_leaf = rng.random() < n_leaf / (n_leaf + n_int)
-        else:
-            pick_leaf = False
-        if pick_leaf:
-            expr.append(rng.choice(parts.leaves))
-            continue
-        # Composites above min_ (and, in full trees, above the last internal level): a
-        # condition ends its branch, and a tree that is one condition never acts.
-        early = depth < min_ or (not grow and depth < height - 1)
-        prim = rng.choice(parts.structural if early and parts.structural else parts.internal)
+        depth, slot = stack.pop()
+        options = _choices(parts, slot, height - depth, depth, min_, grow)
+        prim = rng.choice(options)
         if prim.name in CONDITIONS:
             expr.extend(_condition(parts, prim, rng))
+        elif prim.arity == 0:
+            expr.append(prim)
         else:
             expr.append(prim)
-            stack.extend([depth + 1] * prim.arity)
+            stack.extend((depth + 1, r) for r in reversed(child_roles(prim)))
     return expr
 
 
@@ -125,6 +234,13 @@ def gen_bt(pset: gp.PrimitiveSetTyped, min_: int, max_: int, type_: Any = None) 
     as ``expr=`` of ``gp.mutUniform`` (a lone ``Feature`` slot gets a random feature, a lone
     ``float`` slot a threshold from the union of all ranges; ``mut_bt`` keeps thresholds
     inside their own feature's range instead). Uses Python's ``random`` module.
+
+    Trees are generated without dead code (:func:`count_dead` is 0): no action or ``learn``
+    as a non-last child of a composite, no decorator directly over an action, ``learn`` or
+    another decorator. A behaviour tree needs height 2 to both test and act
+    (``sequence(gt(x3, 0.0), a1)``), so when ``max_ >= 2`` the height is drawn from
+    ``[max(min_, 2), max_]``, and a tree is redrawn (up to 50 times) until it holds at least one
+    condition and one action or ``learn``.
 
     :param pset: a set made by :func:`make_pset`.
     :param min_: minimum height (root alone is height 0).
@@ -137,6 +253,12 @@ def gen_bt(pset: gp.PrimitiveSetTyped, min_: int, max_: int, type_: Any = None) 
     _check_limit("max_", max_)
     if min_ > max_:
         raise ValueError(f"min_ must be <= max_; got min_={min_}, max_={max_}")
-    grow = random.random() < 0.5
-    height = random.randint(min_, max_)
-    return _generate(parts, min_, height, grow, pset.ret if type_ is None else type_, random)
+    type_ = pset.ret if type_ is None else type_
+    low = max(min_, 2) if max_ >= 2 and type_ is Behaviour else min_
+    for _ in range(_REDRAWS):
+        grow = random.random() < 0.5
+        height = random.randint(low, max_)
+        expr = _generate(parts, min_, height, grow, type_, random)
+        if type_ is not Behaviour or height < 2 or _has_condition_and_claim(expr):
+            break
+    return expr

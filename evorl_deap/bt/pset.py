@@ -56,10 +56,13 @@ class Feature:
 #: Every node type a pset can register (actions ``a<k>`` are always registered).
 ALL_NODES: tuple[str, ...] = COMPOSITES + DECORATORS + CONDITIONS + ("learn",)
 
-#: The default node set. Measured with ``examples/quickstart_instinct.py`` on CartPole-v1:
-#: two-child sequence/selector with invert and both conditions evolve a balancing tree within
-#: a few generations; the three-child composites only add bloat, and the parallel and loop
-#: nodes are near-degenerate when ticks are stateless (DESIGN.md), so they are opt-in.
+#: The default node set: two-child ``sequence``/``selector``, ``invert``, both conditions and
+#: ``learn``. Measured with it, EA-only (``ea_only(env, budget=1500, eval_episodes=20)``,
+#: preset "paper", trees from ``gen_bt`` without dead code, seeds 0-3), best fitness:
+#: CartPole-v0 200 / 177 / 195.5 / 200, Acrobot-v1 -88.7 / -73.9 / -114.3 / -92.9,
+#: MountainCar-v0 -118.6 / -115.6 / -114.2 / -104.7. The other node types were not measured
+#: against it; the parallel and loop nodes are near-degenerate when ticks are stateless
+#: (DESIGN.md). All of them are opt-in through ``nodes=``.
 DEFAULT_NODES: tuple[str, ...] = ("sequence", "selector", "invert", "le", "gt", "learn")
 
 #: Children per node name (conditions count their feature and threshold).

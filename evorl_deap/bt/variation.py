@@ -21,19 +21,24 @@ from typing import Any
 from deap import gp
 
 from evorl_deap.bt.generate import (
+    FREE,
+    _always_claims,
     _check_limit,
     _generate,
     _Parts,
+    child_roles,
+    count_dead,
     make_threshold,
     round_threshold,
 )
 from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
 from evorl_deap.bt.pset import Behaviour
 
-__all__ = ["MUTATIONS", "cx_bt", "mut_bt", "tree_height"]
+__all__ = ["MUTATIONS", "cx_bt", "mut_bt", "slot_roles", "tree_height"]
 
 #: The mutation operators of :func:`mut_bt`, in the order their weights are read.
 MUTATIONS: tuple[str, ...] = ("subtree", "node", "shrink", "insert", "threshold", "action")
+_SCALE_DECADES = 2.0
 _DEFAULT_WEIGHTS = {"subtree": 1.0, "node": 1.0, "shrink": 1.0, "insert": 1.0,
                     "threshold": 2.0, "action": 1.0}
 
@@ -57,6 +62,24 @@ def _end(tree: Any, begin: int) -> int:
         total += tree[end].arity - 1
         end += 1
     return end
+
+
+def slot_roles(tree: Any) -> list[int]:
+    """The slot role (:data:`~evorl_deap.bt.generate.FREE`, ``INNER`` or ``WRAPPED``) of
+    every node of a prefix list; ``Feature`` and threshold slots count as ``FREE``."""
+    roles = [FREE] * len(tree)
+    pending: list[list[int]] = []
+    for i, node in enumerate(tree):
+        if pending:
+            kids = pending[-1]
+            roles[i] = kids.pop(0)
+            if not kids:
+                pending.pop()
+        if node.arity:
+            kids = child_roles(node) if node.ret is Behaviour and node.name not in CONDITIONS \
+                else [FREE] * node.arity
+            pending.append(kids)
+    return roles
 
 
 def _check_limits(max_height: Any, max_size: Any) -> None:
@@ -104,8 +127,9 @@ def cx_bt(
     """Typed one-point crossover of two behaviour trees, in place.
 
     Swaps a random ``Behaviour`` subtree (never the root) of each parent. Redraws the pair up
-    to ``tries`` times while a child would break the limits; if none fits, both stay as they
-    are.
+    to ``tries`` times while a child would break the limits or hold more dead code
+    (:func:`~evorl_deap.bt.generate.count_dead`) than its parent; if none fits, both stay as
+    they are.
 
     :param ind1: first tree (a ``gp.PrimitiveTree`` individual).
     :param ind2: second tree.
@@ -124,6 +148,7 @@ def cx_bt(
         raise ValueError(f"tries must be an integer >= 1; got {tries!r}")
     l1, n1 = _points(ind1, False)
     l2, n2 = _points(ind2, False)
+    dead1, dead2 = count_dead(ind1), count_dead(ind2)
     for _ in range(tries):
         i = _pick(l1, n1, termpb)
         j = _pick(l2, n2, termpb)
@@ -133,7 +158,8 @@ def cx_bt(
         sub1, sub2 = list(ind1[i:e1]), list(ind2[j:e2])
         child1 = list(ind1[:i]) + sub2 + list(ind1[e1:])
         child2 = list(ind2[:j]) + sub1 + list(ind2[e2:])
-        if _fits(child1, max_height, max_size) and _fits(child2, max_height, max_size):
+        if (_fits(child1, max_height, max_size) and _fits(child2, max_height, max_size)
+                and count_dead(child1) <= dead1 and count_dead(child2) <= dead2):
             ind1[i:e1] = sub2
             ind2[j:e2] = sub1
             break
@@ -142,7 +168,9 @@ def cx_bt(
 
 def _perturb(parts: _Parts, feature: int, value: float, sigma: float) -> float:
     low, high = parts.spec.ranges[feature]
-    step = random.gauss(0.0, sigma * (high - low))
+    # A log-uniform scale: coarse moves find the region, fine ones tune inside it.
+    scale = sigma * 10.0 ** random.uniform(-_SCALE_DECADES, 0.0)
+    step = random.gauss(0.0, scale * (high - low))
     if parts.spec.discrete_obs and abs(step) < 1.0:
         step = 1.0 if step >= 0 else -1.0
     return round_threshold(value + step, low, high, parts.spec.discrete_obs)
@@ -167,13 +195,16 @@ class _Mutator:
         self.sigma = sigma
         self.subtree_height = subtree_height
         self.leaves, self.internal = _points(ind, True)
+        self.roles = slot_roles(ind)
         self.conds = [i for i in self.leaves if ind[i].name in CONDITIONS]
         self.acts = [i for i in self.leaves if ind[i].arity == 0]
 
     def subtree(self) -> tuple | None:
         i = random.choice(sorted(self.leaves + self.internal))
-        new = _generate(self.parts, 0, random.randint(0, self.subtree_height),
-                        random.random() < 0.5, Behaviour, random)
+        role = self.roles[i]
+        low = 0 if role == FREE else min(1, self.subtree_height)
+        new = _generate(self.parts, 0, random.randint(low, self.subtree_height),
+                        random.random() < 0.5, Behaviour, random, role)
         return i, _end(self.ind, i), new
 
     def node(self) -> tuple | None:
@@ -231,13 +262,21 @@ class _Mutator:
         i = random.choice(sorted(self.leaves + self.internal))
         end = _end(self.ind, i)
         prim = random.choice(wrappers)
-        slot = random.randrange(prim.arity)
+        roles = child_roles(prim)
+        claims = _always_claims(self.ind, i)[0]
+        # An always-claiming subtree goes last (or under no decorator): no dead code.
+        slots = [k for k, r in enumerate(roles) if r == FREE or not claims]
+        if not slots:
+            return None
+        slot = random.choice(slots)
         new = [prim]
-        for k in range(prim.arity):
+        for k, role in enumerate(roles):
             if k == slot:
                 new.extend(self.ind[i:end])
             else:
-                new.extend(_generate(parts, 0, random.randint(0, 1), True, Behaviour, random))
+                low = 0 if role == FREE else 1
+                height = random.randint(low, 1)
+                new.extend(_generate(parts, 0, height, True, Behaviour, random, role))
         return i, end, new
 
     def threshold(self) -> tuple | None:
@@ -274,15 +313,19 @@ def mut_bt(
     arity (a composite, ``le``/``gt``, a condition's feature with its threshold moved to the
     same relative place in the new range, or an action); ``shrink`` replaces a composite
     with one of its children; ``insert`` wraps a subtree in a new composite or decorator;
-    ``threshold`` adds Gaussian noise of ``sigma`` times the feature's range width;
-    ``action`` changes an action (or ``learn``) into another. An operator that does not apply
-    or breaks a limit is redrawn, up to ``tries`` times; after that the tree is unchanged.
+    ``threshold`` adds Gaussian noise whose scale is log-uniform in ``[sigma / 100, sigma]``
+    times the feature's range width (coarse and fine moves in one operator);
+    ``action`` changes an action (or ``learn``) into another. An operator that does not apply,
+    breaks a limit or adds dead code (:func:`~evorl_deap.bt.generate.count_dead`) is
+    redrawn, up to ``tries`` times; after that the tree is unchanged. New subtrees respect
+    their slot (no action or ``learn`` as a non-last child of a composite).
 
     :param ind: the tree (a ``gp.PrimitiveTree`` individual).
     :param pset: the set made by :func:`~evorl_deap.bt.make_pset`.
     :param weights: relative weight per operator name; missing names weigh 0. Default
         ``threshold`` 2, the others 1.
-    :param sigma: threshold noise as a fraction of the feature's range width (> 0).
+    :param sigma: the largest threshold noise scale, as a fraction of the feature's range
+        width (> 0).
     :param subtree_height: maximum height of a new subtree.
     :param max_height: the result's maximum height.
     :param max_size: the result's maximum number of nodes, or ``None``.
@@ -304,6 +347,7 @@ def mut_bt(
     if any(x < 0 for x in w) or sum(w) <= 0:
         raise ValueError(f"weights must be >= 0 with a positive sum; got {dict(weights)}")
     mutator = _Mutator(ind, pset, sigma, subtree_height)
+    dead = count_dead(ind)
     for _ in range(tries):
         op = random.choices(MUTATIONS, weights=w)[0]
         proposal = getattr(mutator, op)()
@@ -311,7 +355,7 @@ def mut_bt(
             continue
         begin, end, new = proposal
         candidate = list(ind[:begin]) + new + list(ind[end:])
-        if _fits(candidate, max_height, max_size):
+        if _fits(candidate, max_height, max_size) and count_dead(candidate) <= dead:
             ind[begin:end] = new
             break
     return (ind,)

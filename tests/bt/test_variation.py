@@ -12,6 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evorl_deap.bt import MUTATIONS, compile_bt, cx_bt, decode_tree, gen_bt, mut_bt, tree_height
+from evorl_deap.bt.generate import FREE, INNER, WRAPPED, count_dead
+from evorl_deap.bt.variation import slot_roles
 
 from .test_generate import thresholds_in_range
 
@@ -123,7 +125,10 @@ def test_threshold_perturbation_in_feature_units(full_pset):
         t = creator.BTTestAgent(tree)
         mut_bt(t, full_pset, weights={"threshold": 1.0}, sigma=0.1)
         values.append(decode_tree(t, full_pset)[2][2])
-    assert 5.0 < np.std(values) < 15.0  # sigma 0.1 of x2's width 100
+    # The step's scale is log-uniform in [sigma / 100, sigma] x width: the spread is
+    # sqrt(E[scale^2]) = 0.47 sigma x width (4.7 for x2's width 100), and many steps are fine.
+    assert 3.0 < np.std(values) < 7.0
+    assert np.mean(np.abs(values) < 1.0) > 0.25
     assert all(-50.0 <= v <= 50.0 for v in values)
 
 
@@ -158,3 +163,53 @@ def test_mut_bad_input(cart_pset, kwargs, match):
 def test_cx_bad_input(cart_pset, kwargs, match):
     with pytest.raises(ValueError, match=match):
         cx_bt(agent(cart_pset), agent(cart_pset), **kwargs)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1),
+       which=st.sampled_from(["cart_pset", "full_pset", "discrete_pset"]))
+def test_variation_adds_no_dead_code(request, seed, which):
+    """Generated trees have no dead code, and no crossover or mutation creates any."""
+    pset = request.getfixturevalue(which)
+    random.seed(seed)
+    pop = [agent(pset, 1, 4) for _ in range(6)]
+    for _ in range(8):
+        for a, b in zip(pop[::2], pop[1::2]):
+            cx_bt(a, b, max_height=8)
+        for ind in pop:
+            mut_bt(ind, pset, max_height=8)
+        assert all(count_dead(ind) == 0 for ind in pop), [str(i) for i in pop]
+
+
+def test_mutation_never_adds_dead_code_to_a_tree_with_some(cart_pset):
+    random.seed(9)
+    text = "selector(sequence(gt(x3, 0.0), a1), sequence(a0, gt(x2, 0.0)))"
+    for op in MUTATIONS:
+        for _ in range(30):
+            ind = creator.BTTestAgent(gp.PrimitiveTree.from_string(text, cart_pset))
+            mut_bt(ind, cart_pset, weights={op: 1.0})
+            assert count_dead(ind) <= 3, (op, str(ind))
+
+
+def test_slot_roles(cart_pset):
+    tree = gp.PrimitiveTree.from_string(
+        "selector(sequence(gt(x3, 0.0), a1), invert(le(x2, 0.1)))", cart_pset)
+    roles = slot_roles(tree)
+    by_node = [(node.name, role) for node, role in zip(tree, roles)]
+    assert by_node == [("selector", FREE), ("sequence", INNER), ("gt", INNER), ("x3", FREE),
+                       (by_node[4][0], FREE), ("a1", FREE), ("invert", FREE),
+                       ("le", WRAPPED), ("x2", FREE), (by_node[9][0], FREE)]
+
+
+def test_insert_wraps_without_dead_code(cart_pset):
+    """``insert`` puts an always-claiming subtree last and gives the new composite's other
+    children height <= 1 (a condition where an action would be dead)."""
+    random.seed(12)
+    heights = set()
+    for _ in range(200):
+        ind = creator.BTTestAgent(gp.PrimitiveTree.from_string("a1", cart_pset))
+        mut_bt(ind, cart_pset, weights={"insert": 1.0})
+        heights.add(tree_height(ind))
+        assert count_dead(ind) == 0, str(ind)
+        assert ind[-1].name == "a1", str(ind)
+    assert heights == {2}  # composite(condition, a1)
