@@ -9,6 +9,7 @@ into the outermost cell of that dimension.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -76,6 +77,7 @@ class Binning:
         for d in range(len(self.counts) - 2, -1, -1):
             strides[d] = strides[d + 1] * self.counts[d + 1]
         object.__setattr__(self, "_strides", strides)
+        object.__setattr__(self, "_n_bins", math.prod(int(c) for c in self.counts))
         object.__setattr__(self, "_low_a", np.asarray(self.low, dtype=np.float64))
         object.__setattr__(
             self,
@@ -108,7 +110,7 @@ class Binning:
     @property
     def n_bins(self) -> int:
         """Total number of cells."""
-        return int(np.prod(self.counts))
+        return self._n_bins
 
     @property
     def ndim(self) -> int:

@@ -159,8 +159,11 @@ class RewardlessStates(_MaskMixin, gym.Wrapper):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        if seed is None and self._reset_seed is not None:
-            seed, self._reset_seed = self._reset_seed, None
+        # The stored seed belongs to the first reset only, whether or not that reset got a
+        # seed of its own; later resets continue the env's stream.
+        if seed is None:
+            seed = self._reset_seed
+        self._reset_seed = None
         obs, info = self.env.reset(seed=seed, options=options)
         cell = self.binning.index(obs)
         info["bin"] = cell
@@ -221,8 +224,11 @@ class RewardlessVectorEnv(_MaskMixin, VectorWrapper):
         seed: int | list[int] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[Any, dict[str, Any]]:
-        if seed is None and self._reset_seed is not None:
-            seed, self._reset_seed = self._reset_seed, None
+        # The stored seed belongs to the first reset only, whether or not that reset got a
+        # seed of its own; later resets continue the env's stream.
+        if seed is None:
+            seed = self._reset_seed
+        self._reset_seed = None
         obs, info = self.env.reset(seed=seed, options=options)
         cells = self.binning.index_batch(self._flat(obs))
         info["bin"] = cells

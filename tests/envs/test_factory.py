@@ -159,3 +159,17 @@ def test_gym_make_kwargs_pass_through():
         assert not env.step(1)[3]
     assert env.step(1)[3]
     assert isinstance(env.unwrapped, gym.envs.classic_control.MountainCarEnv)
+
+
+def test_stored_seed_is_used_by_the_first_reset_only():
+    # A first reset with its own seed consumes make_env's seed too: later resets continue the
+    # env's stream instead of restarting from the same state.
+    env = make_env("CartPole-v1", 0.3, seed=5)
+    first, _ = env.reset(seed=5)
+    second, _ = env.reset()
+    assert not np.array_equal(first, second)
+    plain = make_env("CartPole-v1", 0.3, seed=5)
+    a, _ = plain.reset()
+    b, _ = plain.reset()
+    np.testing.assert_array_equal(a, first)
+    assert not np.array_equal(a, b)
