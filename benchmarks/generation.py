@@ -42,16 +42,21 @@ TREES = (
 )
 
 
-def reference_generation(population, pset, rewardless, infancy, maturity, seed):
-    """The straightforward loop: per step, one env, scalar tick, scalar learner."""
+def reference_generation(population, pset, rewardless, infancy, maturity, seed,
+                         env_id=ENV_ID, learner_config=None):
+    """The straightforward loop: per step, one env, scalar tick, scalar learner.
+
+    :param learner_config: any learner config (default ``QLearner()``).
+    """
+    config = QLearner() if learner_config is None else learner_config
     steps = 0
     fitnesses = []
     for i, ind in enumerate(population):
         s = derive_seed(seed, 0, i)
         instinct = compile_bt(ind, pset)
-        env = RewardlessStates(gym.make(ENV_ID), rewardless, seed=0)
-        learner = QLearner().build(env.observation_space, env.action_space, seed=s,
-                                   binning=env.binning)
+        env = RewardlessStates(gym.make(env_id), rewardless, seed=0)
+        learner = config.build(env.observation_space, env.action_space, seed=s,
+                               binning=env.binning, env_id=env_id)
         gamma = learner.config.gamma
         obs, _ = env.reset(seed=s)
         for _ in range(infancy):
@@ -78,8 +83,9 @@ def reference_generation(population, pset, rewardless, infancy, maturity, seed):
                 obs = obs2
             learner.end_episode()
             obs, _ = env.reset()
+        learner.finish()
         env.close()
-        eval_env = gym.make(ENV_ID)
+        eval_env = gym.make(env_id)
         total = 0.0
         obs, _ = eval_env.reset(seed=s + 1)
         for _ in range(maturity):

@@ -8,6 +8,7 @@ from evorl_deap.envs.binning import (
     default_ranges,
     make_binning,
 )
+from evorl_deap.envs.cartpole import CartPoleVectorEnv
 from evorl_deap.envs.factory import PAPER_ENV_IDS, make_env, make_vec_env
 from evorl_deap.envs.mountaincar import MountainCarVectorEnv
 from evorl_deap.envs.plot import plot_rewardless_mask
@@ -22,6 +23,7 @@ from evorl_deap.envs.vector import BatchedVectorEnv
 __all__ = [
     "AcrobotVectorEnv",
     "BatchedVectorEnv",
+    "CartPoleVectorEnv",
     "Binning",
     "DEFAULT_BINS",
     "DEFAULT_RANGES",

@@ -96,7 +96,6 @@ def rl_only(
         while episodes < budget:
             chunk = min(eval_every, budget - episodes)
             stats = train(env, live, chunk, None, seed=derive_seed(base, 2) if point == 0 else None)
-            live.finish()
             episodes += chunk
             steps += sum(e.steps for e in stats)
             returns, es, _ = maturity(instinct, live, env_id, eval_episodes,

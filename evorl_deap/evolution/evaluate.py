@@ -233,7 +233,6 @@ def _evaluate(
             episodes = train(env, live, infancy_episodes, instinct, seed=infancy_seed)
         finally:
             env.close()
-        live.finish()
         infancy_returns = [e.true_return for e in episodes]
         train_steps = sum(e.steps for e in episodes)
         train_instinct_steps = sum(e.instinct_steps for e in episodes)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from deap import tools
 
+from evorl_deap.evolution.batched import evaluate_chunk
 from evorl_deap.evolution.checkpoint import (
     fingerprint,
     load_checkpoint,
@@ -27,7 +28,7 @@ from evorl_deap.evolution.checkpoint import (
 from evorl_deap.evolution.evaluate import Newborn, evaluate_job
 from evorl_deap.evolution.seeding import derive_seed
 
-__all__ = ["ea_evorl", "default_stats", "INHERITANCE"]
+__all__ = ["ea_evorl", "default_stats", "same_agent", "INHERITANCE"]
 
 #: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
 #: ``"baldwinian"``: every infancy starts fresh, only the instinct is inherited.
@@ -59,6 +60,20 @@ def default_stats() -> tools.MultiStatistics:
     return tools.MultiStatistics(fitness=fitness, instinct=instinct, size=size)
 
 
+def same_agent(a, b) -> bool:
+    """``similar=`` for a DEAP ``HallOfFame`` of agents: the same tree *and* learned state.
+
+    DEAP's default (``operator.eq``) compares trees only, so a re-trained copy of a tree that
+    scores better than the stored one would never enter the hall of fame.
+    """
+    if list(a) != list(b):
+        return False
+    la, lb = getattr(a, "learned", None), getattr(b, "learned", None)
+    if la is None or lb is None:
+        return la is lb
+    return la.keys() == lb.keys() and all(np.array_equal(la[k], lb[k]) for k in la)
+
+
 def _set_headers(logbook: tools.Logbook, stats) -> None:
     """Columns for the printed stream: the counters, then each chapter's own statistics."""
     logbook.header = ["gen", "nevals", "episodes", "steps"] + (stats.fields if stats else [])
@@ -81,17 +96,44 @@ def _stable_repr(obj) -> str:
     return type(obj).__qualname__ if " at 0x" in text else text
 
 
+def _workers(map_fn) -> int:
+    """How many batches to cut a generation into: the map's ``workers`` (1 if it has none)."""
+    workers = getattr(map_fn, "workers", 1)
+    return max(int(workers), 1) if isinstance(workers, (int, np.integer)) else 1
+
+
+def _chunks(newborns, seeds, gen: int, workers: int) -> list[tuple]:
+    """``(gen, start, newborns, seeds)`` jobs: the population cut into ``workers`` contiguous
+    batches of near-equal size (the results do not depend on the cut)."""
+    n = len(newborns)
+    k = min(workers, n)
+    bounds = [round(j * n / k) for j in range(k + 1)]
+    return [(gen, a, newborns[a:b], seeds[a:b]) for a, b in zip(bounds, bounds[1:]) if b > a]
+
+
 def _evaluate_all(population, toolbox, gen: int, seed: int | None) -> tuple[int, int, int]:
-    """Evaluate every individual through ``toolbox.map`` and write the results back."""
+    """Evaluate every individual through ``toolbox.map`` and write the results back.
+
+    With a ``toolbox.evaluate_population`` entry the population is cut into one batch per
+    worker of the map (:func:`_chunks`), each evaluated at once; else each individual is
+    evaluated on its own with ``toolbox.evaluate``.
+    """
     seeds = [
         derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
         for i in range(len(population))
     ]
-    jobs = [
-        (gen, i, Newborn(ind, getattr(ind, "learned", None)), s)
-        for i, (ind, s) in enumerate(zip(population, seeds))
-    ]
-    results = list(toolbox.map(partial(evaluate_job, toolbox.evaluate), jobs))
+    newborns = [Newborn(ind, getattr(ind, "learned", None)) for ind in population]
+    batch_fn = getattr(toolbox, "evaluate_population", None)
+    if batch_fn is not None:
+        results = [
+            res
+            for chunk in toolbox.map(partial(evaluate_chunk, batch_fn),
+                                     _chunks(newborns, seeds, gen, _workers(toolbox.map)))
+            for res in chunk
+        ]
+    else:
+        jobs = [(gen, i, nb, s) for i, (nb, s) in enumerate(zip(newborns, seeds))]
+        results = list(toolbox.map(partial(evaluate_job, toolbox.evaluate), jobs))
     episodes = steps = eval_steps = 0
     for ind, res in zip(population, results):
         ind.fitness.values = res.fitness
@@ -164,10 +206,13 @@ def ea_evorl(
     :param population: individuals with ``fitness`` and ``learned`` attributes.
     :param toolbox: provides ``evaluate`` (called as ``evaluate(ind, seed=...)``, returning
         the fitness tuple and setting ``ind.learned`` and ``ind.stats``), ``mate``,
-        ``mutate``, ``select``, ``clone`` and ``map``.
+        ``mutate``, ``select``, ``clone`` and ``map``; optionally ``evaluate_population``
+        (called as ``evaluate_population(newborns, seeds)``, returning one
+        ``EvaluationResult`` each), which then evaluates one batch per worker of the map.
     :param stats: a DEAP ``Statistics``; default :func:`default_stats` (fitness, instinct
         ratio, tree size).
-    :param halloffame: a DEAP ``HallOfFame``; its copies keep their learned state.
+    :param halloffame: a DEAP ``HallOfFame``; its copies keep their learned state. Pass
+        ``similar=same_agent``: DEAP's default treats two agents with one tree as the same.
     :param seed: seeds Python's ``random`` at the start and derives every evaluation's seed from
         (seed, generation, index), so serial and parallel maps give one logbook. ``None``:
         evaluation seeds are drawn from ``random``.

@@ -45,7 +45,8 @@ def _apply(fn, item):
 
 
 class RayMap:
-    """Ray tasks as a map: one task per item, results in input order.
+    """Ray tasks as a map: one task per item, results in input order; ``workers`` is the
+    cluster's CPU count at connection time.
 
     Connects to ``address`` (e.g. ``"auto"`` or ``"ray://host:10001"``) unless Ray is already
     initialised in this process; with neither, starts a local instance.
@@ -57,6 +58,8 @@ class RayMap:
         if not ray.is_initialized():
             ray.init(address=address, **init_kwargs)
         self._ray = ray
+        #: CPUs of the cluster: the number of batches a batched evaluation is cut into.
+        self.workers = max(int(ray.cluster_resources().get("CPU", 1)), 1)
         self._remote = ray.remote(_apply)
 
     def __call__(self, fn: Callable, iterable: Iterable) -> list:

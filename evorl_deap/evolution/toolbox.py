@@ -13,6 +13,7 @@ users who would rather not. ``preset="paper"`` is the paper's Section 5 protocol
 from __future__ import annotations
 
 import dataclasses
+import random
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,8 +21,9 @@ from deap import base, creator, gp, tools
 
 from evorl_deap.bt import gen_bt, make_pset
 from evorl_deap.envs import make_env
+from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.evaluate import evaluate
-from evorl_deap.evolution.loop import ea_evorl
+from evorl_deap.evolution.loop import ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mutate
 from evorl_deap.evolution.parallel import make_map
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
@@ -115,6 +117,7 @@ def make_toolbox(
     workers: int | None = 1,
     ray_address: str | None = None,
     start_method: str | None = None,
+    batched: bool = True,
     bins=None,
     ranges=None,
     pset_kwargs: dict | None = None,
@@ -131,12 +134,19 @@ def make_toolbox(
     :param workers: processes for ``toolbox.map`` (1: the builtin ``map``).
     :param ray_address: run evaluations as Ray tasks on this cluster (``"auto"``, or
         ``"local"`` to start one here).
+    :param batched: also register ``evaluate_population`` (the population-batched
+        evaluation, :func:`~evorl_deap.evolution.batched.evaluate_population`), which
+        ``ea_evorl`` then uses with one batch per worker; ``False`` keeps the per-individual
+        ``evaluate`` path (the reference).
     :param overrides: any :class:`Preset` field, e.g. ``population_size=10``,
         ``exploration="constant"``.
     :returns: a ``deap.base.Toolbox`` with ``pset``, ``expr``, ``individual``, ``population``,
-        ``evaluate``, ``mate``, ``mutate``, ``select``, ``map`` and ``close`` registered, and
+        ``evaluate`` (and ``evaluate_population`` if ``batched``), ``mate``, ``mutate``,
+        ``select``, ``map`` and ``close`` registered, and
         the resolved :class:`Settings` as ``toolbox.settings``.
     """
+    if not isinstance(batched, bool):
+        raise TypeError(f"batched must be True or False; got {batched!r}")
     if preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}; got {preset!r}")
     unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(Preset)})
@@ -172,11 +182,14 @@ def make_toolbox(
     toolbox.register("expr", gen_bt, pset=pset, min_=lo, max_=hi)
     toolbox.register("individual", tools.initIterate, creator.Agent, toolbox.expr)
     toolbox.register("population", tools.initRepeat, list, toolbox.individual)
-    toolbox.register(
-        "evaluate", evaluate, pset=pset, env_id=env_id, learner=config, rewardless=rewardless,
+    eval_settings = dict(
+        pset=pset, env_id=env_id, learner=config, rewardless=rewardless,
         infancy_episodes=params.infancy_episodes, eval_episodes=params.eval_episodes,
         mask_seed=0 if seed is None else seed, bins=bins, ranges=ranges,
     )
+    toolbox.register("evaluate", evaluate, **eval_settings)
+    if batched:
+        toolbox.register("evaluate_population", evaluate_population, **eval_settings)
     toolbox.register("mate", mate, learner=config, merge=merge)
     toolbox.register("mutate", mutate, pset=pset, learner=config,
                      learned_mutpb=params.learned_mutpb, learned_indpb=params.learned_indpb)
@@ -217,8 +230,10 @@ def evolve(
     s: Settings = toolbox.settings
     p = s.params
     if population is None:
+        if s.seed is not None:
+            random.seed(s.seed)  # the initial trees are part of the seeded run
         population = toolbox.population(n=p.population_size)
-    hof = tools.HallOfFame(halloffame)
+    hof = tools.HallOfFame(halloffame, similar=same_agent)
     kwargs.setdefault("config", _run_config(s))
     pop, logbook = ea_evorl(
         population, toolbox, p.cxpb, p.mutpb, p.ngen if ngen is None else ngen,

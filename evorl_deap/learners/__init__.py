@@ -6,6 +6,8 @@ follows the :class:`Learner` protocol. ``run_episode`` / ``train`` are the insti
 """
 
 from evorl_deap.learners.base import Learner
+from evorl_deap.learners.batched_nets import StackedDQN
+from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
 from evorl_deap.learners.dqn import DQNAgent, DQNLearner
 from evorl_deap.learners.ppo import PPOAgent, PPOLearner
 from evorl_deap.learners.qlearning import QLearner, TabularQAgent
@@ -18,9 +20,13 @@ __all__ = [
     "DQNLearner",
     "EpisodeStats",
     "Learner",
+    "MemberStream",
+    "MemberUniforms",
     "PPOAgent",
     "PPOLearner",
     "QLearner",
+    "StackedDQN",
+    "StackedQ",
     "TabularQAgent",
     "average_states",
     "linear_by_age",

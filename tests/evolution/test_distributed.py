@@ -17,10 +17,13 @@ def local_ray():
     ray.shutdown()
 
 
-def test_ray_gives_the_serial_result(local_ray, tiny_toolbox):
-    s_pop, s_log = run(tiny_toolbox())
-    tb = tiny_toolbox()
-    tb.register("map", RayMap())
+@pytest.mark.parametrize("batched", [True, False], ids=["batched", "single"])
+def test_ray_gives_the_serial_result(local_ray, tiny_toolbox, batched):
+    s_pop, s_log = run(tiny_toolbox(batched=batched))
+    tb = tiny_toolbox(batched=batched)
+    ray_map = RayMap()
+    assert ray_map.workers == 2  # one batch per CPU of the local instance
+    tb.register("map", ray_map)
     r_pop, r_log = run(tb)
     assert r_log == s_log
     same_populations(s_pop, r_pop)

@@ -8,6 +8,7 @@ from deap import tools
 from evorl_deap.evolution import ea_evorl
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint
 from evorl_deap.evolution.evaluate import EvaluationError
+from evorl_deap.evolution.loop import _workers, same_agent
 from evorl_deap.evolution.parallel import ProcessMap
 
 
@@ -18,6 +19,9 @@ def run(toolbox, ngen=2, **kwargs):
     kwargs.setdefault("seed", 11)
     hof = kwargs.pop("halloffame", None)
     return ea_evorl(pop, toolbox, s.cxpb, s.mutpb, ngen, halloffame=hof, verbose=False, **kwargs)
+
+
+BOTH_MODES = pytest.mark.parametrize("batched", [True, False], ids=["batched", "single"])
 
 
 def same_populations(a, b):
@@ -42,19 +46,22 @@ def test_logbook_columns_and_budget_units(tiny_toolbox):
     assert all(float(ind.learned["age"]) > 0 for ind in pop)
 
 
-def test_same_seed_same_logbook(tiny_toolbox):
-    a_pop, a_log = run(tiny_toolbox())
-    b_pop, b_log = run(tiny_toolbox())
+@BOTH_MODES
+def test_same_seed_same_logbook(tiny_toolbox, batched):
+    a_pop, a_log = run(tiny_toolbox(batched=batched))
+    b_pop, b_log = run(tiny_toolbox(batched=batched))
     assert a_log == b_log
     same_populations(a_pop, b_pop)
 
 
+@BOTH_MODES
 @pytest.mark.parametrize("start_method", ["fork", "spawn"])
-def test_process_pool_gives_the_serial_result(tiny_toolbox, start_method):
-    s_pop, s_log = run(tiny_toolbox())
-    tb = tiny_toolbox()
+def test_process_pool_gives_the_serial_result(tiny_toolbox, start_method, batched):
+    s_pop, s_log = run(tiny_toolbox(batched=batched))
+    tb = tiny_toolbox(batched=batched)
     with ProcessMap(2, start_method) as pmap:
         tb.register("map", pmap)
+        assert _workers(tb.map) == 2  # DEAP's register keeps the map's attributes
         p_pop, p_log = run(tb)
     assert p_log == s_log
     same_populations(s_pop, p_pop)
@@ -65,11 +72,21 @@ def recording_evaluate(inner, seen, individual, seed=None):
     return inner(individual, seed=seed)
 
 
+def recording_population(inner, seen, newborns, seeds):
+    seen.extend(None if nb.learned is None else dict(nb.learned) for nb in newborns)
+    return inner(newborns, seeds)
+
+
+@BOTH_MODES
 @pytest.mark.parametrize("inheritance", ["lamarckian", "baldwinian"])
-def test_inheritance(tiny_toolbox, inheritance):
-    tb = tiny_toolbox()
+def test_inheritance(tiny_toolbox, inheritance, batched):
+    tb = tiny_toolbox(batched=batched)
     seen = []
-    tb.register("evaluate", partial(recording_evaluate, tb.evaluate, seen))
+    if batched:
+        tb.register("evaluate_population",
+                    partial(recording_population, tb.evaluate_population, seen))
+    else:
+        tb.register("evaluate", partial(recording_evaluate, tb.evaluate, seen))
     pop, _ = run(tb, ngen=1, inheritance=inheritance)
     born_gen1 = seen[6:]
     assert len(born_gen1) == 6
@@ -82,12 +99,27 @@ def test_inheritance(tiny_toolbox, inheritance):
         assert all(float(ind.learned["age"]) == 2.0 for ind in pop)
 
 
-def test_hall_of_fame_keeps_learned_state(tiny_toolbox):
-    hof = tools.HallOfFame(2)
-    pop, _ = run(tiny_toolbox(), ngen=1, halloffame=hof)
+@pytest.mark.parametrize("batched", [True, False])
+def test_hall_of_fame_keeps_learned_state(tiny_toolbox, batched):
+    hof = tools.HallOfFame(2, similar=same_agent)
+    pop, _ = run(tiny_toolbox(batched=batched), ngen=2, halloffame=hof)
     assert len(hof) == 2 and all(h.learned is not None for h in hof)
     best = max(pop, key=lambda ind: ind.fitness.values)
     assert hof[0].fitness.values >= best.fitness.values
+    assert hof[0].learned is not best.learned  # a copy, not a reference
+
+
+def test_same_agent_compares_tree_and_learned_state(tiny_toolbox):
+    tb = tiny_toolbox()
+    a = tb.individual()
+    b = tb.clone(a)
+    assert same_agent(a, b)
+    a.learned = {"q": np.zeros(3)}
+    assert not same_agent(a, b)
+    b.learned = {"q": np.zeros(3)}
+    assert same_agent(a, b)
+    b.learned = {"q": np.ones(3)}
+    assert not same_agent(a, b)
 
 
 def test_elitism_keeps_the_best_tree(tiny_toolbox):
@@ -108,13 +140,15 @@ def interrupt_at(gen_to_stop, gen, population, logbook):
         raise KeyboardInterrupt
 
 
-def test_resume_after_interrupt_equals_uninterrupted(tiny_toolbox, tmp_path):
-    full_pop, full_log = run(tiny_toolbox(), ngen=3)
+@BOTH_MODES
+def test_resume_after_interrupt_equals_uninterrupted(tiny_toolbox, tmp_path, batched):
+    full_pop, full_log = run(tiny_toolbox(batched=batched), ngen=3)
     ckpt = tmp_path / "run.ckpt"
     with pytest.raises(KeyboardInterrupt):
-        run(tiny_toolbox(), ngen=3, checkpoint=ckpt, on_generation=partial(interrupt_at, 1))
+        run(tiny_toolbox(batched=batched), ngen=3, checkpoint=ckpt,
+            on_generation=partial(interrupt_at, 1))
     assert load_checkpoint(ckpt)["gen"] == 1
-    res_pop, res_log = run(tiny_toolbox(), ngen=3, checkpoint=ckpt, resume=True)
+    res_pop, res_log = run(tiny_toolbox(batched=batched), ngen=3, checkpoint=ckpt, resume=True)
     assert res_log == full_log
     same_populations(full_pop, res_pop)
 
@@ -133,9 +167,23 @@ def failing_evaluate(inner, fail_gen, individual, seed=None):
     return inner(individual, seed=seed)
 
 
-def test_worker_exception_names_generation_and_tree(tiny_toolbox, tmp_path):
-    tb = tiny_toolbox()
-    tb.register("evaluate", partial(failing_evaluate, tb.evaluate, 2))
+def failing_population(inner, fail_gen, newborns, seeds):
+    for i, nb in enumerate(newborns):
+        if nb.learned is not None and float(nb.learned["age"]) >= 2 * fail_gen:
+            exc = RuntimeError("boom")
+            exc.member = i
+            raise exc
+    return inner(newborns, seeds)
+
+
+@BOTH_MODES
+def test_worker_exception_names_generation_and_tree(tiny_toolbox, tmp_path, batched):
+    tb = tiny_toolbox(batched=batched)
+    if batched:
+        tb.register("evaluate_population",
+                    partial(failing_population, tb.evaluate_population, 2))
+    else:
+        tb.register("evaluate", partial(failing_evaluate, tb.evaluate, 2))
     ckpt = tmp_path / "run.ckpt"
     with ProcessMap(2, "fork") as pmap:
         tb.register("map", pmap)
@@ -143,6 +191,13 @@ def test_worker_exception_names_generation_and_tree(tiny_toolbox, tmp_path):
                                                    r"RuntimeError: boom"):
             run(tb, ngen=3, checkpoint=ckpt)
     assert load_checkpoint(ckpt)["gen"] == 1
+
+
+def test_batched_and_single_modes_give_one_logbook(tiny_toolbox):
+    b_pop, b_log = run(tiny_toolbox(batched=True))
+    s_pop, s_log = run(tiny_toolbox(batched=False))
+    assert b_log == s_log
+    same_populations(b_pop, s_pop)
 
 
 def test_budget_stops_before_exceeding(tiny_toolbox):

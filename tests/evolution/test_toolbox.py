@@ -67,3 +67,12 @@ def test_bad_input(kwargs, exc, match):
     args.update(kwargs)
     with pytest.raises(exc, match=match):
         make_toolbox("CartPole-v0", **args)
+
+
+def test_evolve_is_reproducible_including_the_initial_trees():
+    runs = []
+    for _ in range(2):
+        tb = make_toolbox("CartPole-v0", None, seed=4, population_size=4, eval_episodes=2)
+        pop, log, _ = evolve(tb, ngen=1, verbose=False)
+        runs.append(([str(ind) for ind in pop], log))
+    assert runs[0] == runs[1]

@@ -1,0 +1,1 @@
+"""Benchmarks of evorl-deap: ``python -m benchmarks [--quick]`` runs the suite."""

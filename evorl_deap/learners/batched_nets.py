@@ -1,0 +1,250 @@
+"""Many DQN learners trained together: stacked weights, one batched gradient step for all.
+
+A population-batched infancy runs one row per individual in lockstep. :class:`StackedDQN` keeps
+every member's online and target weights as tensors with a leading member axis, its replay
+buffer as one slice of stacked numpy arrays, its own Adam moments and step count, its own
+epsilon and its own ``np.random.default_rng(seed)``. A gradient step for the members that train
+at once is one batched forward (``torch.baddbmm``) and one backward of the *sum* of the members'
+losses: members share no parameters, so each member's gradient is exactly the gradient of its
+own loss. Gradient clipping and Adam then run per member on the stacked tensors.
+
+Per member it is the algorithm of :class:`~evorl_deap.learners.dqn.DQNAgent`: the same
+initial weights, the same counters (``learning_starts``, ``train_freq``, ``gradient_steps``,
+``target_update_interval`` counted in the member's own transitions), the same random draws in
+the same order (act: one uniform, two when exploring; train: one ``integers`` minibatch draw).
+The float results agree with the single agent to rounding (batched matrix products sum in
+another order), not bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import torch
+
+from evorl_deap.learners.dqn import DQNAgent, DQNLearner
+from evorl_deap.learners.schedule import linear_by_age, scheduled_value
+
+__all__ = ["StackedDQN"]
+
+_ADAM_BETAS = (0.9, 0.999)
+_ADAM_EPS = 1e-8
+
+
+class StackedDQN:
+    """The networks, buffers, optimizers and exploration of many DQN learners.
+
+    Build with :meth:`build`. Methods take ``members``, an int array of distinct member
+    indices (one per row), and per-row arrays aligned with it.
+    """
+
+    def __init__(self, config: DQNLearner, agents: Sequence[DQNAgent]) -> None:
+        torch.set_num_threads(config.num_threads)
+        self.config = config
+        self.gamma = float(config.gamma)
+        self.n_actions = agents[0].n_actions
+        self.encoder = agents[0].encoder
+        n = len(agents)
+        self.n = n
+        linears = [[m for m in a.q_net if isinstance(m, torch.nn.Linear)] for a in agents]
+        #: ``(out, in)`` of each layer; a member's weights are one flat row of :attr:`flat`.
+        self.shapes = [tuple(lin.weight.shape) for lin in linears[0]]
+        self.flat = torch.stack([
+            torch.cat([t.detach().reshape(-1) for lin in ls for t in (lin.weight, lin.bias)])
+            for ls in linears
+        ])
+        self.target = self.flat.clone()
+        self._m = torch.zeros_like(self.flat)
+        self._v = torch.zeros_like(self.flat)
+        self._adam_steps = np.zeros(n, dtype=np.int64)
+        self.rngs = [a._rng for a in agents]
+        self.age = np.array([a.age for a in agents], dtype=np.float64)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.epsilon = np.array([a.epsilon for a in agents], dtype=np.float64)
+        cap, dim = config.buffer_size, self.encoder.dim
+        self._obs = np.zeros((n, cap, dim), dtype=np.float32)
+        self._next = np.zeros((n, cap, dim), dtype=np.float32)
+        self._act = np.zeros((n, cap), dtype=np.int64)
+        self._rew = np.zeros((n, cap), dtype=np.float32)
+        self._disc = np.zeros((n, cap), dtype=np.float32)
+        self._term = np.zeros((n, cap), dtype=np.float32)
+        self.size = np.zeros(n, dtype=np.int64)
+        self._pos = np.zeros(n, dtype=np.int64)
+
+    @classmethod
+    def build(
+        cls,
+        config: DQNLearner,
+        observation_space,
+        action_space,
+        states: Sequence[Mapping[str, np.ndarray] | None],
+        seeds: Sequence[int | None],
+    ) -> StackedDQN:
+        """Stack one learner per entry of ``states`` (``None``: fresh weights).
+
+        Member ``i`` starts as ``config.build(..., seed=seeds[i])`` after
+        ``set_state(states[i])``.
+
+        :raises ValueError: if a state does not fit the network (as ``set_state`` would).
+        """
+        if not isinstance(config, DQNLearner):
+            raise TypeError(f"config must be a DQNLearner; got {type(config).__name__}")
+        if len(states) != len(seeds) or len(seeds) == 0:
+            raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
+                             f"{len(states)} and {len(seeds)}")
+        small = _replace_buffer(config)
+        agents = []
+        for state, seed in zip(states, seeds):
+            agent = small.build(observation_space, action_space, seed=seed)
+            if state is not None:
+                agent.set_state(state)
+            agents.append(agent)
+        return cls(config, agents)
+
+    # -- acting ------------------------------------------------------------------------------
+    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``."""
+        out, o, k = [], 0, flat.shape[0]
+        for rows, cols in self.shapes:
+            w = flat[:, o:o + rows * cols].reshape(k, rows, cols)
+            o += rows * cols
+            out.append((w, flat[:, o:o + rows]))
+            o += rows
+        return out
+
+    def q_values(self, members: np.ndarray, x: np.ndarray, target: bool = False) -> torch.Tensor:
+        """Q-values of each row's member for its encoded observation, shape ``(rows, actions)``."""
+        flat = self.target if target else self.flat
+        idx = torch.from_numpy(np.asarray(members, dtype=np.int64))
+        h = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[:, None, :]
+        with torch.no_grad():
+            h = _forward(self.layers(flat.index_select(0, idx)), h)
+        return h[:, 0, :]
+
+    def act(self, members: np.ndarray, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Epsilon-greedy (``explore``) or greedy actions of each row's member."""
+        x = self.encoder.encode_batch(obs)
+        actions = self.q_values(members, x).argmax(dim=1).numpy().astype(np.int64)
+        if explore:
+            for j, m in enumerate(np.asarray(members).tolist()):
+                rng = self.rngs[m]
+                if rng.random() < self.epsilon[m]:
+                    actions[j] = int(rng.random() * self.n_actions)
+        return actions
+
+    # -- learning ----------------------------------------------------------------------------
+    def observe(
+        self,
+        members: np.ndarray,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        discounts: np.ndarray,
+        terminated: np.ndarray,
+        feedback: np.ndarray,
+    ) -> None:
+        """One semi-MDP transition per row (see :meth:`DQNAgent.observe`), then the gradient
+        steps and target updates the members' counters call for."""
+        c = self.config
+        members = np.asarray(members, dtype=np.int64)
+        self.steps[members] += 1
+        if c.epsilon_schedule == "steps":
+            for m in members.tolist():
+                self.epsilon[m] = linear_by_age(self.steps[m], c.epsilon_start, c.epsilon_end,
+                                                c.epsilon_decay_steps)
+        store = np.ones(members.size, dtype=bool) if c.rewardless == "zero" else feedback
+        if store.any():
+            ms = members[store]
+            pos = self._pos[ms]
+            self._obs[ms, pos] = self.encoder.encode_batch(obs[store])
+            self._next[ms, pos] = self.encoder.encode_batch(next_obs[store])
+            self._act[ms, pos] = actions[store]
+            self._rew[ms, pos] = rewards[store]
+            self._disc[ms, pos] = discounts[store]
+            self._term[ms, pos] = terminated[store]
+            self._pos[ms] = (pos + 1) % c.buffer_size
+            self.size[ms] = np.minimum(self.size[ms] + 1, c.buffer_size)
+        steps = self.steps[members]
+        train = members[(steps > c.learning_starts) & (steps % c.train_freq == 0)
+                        & (self.size[members] >= c.batch_size)]
+        if train.size:
+            for _ in range(c.gradient_steps):
+                self._train_step(train)
+        sync = members[steps % c.target_update_interval == 0]
+        if sync.size:
+            idx = torch.from_numpy(sync)
+            self.target.index_copy_(0, idx, self.flat.index_select(0, idx))
+
+    def _train_step(self, members: np.ndarray) -> None:
+        c = self.config
+        bs = c.batch_size
+        idx = np.stack([self.rngs[m].integers(0, self.size[m], size=bs)
+                        for m in members.tolist()])
+        rows = members[:, None]
+        obs = torch.from_numpy(self._obs[rows, idx])
+        nxt = torch.from_numpy(self._next[rows, idx])
+        act = torch.from_numpy(self._act[rows, idx])
+        rew = torch.from_numpy(self._rew[rows, idx])
+        disc = torch.from_numpy(self._disc[rows, idx])
+        term = torch.from_numpy(self._term[rows, idx])
+        t_idx = torch.from_numpy(members)
+        with torch.no_grad():
+            next_q = _forward(self.layers(self.target.index_select(0, t_idx)), nxt)
+            target = rew + disc * (1.0 - term) * next_q.max(dim=2).values
+        params = self.flat.index_select(0, t_idx).requires_grad_()
+        q = _forward(self.layers(params), obs).gather(2, act.unsqueeze(2)).squeeze(2)
+        # Sum over members of each member's mean Huber loss: per-member gradients.
+        loss = torch.nn.functional.smooth_l1_loss(q, target, reduction="none").mean(dim=1).sum()
+        (grad,) = torch.autograd.grad(loss, params)
+        with torch.no_grad():
+            norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
+            grad = grad * torch.clamp(c.max_grad_norm / (norm + 1e-6), max=1.0)
+            self._adam_steps[members] += 1
+            step = self._adam_steps[members].astype(np.float64)
+            b1, b2 = _ADAM_BETAS
+            step_size = torch.from_numpy(c.learning_rate / (1.0 - b1 ** step)).float()[:, None]
+            bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - b2 ** step)).float()[:, None]
+            m_k = self._m.index_select(0, t_idx).lerp_(grad, 1.0 - b1)
+            v_k = self._v.index_select(0, t_idx).mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
+            denom = (v_k.sqrt() / bc2_sqrt).add_(_ADAM_EPS)
+            self._m.index_copy_(0, t_idx, m_k)
+            self._v.index_copy_(0, t_idx, v_k)
+            self.flat.index_copy_(0, t_idx, params.detach() - step_size * (m_k / denom))
+
+    def end_episode(self, members: np.ndarray) -> None:
+        """One more episode of age for each member; the age schedule follows."""
+        c = self.config
+        self.age[members] += 1.0
+        if c.epsilon_schedule != "steps":
+            for m in np.asarray(members).tolist():
+                self.epsilon[m] = scheduled_value(
+                    c.epsilon_schedule, c.epsilon, float(self.age[m]), c.epsilon_start,
+                    c.epsilon_end, c.epsilon_decay_episodes,
+                )
+
+    def state(self, member: int) -> dict[str, np.ndarray]:
+        """Member ``member``'s learned state, as ``DQNAgent.get_state`` returns it."""
+        out = {}
+        for j, (w, b) in enumerate(self.layers(self.flat[member:member + 1])):
+            out[f"q_net.{2 * j}.weight"] = w[0].numpy().copy()
+            out[f"q_net.{2 * j}.bias"] = b[0].numpy().copy()
+        out["age"] = np.array(self.age[member], dtype=np.float64)
+        return out
+
+
+def _replace_buffer(config: DQNLearner) -> DQNLearner:
+    """The config with a one-slot buffer: for building agents whose buffers are not used."""
+    return dataclasses.replace(config, buffer_size=1)
+
+
+def _forward(layers, x: torch.Tensor) -> torch.Tensor:
+    """Batched MLP: ``x`` (k, rows, in) through per-member layers ``(w (k, out, in), b)``."""
+    last = len(layers) - 1
+    for i, (w, b) in enumerate(layers):
+        x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+        if i != last:
+            x = torch.relu(x)
+    return x

@@ -1,0 +1,213 @@
+"""Many tabular Q-learners stacked into one array, updated with fancy indexing.
+
+A population-batched infancy runs one row per individual in lockstep; :class:`StackedQ` holds
+every member's table as ``q[member, cell, action]`` and applies each row's semi-MDP update and
+epsilon-greedy action in a handful of numpy calls. Per member it is exactly
+:class:`~evorl_deap.learners.qlearning.TabularQAgent`: the same update arithmetic, the same
+epsilon schedule, and the same random numbers in the same order, because each member draws from
+its own ``np.random.default_rng(seed)`` through :class:`MemberUniforms`. So a member's result
+depends only on its own seed and history, never on who else is in the batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from evorl_deap.envs.binning import Binning
+from evorl_deap.learners.qlearning import QLearner, TabularQAgent
+from evorl_deap.learners.schedule import scheduled_value
+
+__all__ = ["MemberStream", "MemberUniforms", "StackedQ"]
+
+
+class MemberUniforms:
+    """Each member's generator read through a buffer of uniforms in ``[0, 1)``.
+
+    ``Generator.random(k)`` yields the numbers of ``k`` successive ``Generator.random()``
+    calls, so :meth:`take` gives member ``i`` exactly the sequence its own scalar calls would.
+
+    :param seeds: one seed per member (``None``: fresh entropy, as ``default_rng(None)``).
+    :param block: uniforms drawn per refill.
+    """
+
+    def __init__(self, seeds: Sequence[int | None], block: int = 512) -> None:
+        if isinstance(block, bool) or not isinstance(block, int) or block < 1:
+            raise ValueError(f"block must be an int >= 1; got {block!r}")
+        self.block = block
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        self._buf = np.empty((len(self.rngs), block))
+        for i, g in enumerate(self.rngs):
+            self._buf[i] = g.random(block)
+        self._pos = np.zeros(len(self.rngs), dtype=np.int64)
+
+    def take(self, members: np.ndarray) -> np.ndarray:
+        """The next uniform of each member in ``members`` (distinct member indices)."""
+        pos = self._pos[members]
+        spent = pos >= self.block
+        if spent.any():
+            for i in members[spent].tolist():
+                self._buf[i] = self.rngs[i].random(self.block)
+            pos[spent] = 0
+        self._pos[members] = pos + 1
+        return self._buf[members, pos]
+
+
+class MemberStream:
+    """Member ``i``'s uniforms one at a time, as plain floats (a scalar loop's view of
+    :class:`MemberUniforms`): the numbers :meth:`MemberUniforms.take` would have given next.
+    Once a stream is made, read the member's numbers only through it."""
+
+    def __init__(self, uniforms: MemberUniforms, member: int) -> None:
+        self._rng = uniforms.rngs[member]
+        self._block = uniforms.block
+        pos = int(uniforms._pos[member])
+        self._values = uniforms._buf[member, pos:].tolist()
+        self._values.reverse()
+        uniforms._pos[member] = uniforms.block  # the buffer is now the stream's
+
+    def __call__(self) -> float:
+        values = self._values
+        if not values:
+            values.extend(reversed(self._rng.random(self._block).tolist()))
+        return values.pop()
+
+
+class StackedQ:
+    """The tables, visit counts, ages and exploration of many tabular Q-learners.
+
+    Build with :meth:`build`; every method takes ``members`` (an int array of distinct member
+    indices, one per row) and per-row arrays aligned with it.
+
+    :ivar q: ``(members, cells, actions)`` float64.
+    :ivar visits: same shape, the update counts.
+    :ivar age: ``(members,)`` lineage ages.
+    :ivar epsilon: ``(members,)`` current exploration rates.
+    """
+
+    def __init__(
+        self,
+        config: QLearner,
+        binning: Binning,
+        q: np.ndarray,
+        visits: np.ndarray,
+        age: np.ndarray,
+        seeds: Sequence[int | None],
+    ) -> None:
+        self.config = config
+        self.binning = binning
+        self.q = q
+        self.visits = visits
+        self.age = age
+        self.n_actions = q.shape[2]
+        self.gamma = float(config.gamma)
+        self._lr = float(config.learning_rate)
+        self._skip = config.rewardless == "skip"
+        self._uniforms = MemberUniforms(seeds)
+        self.epsilon = np.array([self._schedule(a) for a in age.tolist()])
+
+    @classmethod
+    def build(
+        cls,
+        config: QLearner,
+        observation_space,
+        action_space,
+        states: Sequence[Mapping[str, np.ndarray] | None],
+        seeds: Sequence[int | None],
+        *,
+        binning: Binning | None = None,
+        env_id: str | None = None,
+    ) -> StackedQ:
+        """Stack one learner per entry of ``states`` (``None``: a fresh table).
+
+        Member ``i`` equals ``config.build(..., seed=seeds[i])`` after ``set_state(states[i])``.
+
+        :raises ValueError: if a state does not fit the table (as ``set_state`` would).
+        """
+        if not isinstance(config, QLearner):
+            raise TypeError(f"config must be a QLearner; got {type(config).__name__}")
+        if len(states) != len(seeds):
+            raise ValueError(f"states and seeds must have one entry per member; got "
+                             f"{len(states)} and {len(seeds)}")
+        probe: TabularQAgent = config.build(observation_space, action_space, seed=0,
+                                            binning=binning, env_id=env_id)
+        fresh = probe.get_state()
+        n = len(states)
+        q = np.empty((n, *fresh["q"].shape))
+        visits = np.empty_like(q)
+        age = np.zeros(n)
+        for i, state in enumerate(states):
+            if state is None:
+                s = fresh
+            else:
+                probe.set_state(state)
+                s = probe.get_state()
+            q[i] = s["q"]
+            visits[i] = s["visits"]
+            age[i] = float(s["age"])
+        return cls(config, probe.binning, q, visits, age, seeds)
+
+    def _schedule(self, age: float) -> float:
+        c = self.config
+        return scheduled_value(c.epsilon_schedule, c.epsilon, age, c.epsilon_start,
+                               c.epsilon_end, c.epsilon_decay_episodes)
+
+    def act(self, members: np.ndarray, cells: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Epsilon-greedy (``explore``) or greedy actions of each row's member in its cell."""
+        actions = self.q[members, cells].argmax(axis=1)
+        if explore:
+            coin = self._uniforms.take(members)
+            wild = coin < self.epsilon[members]
+            if wild.any():
+                pick = self._uniforms.take(members[wild])
+                actions[wild] = (pick * self.n_actions).astype(np.int64)
+        return actions
+
+    def observe(
+        self,
+        members: np.ndarray,
+        cells: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_cells: np.ndarray,
+        discounts: np.ndarray,
+        terminated: np.ndarray,
+        feedback: np.ndarray,
+    ) -> None:
+        """One semi-MDP transition per row (see :meth:`TabularQAgent.observe`)."""
+        if self._skip:
+            keep = feedback
+            if not keep.all():
+                members, cells, actions = members[keep], cells[keep], actions[keep]
+                rewards, next_cells = rewards[keep], next_cells[keep]
+                discounts, terminated = discounts[keep], terminated[keep]
+            if members.size == 0:
+                return
+        best = self.q[members, next_cells].max(axis=1)
+        target = np.where(terminated, rewards, rewards + discounts * best)
+        old = self.q[members, cells, actions]
+        self.q[members, cells, actions] = old + self._lr * (target - old)
+        self.visits[members, cells, actions] += 1.0
+
+    def stream(self, member: int) -> MemberStream:
+        """Member ``member``'s exploration draws for a scalar loop (see :class:`MemberStream`)."""
+        return MemberStream(self._uniforms, member)
+
+    def schedule(self, age: float) -> float:
+        """The exploration rate at lineage age ``age``."""
+        return self._schedule(age)
+
+    def end_episode(self, members: np.ndarray) -> None:
+        """One more episode of age for each member in ``members``; exploration follows."""
+        self.age[members] += 1.0
+        for i in np.asarray(members).tolist():
+            self.epsilon[i] = self._schedule(float(self.age[i]))
+
+    def state(self, member: int) -> dict[str, np.ndarray]:
+        """Member ``member``'s learned state, as ``TabularQAgent.get_state`` returns it."""
+        return {
+            "q": self.q[member].copy(),
+            "visits": self.visits[member].copy(),
+            "age": np.array(self.age[member], dtype=np.float64),
+        }

@@ -1,0 +1,332 @@
+"""The population-batched evaluation against the per-individual path, and its wiring."""
+
+import pickle
+import random
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from deap import gp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evorl_deap.bt import compile_bt, gen_bt, make_pset
+from evorl_deap.envs import make_env
+from evorl_deap.evolution.batched import (
+    BATCHED_ENV_IDS,
+    PopulationInstinct,
+    evaluate_chunk,
+    evaluate_population,
+)
+from evorl_deap.evolution.evaluate import (
+    CheckedObservations,
+    EvaluationError,
+    Newborn,
+    evaluate,
+    maturity,
+)
+from evorl_deap.evolution.loop import _chunks, _workers
+from evorl_deap.evolution.parallel import ProcessMap
+from evorl_deap.evolution.seeding import derive_seed
+from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
+
+PSETS = {}
+
+
+def pset_of(env_id):
+    if env_id not in PSETS:
+        PSETS[env_id] = make_pset(gym.make(env_id))
+    return PSETS[env_id]
+
+
+def trees(env_id, n, seed):
+    pset = pset_of(env_id)
+    random.seed(seed)
+    out = [gp.PrimitiveTree(gen_bt(pset, 1, 4)) for _ in range(n - 2)]
+    out += [gp.PrimitiveTree.from_string(t, pset) for t in ("learn", "sequence(learn, a0)")]
+    return out
+
+
+def reference(tree, learned, seed, *, pset, env_id, learner, rewardless, infancy_episodes,
+              eval_episodes, mask_seed=0, bins=None, ranges=None):
+    """The per-individual path from the library's own runner and maturity, with the infancy
+    env's stream continuing across episodes."""
+    inst = compile_bt(tree, pset)
+    s_env, s_learner, s_maturity = (derive_seed(0 if seed is None else seed, k)
+                                    for k in range(3))
+    live, episodes = None, []
+    if learner is not None:
+        env = make_env(env_id, rewardless, mask_seed=mask_seed, bins=bins, ranges=ranges)
+        binning = env.binning
+        env = CheckedObservations(env)
+        live = learner.build(env.observation_space, env.action_space, seed=s_learner,
+                             binning=binning, env_id=env_id)
+        if learned is not None:
+            live.set_state(learned)
+        episodes = train(env, live, infancy_episodes, inst, seed=s_env)
+    returns, steps, inst_steps = maturity(inst, live, env_id, eval_episodes, s_maturity,
+                                          pset.bt_spec.default_action, bins=bins, ranges=ranges)
+    stats = {
+        "fitness": float(returns.mean()),
+        "instinct_ratio": inst_steps / steps,
+        "train_steps": sum(e.steps for e in episodes),
+        "eval_steps": steps,
+        "infancy_return": (float(np.mean([e.true_return for e in episodes])) if episodes
+                           else float("nan")),
+    }
+    return stats, None if live is None else live.get_state()
+
+
+def assert_same(result, stats, state, exact_state=True):
+    for k, v in stats.items():
+        if isinstance(v, float) and np.isnan(v):
+            assert np.isnan(result.stats[k]), k
+        else:
+            assert result.stats[k] == v, k
+    if state is None:
+        assert result.learned is None
+        return
+    assert result.learned.keys() == state.keys()
+    for k in state:
+        if exact_state:
+            assert np.array_equal(result.learned[k], state[k]), k
+        else:
+            np.testing.assert_allclose(result.learned[k], state[k], rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("env_id", BATCHED_ENV_IDS[1:])
+@pytest.mark.parametrize("rewardless, mode", [(0.3, "skip"), (0.5, "zero"), (0.0, "skip")])
+def test_tabular_q_equals_the_per_individual_path_exactly(env_id, rewardless, mode):
+    pset = pset_of(env_id)
+    learner = QLearner(rewardless=mode, epsilon_decay_episodes=20.0)
+    long_episodes = env_id == "Acrobot-v1"  # 500 steps: keep the per-step reference short
+    kw = dict(pset=pset, env_id=env_id, learner=learner, rewardless=rewardless,
+              infancy_episodes=1 if long_episodes else 3, eval_episodes=5, mask_seed=1)
+    ts = trees(env_id, 4 if long_episodes else 6, 1)
+    seeds = [7 * i for i in range(len(ts))]
+    results = evaluate_population([Newborn(t) for t in ts], seeds, **kw)
+    for t, s, res in zip(ts, seeds, results):
+        assert_same(res, *reference(t, None, s, **kw))
+
+
+def test_inherited_states_and_learner_cells_of_their_own():
+    env_id = "CartPole-v0"
+    pset = pset_of(env_id)
+    learner = QLearner(bins=(3, 3, 6, 6))  # the table's cells differ from the mask's bins
+    kw = dict(pset=pset, env_id=env_id, learner=learner, rewardless=0.3, infancy_episodes=2,
+              eval_episodes=4)
+    ts = trees(env_id, 4, 2)
+    first = evaluate_population([Newborn(t) for t in ts], [1, 2, 3, 4], **kw)
+    born = [Newborn(t, r.learned) for t, r in zip(ts, first)]
+    second = evaluate_population(born, [5, 6, 7, 8], **kw)
+    for t, r0, s, r1 in zip(ts, first, [5, 6, 7, 8], second):
+        assert_same(r1, *reference(t, r0.learned, s, **kw))
+        assert float(r1.learned["age"]) == 4.0
+
+
+@pytest.mark.parametrize("learner", [DQNLearner(learning_starts=10, batch_size=8,
+                                                hidden=(8,)),
+                                     PPOLearner(n_steps=32, batch_size=16, n_epochs=2,
+                                                hidden=(8,)),
+                                     None], ids=["dqn", "ppo", "ea"])
+def test_neural_and_ea_only_equal_the_per_individual_path(learner):
+    env_id = "CartPole-v0"
+    pset = pset_of(env_id)
+    kw = dict(pset=pset, env_id=env_id, learner=learner, rewardless=0.3, infancy_episodes=2,
+              eval_episodes=3)
+    ts = trees(env_id, 4, 3)
+    results = evaluate_population([Newborn(t) for t in ts], [11, 12, 13, 14], **kw)
+    for t, s, res in zip(ts, [11, 12, 13, 14], results):
+        # DQN's stacked matrix products round differently: weights agree to float precision
+        # (and with these seeds no greedy action flips, so the statistics agree exactly).
+        assert_same(res, *reference(t, None, s, **kw),
+                    exact_state=not isinstance(learner, DQNLearner))
+        assert res.stats["train_episodes"] == (2 if learner is not None else 1)
+
+
+def test_results_do_not_depend_on_the_split():
+    env_id = "CartPole-v0"
+    pset = pset_of(env_id)
+    fn = partial(evaluate_population, pset=pset, env_id=env_id, learner=QLearner(),
+                 rewardless=0.3, infancy_episodes=3, eval_episodes=5)
+    ts = trees(env_id, 6, 4)
+    seeds = [derive_seed(9, 0, i) for i in range(6)]
+    whole = fn([Newborn(t) for t in ts], seeds)
+    parts = fn([Newborn(t) for t in ts[:2]], seeds[:2]) + fn([Newborn(t) for t in ts[2:5]],
+                                                             seeds[2:5])
+    parts += fn([Newborn(ts[5])], seeds[5:])
+    with ProcessMap(2, "fork") as pmap:
+        chunks = _chunks([Newborn(t) for t in ts], seeds, 0, _workers(pmap))
+        assert [len(c[2]) for c in chunks] == [3, 3] and [c[1] for c in chunks] == [0, 3]
+        pooled = [r for ch in pmap(partial(evaluate_chunk, fn), chunks) for r in ch]
+    for a, b, c in zip(whole, parts, pooled):
+        assert a.fitness == b.fitness == c.fitness and a.stats == b.stats == c.stats
+        for k in a.learned:
+            assert np.array_equal(a.learned[k], b.learned[k])
+            assert np.array_equal(a.learned[k], c.learned[k])
+
+
+def test_stats_keys_and_budgets():
+    env_id = "CartPole-v0"
+    pset = pset_of(env_id)
+    ts = [gp.PrimitiveTree.from_string(t, pset) for t in ("a1", "learn")]
+    res = evaluate_population([Newborn(t) for t in ts], [0, 1], pset=pset, env_id=env_id,
+                              learner=QLearner(), infancy_episodes=4, eval_episodes=6)
+    single = Newborn(ts[1])
+    evaluate(single, pset=pset, env_id=env_id, learner=QLearner(), infancy_episodes=4,
+             eval_episodes=6, seed=1)
+    for r in res:
+        assert r.stats.keys() == single.stats.keys()
+        assert r.stats["train_episodes"] == 4 and r.stats["eval_episodes"] == 6
+        assert float(r.learned["age"]) == 4.0
+        assert r.stats["size"] == 1
+    claim_all, learn = res
+    assert claim_all.stats["instinct_ratio"] == 1.0 == claim_all.stats["train_instinct_ratio"]
+    assert not claim_all.learned["visits"].any()
+    assert learn.stats["instinct_ratio"] == 0.0 and learn.learned["visits"].sum() > 0
+
+
+def test_deterministic_claiming_instinct_equals_evaluate_exactly():
+    # A tree that claims every step draws nothing from the learner: the paths agree exactly.
+    env_id = "Acrobot-v1"
+    pset = pset_of(env_id)
+    tree = gp.PrimitiveTree.from_string("selector(sequence(gt(x4, 0.0), a2), a0)", pset)
+    kw = dict(pset=pset, env_id=env_id, learner=QLearner(), rewardless=0.3,
+              infancy_episodes=1, eval_episodes=4)
+    (res,) = evaluate_population([Newborn(tree)], [3], **kw)
+    ind = Newborn(tree)
+    assert evaluate(ind, seed=3, **kw) == res.fitness
+    assert ind.stats == res.stats
+
+
+def test_equals_evaluate_exactly():
+    env_id = "CartPole-v0"
+    pset = pset_of(env_id)
+    kw = dict(pset=pset, env_id=env_id, learner=QLearner(), rewardless=0.3,
+              infancy_episodes=3, eval_episodes=4)
+    ts = trees(env_id, 4, 5)
+    results = evaluate_population([Newborn(t) for t in ts], [1, 2, 3, 4], **kw)
+    for t, s, res in zip(ts, [1, 2, 3, 4], results):
+        ind = Newborn(t)
+        assert evaluate(ind, seed=s, **kw) == res.fitness and ind.stats == res.stats
+
+
+def test_unbatched_env_ids_fall_back_to_the_per_individual_path():
+    env_id = "CartPole-v0"
+    gym.register("PlainCartPole-v9", entry_point="gymnasium.envs.classic_control:CartPoleEnv",
+                 max_episode_steps=50)
+    ranges = ((-2.4, 2.4), (-3.0, 3.0), (-0.2095, 0.2095), (-3.5, 3.5))
+    pset = make_pset(gym.make("PlainCartPole-v9"), ranges=ranges)
+    ts = [gp.PrimitiveTree.from_string(str(t), pset) for t in trees(env_id, 3, 6)]
+    kw = dict(pset=pset, env_id="PlainCartPole-v9", learner=QLearner(), infancy_episodes=2,
+              eval_episodes=3, ranges=ranges)
+    res = evaluate_population([Newborn(gp.PrimitiveTree(t)) for t in ts], [1, 2, 3], **kw)
+    for t, s, r in zip(ts, [1, 2, 3], res):
+        ind = Newborn(t)
+        assert evaluate(ind, seed=s, **kw) == r.fitness and ind.stats == r.stats
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31), env_id=st.sampled_from(BATCHED_ENV_IDS))
+def test_population_instinct_equals_each_instinct(seed, env_id):
+    pset = pset_of(env_id)
+    random.seed(seed)
+    instincts = [compile_bt(gp.PrimitiveTree(gen_bt(pset, 1, 6)), pset) for _ in range(5)]
+    pop = PopulationInstinct(instincts)
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(pset.bt_spec.ranges).T
+    obs = rng.uniform(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), size=(40, len(lo)))
+    for dtype in (np.float32, np.float64):
+        o = obs.astype(dtype)
+        members = rng.integers(0, 5, 40)
+        actions, claimed = pop.batch(o, members)
+        for m in range(5):
+            rows = members == m
+            want_a, want_c = instincts[m].batch(o[rows])
+            assert actions[rows].tolist() == want_a.tolist()
+            assert claimed[rows].tolist() == want_c.tolist()
+
+
+def test_many_condition_trees_are_ticked_on_their_own():
+    pset = pset_of("CartPole-v0")
+    conds = [f"le(x{i % 4}, {0.01 * i})" for i in range(18)]
+    text = "a1"
+    for c in conds:
+        text = f"selector(sequence({c}, a0), {text})"
+    big = compile_bt(text, pset)
+    small = compile_bt("selector(sequence(gt(x2, 0.0), a1), learn)", pset)
+    assert big.n_conditions > 16
+    pop = PopulationInstinct([small, big])
+    obs = np.random.default_rng(0).normal(scale=0.2, size=(30, 4)).astype(np.float32)
+    members = np.arange(30) % 2
+    actions, _ = pop.batch(obs, members)
+    assert actions[members == 1].tolist() == big.batch(obs[members == 1])[0].tolist()
+    assert actions[members == 0].tolist() == small.batch(obs[members == 0])[0].tolist()
+
+
+def failing_population(newborns, seeds):
+    exc = ValueError("bad state")
+    exc.member = 1
+    raise exc
+
+
+def failing_batch(newborns, seeds):
+    raise RuntimeError("whole batch")
+
+
+def short_batch(newborns, seeds):
+    return []
+
+
+def test_chunk_errors_name_generation_individual_and_tree():
+    pset = pset_of("CartPole-v0")
+    nbs = [Newborn(gp.PrimitiveTree.from_string(t, pset)) for t in ("a0", "learn")]
+    with pytest.raises(EvaluationError, match=r"generation 4, individual 8 \(learn\): "
+                                              r"ValueError: bad state"):
+        evaluate_chunk(failing_population, (4, 7, nbs, [0, 1]))
+    with pytest.raises(EvaluationError, match=r"generation 4, individuals 7\.\.8 .*whole batch"):
+        evaluate_chunk(failing_batch, (4, 7, nbs, [0, 1]))
+    with pytest.raises(EvaluationError, match="returned 0 results for 2 newborns"):
+        evaluate_chunk(short_batch, (4, 7, nbs, [0, 1]))
+
+
+def test_a_bad_inherited_state_names_its_member():
+    pset = pset_of("CartPole-v0")
+    nbs = [Newborn(gp.PrimitiveTree.from_string("learn", pset)) for _ in range(3)]
+    nbs[2].learned = {"q": np.zeros((3, 2)), "visits": np.zeros((3, 2)), "age": 0.0}
+    fn = partial(evaluate_population, pset=pset, env_id="CartPole-v0", learner=QLearner(),
+                 infancy_episodes=1, eval_episodes=2)
+    with pytest.raises(EvaluationError, match=r"individual 2 \(learn\): ValueError: .*shape"):
+        evaluate_chunk(fn, (0, 0, nbs, [0, 1, 2]))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(infancy_episodes=-1), "infancy_episodes"),
+    (dict(eval_episodes=0), "eval_episodes"),
+    (dict(rewardless=2.0), "rewardless"),
+    (dict(seeds=[1]), "seeds"),
+])
+def test_bad_input(kwargs, match):
+    pset = pset_of("CartPole-v0")
+    seeds = kwargs.pop("seeds", [1, 2])
+    nbs = [Newborn(gp.PrimitiveTree.from_string("learn", pset)) for _ in range(2)]
+    with pytest.raises(ValueError, match=match):
+        evaluate_population(nbs, seeds, pset=pset, env_id="CartPole-v0", learner=QLearner(),
+                            **kwargs)
+
+
+def test_registered_partial_pickles_and_workers_of_maps():
+    from evorl_deap.evolution.toolbox import make_toolbox
+
+    tb = make_toolbox("CartPole-v0", "q", seed=1, population_size=4)
+    back = pickle.loads(pickle.dumps(tb.evaluate_population))
+    assert back.keywords.keys() == tb.evaluate_population.keywords.keys()
+    assert {k: v for k, v in back.keywords.items() if k != "pset"} == \
+        {k: v for k, v in tb.evaluate_population.keywords.items() if k != "pset"}
+    assert _workers(tb.map) == 1
+    assert not hasattr(make_toolbox("CartPole-v0", "q", batched=False), "evaluate_population")
+    with pytest.raises(TypeError, match="batched"):
+        make_toolbox("CartPole-v0", "q", batched="yes")
+    assert [len(c[2]) for c in _chunks(list(range(5)), list(range(5)), 0, 2)] == [2, 3]
+    assert [len(c[2]) for c in _chunks(list(range(2)), list(range(2)), 0, 8)] == [1, 1]
