@@ -1,0 +1,37 @@
+"""Experiments: the paper's grid, run folders, reports (tables and figures), agent loading.
+
+* :class:`RunConfig` / :func:`expand_grid`: one run, and the paper's Tables 1-2 grid
+  (``grid.json``, shipped with the package);
+* :func:`run_one` / :func:`run_grid`: run into run folders (resumable, skips finished runs);
+* :func:`write_report`: tables (Markdown + CSV, significance tests) and figures;
+* :func:`load_policy`: a run's best agent as a callable policy that can roll out.
+"""
+
+from evorl_deap.experiments.folder import FolderError, find_runs, read_logbook, read_summary
+from evorl_deap.experiments.policy import Policy, load_policy
+from evorl_deap.experiments.report import write_report
+from evorl_deap.experiments.runner import run_grid, run_one
+from evorl_deap.experiments.spec import (
+    DEFAULT_BUDGET,
+    METHODS,
+    RunConfig,
+    expand_grid,
+    load_grid,
+)
+
+__all__ = [
+    "DEFAULT_BUDGET",
+    "FolderError",
+    "METHODS",
+    "Policy",
+    "RunConfig",
+    "expand_grid",
+    "find_runs",
+    "load_grid",
+    "load_policy",
+    "read_logbook",
+    "read_summary",
+    "run_grid",
+    "run_one",
+    "write_report",
+]

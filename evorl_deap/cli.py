@@ -1,0 +1,311 @@
+"""The ``evorl-deap`` command: ``run``, ``reproduce``, ``report`` and ``show``.
+
+``evorl-deap run`` with no arguments evolves eQ-learning agents on CartPole-v0 with 30%
+rewardless states for the paper's budget (about 2 minutes on 2 cores) and writes a report;
+``reproduce`` runs the paper's grid (Tables 1-2) at a chosen scale; ``report`` turns run
+folders into tables and figures; ``show`` prints a run's summary and best instinct, and can
+roll the agent out. Bad input gets one line
+on stderr and exit status 2; Ctrl-C leaves a run that ``--resume`` finishes (status 130).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from evorl_deap.experiments.spec import DEFAULT_BUDGET
+
+__all__ = ["DEFAULT_BUDGET", "build_parser", "main"]
+
+_PROG = "evorl-deap"
+
+
+class UsageError(Exception):
+    """Bad command-line input, reported as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block) that main() turns into status 2."""
+
+    def error(self, message: str):
+        raise UsageError(message)
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text.rstrip("%")) / (100.0 if text.endswith("%") else 1.0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1] (or 0%-100%); got {text!r}")
+    return value
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text.replace(",", "").replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1; got {text!r}")
+    return value
+
+
+def _scale(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1]; got {text!r}")
+    return value
+
+
+def _add_parallel(p: argparse.ArgumentParser, default_workers: int) -> None:
+    g = p.add_argument_group("parallelism")
+    g.add_argument("--workers", type=_positive, default=default_workers,
+                   help=f"worker processes (default {default_workers})")
+    g.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help='run on a Ray cluster ("auto", "ray://host:10001", or "local")')
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser (``evorl-deap --help``)."""
+    from evorl_deap import __version__
+    from evorl_deap.evolution import PRESETS
+    from evorl_deap.experiments.spec import METHODS
+
+    cores = min(2, os.cpu_count() or 1)
+    parser = _Parser(prog=_PROG, description="Evo-RL for DEAP: run, reproduce and report "
+                     "the paper's experiments.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run one configuration into a run folder",
+                         description="Run one configuration. With no arguments: eQ-learning "
+                         "on CartPole-v0 with 30% rewardless states, "
+                         f"{DEFAULT_BUDGET:,} training episodes, the paper's budget "
+                         "(about 2 minutes on 2 cores).")
+    run.add_argument("--env", default="CartPole-v0", help="gymnasium id (default CartPole-v0)")
+    run.add_argument("--method", default="eq", choices=METHODS,
+                     help="ea: EA-only; q/dqn/ppo: RL-only; eq/edqn/eppo: Evo-RL (default eq)")
+    run.add_argument("--rewardless", type=_fraction, default=0.3, metavar="FRACTION",
+                     help="share of rewardless states, 0-1 or 0%%-100%% (default 0.3)")
+    run.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    run.add_argument("--budget", type=_positive, default=DEFAULT_BUDGET,
+                     help=f"training episodes (default {DEFAULT_BUDGET:,}; the paper: 60,000)")
+    run.add_argument("--population", type=_positive, default=30, help="individuals (30)")
+    run.add_argument("--generations", type=int, default=None,
+                     help="cap on generations after generation 0 (default: the budget's)")
+    run.add_argument("--infancy", type=_positive, default=10,
+                     help="training episodes per individual and generation (10)")
+    run.add_argument("--eval-episodes", type=_positive, default=100,
+                     help="greedy maturity episodes per fitness (100)")
+    run.add_argument("--preset", default="default", choices=sorted(PRESETS),
+                     help="paper: the paper's settings; default: ours, with the measured "
+                     "improvements (default)")
+    run.add_argument("--out", default=None, help="run folder (default runs/<run name>)")
+    run.add_argument("--resume", action="store_true", help="continue an unfinished run")
+    run.add_argument("--force", action="store_true", help="replace the run in --out")
+    run.add_argument("--no-report", action="store_true", help="skip the report")
+    run.add_argument("--quiet", action="store_true", help="no progress bar or lines")
+    _add_parallel(run, cores)
+
+    rep = sub.add_parser("reproduce", help="the paper's grid (Tables 1-2)",
+                         description="Run the paper's grid of envs x rewardless shares x "
+                         "methods x trials; finished runs are skipped, unfinished resumed.")
+    rep.add_argument("--spec", default=None, help="grid spec JSON (default: the paper's)")
+    rep.add_argument("--scale", type=_scale, default=1.0,
+                     help="fraction of the paper's 60,000-episode budget (default 1)")
+    rep.add_argument("--trials", type=_positive, default=None, help="trials per cell (10)")
+    rep.add_argument("--envs", nargs="+", default=None, metavar="ENV")
+    rep.add_argument("--methods", nargs="+", default=None, choices=METHODS, metavar="METHOD")
+    rep.add_argument("--fractions", nargs="+", type=_fraction, default=None,
+                     metavar="FRACTION")
+    rep.add_argument("--preset", default="paper", choices=sorted(PRESETS),
+                     help="paper (default) or default")
+    rep.add_argument("--population", type=_positive, default=None)
+    rep.add_argument("--infancy", type=_positive, default=None)
+    rep.add_argument("--eval-episodes", type=_positive, default=None)
+    rep.add_argument("--out", default="runs/reproduce", help="root of the run folders")
+    rep.add_argument("--report", default=None, metavar="DIR",
+                     help="report folder (default <out>/report)")
+    rep.add_argument("--no-report", action="store_true")
+    rep.add_argument("--quiet", action="store_true")
+    _add_parallel(rep, 1)
+
+    show_report = sub.add_parser("report", help="tables and figures from run folders")
+    show_report.add_argument("runs", nargs="+", metavar="RUN",
+                             help="run folders, or folders holding them")
+    show_report.add_argument("--out", default="report", help="report folder (default report)")
+
+    show = sub.add_parser("show", help="a run's summary and best instinct")
+    show.add_argument("run", metavar="RUN", help="a run folder")
+    show.add_argument("--episodes", type=int, default=0,
+                      help="roll the best agent out for this many episodes")
+    show.add_argument("--render", action="store_true", help="render the roll-out in a window")
+    return parser
+
+
+def _cmd_run(args) -> int:
+    from evorl_deap.experiments.report import write_report
+    from evorl_deap.experiments.runner import run_one
+    from evorl_deap.experiments.spec import RunConfig
+
+    if args.generations is not None and args.generations < 0:
+        raise UsageError(f"--generations must be >= 0; got {args.generations}")
+    config = RunConfig(
+        env_id=args.env, method=args.method, rewardless=args.rewardless, seed=args.seed,
+        budget=args.budget, population_size=args.population, infancy_episodes=args.infancy,
+        eval_episodes=args.eval_episodes, preset=args.preset, generations=args.generations,
+    )
+    out = Path(args.out) if args.out else Path("runs") / config.name
+    if not args.quiet:
+        print(f"{config.name}: {config.budget:,} training episodes, up to {config.ngen + 1} "
+              f"generations -> {out}")
+    try:
+        summary = run_one(config, out, resume=args.resume, force=args.force,
+                          workers=args.workers, ray_address=args.ray_address,
+                          progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {out} is resumable; run the same command with --resume",
+              file=sys.stderr)
+        return 130
+    _print_summary(summary)
+    if not args.no_report:
+        written = write_report([out], out / "report")
+        print(f"report: {written['report.md']}")
+    return 0
+
+
+def _print_summary(summary: dict) -> None:
+    solved = "solved" if summary["solved"] else "not solved"
+    at = f" at {summary['solved_at']:,} episodes" if summary.get("solved_at") else ""
+    print(f"{summary['name']}: final best {summary['final_best']:.2f} ({solved}{at}), "
+          f"{summary['episodes']:,} training episodes, {summary['generations']} generations, "
+          f"population instinct ratio {summary['final_instinct_ratio'] or 0.0:.2f}")
+    if summary.get("best_tree"):
+        print(f"best instinct: {summary['best_tree']}")
+
+
+def _cmd_reproduce(args) -> int:
+    from evorl_deap.experiments.report import write_report
+    from evorl_deap.experiments.runner import run_grid
+    from evorl_deap.experiments.spec import expand_grid, load_grid
+
+    grid = load_grid(args.spec)
+    configs = expand_grid(
+        grid, scale=args.scale, trials=args.trials, envs=args.envs, methods=args.methods,
+        fractions=args.fractions, preset=args.preset, population_size=args.population,
+        infancy_episodes=args.infancy, eval_episodes=args.eval_episodes,
+    )
+    root = Path(args.out)
+    if not args.quiet:
+        print(f"reproduce: {len(configs)} runs of {configs[0].budget:,} training episodes "
+              f"(scale {args.scale:g}, preset {args.preset}) -> {root}")
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(configs), unit="run", file=sys.stderr, dynamic_ncols=True)
+
+    def on_done(name: str, status: str) -> None:
+        if bar is not None:
+            bar.write(f"{name}: {status}", file=sys.stdout)
+            bar.update(1)
+
+    try:
+        results = run_grid(configs, root, workers=args.workers, ray_address=args.ray_address,
+                           on_done=on_done)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: rerun the same command to continue ({root})", file=sys.stderr)
+        return 130
+    finally:
+        if bar is not None:
+            bar.close()
+    skipped = sum(s.startswith("skipped (") for s in results.values())
+    refused = [f"{n}: {s}" for n, s in results.items() if s.startswith("skipped:")]
+    print(f"reproduce: {len(results) - skipped - len(refused)} run, {skipped} skipped as "
+          f"finished, {len(refused)} refused")
+    for line in refused:
+        print(f"  {line}")
+    if not args.no_report:
+        written = write_report([root], Path(args.report) if args.report else root / "report",
+                               grid)
+        print(f"report: {written['report.md']}")
+    return 1 if refused else 0
+
+
+def _cmd_report(args) -> int:
+    from evorl_deap.experiments.report import write_report
+
+    written = write_report(args.runs, args.out)
+    for name in sorted(written):
+        print(written[name])
+    return 0
+
+
+def _cmd_show(args) -> int:
+    from evorl_deap.experiments import folder as fs
+    from evorl_deap.experiments.policy import load_policy
+
+    folder = Path(args.run)
+    config = fs.read_config(folder)
+    summary = fs.read_summary(folder)
+    print(f"run {folder}: {config.env_id}, method {config.method}, "
+          f"{config.rewardless:.0%} rewardless, seed {config.seed}, preset {config.preset}")
+    _print_summary(summary)
+    render = folder / fs.TREE_RENDER
+    if render.exists():
+        print(render.read_text().rstrip())
+    if args.episodes < 0:
+        raise UsageError(f"--episodes must be >= 0; got {args.episodes}")
+    if args.episodes:
+        policy = load_policy(folder)
+        result = policy.rollout(args.episodes, render_mode="human" if args.render else None)
+        returns = ", ".join(f"{r:.1f}" for r in result["returns"])
+        print(f"roll-out returns: {returns} (instinct ratio {result['instinct_ratio']:.2f})")
+    return 0
+
+
+def _error(exc: BaseException) -> None:
+    text = " ".join(str(exc).split())
+    print(f"{_PROG}: error: {text}", file=sys.stderr)
+
+
+_COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "report": _cmd_report,
+             "show": _cmd_show}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``evorl-deap`` and ``python -m evorl_deap``; returns the exit status."""
+    from evorl_deap.evolution import CheckpointError, EvaluationError
+    from evorl_deap.experiments.folder import FolderError
+
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv or ["run"])
+        return _COMMANDS[args.command](args)
+    except SystemExit as exc:  # --help and --version
+        return exc.code if isinstance(exc.code, int) else 0
+    except (UsageError, FolderError, CheckpointError, ValueError, TypeError) as exc:
+        _error(exc)
+        return 2
+    except EvaluationError as exc:
+        _error(exc)
+        return 1
+    except ImportError as exc:  # e.g. rendering without pygame
+        _error(exc)
+        return 1
+    except KeyboardInterrupt:
+        print(f"\n{_PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""The report's figures, drawn with matplotlib's object API (no pyplot state, headless).
+
+Convergence curves with SEM bands per rewardless level (the paper's Figure 5), EA-only curves
+(Figure 6), the instinct ratio against the rewardless share (Figure 7), the rewardless mask
+(Figure 4), the best agent's tree (text, and a PNG where Graphviz's ``dot`` is on PATH), and a
+figure the paper lacks: where the best instinct claims which action and where it leaves the
+decision to the learner, over two state dimensions, drawn on top of the rewardless mask.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from evorl_deap.envs import make_env, plot_rewardless_mask
+from evorl_deap.experiments.results import Cell, sem
+from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, METHODS
+
+__all__ = [
+    "PLOT_DIMS",
+    "plot_convergence",
+    "plot_coverage",
+    "plot_ea_only",
+    "plot_instinct_ratio",
+    "plot_mask",
+    "render_tree_png",
+]
+
+#: The two observation dimensions drawn per env family, with their names.
+PLOT_DIMS: dict[str, tuple[tuple[int, int], tuple[str, str]]] = {
+    "CartPole": ((2, 3), ("pole angle [rad]", "pole angular velocity")),
+    "Acrobot": ((4, 5), ("joint-1 angular velocity", "joint-2 angular velocity")),
+    "MountainCar": ((0, 1), ("position", "velocity")),
+}
+
+
+def _dims(env_id: str) -> tuple[tuple[int, int], tuple[str, str]]:
+    family = env_id.split("/")[-1].split("-")[0]
+    return PLOT_DIMS.get(family, ((0, 1), ("x0", "x1")))
+
+
+def _figure(n_panels: int, width: float = 4.2, height: float = 3.2):
+    from matplotlib.figure import Figure
+
+    cols = min(n_panels, 3)
+    rows = -(-n_panels // cols)
+    fig = Figure(figsize=(width * cols, height * rows), layout="constrained")
+    axes = [fig.add_subplot(rows, cols, i + 1) for i in range(n_panels)]
+    return fig, axes
+
+
+def _band(ax, cell: Cell, label: str, color=None) -> None:
+    x, mean, spread = cell.curve()
+    (line,) = ax.plot(x, mean, label=label, color=color, linewidth=1.4)
+    ax.fill_between(x, mean - spread, mean + spread, color=line.get_color(), alpha=0.2,
+                    linewidth=0)
+
+
+def _threshold(ax, cells: list[Cell]) -> None:
+    threshold = cells[0].threshold if cells else None
+    if threshold is not None:
+        ax.axhline(threshold, color="red", linewidth=1.0, linestyle="--", label="threshold")
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_convergence(cells: dict[tuple, Cell], preset: str, env_id: str, path: Path) -> Path | None:
+    """One panel per learner method of ``env_id``, one curve (mean ± SEM band) per share."""
+    methods = [m for m in METHODS if m != "ea"
+               and any(k[:3] == (preset, env_id, m) for k in cells)]
+    if not methods:
+        return None
+    fig, axes = _figure(len(methods))
+    for ax, method in zip(axes, methods):
+        group = [c for k, c in sorted(cells.items()) if k[:3] == (preset, env_id, method)]
+        for c in group:
+            _band(ax, c, f"{c.rewardless:.0%}")
+        _threshold(ax, group)
+        ax.set_title(f"{METHOD_LABELS[method]} ({env_id})")
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel("best return (true reward)")
+        ax.legend(title="rewardless", fontsize=7, title_fontsize=7)
+    fig.suptitle(f"Convergence, mean ± SEM over trials (preset {preset})")
+    return _save(fig, path)
+
+
+def plot_ea_only(cells: dict[tuple, Cell], preset: str, path: Path) -> Path | None:
+    """EA-only per environment (mean ± SEM band); one curve: it never sees the reward mask."""
+    group = [c for k, c in sorted(cells.items()) if k[0] == preset and k[2] == "ea"]
+    if not group:
+        return None
+    fig, axes = _figure(len(group))
+    for ax, c in zip(axes, group):
+        _band(ax, c, f"EA-only ({c.n} trials)")
+        _threshold(ax, [c])
+        ax.set_title(f"EA-only ({c.env_id})")
+        ax.set_xlabel("evaluations (training episodes)")
+        ax.set_ylabel("best return")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"EA-only, mean ± SEM over trials (preset {preset})")
+    return _save(fig, path)
+
+
+def plot_instinct_ratio(cells: dict[tuple, Cell], preset: str, path: Path) -> Path | None:
+    """Final instinct ratio (population average) against the rewardless share, per env and
+    Evo-RL method, mean ± SEM over trials."""
+    keys = [k for k in cells if k[0] == preset and k[2] in EVO_METHODS]
+    envs = sorted({k[1] for k in keys})
+    if not envs:
+        return None
+    fig, axes = _figure(len(envs))
+    for ax, env_id in zip(axes, envs):
+        for method in EVO_METHODS:
+            group = sorted((c for k, c in cells.items() if k[:3] == (preset, env_id, method)),
+                           key=lambda c: c.rewardless)
+            if not group:
+                continue
+            x = [c.rewardless for c in group]
+            y = [float(c.instinct.mean()) for c in group]
+            err = [sem(c.instinct) for c in group]
+            ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=METHOD_LABELS[method])
+        ax.set_title(f"Instinct ratio ({env_id})")
+        ax.set_xlabel("rewardless share")
+        ax.set_ylabel("share of maturity steps by the instinct")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Instinct ratio vs rewardless share (preset {preset})")
+    return _save(fig, path)
+
+
+def plot_mask(env_id: str, rewardless: float, seed: int, path: Path) -> Path:
+    """The rewardless mask a run trained on (``mask_seed`` = the run seed)."""
+    dims, labels = _dims(env_id)
+    env = make_env(env_id, rewardless, mask_seed=seed)
+    try:
+        fig = plot_rewardless_mask(env, dims=dims, labels=labels)
+    finally:
+        env.close()
+    fig.suptitle(f"{env_id}: {rewardless:.0%} rewardless (seed {seed})")
+    return _save(fig, path)
+
+
+def plot_coverage(policy, path: Path, resolution: int = 80) -> Path:
+    """Where the instinct claims which action, and where the learner decides, over the env's
+    two plotted dimensions (the others held at a reset state), with the rewardless bins of
+    that same slice hashed: does evolution hand rewardless regions to the instinct?"""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch, Rectangle
+
+    from evorl_deap.experiments.policy import decision_grid
+
+    config = policy.config
+    dims, labels = _dims(config.env_id)
+    env = make_env(config.env_id, config.rewardless, mask_seed=config.seed)
+    try:
+        fill, _ = env.reset(seed=0)
+        binning, mask = env.binning, np.asarray(env.mask, dtype=bool)
+    finally:
+        env.close()
+    xe, ye = binning.cell_edges(dims[0]), binning.cell_edges(dims[1])
+    xs, ys, decision = decision_grid(policy, dims, ((xe[0], xe[-1]), (ye[0], ye[-1])), fill,
+                                     resolution)
+    gx, gy = np.meshgrid(xs, ys)
+    obs = np.tile(np.asarray(fill, dtype=np.float64), (gx.size, 1))
+    obs[:, dims[0]], obs[:, dims[1]] = gx.ravel(), gy.ravel()
+    rewardless = mask[binning.index_batch(obs)].reshape(gx.shape)
+    cx, cy = np.meshgrid((xe[:-1] + xe[1:]) / 2, (ye[:-1] + ye[1:]) / 2, indexing="ij")
+    centres = np.tile(np.asarray(fill, dtype=np.float64), (cx.size, 1))
+    centres[:, dims[0]], centres[:, dims[1]] = cx.ravel(), cy.ravel()
+    cell_flags = mask[binning.index_batch(centres)].reshape(cx.shape)
+
+    n_actions = int(policy.pset.bt_spec.n_actions) if policy.pset is not None else 0
+    palette = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2"]
+    colors = ["#ffffff"] + [palette[k % len(palette)] for k in range(n_actions)]
+    fig = Figure(figsize=(6, 5), layout="constrained")
+    ax = fig.add_subplot()
+    ax.pcolormesh(xs, ys, decision + 1, cmap=ListedColormap(colors), vmin=-0.5,
+                  vmax=n_actions + 0.5, alpha=0.6, shading="nearest")
+    hatched = [Rectangle((xe[i], ye[j]), xe[i + 1] - xe[i], ye[j + 1] - ye[j])
+               for i, j in np.argwhere(cell_flags)]
+    ax.add_collection(PatchCollection(hatched, facecolor="none", edgecolor="black",
+                                      hatch="///", linewidth=0.4))
+    ax.set_xticks(xe, minor=True)
+    ax.set_yticks(ye, minor=True)
+    ax.grid(which="minor", color="0.75", linewidth=0.4)
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    handles = [Patch(facecolor=colors[0], edgecolor="0.5", label="learner decides")]
+    handles += [Patch(facecolor=colors[k + 1], alpha=0.6, label=f"instinct: a{k}")
+                for k in range(n_actions)]
+    handles.append(Patch(facecolor="none", edgecolor="black", hatch="///", label="rewardless"))
+    ax.legend(handles=handles, fontsize=7, loc="upper right", framealpha=0.9)
+    claimed = decision >= 0
+    where = rewardless > 0
+    share_in = float(claimed[where].mean()) if where.any() else 0.0
+    share_out = float(claimed[~where].mean()) if (~where).any() else 0.0
+    ax.set_title(f"{config.env_id} {METHOD_LABELS[config.method]}, {config.rewardless:.0%} "
+                 f"rewardless (seed {config.seed})\ninstinct claims {share_in:.0%} of "
+                 f"rewardless and {share_out:.0%} of rewarded points in this slice",
+                 fontsize=9)
+    return _save(fig, path)
+
+
+def render_tree_png(dot_source: str, path: Path) -> Path | None:
+    """Render DOT source to PNG with Graphviz's ``dot``; ``None`` where it is not on PATH."""
+    exe = shutil.which("dot")
+    if exe is None:
+        return None
+    subprocess.run([exe, "-Tpng", "-o", str(path)], input=dot_source.encode(), check=True,
+                   capture_output=True, timeout=60)
+    return path
+

@@ -1,0 +1,232 @@
+"""A run folder on disk: what is written where, and how it is read back.
+
+One folder per run holds plain files a person can read and a program can load without
+unpickling code: ``config.json`` (the resolved configuration), ``logbook.csv`` and
+``logbook.jsonl`` (one row per generation), ``best_tree.txt`` (the best instinct's canonical
+text) with ``best_tree_render.txt`` (indented) and ``best_tree.dot``, ``best_learned.npz``
+(its learned state, :func:`evorl_deap.save_state`), ``summary.json`` (written last: a folder
+with a summary is a finished run) and ``checkpoint.pkl`` (for ``--resume`` only).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evorl_deap.experiments.spec import RunConfig
+
+__all__ = [
+    "CONFIG",
+    "CHECKPOINT",
+    "FolderError",
+    "LOGBOOK_CSV",
+    "LOGBOOK_JSONL",
+    "SUMMARY",
+    "find_runs",
+    "flatten_logbook",
+    "is_finished",
+    "prepare_folder",
+    "read_config",
+    "read_logbook",
+    "read_summary",
+    "write_json",
+    "write_logbook",
+]
+
+CONFIG = "config.json"
+SUMMARY = "summary.json"
+LOGBOOK_CSV = "logbook.csv"
+LOGBOOK_JSONL = "logbook.jsonl"
+CHECKPOINT = "checkpoint.pkl"
+TREE = "best_tree.txt"
+TREE_RENDER = "best_tree_render.txt"
+TREE_DOT = "best_tree.dot"
+LEARNED = "best_learned.npz"
+#: Files a run writes; ``--force`` removes exactly these before a new run.
+RUN_FILES = (CONFIG, SUMMARY, LOGBOOK_CSV, LOGBOOK_JSONL, CHECKPOINT, TREE, TREE_RENDER,
+             TREE_DOT, "best_tree.png", LEARNED)
+
+
+class FolderError(ValueError):
+    """A run folder cannot be used as asked (it holds another run, or is incomplete)."""
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready Python values from numpy scalars (NaN becomes ``None``)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: str | os.PathLike, data: Any) -> None:
+    """Write ``data`` as indented JSON, atomically (a temporary file, then a rename)."""
+    _atomic_write(Path(path), json.dumps(_plain(data), indent=2, sort_keys=True) + "\n")
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def flatten_logbook(logbook) -> list[dict[str, Any]]:
+    """One flat dict per record: the top-level columns, then ``<chapter>_<field>``."""
+    rows = []
+    for i, top in enumerate(logbook):
+        row = {k: _plain(v) for k, v in top.items()}
+        for name, chapter in sorted(logbook.chapters.items()):
+            for key, value in chapter[i].items():
+                if key not in top:
+                    row[f"{name}_{key}"] = _plain(value)
+        rows.append(row)
+    return rows
+
+
+def write_logbook(folder: str | os.PathLike, logbook) -> None:
+    """Write ``logbook.csv`` and ``logbook.jsonl`` (both rewritten whole, atomically)."""
+    folder = Path(folder)
+    rows = flatten_logbook(logbook)
+    fields: list[str] = []
+    for row in rows:
+        fields += [k for k in row if k not in fields]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    _atomic_write(folder / LOGBOOK_CSV, buf.getvalue())
+    _atomic_write(folder / LOGBOOK_JSONL,
+                  "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+
+
+def read_logbook(folder: str | os.PathLike) -> list[dict[str, Any]]:
+    """The rows of ``logbook.jsonl``."""
+    path = Path(folder) / LOGBOOK_JSONL
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def read_config(folder: str | os.PathLike) -> RunConfig:
+    """The :class:`RunConfig` of a run folder.
+
+    :raises FolderError: if there is no readable ``config.json``.
+    """
+    path = Path(folder) / CONFIG
+    try:
+        data = json.loads(path.read_text())
+        return RunConfig.from_dict(data["run"])
+    except FileNotFoundError:
+        raise FolderError(f"{folder} is not a run folder (no {CONFIG})") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise FolderError(f"{path} is not a readable run config: {exc}") from None
+
+
+def read_summary(folder: str | os.PathLike) -> dict[str, Any]:
+    """The ``summary.json`` of a finished run.
+
+    :raises FolderError: if the run has not finished.
+    """
+    path = Path(folder) / SUMMARY
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FolderError(
+            f"{folder} holds no finished run (no {SUMMARY}; resume it with --resume)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise FolderError(f"{path} is not readable: {exc}") from None
+
+
+def is_finished(folder: str | os.PathLike, config: RunConfig | None = None) -> bool:
+    """True if ``folder`` holds a finished run (of ``config``, if given)."""
+    folder = Path(folder)
+    if not (folder / SUMMARY).exists() or not (folder / CONFIG).exists():
+        return False
+    try:
+        return config is None or read_config(folder) == config
+    except FolderError:
+        return False
+
+
+def prepare_folder(folder: str | os.PathLike, config: RunConfig, *, resume: bool,
+                   force: bool) -> str:
+    """Make ``folder`` ready for ``config``; say what to do: ``"new"``, ``"resume"`` or
+    ``"done"`` (finished already, with ``resume``).
+
+    Nothing in a folder is overwritten without ``force``; with it, only the run's own files
+    (:data:`RUN_FILES`) and its ``report/`` are removed.
+
+    :raises FolderError: if the folder holds another run, or this run without ``--resume``.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise FolderError(f"output {folder} exists and is not a folder")
+    has_run = (folder / CONFIG).exists()
+    if has_run and force:
+        for name in RUN_FILES:
+            (folder / name).unlink(missing_ok=True)
+        report = folder / "report"
+        if report.is_dir():
+            for item in sorted(report.rglob("*"), reverse=True):
+                item.rmdir() if item.is_dir() else item.unlink()
+            report.rmdir()
+        has_run = False
+    if has_run:
+        old = read_config(folder)
+        if old != config:
+            raise FolderError(
+                f"output folder {folder} holds another run ({old.name}); choose another "
+                f"--out, or pass --force to replace it"
+            )
+        if not resume:
+            state = "a finished" if is_finished(folder) else "an unfinished"
+            raise FolderError(
+                f"output folder {folder} already holds {state} run of this configuration; "
+                f"pass --resume to continue it or --force to start over"
+            )
+        return "done" if is_finished(folder) else "resume"
+    if not force and folder.exists() and any(folder.iterdir()):
+        raise FolderError(
+            f"output folder {folder} is not empty and holds no run; choose another --out, "
+            f"or pass --force to write into it"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+    return "new"
+
+
+def find_runs(paths: list[str | os.PathLike]) -> list[Path]:
+    """Run folders at or below ``paths`` (folders holding a ``config.json``), sorted.
+
+    :raises FolderError: for a path that does not exist or holds no run folder.
+    """
+    found: set[Path] = set()
+    for p in paths:
+        p = Path(p)
+        if not p.exists():
+            raise FolderError(f"no such run folder: {p}")
+        hits = [p] if (p / CONFIG).exists() else [c.parent for c in p.rglob(CONFIG)]
+        hits = [h for h in hits if h.parent.name != "report"]
+        if not hits:
+            raise FolderError(f"{p} holds no run folder (no {CONFIG} at or below it)")
+        found.update(hits)
+    return sorted(found)

@@ -1,0 +1,128 @@
+"""``write_report``: finished run folders in, the paper's tables and every figure out.
+
+The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``significance.md/.csv``, the
+figures (``convergence_<preset>_<env>.png``, ``ea_only_<preset>.png``,
+``instinct_ratio_<preset>.png``, ``mask_<env>.png``, ``coverage_<env>.png``,
+``tree_<env>.txt`` and, with Graphviz, ``tree_<env>.png``) and ``report.md``, which states the
+scale (budget, trials, sizes) the numbers come from and links everything.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from evorl_deap.experiments import figures
+from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.policy import load_policy
+from evorl_deap.experiments.results import Run, load_runs, pool
+from evorl_deap.experiments.spec import METHOD_LABELS
+from evorl_deap.experiments.tables import write_tables
+
+__all__ = ["write_report"]
+
+
+def _safe(name: str) -> str:
+    return name.replace("/", "_")
+
+
+def _showcase(runs: list[Run], env_id: str) -> Run | None:
+    """The run whose agent the per-env figures show: the best Evo-RL run at the largest
+    rewardless share, else the best EA-only run."""
+    for family in ("evo", "ea"):
+        group = [r for r in runs if r.config.env_id == env_id and r.config.family == family]
+        if group:
+            top = max(r.config.rewardless for r in group)
+            return max((r for r in group if r.config.rewardless == top),
+                       key=lambda r: (r.summary["final_best"], -r.config.seed))
+    return None
+
+
+def _scale_lines(runs: list[Run], cells: dict) -> list[str]:
+    budgets = sorted({r.config.budget for r in runs})
+    trials = sorted({c.n for c in cells.values()})
+    sizes = sorted({(r.config.population_size, r.config.infancy_episodes,
+                     r.config.eval_episodes) for r in runs if r.config.family != "rl"})
+    presets = sorted({r.config.preset for r in runs})
+    lines = [
+        f"* {len(runs)} finished runs in {len(cells)} cells; trials per cell: "
+        f"{', '.join(map(str, trials))}",
+        f"* budget per run (training episodes): {', '.join(f'{b:,}' for b in budgets)} "
+        f"(the paper: 60,000)",
+        f"* preset(s): {', '.join(presets)}",
+    ]
+    if sizes:
+        lines.append("* population / infancy / maturity episodes: "
+                     + "; ".join(f"{p} / {i} / {e}" for p, i, e in sizes)
+                     + " (the paper: 30 / 10 / 100)")
+    return lines
+
+
+def write_report(paths: list[str | Path], out: str | Path,
+                 grid: dict[str, Any] | None = None) -> dict[str, Path]:
+    """Read every finished run at or below ``paths`` and write the report into ``out``.
+
+    :returns: ``{file name: path}`` of everything written.
+    :raises FolderError: if no finished run is found.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = load_runs(paths)
+    cells = pool(runs)
+    written = write_tables(cells, out, grid)
+    presets = sorted({k[0] for k in cells})
+    envs = sorted({k[1] for k in cells})
+    figs: list[tuple[str, Path]] = []
+
+    def add(title: str, path: Path | None) -> None:
+        if path is not None:
+            written[path.name] = path
+            figs.append((title, path))
+
+    for preset in presets:
+        for env_id in envs:
+            add(f"Convergence on {env_id} ({preset})", figures.plot_convergence(
+                cells, preset, env_id, out / f"convergence_{preset}_{_safe(env_id)}.png"))
+        add(f"EA-only ({preset})",
+            figures.plot_ea_only(cells, preset, out / f"ea_only_{preset}.png"))
+        add(f"Instinct ratio vs rewardless share ({preset})",
+            figures.plot_instinct_ratio(cells, preset, out / f"instinct_ratio_{preset}.png"))
+    trees: list[str] = []
+    for env_id in envs:
+        show = _showcase(runs, env_id)
+        share = max(r.config.rewardless for r in runs if r.config.env_id == env_id)
+        seed = show.config.seed if show is not None else 0
+        if show is not None and show.config.family == "evo":
+            share = show.config.rewardless
+        add(f"Rewardless mask of {env_id} at {share:.0%}",
+            figures.plot_mask(env_id, share, seed, out / f"mask_{_safe(env_id)}.png"))
+        if show is None:
+            continue
+        policy = load_policy(show.folder)
+        add(f"Instinct coverage over the mask: {show.config.name}",
+            figures.plot_coverage(policy, out / f"coverage_{_safe(env_id)}.png"))
+        tree_txt = out / f"tree_{_safe(env_id)}.txt"
+        render = (show.folder / fs.TREE_RENDER).read_text()
+        tree_txt.write_text(f"# {show.config.name}: final best {show.summary['final_best']:.2f}"
+                            f"\n{show.summary['best_tree']}\n\n{render}")
+        written[tree_txt.name] = tree_txt
+        png = figures.render_tree_png((show.folder / fs.TREE_DOT).read_text(),
+                                      out / f"tree_{_safe(env_id)}.png")
+        add(f"Best tree of {show.config.name}", png)
+        trees.append(f"**{env_id}** ({METHOD_LABELS[show.config.method]}, "
+                     f"{show.config.rewardless:.0%} rewardless, seed {show.config.seed}): "
+                     f"`{show.summary['best_tree']}` (see `{tree_txt.name}`)")
+
+    parts = ["# evorl-deap report", "", *_scale_lines(runs, cells), ""]
+    for name in ("table1.md", "table2.md", "significance.md"):
+        if name in written:
+            parts += [written[name].read_text(), ""]
+    parts += ["✓ solved (mean final value reaches the reward threshold), ✗ not solved; "
+              "`@ N`: training episodes until the mean curve first reached the threshold. "
+              "EA-only ignores the reward mask, so its runs fill every row.", ""]
+    if trees:
+        parts += ["### Best instincts", "", *[f"* {t}" for t in trees], ""]
+    parts += ["### Figures", ""] + [f"* [{t}]({p.name})" for t, p in figs]
+    (out / "report.md").write_text("\n".join(parts) + "\n")
+    written["report.md"] = out / "report.md"
+    return written

@@ -1,0 +1,129 @@
+"""Finished runs read back and pooled over trials: the numbers tables and figures share.
+
+A :class:`Cell` pools the trials (seeds) of one (preset, env, method, rewardless share). Its
+final value per trial is the best fitness of the last generation (RL-only: the last greedy
+evaluation), as in the paper's tables; its curve is the mean over trials of the per-generation
+best, with the standard error of the mean (SEM = sample standard deviation / sqrt(trials)).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.spec import RunConfig
+
+__all__ = ["Cell", "Run", "load_runs", "pool", "sem"]
+
+
+@dataclass
+class Run:
+    """One finished run folder."""
+
+    folder: Path
+    config: RunConfig
+    summary: dict[str, Any]
+    rows: list[dict[str, Any]]
+
+
+def load_runs(paths: list[str | Path]) -> list[Run]:
+    """Every finished run at or below ``paths``; unfinished folders are left out.
+
+    :raises FolderError: if a path does not exist, holds no run, or no run has finished.
+    """
+    runs = []
+    folders = fs.find_runs(paths)
+    for f in folders:
+        if not fs.is_finished(f):
+            continue
+        runs.append(Run(f, fs.read_config(f), fs.read_summary(f), fs.read_logbook(f)))
+    if not runs:
+        raise fs.FolderError(
+            f"none of the {len(folders)} run folder(s) found has finished; finish them with "
+            f"--resume"
+        )
+    return runs
+
+
+def sem(values) -> float:
+    """Standard error of the mean (0.0 for a single value)."""
+    v = np.asarray(values, dtype=np.float64)
+    return float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+
+
+@dataclass
+class Cell:
+    """The trials of one (preset, env, method, rewardless share)."""
+
+    preset: str
+    env_id: str
+    method: str
+    rewardless: float
+    runs: list[Run] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return len(self.runs)
+
+    @property
+    def finals(self) -> np.ndarray:
+        return np.array([r.summary["final_best"] for r in self.runs], dtype=np.float64)
+
+    @property
+    def instinct(self) -> np.ndarray:
+        """Final population-average instinct ratio per trial."""
+        return np.array([r.summary.get("final_instinct_ratio") or 0.0 for r in self.runs])
+
+    @property
+    def mean(self) -> float:
+        return float(self.finals.mean())
+
+    @property
+    def sem(self) -> float:
+        return sem(self.finals)
+
+    @property
+    def threshold(self) -> float | None:
+        return self.runs[0].summary.get("reward_threshold")
+
+    def curve(self, column: str = "fitness_max") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(episodes, mean, sem)`` over trials, per logbook row (cut to the shortest run)."""
+        length = min(len(r.rows) for r in self.runs)
+        values = np.array([[row.get(column) or 0.0 for row in r.rows[:length]]
+                           for r in self.runs], dtype=np.float64)
+        episodes = np.array([row["episodes"] for row in self.runs[0].rows[:length]])
+        n = values.shape[0]
+        spread = values.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.zeros(length)
+        return episodes, values.mean(axis=0), spread
+
+    @property
+    def solved(self) -> bool:
+        """The paper's "solved": the mean final value reaches the reward threshold."""
+        return self.threshold is not None and self.mean >= self.threshold
+
+    @property
+    def solved_at(self) -> int | None:
+        """Training episodes at which the mean curve first reaches the threshold (``@N``)."""
+        if self.threshold is None:
+            return None
+        episodes, mean, _ = self.curve()
+        hit = np.nonzero(mean >= self.threshold)[0]
+        return int(episodes[hit[0]]) if hit.size else None
+
+
+def pool(runs: list[Run]) -> dict[tuple[str, str, str, float], Cell]:
+    """Cells keyed by ``(preset, env_id, method, rewardless)``, trials sorted by seed."""
+    cells: dict[tuple, Cell] = {}
+    grouped: dict[tuple, list[Run]] = defaultdict(list)
+    for r in runs:
+        c = r.config
+        grouped[(c.preset, c.env_id, c.method, round(c.rewardless, 6))].append(r)
+    for key, members in sorted(grouped.items()):
+        cells[key] = Cell(*key, runs=sorted(members, key=lambda r: r.config.seed))
+    return cells

@@ -1,0 +1,236 @@
+"""What one experiment run is, and the paper's grid of them.
+
+A :class:`RunConfig` is one configuration (environment, method, rewardless share, seed, budget,
+sizes, preset), validated on construction so the CLI can turn any bad value into one line. The
+paper's grid (envs x rewardless shares x methods x trials) ships as ``grid.json`` beside this
+module; :func:`expand_grid` turns it, scaled and filtered, into run configurations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from evorl_deap.evolution import PRESETS
+
+__all__ = [
+    "DEFAULT_BUDGET",
+    "EVO_METHODS",
+    "METHODS",
+    "METHOD_LABELS",
+    "RL_METHODS",
+    "RunConfig",
+    "expand_grid",
+    "load_grid",
+]
+
+#: Every method: ``ea`` (EA-only), RL-only learners and their Evo-RL versions.
+METHODS: tuple[str, ...] = ("ea", "q", "eq", "dqn", "edqn", "ppo", "eppo")
+#: RL-only method -> its learner name.
+RL_METHODS: dict[str, str] = {"q": "q", "dqn": "dqn", "ppo": "ppo"}
+#: Evo-RL method -> its learner name.
+EVO_METHODS: dict[str, str] = {"eq": "q", "edqn": "dqn", "eppo": "ppo"}
+#: How reports name the methods (the paper's column titles).
+METHOD_LABELS: dict[str, str] = {
+    "ea": "EA-only", "q": "Q-learning", "eq": "eQ-learning", "dqn": "DQN", "edqn": "eDQN",
+    "ppo": "PPO", "eppo": "ePPO",
+}
+
+
+#: Training episodes of the no-argument ``evorl-deap run``: the paper's 60,000 (200 generations
+#: of 30 agents with 10 infancy episodes) of eQ-learning on CartPole-v0, which took 1 min 56 s on
+#: 2 cores with the population-batched evaluation (measured 2026-12-12).
+DEFAULT_BUDGET = 60_000
+
+
+def _check_int(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run: everything that decides its result (workers and output folders do not).
+
+    :param env_id: a registered gymnasium id.
+    :param method: one of :data:`METHODS`.
+    :param rewardless: share of rewardless state bins during training, in [0, 1].
+    :param seed: the run seed (also chooses the rewardless bins).
+    :param budget: training episodes (EA-only counts one per evaluation, as the paper does).
+    :param population_size: individuals per generation (Evo-RL and EA-only).
+    :param infancy_episodes: training episodes per individual and generation (Evo-RL).
+    :param eval_episodes: greedy episodes on the true reward that make a fitness.
+    :param preset: ``"paper"`` or ``"default"`` (see :data:`evorl_deap.PRESETS`).
+    :param generations: cap on generations after generation 0 (``None``: the budget decides).
+    """
+
+    env_id: str = "CartPole-v0"
+    method: str = "eq"
+    rewardless: float = 0.3
+    seed: int = 0
+    budget: int = DEFAULT_BUDGET
+    population_size: int = 30
+    infancy_episodes: int = 10
+    eval_episodes: int = 100
+    preset: str = "default"
+    generations: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")
+        if not isinstance(self.env_id, str) or self.env_id not in gym.registry:
+            raise ValueError(f"unknown env id {self.env_id!r} (not registered in gymnasium)")
+        if isinstance(self.rewardless, bool) or not isinstance(self.rewardless, (int, float)) \
+                or not 0.0 <= self.rewardless <= 1.0:
+            raise ValueError(f"rewardless fraction must be in [0, 1]; got {self.rewardless!r}")
+        object.__setattr__(self, "rewardless", float(self.rewardless))
+        _check_int("seed", self.seed, 0)
+        _check_int("budget", self.budget, 1)
+        _check_int("population", self.population_size, 2)
+        _check_int("infancy episodes", self.infancy_episodes, 1)
+        _check_int("eval episodes", self.eval_episodes, 1)
+        if self.generations is not None:
+            _check_int("generations", self.generations, 0)
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {self.preset!r}")
+        if self.budget < self.generation_cost:
+            raise ValueError(
+                f"budget {self.budget} cannot fit one generation of method {self.method} "
+                f"({self.generation_cost} training episodes); raise it or shrink the population"
+            )
+
+    @property
+    def family(self) -> str:
+        """``"ea"``, ``"rl"`` or ``"evo"``."""
+        return "ea" if self.method == "ea" else "rl" if self.method in RL_METHODS else "evo"
+
+    @property
+    def learner(self) -> str | None:
+        """The learner name (``"q"``, ``"dqn"``, ``"ppo"``), ``None`` for EA-only."""
+        return RL_METHODS.get(self.method) or EVO_METHODS.get(self.method)
+
+    @property
+    def generation_cost(self) -> int:
+        """Training episodes of one generation (RL-only: of one evaluation point)."""
+        if self.family == "ea":
+            return self.population_size
+        return self.population_size * self.infancy_episodes
+
+    @property
+    def ngen(self) -> int:
+        """Generations after generation 0 that the budget allows (and the cap keeps)."""
+        n = self.budget // self.generation_cost - 1
+        return n if self.generations is None else min(n, self.generations)
+
+    @property
+    def name(self) -> str:
+        """A folder name that identifies the run within a grid."""
+        return (f"{self.env_id}-{self.method}-r{round(self.rewardless * 100):02d}-"
+                f"{self.preset}-s{self.seed}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunConfig:
+        """The inverse of :meth:`to_dict`; unknown keys are a ValueError."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown run config key(s) {unknown}; allowed: {sorted(names)}")
+        return cls(**data)
+
+
+def load_grid(path: str | Path | None = None) -> dict[str, Any]:
+    """The grid spec: the shipped paper grid, or a JSON file of the same shape."""
+    if path is None:
+        text = resources.files("evorl_deap.experiments").joinpath("grid.json").read_text()
+    else:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ValueError(f"cannot read grid spec {path}: {exc.strerror}") from None
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"grid spec {path} is not valid JSON: {exc}") from None
+    for key in ("budget", "trials", "methods", "envs"):
+        if key not in spec:
+            raise ValueError(f"grid spec {path or 'grid.json'} lacks the key {key!r}")
+    return spec
+
+
+def _pick(name: str, wanted: list | None, allowed: list) -> list:
+    if wanted is None:
+        return list(allowed)
+    bad = [w for w in wanted if w not in allowed]
+    if bad:
+        raise ValueError(f"{name} {bad} not in the grid; allowed: {', '.join(map(str, allowed))}")
+    return [a for a in allowed if a in wanted]
+
+
+def expand_grid(
+    spec: dict[str, Any] | None = None,
+    *,
+    scale: float = 1.0,
+    trials: int | None = None,
+    envs: list[str] | None = None,
+    methods: list[str] | None = None,
+    fractions: list[float] | None = None,
+    preset: str = "paper",
+    population_size: int | None = None,
+    infancy_episodes: int | None = None,
+    eval_episodes: int | None = None,
+) -> list[RunConfig]:
+    """The runs of a grid, in a fixed order (env, fraction, method, trial).
+
+    EA-only never trains a learner, so the rewardless share cannot change it: it runs once per
+    trial at share 0 and reports show those runs in every row.
+
+    :param scale: fraction of the grid's budget, in (0, 1].
+    :param trials: trials per cell (default: the grid's); trial ``t`` uses seed ``t``.
+    :param envs: keep only these env ids; ``methods`` and ``fractions`` likewise.
+    :param fractions: rewardless shares to keep (each env keeps those it has).
+    """
+    spec = load_grid() if spec is None else spec
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
+            or not (0.0 < scale <= 1.0) or math.isnan(scale):
+        raise ValueError(f"scale must be in (0, 1]; got {scale!r}")
+    trials = spec["trials"] if trials is None else _check_int("trials", trials, 1)
+    env_ids = _pick("envs", envs, list(spec["envs"]))
+    chosen = _pick("methods", methods, list(spec["methods"]))
+    if fractions is not None:
+        for f in fractions:
+            if not 0.0 <= f <= 1.0:
+                raise ValueError(f"rewardless fraction must be in [0, 1]; got {f!r}")
+    sizes = {
+        "population_size": population_size or spec.get("population_size", 30),
+        "infancy_episodes": infancy_episodes or spec.get("infancy_episodes", 10),
+        "eval_episodes": eval_episodes or spec.get("eval_episodes", 100),
+    }
+    budget = max(int(round(spec["budget"] * scale)), 1)
+    runs: list[RunConfig] = []
+    for env_id in env_ids:
+        shares = [float(f) for f in spec["envs"][env_id]]
+        if fractions is not None:
+            shares = [f for f in shares if any(math.isclose(f, w) for w in fractions)]
+        for share in shares:
+            for method in chosen:
+                if method == "ea" and share != shares[0]:
+                    continue
+                for t in range(trials):
+                    runs.append(RunConfig(
+                        env_id=env_id, method=method, rewardless=0.0 if method == "ea" else share,
+                        seed=t, budget=budget, preset=preset, **sizes,
+                    ))
+    if not runs:
+        raise ValueError("the grid selection holds no runs; check --envs, --methods, --fractions")
+    return runs

@@ -1,0 +1,186 @@
+"""The paper's Tables 1-2 from pooled runs, as Markdown and CSV, with significance tests.
+
+A cell reads ``mean ± SEM``, then ``@ N`` (training episodes until the mean curve reached the
+reward threshold) and a mark: ✓ solved (the paper's blue), ✗ not solved (red); solved means are
+bold. EA-only never trains on the rewardless reward, so its runs (share 0) fill every row.
+The paper claims significance without a test; here each Evo-RL cell is compared with its
+RL-only and its EA-only cell by a two-sided Mann-Whitney U test over the trials' final values
+(``scipy.stats.mannwhitneyu``; no normality assumed).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+from scipy import stats
+
+from evorl_deap.experiments.results import Cell
+from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
+
+__all__ = ["format_cell", "row_keys", "significance", "table_rows", "write_tables"]
+
+#: Evo-RL method -> its RL-only counterpart.
+COUNTERPART = {evo: learner for evo, learner in EVO_METHODS.items()}
+
+
+def format_cell(cell: Cell | None) -> str:
+    """The paper's cell text: ``**196.3** ± 0.3 @ 10,800 ✓`` or ``140.9 ± 20.2 ✗``."""
+    if cell is None:
+        return "n/a"
+    if cell.solved:
+        at = cell.solved_at
+        where = f" @ {at:,}" if at is not None else ""
+        return f"**{cell.mean:.1f}** ± {cell.sem:.1f}{where} ✓"
+    return f"{cell.mean:.1f} ± {cell.sem:.1f} ✗"
+
+
+def row_keys(cells: dict[tuple, Cell]) -> list[tuple[str, str, float]]:
+    """The table rows ``(preset, env_id, rewardless)``: every share any learner ran at
+    (only share 0 where EA-only ran alone)."""
+    keys = {(p, e, r) for (p, e, m, r) in cells if m != "ea"}
+    for p, e, m, r in cells:
+        if m == "ea" and not any(k[0] == p and k[1] == e for k in keys):
+            keys.add((p, e, r))
+    return sorted(keys)
+
+
+def lookup(cells: dict[tuple, Cell], preset: str, env_id: str, method: str,
+           rewardless: float) -> Cell | None:
+    """The cell of a table position; EA-only's is the same in every row of an env."""
+    if method == "ea":
+        found = [c for (p, e, m, _), c in cells.items() if (p, e, m) == (preset, env_id, "ea")]
+        return found[0] if found else None
+    return cells.get((preset, env_id, method, rewardless))
+
+
+def table_rows(cells: dict[tuple, Cell], methods: list[str]) -> list[dict[str, Any]]:
+    """Long-format rows of one table: one per (preset, env, share, method)."""
+    rows = []
+    for preset, env_id, share in row_keys(cells):
+        for method in methods:
+            cell = lookup(cells, preset, env_id, method, share)
+            rows.append({
+                "preset": preset, "env_id": env_id, "rewardless": share, "method": method,
+                "n": cell.n if cell else 0,
+                "mean": round(cell.mean, 4) if cell else None,
+                "sem": round(cell.sem, 4) if cell else None,
+                "solved": cell.solved if cell else None,
+                "solved_at": cell.solved_at if cell else None,
+                "cell": format_cell(cell),
+            })
+    return rows
+
+
+def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
+    if a is None or b is None:
+        return None
+    out: dict[str, Any] = {"mean_a": round(a.mean, 4), "mean_b": round(b.mean, 4),
+                           "n_a": a.n, "n_b": b.n, "u": None, "p": None, "significant": None}
+    if a.n >= 2 and b.n >= 2:
+        res = stats.mannwhitneyu(a.finals, b.finals, alternative="two-sided")
+        p = float(res.pvalue)
+        out.update(u=float(res.statistic), p=None if math.isnan(p) else round(p, 6))
+        out["significant"] = out["p"] is not None and out["p"] < 0.05
+    return out
+
+
+def significance(cells: dict[tuple, Cell]) -> list[dict[str, Any]]:
+    """Evo-RL vs RL-only and Evo-RL vs EA-only, per (preset, env, share)."""
+    rows = []
+    for preset, env_id, share in row_keys(cells):
+        for evo, rl in COUNTERPART.items():
+            a = lookup(cells, preset, env_id, evo, share)
+            for other in (rl, "ea"):
+                res = _test(a, lookup(cells, preset, env_id, other, share))
+                if res is not None:
+                    rows.append({"preset": preset, "env_id": env_id, "rewardless": share,
+                                 "comparison": f"{evo} vs {other}", **res})
+    return rows
+
+
+def _csv(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return ""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def _display(rows: list[dict[str, Any]], methods: list[str]) -> list[list[str]]:
+    """The table as people read it: a header, then one line per (preset, env, share)."""
+    grid = [["Preset", "Environment", "Rewardless"] + [METHOD_LABELS[m] for m in methods]]
+    for i in range(0, len(rows), len(methods)):
+        group = rows[i:i + len(methods)]
+        first = group[0]
+        grid.append([first["preset"], first["env_id"], f"{first['rewardless']:.0%}"]
+                    + [r["cell"] for r in group])
+    return grid
+
+
+def _markdown(title: str, grid: list[list[str]]) -> str:
+    lines = [f"### {title}", "", "| " + " | ".join(grid[0]) + " |", "|" + "---|" * len(grid[0])]
+    lines += ["| " + " | ".join(row) + " |" for row in grid[1:]]
+    return "\n".join(lines) + "\n"
+
+
+def _display_csv(grid: list[list[str]]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(grid)
+    return buf.getvalue()
+
+
+def _p_text(row: dict[str, Any]) -> str:
+    if row["p"] is None:
+        return "n/a (needs 2+ trials each)"
+    return f"{row['p']:.4f}" + (" *" if row["significant"] else "")
+
+
+def write_tables(cells: dict[tuple, Cell], out: str | Path,
+                 grid: dict[str, Any] | None = None) -> dict[str, Path]:
+    """Write every table of the grid spec that has runs, and the significance table.
+
+    Each table is written three ways: ``<name>.md`` (Markdown), ``<name>.csv`` (one row per
+    cell, with the numbers) and ``<name>_display.csv`` (the Markdown's grid, for e.g. a
+    Sphinx ``csv-table``).
+
+    :returns: ``{name: path}`` of the files written (``table1.md``, ``table1.csv``, ...).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    grid = load_grid() if grid is None else grid
+    present = {m for (_, _, m, _) in cells}
+    written: dict[str, Path] = {}
+    for spec in grid.get("tables", []):
+        methods = list(spec["methods"])
+        if not present & set(methods):
+            continue
+        rows = table_rows(cells, methods)
+        display = _display(rows, methods)
+        files = {f"{spec['name']}.md": _markdown(spec["title"], display),
+                 f"{spec['name']}.csv": _csv(rows),
+                 f"{spec['name']}_display.csv": _display_csv(display)}
+        for name, text in files.items():
+            (out / name).write_text(text)
+            written[name] = out / name
+    sig = significance(cells)
+    display = [["Preset", "Environment", "Rewardless", "Comparison", "Mean A", "Mean B", "p"]]
+    for r in sig:
+        a, b = r["comparison"].split(" vs ")
+        display.append([r["preset"], r["env_id"], f"{r['rewardless']:.0%}",
+                        f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}", f"{r['mean_a']:.1f}",
+                        f"{r['mean_b']:.1f}", _p_text(r)])
+    title = "Significance (two-sided Mann-Whitney U over trials' final values)"
+    files = {"significance.md": _markdown(title, display), "significance.csv": _csv(sig),
+             "significance_display.csv": _display_csv(display)}
+    if not sig:
+        files["significance.md"] += "\nNo Evo-RL cell has an RL-only or EA-only counterpart.\n"
+    for name, text in files.items():
+        (out / name).write_text(text)
+        written[name] = out / name
+    return written

@@ -1,0 +1,109 @@
+"""RunConfig validation and the paper's grid (evorl_deap/experiments/spec.py)."""
+
+from __future__ import annotations
+
+import pickle
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evorl_deap.experiments.spec import METHODS, RunConfig, expand_grid, load_grid
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"env_id": "Nope-v0"}, "unknown env id"),
+    ({"method": "sarsa"}, "method must be one of"),
+    ({"rewardless": 1.5}, "rewardless fraction must be in [0, 1]"),
+    ({"rewardless": -0.1}, "rewardless fraction must be in [0, 1]"),
+    ({"seed": -1}, "seed must be an integer"),
+    ({"budget": 0}, "budget must be an integer"),
+    ({"budget": 299}, "cannot fit one generation"),
+    ({"population_size": 1}, "population must be an integer >= 2"),
+    ({"infancy_episodes": 0}, "infancy episodes"),
+    ({"eval_episodes": 0}, "eval episodes"),
+    ({"preset": "fast"}, "preset must be one of"),
+    ({"generations": -1}, "generations must be an integer"),
+])
+def test_bad_config_names_the_argument(kwargs, words):
+    with pytest.raises(ValueError, match=words.replace("[", r"\[").replace("]", r"\]")):
+        RunConfig(**kwargs)
+
+
+@pytest.mark.parametrize("method, cost, family", [
+    ("ea", 30, "ea"), ("q", 300, "rl"), ("eq", 300, "evo"), ("dqn", 300, "rl"),
+    ("edqn", 300, "evo"), ("ppo", 300, "rl"), ("eppo", 300, "evo"),
+])
+def test_generation_cost_and_family(method, cost, family):
+    config = RunConfig(method=method, budget=3000)
+    assert config.generation_cost == cost
+    assert config.family == family
+    assert config.ngen == 3000 // cost - 1
+
+
+def test_generations_caps_ngen():
+    assert RunConfig(budget=3000, generations=2).ngen == 2
+    assert RunConfig(budget=3000, generations=50).ngen == 9
+
+
+@settings(max_examples=30, deadline=None)
+@given(method=st.sampled_from(METHODS), share=st.floats(0, 1), seed=st.integers(0, 10**6),
+       budget=st.integers(300, 10**6))
+def test_dict_and_pickle_round_trip(method, share, seed, budget):
+    config = RunConfig(method=method, rewardless=share, seed=seed, budget=budget)
+    assert RunConfig.from_dict(config.to_dict()) == config
+    assert pickle.loads(pickle.dumps(config)) == config
+
+
+def test_from_dict_refuses_unknown_keys():
+    with pytest.raises(ValueError, match="unknown run config key"):
+        RunConfig.from_dict({**RunConfig().to_dict(), "colour": "blue"})
+
+
+def test_paper_grid_size():
+    runs = expand_grid()
+    # CartPole and Acrobot: 6 shares, MountainCar: 4; six learner methods per share, EA-only
+    # once per env; 10 trials.
+    assert len(runs) == (6 + 6 + 4) * 6 * 10 + 3 * 10
+    assert {r.budget for r in runs} == {60_000}
+    assert {r.preset for r in runs} == {"paper"}
+    assert len({r.name for r in runs}) == len(runs)
+    assert all(r.rewardless == 0.0 for r in runs if r.method == "ea")
+
+
+def test_grid_selection_and_scale():
+    runs = expand_grid(scale=0.1, trials=2, envs=["MountainCar-v0"], methods=["eq", "ea"],
+                       fractions=[0.0, 0.3, 0.5], preset="default")
+    assert [(r.method, r.rewardless, r.seed) for r in runs] == [
+        ("ea", 0.0, 0), ("ea", 0.0, 1), ("eq", 0.0, 0), ("eq", 0.0, 1),
+        ("eq", 0.3, 0), ("eq", 0.3, 1),
+    ]
+    assert {r.budget for r in runs} == {6000}
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"scale": 0.0}, "scale must be in"),
+    ({"scale": 1.5}, "scale must be in"),
+    ({"envs": ["Pong-v5"]}, "envs"),
+    ({"methods": ["sarsa"]}, "methods"),
+    ({"fractions": [2.0]}, "rewardless fraction"),
+    ({"fractions": [0.77]}, "holds no runs"),
+    ({"trials": 0}, "trials must be"),
+    ({"scale": 0.001}, "cannot fit one generation"),
+])
+def test_bad_grid_selection(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        expand_grid(**kwargs)
+
+
+def test_load_grid_errors(tmp_path):
+    with pytest.raises(ValueError, match="cannot read grid spec"):
+        load_grid(tmp_path / "missing.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_grid(bad)
+    partial = tmp_path / "partial.json"
+    partial.write_text('{"budget": 10}')
+    with pytest.raises(ValueError, match="lacks the key 'trials'"):
+        load_grid(partial)

@@ -1,0 +1,174 @@
+"""The ``evorl-deap`` command (evorl_deap/cli.py): runs, reports, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from evorl_deap.cli import main
+from evorl_deap.experiments import folder as fs
+
+TINY = ["--population", "4", "--infancy", "1", "--eval-episodes", "2", "--budget", "12",
+        "--workers", "1", "--quiet"]
+
+
+def run_cli(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "run"
+    assert main(["run", *TINY, "--out", str(out)]) == 0
+    return out
+
+
+def test_run_writes_folder_and_report(finished_run):
+    names = {p.name for p in finished_run.iterdir()}
+    assert {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.TREE,
+            fs.LEARNED, "report"} <= names
+    summary = json.loads((finished_run / fs.SUMMARY).read_text())
+    assert (summary["env_id"], summary["method"], summary["rewardless"]) == \
+        ("CartPole-v0", "eq", 0.3)
+    report = finished_run / "report"
+    assert {"report.md", "table1.md", "table1.csv", "convergence_default_CartPole-v0.png",
+            "coverage_CartPole-v0.png", "mask_CartPole-v0.png"} <= {p.name for p in
+                                                                   report.iterdir()}
+
+
+def test_show_prints_summary_and_tree(finished_run, capsys):
+    code, out, _ = run_cli(capsys, "show", finished_run, "--episodes", "2")
+    assert code == 0
+    tree = (finished_run / fs.TREE).read_text().strip()
+    assert f"best instinct: {tree}" in out
+    assert (finished_run / fs.TREE_RENDER).read_text().strip() in out
+    assert "roll-out returns:" in out
+
+
+def test_report_command(finished_run, tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "report", finished_run, "--out", tmp_path / "rep")
+    assert code == 0
+    assert str(tmp_path / "rep" / "report.md") in out
+    assert (tmp_path / "rep" / "table1.csv").exists()
+
+
+def test_force_replaces_and_resume_of_finished_is_a_no_op(finished_run, tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["run", *TINY, "--out", str(out), "--no-report"]) == 0
+    before = (out / fs.SUMMARY).read_text()
+    assert main(["run", *TINY, "--out", str(out), "--no-report", "--resume"]) == 0
+    assert (out / fs.SUMMARY).read_text() == before
+    assert main(["run", *TINY, "--seed", "4", "--out", str(out), "--no-report",
+                 "--force"]) == 0
+    assert json.loads((out / fs.SUMMARY).read_text())["seed"] == 4
+    capsys.readouterr()
+
+
+BAD = [
+    (["run", "--env", "Nope-v0"], "unknown env id 'Nope-v0'"),
+    (["run", "--method", "sarsa"], "argument --method: invalid choice"),
+    (["run", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+    (["run", "--rewardless", "1.5"], "argument --rewardless: must be in [0, 1]"),
+    (["run", "--rewardless", "-0.1"], "must be in [0, 1]"),
+    (["run", "--rewardless", "lots"], "not a number"),
+    (["run", "--budget", "100"], "cannot fit one generation"),
+    (["run", "--budget", "0"], "argument --budget: must be >= 1"),
+    (["run", "--population", "1", "--budget", "100"], "population must be an integer >= 2"),
+    (["run", "--generations", "-2"], "--generations must be >= 0"),
+    (["frobnicate"], "invalid choice: 'frobnicate'"),
+    (["reproduce", "--scale", "0"], "argument --scale: must be in (0, 1]"),
+    (["reproduce", "--envs", "Pong-v5"], "envs ['Pong-v5'] not in the grid"),
+    (["reproduce", "--methods", "sarsa"], "invalid choice: 'sarsa'"),
+    (["reproduce", "--fractions", "2"], "must be in [0, 1]"),
+    (["reproduce", "--scale", "0.00001"], "cannot fit one generation"),
+    (["reproduce", "--spec", "/nonexistent/grid.json"], "cannot read grid spec"),
+    (["report", "/nonexistent/run"], "no such run folder"),
+    (["show", "/nonexistent/run"], "not a run folder"),
+]
+
+
+@pytest.mark.parametrize("argv, words", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input_is_one_line(argv, words, capsys):
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("evorl-deap: error: ")
+    assert words in lines[0]
+    assert "Traceback" not in err + out
+
+
+def test_folder_of_another_run_is_refused_untouched(finished_run, capsys):
+    before = {p.name: p.stat().st_mtime_ns for p in finished_run.iterdir()}
+    for extra, words in ((["--seed", "9"], "holds another run"),
+                         ([], "already holds a finished run")):
+        code, _, err = run_cli(capsys, "run", *TINY, *extra, "--out", finished_run)
+        assert code == 2 and len(err.strip().splitlines()) == 1 and words in err
+    assert before == {p.name: p.stat().st_mtime_ns for p in finished_run.iterdir()}
+
+
+def test_show_of_unfinished_run(tmp_path, capsys):
+    from evorl_deap.experiments.spec import RunConfig
+
+    fs.write_json(tmp_path / fs.CONFIG, {"run": RunConfig().to_dict()})
+    code, _, err = run_cli(capsys, "show", tmp_path)
+    assert code == 2 and "no finished run" in err and len(err.strip().splitlines()) == 1
+
+
+def test_reproduce_skips_finished_runs(tmp_path, capsys):
+    argv = ["reproduce", "--envs", "CartPole-v0", "--methods", "eq", "q", "--fractions", "0",
+            "0.3", "--trials", "1", "--scale", "0.0002", "--population", "4", "--infancy", "1",
+            "--eval-episodes", "2", "--preset", "default", "--out", tmp_path / "grid",
+            "--quiet"]
+    code, out, _ = run_cli(capsys, *argv)
+    assert code == 0
+    assert "reproduce: 4 run, 0 skipped as finished" in out
+    runs = sorted(p.name for p in (tmp_path / "grid").iterdir() if p.name != "report")
+    assert runs == ["CartPole-v0-eq-r00-default-s0", "CartPole-v0-eq-r30-default-s0",
+                    "CartPole-v0-q-r00-default-s0", "CartPole-v0-q-r30-default-s0"]
+    stamp = (tmp_path / "grid" / runs[0] / fs.SUMMARY).stat().st_mtime_ns
+    code, out, _ = run_cli(capsys, *argv)
+    assert code == 0
+    assert "reproduce: 0 run, 4 skipped as finished" in out
+    assert (tmp_path / "grid" / runs[0] / fs.SUMMARY).stat().st_mtime_ns == stamp
+    assert (tmp_path / "grid" / "report" / "significance.csv").exists()
+
+
+def test_ctrl_c_leaves_a_resumable_run(tmp_path):
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "evorl_deap", "run", "--population", "4", "--infancy", "1",
+            "--eval-episodes", "2", "--budget", "40000", "--workers", "2", "--quiet",
+            "--out", str(out)]
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    deadline = time.monotonic() + 60
+    while not (out / fs.CHECKPOINT).exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert (out / fs.CHECKPOINT).exists(), proc.communicate(timeout=5)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr.decode()
+    text = stderr.decode()
+    assert "Traceback" not in text
+    assert "resumable" in text and "--resume" in text
+    assert not fs.is_finished(out)
+    assert fs.read_logbook(out)  # generations so far are on disk
+    code = subprocess.run(argv[:-2] + ["--out", str(out)], capture_output=True, env=env,
+                          timeout=60)
+    assert code.returncode == 2 and b"pass --resume" in code.stderr
+
+
+def test_module_entry_point_help():
+    done = subprocess.run([sys.executable, "-m", "evorl_deap", "--help"], capture_output=True,
+                          timeout=60)
+    assert done.returncode == 0
+    for command in (b"run", b"reproduce", b"report", b"show"):
+        assert command in done.stdout

@@ -1,0 +1,36 @@
+"""The documentation builds with warnings as errors, and its results page is real."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+
+
+def test_docs_build_warning_free(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS),
+         str(tmp_path / "html")],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    for page in ("index", "tutorial", "concepts", "compose", "ray", "cli", "api", "results"):
+        assert (tmp_path / "html" / f"{page}.html").exists()
+    api = (tmp_path / "html" / "api.html").read_text()
+    for name in ("make_toolbox", "ea_evorl", "RewardlessStates", "RunConfig", "load_policy"):
+        assert name in api
+
+
+def test_results_page_comes_from_a_real_run():
+    results = DOCS / "results"
+    text = (DOCS / "results.rst").read_text()
+    assert "scale" in text and "trials" in text
+    with open(results / "table1.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and all(int(r["n"]) >= 1 for r in rows if r["mean"])
+    for png in results.glob("*.png"):
+        assert png.name in text, f"{png.name} is not shown on the results page"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
