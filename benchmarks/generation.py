@@ -20,6 +20,7 @@ import json
 import os
 import sys
 import time
+from functools import partial
 
 import gymnasium as gym
 import numpy as np
@@ -28,6 +29,7 @@ from deap import creator, gp
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from evorl_deap import QLearner, RewardlessStates, compile_bt, make_pset  # noqa: E402
+from evorl_deap.evolution.batched import evaluate_population  # noqa: E402
 from evorl_deap.evolution.evaluate import evaluate  # noqa: E402
 from evorl_deap.evolution.loop import _evaluate_all  # noqa: E402
 from evorl_deap.evolution.parallel import ProcessMap  # noqa: E402
@@ -105,11 +107,14 @@ def reference_generation(population, pset, rewardless, infancy, maturity, seed,
 
 
 class _Toolbox:
-    """The two toolbox entries ``_evaluate_all`` uses."""
+    """The toolbox entries ``_evaluate_all`` uses: ``evaluate``, ``map`` and, for the
+    population-batched path, ``evaluate_population``."""
 
-    def __init__(self, evaluate_fn, map_fn=map):
+    def __init__(self, evaluate_fn, map_fn=map, population_fn=None):
         self.evaluate = evaluate_fn
         self.map = map_fn
+        if population_fn is not None:
+            self.evaluate_population = population_fn
 
 
 def make_population(pset, n):
@@ -118,10 +123,10 @@ def make_population(pset, n):
             for i in range(n)]
 
 
-def ours(population, evaluate_fn, seed, workers):
+def ours(population, evaluate_fn, seed, workers, population_fn=None):
     pmap = ProcessMap(workers) if workers > 1 else None
     try:
-        tb = _Toolbox(evaluate_fn, pmap if pmap is not None else map)
+        tb = _Toolbox(evaluate_fn, pmap if pmap is not None else map, population_fn)
         t0 = time.perf_counter()
         _, train_steps, eval_steps = _evaluate_all(population, tb, 0, seed)
         return time.perf_counter() - t0, train_steps + eval_steps
@@ -140,8 +145,6 @@ def main(argv=None):
     infancy, maturity = 10, 100
     seed = 1
     pset = make_pset(gym.make(ENV_ID))
-    from functools import partial
-
     evaluate_fn = partial(evaluate, pset=pset, env_id=ENV_ID, learner=QLearner(),
                           rewardless=args.rewardless, infancy_episodes=infancy,
                           eval_episodes=maturity, mask_seed=0)
@@ -151,37 +154,38 @@ def main(argv=None):
                                               infancy, maturity, seed)
     ref_time = time.perf_counter() - t0
 
-    rows = []
+    settings = dict(pset=pset, env_id=ENV_ID, learner=QLearner(), rewardless=args.rewardless,
+                    infancy_episodes=infancy, eval_episodes=maturity, mask_seed=0)
+    population_fn = partial(evaluate_population, **settings)
+    rows = [("reference (per step, scalar)", ref_time, ref_steps)]
     results = {}
-    for workers in (1, 2):
-        pop = make_population(pset, n)
-        wall, steps = ours(pop, evaluate_fn, seed, workers)
-        results[workers] = (wall, steps, [ind.fitness.values[0] for ind in pop])
-        rows.append((f"ours, {workers} worker(s)", wall, steps))
-    rows.insert(0, ("reference (per step, scalar)", ref_time, ref_steps))
+    for mode, fn in (("per-individual", None), ("batched", population_fn)):
+        for workers in (1, 2):
+            pop = make_population(pset, n)
+            wall, steps = ours(pop, evaluate_fn, seed, workers, fn)
+            results[mode, workers] = (wall, [ind.fitness.values[0] for ind in pop])
+            rows.append((f"ours, {mode}, {workers} worker(s)", wall, steps))
 
     print(f"One eQ generation on {ENV_ID}: {n} individuals, {infancy} infancy + {maturity} "
           f"maturity episodes, {args.rewardless:.0%} rewardless")
-    print(f"{'implementation':32s} {'seconds':>9s} {'env steps':>11s} {'steps/s':>11s}")
+    print(f"{'implementation':36s} {'seconds':>9s} {'env steps':>11s} {'steps/s':>11s}")
     for name, wall, steps in rows:
-        print(f"{name:32s} {wall:9.2f} {steps:11d} {steps / wall:11.0f}")
-    one, two = results[1][0], results[2][0]
-    figures = {
-        "benchmark": "generation",
-        "env": ENV_ID,
-        "population": n,
-        "reference_s": round(ref_time, 3),
-        "ours_1_worker_s": round(one, 3),
-        "ours_2_workers_s": round(two, 3),
-        "speedup_vs_reference": round(ref_time / one, 2),
-        "speedup_2_vs_1_workers": round(one / two, 2),
-        "target_speedup_vs_reference": 5.0,
-        "target_speedup_2_workers": 1.7,
-        "mean_fitness_reference": round(float(np.mean(ref_fit)), 2),
-        "mean_fitness_ours": round(float(np.mean(results[1][2])), 2),
-    }
-    print(f"speedup vs reference: {figures['speedup_vs_reference']}x (target 5x); "
-          f"2 workers vs 1: {figures['speedup_2_vs_1_workers']}x (target 1.7x)")
+        print(f"{name:36s} {wall:9.2f} {steps:11d} {steps / wall:11.0f}")
+    figures = {"benchmark": "generation", "env": ENV_ID, "population": n,
+               "reference_s": round(ref_time, 3),
+               "mean_fitness_reference": round(float(np.mean(ref_fit)), 2)}
+    for mode in ("per-individual", "batched"):
+        key = mode.replace("-", "_")
+        one, two = results[mode, 1][0], results[mode, 2][0]
+        figures[f"{key}_1_worker_s"] = round(one, 3)
+        figures[f"{key}_2_workers_s"] = round(two, 3)
+        figures[f"{key}_speedup_vs_reference"] = round(ref_time / one, 2)
+        figures[f"{key}_speedup_2_vs_1_workers"] = round(one / two, 2)
+        figures[f"{key}_mean_fitness"] = round(float(np.mean(results[mode, 1][1])), 2)
+        print(f"{mode}: {figures[f'{key}_speedup_vs_reference']}x the reference (target 5x); "
+              f"2 workers vs 1: {figures[f'{key}_speedup_2_vs_1_workers']}x (target 1.7x)")
+    figures["target_speedup_vs_reference"] = 5.0
+    figures["target_speedup_2_workers"] = 1.7
     print(json.dumps(figures))
 
 
