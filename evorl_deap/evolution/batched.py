@@ -47,14 +47,14 @@ from evorl_deap.envs.cartpole import CartPoleVectorEnv
 from evorl_deap.envs.cartpole import reset_batch as cartpole_reset
 from evorl_deap.envs.mountaincar import MountainCarVectorEnv
 from evorl_deap.evolution.evaluate import (
-    CheckedObservations,
     EvaluationError,
     EvaluationResult,
     _evaluate,
     _reward_threshold,
+    infancy,
 )
 from evorl_deap.evolution.seeding import derive_seed
-from evorl_deap.learners import DQNLearner, QLearner, train
+from evorl_deap.learners import DQNLearner, QLearner
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_q import StackedQ
 
@@ -393,17 +393,10 @@ def _single_infancy(instinct, learned, learner, env_id, rewardless, mask_seed, b
     As in the batched tabular infancy, the env is seeded once (by ``train``'s first reset) and
     its stream continues across the episodes.
     """
-    env = make_env(env_id, rewardless, mask_seed=mask_seed, bins=bins, ranges=ranges)
-    binning = env.binning
-    env = CheckedObservations(env)
-    try:
-        live = learner.build(env.observation_space, env.action_space, seed=learner_seed,
-                             binning=binning, env_id=env_id)
-        if learned is not None:
-            live.set_state(learned)
-        episodes_run = train(env, live, episodes, instinct, seed=infancy_seed)
-    finally:
-        env.close()
+    live, episodes_run = infancy(instinct, learned, learner, env_id, episodes,
+                                 rewardless=rewardless, infancy_seed=infancy_seed,
+                                 learner_seed=learner_seed, mask_seed=mask_seed, bins=bins,
+                                 ranges=ranges)
     stats.returns[i] = [e.true_return for e in episodes_run]
     stats.steps[i] = sum(e.steps for e in episodes_run)
     stats.instinct_steps[i] = sum(e.instinct_steps for e in episodes_run)

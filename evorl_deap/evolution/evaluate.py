@@ -26,7 +26,8 @@ from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import train
 
 __all__ = [
-    "EvaluationError", "EvaluationResult", "Newborn", "evaluate", "evaluate_job", "maturity",
+    "EvaluationError", "EvaluationResult", "Newborn", "evaluate", "evaluate_job", "infancy",
+    "maturity",
 ]
 
 
@@ -150,6 +151,29 @@ def maturity(
         venv.close()
 
 
+def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardless: float,
+            infancy_seed: int | None, learner_seed: int | None, mask_seed, bins=None,
+            ranges=None):
+    """Train a learner, fresh or from ``learned``, for ``episodes`` episodes on the rewardless
+    env, acting where the instinct is silent. The env is seeded once, by the first reset, and
+    its stream continues from episode to episode.
+
+    :returns: ``(live learner, list of EpisodeStats)``.
+    """
+    env = make_env(env_id, rewardless, seed=infancy_seed, mask_seed=mask_seed, bins=bins,
+                   ranges=ranges)
+    binning = env.binning
+    env = CheckedObservations(env)
+    try:
+        live = learner.build(env.observation_space, env.action_space, seed=learner_seed,
+                             binning=binning, env_id=env_id)
+        if learned is not None:
+            live.set_state(learned)
+        return live, train(env, live, episodes, instinct, seed=infancy_seed)
+    finally:
+        env.close()
+
+
 def _reward_threshold(env_id: str) -> float | None:
     threshold = gym.spec(env_id).reward_threshold
     return None if threshold is None else float(threshold)
@@ -222,17 +246,9 @@ def _evaluate(
     train_steps = 0
     train_instinct_steps = 0
     if learner is not None:
-        env = make_env(env_id, rewardless, seed=infancy_seed, mask_seed=mask_seed, **env_kwargs)
-        binning = env.binning
-        env = CheckedObservations(env)
-        try:
-            live = learner.build(env.observation_space, env.action_space, seed=learner_seed,
-                                 binning=binning, env_id=env_id)
-            if learned is not None:
-                live.set_state(learned)
-            episodes = train(env, live, infancy_episodes, instinct, seed=infancy_seed)
-        finally:
-            env.close()
+        live, episodes = infancy(instinct, learned, learner, env_id, infancy_episodes,
+                                 rewardless=rewardless, infancy_seed=infancy_seed,
+                                 learner_seed=learner_seed, mask_seed=mask_seed, **env_kwargs)
         infancy_returns = [e.true_return for e in episodes]
         train_steps = sum(e.steps for e in episodes)
         train_instinct_steps = sum(e.instinct_steps for e in episodes)

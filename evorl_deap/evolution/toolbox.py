@@ -61,6 +61,11 @@ class Preset:
     merge: str = "mean"
     #: Depth range of the initial trees (half-and-half generation).
     init_depth: tuple[int, int] = (1, 3)
+    #: Height limit of varied trees (the paper gives none; ours, against bloat).
+    max_height: int = 8
+    #: Node limit of varied trees (the paper gives none; ours: an instinct stays readable and
+    #: cheap to tick; without it EA-only trees grew past 350 nodes in 500 generations).
+    max_size: int = 48
 
 
 PRESETS: dict[str, Preset] = {
@@ -190,9 +195,11 @@ def make_toolbox(
     toolbox.register("evaluate", evaluate, **eval_settings)
     if batched:
         toolbox.register("evaluate_population", evaluate_population, **eval_settings)
-    toolbox.register("mate", mate, learner=config, merge=merge)
+    limits = {"max_height": params.max_height, "max_size": params.max_size}
+    toolbox.register("mate", mate, learner=config, merge=merge, **limits)
     toolbox.register("mutate", mutate, pset=pset, learner=config,
-                     learned_mutpb=params.learned_mutpb, learned_indpb=params.learned_indpb)
+                     learned_mutpb=params.learned_mutpb, learned_indpb=params.learned_indpb,
+                     **limits)
     toolbox.register("select", tools.selTournament, tournsize=params.tournsize)
     pmap = make_map(workers, ray_address, start_method)
     toolbox.register("map", pmap)

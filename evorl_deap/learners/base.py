@@ -92,6 +92,12 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
         raise ValueError(f"{name} must be finite and {bound}; got {value!r}")
 
 
+def check_int(name: str, value: object, minimum: int) -> None:
+    """Raise ValueError unless ``value`` is an int (not a bool) >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}; got {value!r}")
+
+
 def check_unit(name: str, value: float) -> None:
     """Raise ValueError unless ``0 <= value <= 1``."""
     check_positive(name, value, allow_zero=True)
@@ -175,6 +181,30 @@ def average_arrays(states: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.n
             dtype
         )
     return out
+
+
+class NetStateMerging:
+    """``average`` and ``perturb`` of the network learners' configs, whose states are weight
+    arrays plus the lineage ``"age"``. Mixed into ``DQNLearner`` and ``PPOLearner``, which
+    provide ``perturb_sigma``."""
+
+    def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
+        """Element-wise mean of every weight array and the age (the paper's mate)."""
+        check_choice("merge", merge, ("mean",))
+        return average_arrays(states)
+
+    def perturb(
+        self,
+        state: Mapping[str, np.ndarray],
+        rng: np.random.Generator,
+        indpb: float,
+        sigma: float | None = None,
+    ) -> dict:
+        """A new state with N(0, sigma) noise on each weight w.p. ``indpb``; age unchanged."""
+        keys = [k for k in state if k != "age"]
+        return perturb_arrays(
+            state, keys, rng, indpb, self.perturb_sigma if sigma is None else sigma
+        )
 
 
 def perturb_arrays(

@@ -15,7 +15,7 @@ learned state.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,14 +35,14 @@ from evorl_deap.learners._torch import (
     torch_generator,
 )
 from evorl_deap.learners.base import (
-    average_arrays,
+    NetStateMerging,
     check_choice,
     check_common,
+    check_int,
     check_positive,
     check_state,
     check_unit,
     discrete_actions,
-    perturb_arrays,
 )
 from evorl_deap.learners.schedule import linear_by_age, scheduled_value
 
@@ -52,7 +52,7 @@ DQN_SCHEDULES = ("constant", "age", "steps")
 
 
 @dataclass(frozen=True)
-class DQNLearner:
+class DQNLearner(NetStateMerging):
     """Configuration of a DQN learner (build a live one with :meth:`build`).
 
     The rl-zoo CartPole-v1 settings are ``DQNLearner(learning_rate=2.3e-3, hidden=(256, 256),
@@ -113,13 +113,9 @@ class DQNLearner:
         check_positive("max_grad_norm", self.max_grad_norm)
         for name in ("batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "target_update_interval"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be an int >= 1; got {v!r}")
+            check_int(name, getattr(self, name), 1)
         for name in ("learning_starts", "epsilon_decay_steps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ValueError(f"{name} must be an int >= 0; got {v!r}")
+            check_int(name, getattr(self, name), 0)
         _check_hidden(self.hidden)
 
     def build(
@@ -138,24 +134,6 @@ class DQNLearner:
         n_actions = discrete_actions(action_space, "DQNLearner")
         encoder = ObsEncoder(observation_space, self.obs_encoding, "DQNLearner")
         return DQNAgent(self, encoder, n_actions, seed)
-
-    def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
-        """Element-wise mean of every weight array and the age (the paper's mate)."""
-        check_choice("merge", merge, ("mean",))
-        return average_arrays(states)
-
-    def perturb(
-        self,
-        state: Mapping[str, np.ndarray],
-        rng: np.random.Generator,
-        indpb: float,
-        sigma: float | None = None,
-    ) -> dict:
-        """A new state with N(0, sigma) noise on each weight w.p. ``indpb``; age unchanged."""
-        keys = [k for k in state if k != "age"]
-        return perturb_arrays(
-            state, keys, rng, indpb, self.perturb_sigma if sigma is None else sigma
-        )
 
 
 def _check_hidden(hidden) -> None:

@@ -17,7 +17,7 @@ carried along. The learned state is both networks' weights and the age.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,14 +38,14 @@ from evorl_deap.learners._torch import (
 )
 from evorl_deap.learners.base import (
     SCHEDULES,
-    average_arrays,
+    NetStateMerging,
     check_choice,
     check_common,
+    check_int,
     check_positive,
     check_state,
     check_unit,
     discrete_actions,
-    perturb_arrays,
 )
 from evorl_deap.learners.dqn import _check_hidden
 from evorl_deap.learners.schedule import scheduled_value
@@ -54,7 +54,7 @@ __all__ = ["PPOAgent", "PPOLearner"]
 
 
 @dataclass(frozen=True)
-class PPOLearner:
+class PPOLearner(NetStateMerging):
     """Configuration of a PPO learner (build a live one with :meth:`build`).
 
     The defaults are the rl-zoo CartPole-v1 settings with a single stream of transitions
@@ -117,9 +117,7 @@ class PPOLearner:
         for name in ("ent_coef", "ent_coef_start", "ent_coef_end", "ent_decay_episodes"):
             check_positive(name, getattr(self, name), allow_zero=True)
         for name in ("n_steps", "batch_size", "n_epochs"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be an int >= 1; got {v!r}")
+            check_int(name, getattr(self, name), 1)
         if self.anneal_steps is not None and (
             not isinstance(self.anneal_steps, int) or self.anneal_steps < 1
         ):
@@ -142,24 +140,6 @@ class PPOLearner:
         n_actions = discrete_actions(action_space, "PPOLearner")
         encoder = ObsEncoder(observation_space, self.obs_encoding, "PPOLearner")
         return PPOAgent(self, encoder, n_actions, seed)
-
-    def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
-        """Element-wise mean of every weight array and the age (the paper's mate)."""
-        check_choice("merge", merge, ("mean",))
-        return average_arrays(states)
-
-    def perturb(
-        self,
-        state: Mapping[str, np.ndarray],
-        rng: np.random.Generator,
-        indpb: float,
-        sigma: float | None = None,
-    ) -> dict:
-        """A new state with N(0, sigma) noise on each weight w.p. ``indpb``; age unchanged."""
-        keys = [k for k in state if k != "age"]
-        return perturb_arrays(
-            state, keys, rng, indpb, self.perturb_sigma if sigma is None else sigma
-        )
 
 
 class PPOAgent:

@@ -76,3 +76,19 @@ def test_evolve_is_reproducible_including_the_initial_trees():
         pop, log, _ = evolve(tb, ngen=1, verbose=False)
         runs.append(([str(ind) for ind in pop], log))
     assert runs[0] == runs[1]
+
+
+def test_variation_respects_the_presets_size_limits():
+    import random
+
+    from evorl_deap.bt import tree_height
+
+    tb = make_toolbox("CartPole-v0", None, seed=0, max_height=4, max_size=9)
+    random.seed(0)
+    pop = tb.population(n=20)
+    for _ in range(30):
+        for i in range(0, len(pop) - 1, 2):
+            tb.mate(pop[i], pop[i + 1])
+        for ind in pop:
+            tb.mutate(ind)
+            assert len(ind) <= 9 and tree_height(ind) <= 4
