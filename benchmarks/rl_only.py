@@ -226,13 +226,19 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny budgets (< 60 s)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--envs", nargs="+", default=["CartPole-v1", "Acrobot-v1", "MountainCar-v0"],
+                   choices=["CartPole-v1", "Acrobot-v1", "MountainCar-v0"],
+                   help="part 1's environments (default: all three)")
+    p.add_argument("--algos", nargs="+", default=["q", "dqn", "ppo"], choices=["q", "dqn", "ppo"],
+                   help="part 1's learners (default: all three)")
+    p.add_argument("--no-rewardless", action="store_true", help="skip part 2")
     args = p.parse_args(argv)
     quick = args.quick
-    envs = ["CartPole-v1", "Acrobot-v1", "MountainCar-v0"]
+    envs = args.envs
     results = {}
     rows = []
     for env_id in envs:
-        for algo in ("q", "dqn", "ppo"):
+        for algo in args.algos:
             if algo == "q":
                 steps = 3000 if quick else Q_STEPS[env_id]
                 impls = {"ours": QLearner()}
@@ -256,7 +262,7 @@ def main(argv=None) -> None:
                       f"episodes={r['episodes_to_solve']} final={r['final_return']} "
                       f"steps/s={r['steps_per_s']}", flush=True)
     ratios = {}
-    for algo in ("dqn", "ppo"):
+    for algo in [a for a in ("dqn", "ppo") if a in args.algos]:
         for env_id in envs:
             o, s = results[f"{algo}/ours/{env_id}"], results[f"{algo}/sb3/{env_id}"]
             ratios[f"{algo}/{env_id}/speed_ours_over_sb3"] = round(
@@ -265,7 +271,7 @@ def main(argv=None) -> None:
                 ratios[f"{algo}/{env_id}/solve_steps_ours_over_sb3"] = round(
                     o["steps_to_solve"] / s["steps_to_solve"], 2)
     rewardless = {}
-    for frac in (0.0, 0.1, 0.3, 0.5):
+    for frac in () if args.no_rewardless else (0.0, 0.1, 0.3, 0.5):
         eps = 150 if quick else 10_000
         r = run_rewardless(frac, eps, 75 if quick else 500, 5 if quick else 100, args.seed)
         rewardless[str(frac)] = r
