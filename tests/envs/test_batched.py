@@ -8,37 +8,12 @@ from evorl_deap.envs import acrobot, mountaincar
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
 from evorl_deap.envs.mountaincar import MountainCarVectorEnv
 
+from .reference import run_against_reference
+
 CASES = [
     ("Acrobot-v1", AcrobotVectorEnv),
     ("MountainCar-v0", MountainCarVectorEnv),
 ]
-
-
-def _run_against_reference(ours, refs, steps, rng):
-    """Step ours and the reference envs with the same actions; NEXT_STEP autoreset emulated
-    on the reference side by reset() (which continues the reference's generator)."""
-    n = ours.num_envs
-    prev_done = np.zeros(n, dtype=bool)
-    counts = {"terminated": 0, "truncated": 0, "autoreset": 0}
-    for _ in range(steps):
-        actions = rng.integers(0, 3, n)
-        obs, reward, term, trunc, info = ours.step(actions)
-        assert info == {} and obs.dtype == np.float32
-        r_obs = np.empty_like(obs)
-        r_rew, r_term, r_trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
-        for i, ref in enumerate(refs):
-            if prev_done[i]:
-                r_obs[i] = ref.reset()[0]
-            else:
-                r_obs[i], r_rew[i], r_term[i], r_trunc[i], _ = ref.step(int(actions[i]))
-        np.testing.assert_allclose(obs, r_obs, rtol=0, atol=1e-9)
-        assert np.array_equal(reward, r_rew)
-        assert np.array_equal(term, r_term) and np.array_equal(trunc, r_trunc)
-        counts["autoreset"] += int(prev_done.sum())
-        prev_done = term | trunc
-        counts["terminated"] += int(term.sum())
-        counts["truncated"] += int(trunc.sum())
-    return counts
 
 
 @pytest.mark.parametrize("env_id, cls", CASES)
@@ -49,7 +24,7 @@ def test_thousand_random_trajectories_match_reference(env_id, cls):
     obs, _ = ours.reset(seed=list(range(n)))
     for i, ref in enumerate(refs):
         np.testing.assert_array_equal(obs[i], ref.reset(seed=i)[0])
-    counts = _run_against_reference(ours, refs, 30, np.random.default_rng(1))
+    counts = run_against_reference(ours, refs, 30, np.random.default_rng(1), atol=1e-9)
     assert counts["truncated"] == n and counts["autoreset"] == n
 
 
@@ -77,7 +52,7 @@ def test_edge_states_copied_from_reference_match(env_id, cls):
         ref.reset(seed=i)
         ref.unwrapped.state = states[i].copy()
     ours.state = states
-    counts = _run_against_reference(ours, refs, 40, rng)
+    counts = run_against_reference(ours, refs, 40, rng, atol=1e-9)
     assert counts["terminated"] > 20 and counts["autoreset"] > 20
 
 
@@ -235,5 +210,5 @@ def test_full_length_acrobot_episodes_stay_exact():
     ours.reset(seed=list(range(100, 100 + n)))
     for i, ref in enumerate(refs):
         ref.reset(seed=100 + i)
-    counts = _run_against_reference(ours, refs, 505, np.random.default_rng(7))
+    counts = run_against_reference(ours, refs, 505, np.random.default_rng(7), atol=1e-9)
     assert counts["truncated"] + counts["terminated"] >= n

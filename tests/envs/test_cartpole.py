@@ -8,32 +8,7 @@ from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv as GymCart
 from evorl_deap.envs import cartpole
 from evorl_deap.envs.cartpole import CartPoleVectorEnv
 
-
-def _run_against_reference(ours, refs, steps, rng):
-    """Step ours and the reference envs with the same actions; NEXT_STEP autoreset emulated
-    on the reference side by reset() (which continues the reference's generator)."""
-    n = ours.num_envs
-    prev_done = np.zeros(n, dtype=bool)
-    counts = {"terminated": 0, "truncated": 0, "autoreset": 0}
-    for _ in range(steps):
-        actions = rng.integers(0, 2, n)
-        obs, reward, term, trunc, info = ours.step(actions)
-        assert info == {} and obs.dtype == np.float32
-        r_obs = np.empty_like(obs)
-        r_rew, r_term, r_trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
-        for i, ref in enumerate(refs):
-            if prev_done[i]:
-                r_obs[i] = ref.reset()[0]
-            else:
-                r_obs[i], r_rew[i], r_term[i], r_trunc[i], _ = ref.step(int(actions[i]))
-        assert np.array_equal(obs, r_obs)
-        assert np.array_equal(reward, r_rew)
-        assert np.array_equal(term, r_term) and np.array_equal(trunc, r_trunc)
-        counts["autoreset"] += int(prev_done.sum())
-        prev_done = term | trunc
-        counts["terminated"] += int(term.sum())
-        counts["truncated"] += int(trunc.sum())
-    return counts
+from .reference import run_against_reference
 
 
 def test_random_trajectories_match_reference_bit_for_bit():
@@ -43,7 +18,7 @@ def test_random_trajectories_match_reference_bit_for_bit():
     obs, _ = ours.reset(seed=list(range(n)))
     for i, ref in enumerate(refs):
         assert np.array_equal(obs[i], ref.reset(seed=i)[0])
-    counts = _run_against_reference(ours, refs, 120, np.random.default_rng(1))
+    counts = run_against_reference(ours, refs, 120, np.random.default_rng(1))
     assert counts["terminated"] > n and counts["autoreset"] > n
 
 
