@@ -5,14 +5,27 @@ take the pset's default action), each evaluation counted as one training episode
 counts 2,000 generations of 30. RL-only is the learner alone on the rewardless environment for
 the whole budget, scored greedily on the true reward every ``eval_every`` episodes. Both write
 the Evo-RL logbook's columns, so the three methods plot on one axis of training episodes.
+
+RL-only checkpoints (``checkpoint=``) after each evaluation: the live learner (with its replay
+buffer and optimizer), the environment with its random stream, the logbook and the counters,
+so ``resume=True`` continues exactly where the run stopped.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 from deap import tools
 
 from evorl_deap.envs import make_env
+from evorl_deap.evolution.checkpoint import (
+    fingerprint,
+    load_checkpoint,
+    random_states,
+    restore_random_states,
+    save_checkpoint,
+)
 from evorl_deap.evolution.evaluate import maturity
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import evolve, make_toolbox, resolve_learner
@@ -65,11 +78,19 @@ def rl_only(
     ranges=None,
     stop_when_solved: bool = False,
     verbose: bool = False,
+    checkpoint=None,
+    resume: bool = False,
+    on_eval=None,
 ):
     """Train one learner alone for ``budget`` episodes on the rewardless environment.
 
     :param eval_every: training episodes between greedy evaluations on the true reward
         (default 300: one Evo-RL generation of the paper, so the curves share points).
+    :param checkpoint: a file written atomically after every evaluation (``None``: none).
+    :param resume: continue from ``checkpoint`` if it exists (same settings required; a
+        checkpoint of other settings raises :class:`~evorl_deap.evolution.CheckpointError`).
+    :param on_eval: called as ``on_eval(point, logbook)`` after each evaluation and its
+        checkpoint (an exception there stops the run, which can then resume).
     :returns: ``(learned_state, logbook)``; the logbook's ``fitness`` chapter holds the mean
         greedy return (a population of one: avg = min = max).
     """
@@ -80,20 +101,34 @@ def rl_only(
     config = resolve_learner(learner, exploration)
     if config is None:
         raise ValueError("rl_only needs a learner; got None (use ea_only for EA-only)")
+    if resume and checkpoint is None:
+        raise ValueError("resume=True needs a checkpoint path")
+    if on_eval is not None and not callable(on_eval):
+        raise TypeError(f"on_eval must be callable; got {on_eval!r}")
     base = 0 if seed is None else seed
-    mask_seed = base
-    env = make_env(env_id, rewardless, seed=derive_seed(base, 0), mask_seed=mask_seed,
-                   bins=bins, ranges=ranges)
-    live = config.build(env.observation_space, env.action_space, seed=derive_seed(base, 1),
-                        binning=env.binning, env_id=env_id)
+    digest = fingerprint(("rl_only", env_id, config, int(budget), float(rewardless), base,
+                          int(eval_every), int(eval_episodes), bins, ranges))
+    if resume and Path(checkpoint).exists():
+        saved = load_checkpoint(checkpoint, digest)
+        env, live, logbook = saved["env"], saved["learner"], saved["logbook"]
+        episodes, steps, eval_steps, point = saved["counters"]
+        restore_random_states(saved["random"])
+    else:
+        env = make_env(env_id, rewardless, seed=derive_seed(base, 0), mask_seed=base,
+                       bins=bins, ranges=ranges)
+        live = config.build(env.observation_space, env.action_space, seed=derive_seed(base, 1),
+                            binning=env.binning, env_id=env_id)
+        logbook = tools.Logbook()
+        logbook.header = ["gen", "nevals", "episodes", "steps", "eval_steps", "fitness",
+                          "instinct", "size"]
+        episodes = steps = eval_steps = point = 0
     instinct = SilentInstinct()
-    logbook = tools.Logbook()
-    logbook.header = ["gen", "nevals", "episodes", "steps", "eval_steps", "fitness", "instinct",
-                      "size"]
-    episodes = steps = eval_steps = 0
-    point = 0
+    threshold = env.spec.reward_threshold if env.spec is not None else None
     try:
         while episodes < budget:
+            if stop_when_solved and logbook and threshold is not None \
+                    and logbook.chapters["fitness"][-1]["max"] >= threshold:
+                break
             chunk = min(eval_every, budget - episodes)
             stats = train(env, live, chunk, None, seed=derive_seed(base, 2) if point == 0 else None)
             episodes += chunk
@@ -112,9 +147,13 @@ def rl_only(
                 print(f"episodes {episodes:>7d}  steps {steps:>9d}  greedy return {mean:9.2f}",
                       flush=True)
             point += 1
-            if stop_when_solved and env.spec.reward_threshold is not None \
-                    and mean >= env.spec.reward_threshold:
-                break
+            if checkpoint is not None:
+                save_checkpoint(checkpoint, {
+                    "env": env, "learner": live, "logbook": logbook,
+                    "counters": (episodes, steps, eval_steps, point), "random": random_states(),
+                }, digest)
+            if on_eval is not None:
+                on_eval(point - 1, logbook)
     finally:
         env.close()
     return live.get_state(), logbook

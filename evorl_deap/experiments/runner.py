@@ -4,8 +4,8 @@
 (``ea``) run through :func:`~evorl_deap.make_toolbox` and :func:`~evorl_deap.evolve` with a
 checkpoint after every generation, so Ctrl-C leaves a run that ``resume=True`` finishes with
 the logbook of an uninterrupted run; RL-only (``q``, ``dqn``, ``ppo``) runs through
-:func:`~evorl_deap.rl_only`, which keeps no checkpoint, so an interrupted RL-only run starts
-over on resume (it is seeded, so it ends the same). :func:`run_grid` runs many
+:func:`~evorl_deap.rl_only` with a checkpoint after every evaluation, resumed the same way.
+:func:`run_grid` runs many
 configurations, skipping finished ones, serially, over a process pool or as Ray tasks.
 """
 
@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import io
-import re
 import signal
 import sys
 import time
@@ -46,7 +44,7 @@ class Progress:
         self.enabled = enabled
         self.folder = folder
         self.bar = None
-        self.out = sys.stdout  # kept: rl_only's prints are redirected while it runs
+        self.out = sys.stdout
         if enabled:
             from tqdm import tqdm
 
@@ -77,30 +75,20 @@ class Progress:
         )
         self.advance(int(row["episodes"]))
 
+    def on_eval(self, point: int, logbook) -> None:
+        """``rl_only``'s hook: write the logbook so far, print a line, move the bar."""
+        if self.folder is not None:
+            fs.write_logbook(self.folder, logbook)
+        row = logbook[-1]
+        self.line(
+            f"eval {point:>4d}  episodes {row['episodes']:>8,d}  steps {row['steps']:>10,d}  "
+            f"greedy return {logbook.chapters['fitness'][-1]['max']:>9.2f}"
+        )
+        self.advance(int(row["episodes"]))
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
-
-
-class _LineSink(io.TextIOBase):
-    """Forwards ``rl_only``'s progress lines to a :class:`Progress` (it has no callback)."""
-
-    _EPISODES = re.compile(r"episodes\s+(\d+)")
-
-    def __init__(self, progress: Progress):
-        self.progress = progress
-        self.buffer_text = ""
-
-    def write(self, text: str) -> int:
-        self.buffer_text += text
-        while "\n" in self.buffer_text:
-            line, self.buffer_text = self.buffer_text.split("\n", 1)
-            if line.strip():
-                self.progress.line(line)
-                match = self._EPISODES.search(line)
-                if match:
-                    self.progress.advance(int(match.group(1)))
-        return len(text)
 
 
 def _threshold(env_id: str) -> float | None:
@@ -187,15 +175,15 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
     }
 
 
-def _rl(config: RunConfig, folder: Path, progress: Progress):
+def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress):
     fs.write_json(folder / fs.CONFIG, _resolved(config))
     eval_every = min(config.generation_cost, config.budget)
-    with contextlib.redirect_stdout(_LineSink(progress)):
-        state, logbook = rl_only(
-            config.env_id, config.learner, config.budget, config.rewardless, config.seed,
-            eval_every=eval_every, eval_episodes=config.eval_episodes,
-            exploration=PRESETS[config.preset].exploration, verbose=True,
-        )
+    state, logbook = rl_only(
+        config.env_id, config.learner, config.budget, config.rewardless, config.seed,
+        eval_every=eval_every, eval_episodes=config.eval_episodes,
+        exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
+        resume=resume, on_eval=progress.on_eval,
+    )
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
     return logbook, {"best_fitness": float(last), "best_tree": None,
@@ -211,7 +199,6 @@ def run_one(
     workers: int = 1,
     ray_address: str | None = None,
     progress: bool = True,
-    log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` into ``folder`` and return its summary (also ``summary.json``).
 
@@ -227,14 +214,11 @@ def run_one(
     state = fs.prepare_folder(folder, config, resume=resume, force=force)
     if state == "done":
         return fs.read_summary(folder)
-    say = log or (print if progress else (lambda _text: None))
-    if state == "resume" and config.family == "rl":
-        say(f"{config.name}: RL-only keeps no checkpoint; starting it over (it is seeded)")
     bar = Progress(config.budget, config.name, enabled=progress, folder=folder)
     start = time.perf_counter()
     try:
         if config.family == "rl":
-            logbook, best = _rl(config, folder, bar)
+            logbook, best = _rl(config, folder, state == "resume", bar)
         else:
             logbook, best = _evolve(config, folder, state == "resume", bar, workers, ray_address)
     finally:

@@ -172,6 +172,15 @@ class DQNAgent:
         self._age = 0.0
         self._update_epsilon()
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_views"]  # numpy views of the parameters: rebuilt, not copied
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views = numpy_views(self.q_net)
+
     @property
     def epsilon(self) -> float:
         """The current exploration rate."""

@@ -164,6 +164,15 @@ class PPOAgent:
         self._age = 0.0
         self.updates = 0
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_views"]  # numpy views of the parameters: rebuilt, not copied
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views = numpy_views(self.actor)
+
     @property
     def age(self) -> float:
         """Lineage age: infancy episodes trained by this state's ancestors and itself."""

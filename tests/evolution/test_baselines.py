@@ -39,3 +39,52 @@ def test_rl_only_bad_input(kwargs):
     args.update(kwargs)
     with pytest.raises(ValueError):
         rl_only("CartPole-v0", **args)
+
+
+class _StopAfter:
+    """An ``on_eval`` callback that interrupts the run after ``n`` evaluations."""
+
+    def __init__(self, n):
+        self.n = n
+        self.points = []
+
+    def __call__(self, point, logbook):
+        self.points.append(point)
+        if len(self.points) >= self.n:
+            raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("learner", ["q", "dqn", "ppo"])
+def test_rl_only_interrupted_and_resumed_equals_uninterrupted(tmp_path, learner):
+    kw = dict(budget=9, rewardless=0.3, seed=1, eval_every=3, eval_episodes=2)
+    ref_state, ref_log = rl_only("CartPole-v0", learner, **kw)
+    ckpt = tmp_path / "rl.ckpt"
+    stop = _StopAfter(2)
+    with pytest.raises(KeyboardInterrupt):
+        rl_only("CartPole-v0", learner, checkpoint=ckpt, on_eval=stop, **kw)
+    assert stop.points == [0, 1] and ckpt.exists()
+    seen = []
+    state, log = rl_only("CartPole-v0", learner, checkpoint=ckpt, resume=True,
+                         on_eval=lambda p, lb: seen.append(p), **kw)
+    assert seen == [2]
+    assert log == ref_log
+    assert state.keys() == ref_state.keys()
+    for k in state:
+        np.testing.assert_array_equal(state[k], ref_state[k])
+
+
+def test_rl_only_refuses_a_checkpoint_of_other_settings(tmp_path):
+    from evorl_deap.evolution.checkpoint import CheckpointError
+
+    ckpt = tmp_path / "rl.ckpt"
+    rl_only("CartPole-v0", "q", budget=2, seed=0, eval_every=2, eval_episodes=1, checkpoint=ckpt)
+    with pytest.raises(CheckpointError, match="another configuration"):
+        rl_only("CartPole-v0", "q", budget=4, seed=0, eval_every=2, eval_episodes=1,
+                checkpoint=ckpt, resume=True)
+
+
+def test_rl_only_resume_needs_a_checkpoint_and_a_callable_hook():
+    with pytest.raises(ValueError, match="checkpoint"):
+        rl_only("CartPole-v0", "q", budget=2, resume=True)
+    with pytest.raises(TypeError, match="on_eval"):
+        rl_only("CartPole-v0", "q", budget=2, on_eval=3)

@@ -20,7 +20,7 @@ EVO_FILES = {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPO
 @pytest.mark.parametrize("method, files", [
     ("eq", EVO_FILES),
     ("ea", EVO_FILES - {fs.LEARNED}),
-    ("q", {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.LEARNED}),
+    ("q", {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.LEARNED}),
 ])
 def test_run_writes_a_complete_folder(tmp_path, method, files):
     config = tiny(method=method)
@@ -81,6 +81,33 @@ def test_interrupt_then_resume_equals_uninterrupted(tmp_path, monkeypatch, capsy
     whole = fs.read_summary(tmp_path / "whole")
     assert summary["best_tree"] == whole["best_tree"]
     assert summary["final_best"] == whole["final_best"]
+
+
+@pytest.mark.parametrize("method", ["q", "dqn"])
+def test_rl_only_interrupt_then_resume_equals_uninterrupted(tmp_path, monkeypatch, method):
+    config = tiny(method=method, budget=16, rewardless=0.3)  # four evaluations
+    run_one(config, tmp_path / "whole", progress=False)
+    original = Progress.on_eval
+
+    def interrupt_at_one(self, point, logbook):
+        original(self, point, logbook)
+        if point == 1:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Progress, "on_eval", interrupt_at_one)
+    with pytest.raises(KeyboardInterrupt):
+        run_one(config, tmp_path / "cut", progress=False)
+    assert len(fs.read_logbook(tmp_path / "cut")) == 2
+    monkeypatch.setattr(Progress, "on_eval", original)
+    summary = run_one(config, tmp_path / "cut", resume=True, progress=False)
+    assert fs.read_logbook(tmp_path / "cut") == fs.read_logbook(tmp_path / "whole")
+    assert summary["final_best"] == fs.read_summary(tmp_path / "whole")["final_best"]
+
+
+def test_rl_only_progress_prints_one_line_per_evaluation(tmp_path, capsys):
+    run_one(tiny(method="q"), tmp_path, progress=True)
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("eval ")]
+    assert len(lines) == 3 and "greedy return" in lines[0]
 
 
 def test_progress_prints_one_line_per_generation(tmp_path, capsys):

@@ -178,3 +178,26 @@ def test_improves_on_cartpole_and_same_seed_same_state(cfg, episodes):
         np.testing.assert_array_equal(s1[k], s2[k])
     other = cfg.build(env.observation_space, env.action_space, seed=1).get_state()
     assert any(not np.array_equal(other[k], s1[k]) for k in s1 if k != "age")
+
+
+@pytest.mark.parametrize("cfg", [DQNLearner(learning_starts=1, batch_size=4),
+                                 PPOLearner(n_steps=8, batch_size=4, n_epochs=1)])
+def test_a_pickled_live_learner_acts_with_its_trained_weights(cfg):
+    import gymnasium as gym
+
+    from evorl_deap.learners import train
+
+    env = gym.make("CartPole-v1")
+    live = cfg.build(env.observation_space, env.action_space, seed=0)
+    train(env, live, 2, seed=0)
+    copy = pickle.loads(pickle.dumps(live))
+    train(env, copy, 1)  # training the copy must move the weights its greedy act reads
+    from evorl_deap.learners._torch import forward_np
+
+    obs = np.random.default_rng(0).normal(size=(64, 4)).astype(np.float32)
+    net = copy.q_net if hasattr(copy, "q_net") else copy.actor
+    with torch.no_grad():
+        expected = net(torch.from_numpy(obs)).numpy()
+    acted = forward_np(copy._views, obs, hasattr(copy, "q_net"))  # what act() computes
+    np.testing.assert_allclose(acted, expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(copy.act_batch(obs), expected.argmax(axis=1))
