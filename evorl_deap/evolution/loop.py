@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import random
+import warnings
 from functools import partial
 from pathlib import Path
 
@@ -116,7 +117,9 @@ def _evaluate_all(population, toolbox, gen: int, seed: int | None) -> tuple[int,
 
     With a ``toolbox.evaluate_population`` entry the population is cut into one batch per
     worker of the map (:func:`_chunks`), each evaluated at once; else each individual is
-    evaluated on its own with ``toolbox.evaluate``.
+    evaluated on its own with ``toolbox.evaluate``. An ``evaluate_population`` that
+    :func:`~evorl_deap.make_toolbox` paired with its ``evaluate`` is not used once
+    ``evaluate`` was registered again: the user's own evaluation wins.
     """
     seeds = [
         derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
@@ -124,6 +127,14 @@ def _evaluate_all(population, toolbox, gen: int, seed: int | None) -> tuple[int,
     ]
     newborns = [Newborn(ind, getattr(ind, "learned", None)) for ind in population]
     batch_fn = getattr(toolbox, "evaluate_population", None)
+    paired = getattr(batch_fn, "pairs_with", None)
+    if paired is not None and paired is not getattr(toolbox, "evaluate", None):
+        warnings.warn(
+            "toolbox.evaluate was registered again after make_toolbox: evaluating each "
+            "individual with it, not with toolbox.evaluate_population (unregister "
+            "evaluate_population to silence this)", stacklevel=3,
+        )
+        batch_fn = None
     if batch_fn is not None:
         results = [
             res

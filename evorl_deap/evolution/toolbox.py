@@ -195,6 +195,8 @@ def make_toolbox(
     toolbox.register("evaluate", evaluate, **eval_settings)
     if batched:
         toolbox.register("evaluate_population", evaluate_population, **eval_settings)
+        # Used by ea_evorl only while toolbox.evaluate is still this one.
+        toolbox.evaluate_population.pairs_with = toolbox.evaluate
     limits = {"max_height": params.max_height, "max_size": params.max_size}
     toolbox.register("mate", mate, learner=config, merge=merge, **limits)
     toolbox.register("mutate", mutate, pset=pset, learner=config,

@@ -92,3 +92,31 @@ def test_variation_respects_the_presets_size_limits():
         for ind in pop:
             tb.mutate(ind)
             assert len(ind) <= 9 and tree_height(ind) <= 4
+
+
+class _CountingEvaluate:
+    """A user's own evaluation: counts calls and scores every tree by its size."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def __call__(self, individual, seed=None):
+        self.calls += 1
+        individual.learned = None
+        individual.stats = {"instinct_ratio": 0.0}
+        return (float(len(individual)),)
+
+
+def test_a_re_registered_evaluate_is_used_instead_of_the_batched_one():
+    toolbox = make_toolbox("CartPole-v0", learner="q", seed=0, population_size=4,
+                           infancy_episodes=1, eval_episodes=2)
+    try:
+        assert hasattr(toolbox, "evaluate_population")
+        mine = _CountingEvaluate()
+        toolbox.register("evaluate", mine)
+        with pytest.warns(UserWarning, match="registered again"):
+            pop, log, _ = evolve(toolbox, ngen=1)
+        assert mine.calls == 8  # 4 individuals x 2 generations (0 and 1)
+        assert all(ind.fitness.values[0] == len(ind) for ind in pop)
+    finally:
+        toolbox.close()
