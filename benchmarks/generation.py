@@ -1,4 +1,4 @@
-"""One Evo-RL generation of eQ-learning on CartPole-v0, against a straightforward reference.
+"""One Evo-RL generation (eQ, or ePPO) on CartPole-v0, against a straightforward reference.
 
 The reference, written out below, is what a first implementation does: one ``gym.make`` env
 stepped per step, the scalar instinct tick and the scalar learner, for the infancy and for
@@ -9,6 +9,7 @@ limit (the setting of PERF-NOTES.md).
 
     python benchmarks/generation.py           # 30 individuals, 10 infancy + 100 maturity
     python benchmarks/generation.py --quick   # 10 individuals (under a minute)
+    python benchmarks/generation.py --learner ppo   # ePPO instead of eQ
 
 Last line: one JSON object with the figures.
 """
@@ -28,7 +29,7 @@ from deap import creator, gp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from evorl_deap import QLearner, RewardlessStates, compile_bt, make_pset  # noqa: E402
+from evorl_deap import PPOLearner, QLearner, RewardlessStates, compile_bt, make_pset  # noqa: E402
 from evorl_deap.evolution.batched import evaluate_population  # noqa: E402
 from evorl_deap.evolution.evaluate import evaluate  # noqa: E402
 from evorl_deap.evolution.loop import _evaluate_all  # noqa: E402
@@ -42,6 +43,8 @@ TREES = (
     "selector(sequence(gt(x3, 0.3), a1), selector(sequence(le(x3, -0.3), a0), learn))",
     "selector(sequence(gt(x2, 0.0), a1), a0)",
 )
+#: ``--learner`` choices.
+LEARNERS = {"q": QLearner, "ppo": PPOLearner}
 
 
 def reference_generation(population, pset, rewardless, infancy, maturity, seed,
@@ -140,21 +143,25 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="10 individuals (under a minute)")
     ap.add_argument("--population", type=int, default=None)
     ap.add_argument("--rewardless", type=float, default=0.3)
+    ap.add_argument("--learner", choices=sorted(LEARNERS), default="q",
+                    help="the learner of every individual (default: q)")
     args = ap.parse_args(argv)
+    config = LEARNERS[args.learner]()
     n = args.population or (10 if args.quick else 30)
     infancy, maturity = 10, 100
     seed = 1
     pset = make_pset(gym.make(ENV_ID))
-    evaluate_fn = partial(evaluate, pset=pset, env_id=ENV_ID, learner=QLearner(),
+    evaluate_fn = partial(evaluate, pset=pset, env_id=ENV_ID, learner=config,
                           rewardless=args.rewardless, infancy_episodes=infancy,
                           eval_episodes=maturity, mask_seed=0)
 
     t0 = time.perf_counter()
     ref_steps, ref_fit = reference_generation(make_population(pset, n), pset, args.rewardless,
-                                              infancy, maturity, seed)
+                                              infancy, maturity, seed,
+                                              learner_config=config)
     ref_time = time.perf_counter() - t0
 
-    settings = dict(pset=pset, env_id=ENV_ID, learner=QLearner(), rewardless=args.rewardless,
+    settings = dict(pset=pset, env_id=ENV_ID, learner=config, rewardless=args.rewardless,
                     infancy_episodes=infancy, eval_episodes=maturity, mask_seed=0)
     population_fn = partial(evaluate_population, **settings)
     rows = [("reference (per step, scalar)", ref_time, ref_steps)]
@@ -166,12 +173,13 @@ def main(argv=None):
             results[mode, workers] = (wall, [ind.fitness.values[0] for ind in pop])
             rows.append((f"ours, {mode}, {workers} worker(s)", wall, steps))
 
-    print(f"One eQ generation on {ENV_ID}: {n} individuals, {infancy} infancy + {maturity} "
-          f"maturity episodes, {args.rewardless:.0%} rewardless")
+    print(f"One e{args.learner.upper()} generation on {ENV_ID}: {n} individuals, {infancy} "
+          f"infancy + {maturity} maturity episodes, {args.rewardless:.0%} rewardless")
     print(f"{'implementation':36s} {'seconds':>9s} {'env steps':>11s} {'steps/s':>11s}")
     for name, wall, steps in rows:
         print(f"{name:36s} {wall:9.2f} {steps:11d} {steps / wall:11.0f}")
-    figures = {"benchmark": "generation", "env": ENV_ID, "population": n,
+    figures = {"benchmark": "generation", "env": ENV_ID, "learner": args.learner,
+               "population": n,
                "reference_s": round(ref_time, 3),
                "mean_fitness_reference": round(float(np.mean(ref_fit)), 2)}
     for mode in ("per-individual", "batched"):

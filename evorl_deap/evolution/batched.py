@@ -22,10 +22,12 @@ population into batches, and for tabular Q it is *identical* to the per-individu
 library's ``train`` on ``make_env`` followed by ``maturity``, with the infancy env seeded once
 and its stream continuing from episode to episode.
 
-DQN learners are stacked the same way (:class:`~evorl_deap.learners.batched_nets.StackedDQN`:
-one batched gradient step for every member that trains on a lockstep); their results agree
-with the per-individual path to float rounding. PPO trains on whole rollouts at times that
-differ per member, so its infancies run one individual at a time; its maturity is batched.
+DQN and PPO learners are stacked the same way
+(:class:`~evorl_deap.learners.batched_nets.StackedDQN`: one batched gradient step for every
+member that trains on a lockstep; :class:`~evorl_deap.learners.batched_ppo.StackedPPO`: one
+batched forward for all acting rows, and the members whose rollouts fill on the same lockstep
+update together); their results agree with the per-individual path to float rounding. Each
+member's ``finish`` runs when its own infancy ends (PPO trains on what remains).
 Batched physics exist for CartPole-v0/v1, Acrobot-v1 and MountainCar-v0; any other id falls
 back to the per-individual path.
 """
@@ -54,8 +56,9 @@ from evorl_deap.evolution.evaluate import (
     infancy,
 )
 from evorl_deap.evolution.seeding import derive_seed
-from evorl_deap.learners import DQNLearner, QLearner
+from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
 from evorl_deap.learners.batched_nets import StackedDQN
+from evorl_deap.learners.batched_ppo import StackedPPO
 from evorl_deap.learners.batched_q import StackedQ
 
 __all__ = ["BATCHED_ENV_IDS", "PopulationInstinct", "evaluate_chunk", "evaluate_population"]
@@ -250,7 +253,7 @@ def evaluate_population(
     settings) evaluates it: the same seeds, budgets, semi-MDP updates and statistics.
 
     Tabular Q and EA-only results are identical to that path's (given an infancy env whose
-    stream continues across episodes, see the module docstring); DQN agrees to float
+    stream continues across episodes, see the module docstring); DQN and PPO agree to float
     rounding.
 
     :param newborns: trees (``gp.PrimitiveTree``) with a ``learned`` attribute (``None``: a
@@ -304,7 +307,7 @@ def evaluate_population(
 
     infancy = _InfancyStats(n)
     stacked = agents = None
-    if isinstance(learner, (QLearner, DQNLearner)):
+    if isinstance(learner, (QLearner, DQNLearner, PPOLearner)):
         env = make_env(env_id, rewardless, mask_seed=mask_seed, bins=bins, ranges=ranges)
         try:
             stacked = _stack(learner, env, learned, learner_seeds, env_id)
@@ -374,6 +377,9 @@ def _stack(learner, env, learned, seeds, env_id: str):
     if isinstance(learner, QLearner):
         return StackedQ.build(learner, env.observation_space, env.action_space, learned, seeds,
                               binning=env.binning, env_id=env_id)
+    if isinstance(learner, PPOLearner):
+        return StackedPPO.build(learner, env.observation_space, env.action_space, learned,
+                                seeds)
     return StackedDQN.build(learner, env.observation_space, env.action_space, learned, seeds)
 
 
@@ -454,9 +460,12 @@ def _infancy(physics: _Physics, pinst: PopulationInstinct, stacked, key_of, env_
              stats: _InfancyStats) -> None:
     """All infancies at once (the runner's semi-MDP, row by row).
 
-    ``stacked`` is a :class:`~evorl_deap.learners.batched_q.StackedQ` or
-    :class:`~evorl_deap.learners.batched_nets.StackedDQN`; ``key_of(obs, env_cells)`` turns
-    observations into what its ``act`` and ``observe`` take (cells or observations).
+    ``stacked`` is a :class:`~evorl_deap.learners.batched_q.StackedQ`,
+    :class:`~evorl_deap.learners.batched_nets.StackedDQN` or
+    :class:`~evorl_deap.learners.batched_ppo.StackedPPO`; ``key_of(obs, env_cells)`` turns
+    observations into what its ``act`` and ``observe`` take (cells or observations). A
+    member's ``finish`` is called after its last episode's ``end_episode``, as ``train``
+    does.
 
     A member whose tree claims every step never asks its learner, so its episodes do not
     depend on each other: they run side by side, their initial states drawn in order from
@@ -476,6 +485,7 @@ def _infancy(physics: _Physics, pinst: PopulationInstinct, stacked, key_of, env_
             stats.instinct_steps[m] = int(it.sum())
         for _ in range(episodes):
             stacked.end_episode(total)
+        stacked.finish(total)
     own = np.flatnonzero(~pinst.total)
     if own.size == 0:
         return
@@ -546,6 +556,8 @@ def _infancy(physics: _Physics, pinst: PopulationInstinct, stacked, key_of, env_
         stats.steps[members] += ep_t[d]
         done_eps[members] += 1
         finished = done_eps[members] >= episodes
+        if finished.any():
+            stacked.finish(members[finished])
         again = d[~finished]
         if again.size:
             new_cols, new_obs = physics.reset([rngs[m] for m in own[again].tolist()])

@@ -7,6 +7,7 @@ follows the :class:`Learner` protocol. ``run_episode`` / ``train`` are the insti
 
 from evorl_deap.learners.base import Learner
 from evorl_deap.learners.batched_nets import StackedDQN
+from evorl_deap.learners.batched_ppo import StackedPPO
 from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
 from evorl_deap.learners.dqn import DQNAgent, DQNLearner
 from evorl_deap.learners.ppo import PPOAgent, PPOLearner
@@ -26,6 +27,7 @@ __all__ = [
     "PPOLearner",
     "QLearner",
     "StackedDQN",
+    "StackedPPO",
     "StackedQ",
     "TabularQAgent",
     "average_states",

@@ -225,6 +225,9 @@ class StackedDQN:
                     c.epsilon_end, c.epsilon_decay_episodes,
                 )
 
+    def finish(self, members: np.ndarray) -> None:
+        """Nothing is pending: DQN trains as it goes (``DQNAgent.finish``)."""
+
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state, as ``DQNAgent.get_state`` returns it."""
         out = {}

@@ -204,6 +204,9 @@ class StackedQ:
         for i in np.asarray(members).tolist():
             self.epsilon[i] = self._schedule(float(self.age[i]))
 
+    def finish(self, members: np.ndarray) -> None:
+        """Nothing is pending: Q-learning updates as it goes (``TabularQAgent.finish``)."""
+
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state, as ``TabularQAgent.get_state`` returns it."""
         return {

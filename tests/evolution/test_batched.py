@@ -138,10 +138,10 @@ def test_neural_and_ea_only_equal_the_per_individual_path(learner):
     ts = trees(env_id, 4, 3)
     results = evaluate_population([Newborn(t) for t in ts], [11, 12, 13, 14], **kw)
     for t, s, res in zip(ts, [11, 12, 13, 14], results):
-        # DQN's stacked matrix products round differently: weights agree to float precision
-        # (and with these seeds no greedy action flips, so the statistics agree exactly).
+        # The stacked networks' matrix products round differently: weights agree to float
+        # precision (and with these seeds no action flips, so the statistics agree exactly).
         assert_same(res, *reference(t, None, s, **kw),
-                    exact_state=not isinstance(learner, DQNLearner))
+                    exact_state=not isinstance(learner, (DQNLearner, PPOLearner)))
         assert res.stats["train_episodes"] == (2 if learner is not None else 1)
 
 
@@ -161,6 +161,71 @@ def test_results_do_not_depend_on_the_split():
         assert [len(c[2]) for c in chunks] == [3, 3] and [c[1] for c in chunks] == [0, 3]
         pooled = [r for ch in pmap(partial(evaluate_chunk, fn), chunks) for r in ch]
     for a, b, c in zip(whole, parts, pooled):
+        assert a.fitness == b.fitness == c.fitness and a.stats == b.stats == c.stats
+        for k in a.learned:
+            assert np.array_equal(a.learned[k], b.learned[k])
+            assert np.array_equal(a.learned[k], c.learned[k])
+
+
+def assert_close(result, stats, state):
+    """Statistics and weights agree to float rounding (stacked matrix products round
+    differently from one network's)."""
+    for k, v in stats.items():
+        if isinstance(v, float) and np.isnan(v):
+            assert np.isnan(result.stats[k]), k
+        else:
+            assert result.stats[k] == pytest.approx(v, rel=1e-9), k
+    assert result.learned.keys() == state.keys()
+    for k in state:
+        np.testing.assert_allclose(result.learned[k], state[k], rtol=1e-4, atol=1e-5, err_msg=k)
+
+
+PPO_TINY = dict(n_steps=24, batch_size=10, n_epochs=2, hidden=(8,))
+
+
+@pytest.mark.parametrize("env_id, learner, rewardless", [
+    ("CartPole-v0", PPOLearner(rewardless="skip", **PPO_TINY), 0.3),
+    ("CartPole-v0", PPOLearner(rewardless="zero", entropy_schedule="age", anneal_steps=300,
+                               **PPO_TINY), 0.5),
+    ("Acrobot-v1", PPOLearner(rewardless="skip", entropy_schedule="age", **PPO_TINY), 0.3),
+], ids=["cartpole-skip", "cartpole-zero-age-anneal", "acrobot-skip-age"])
+def test_ppo_agrees_with_the_per_individual_path(env_id, learner, rewardless):
+    """Fresh and inherited states: the batched infancy trains each member as its own
+    PPOAgent (updates, chain breaks, finish), the maturity scores it alike."""
+    pset = pset_of(env_id)
+    acrobot = env_id == "Acrobot-v1"  # 500-step episodes: keep the per-step reference short
+    kw = dict(pset=pset, env_id=env_id, learner=learner, rewardless=rewardless,
+              infancy_episodes=1 if acrobot else 3, eval_episodes=3, mask_seed=1)
+    ts = trees(env_id, 3 if acrobot else 5, 6)
+    seeds = [21, 22, 23, 24, 25][:len(ts)]
+    parent = reference(ts[0], None, 99, **kw)[1]
+    learned = [None] * (len(ts) - 1) + [dict(parent, age=np.array(40.0))]
+    results = evaluate_population([Newborn(t, s) for t, s in zip(ts, learned)], seeds, **kw)
+    env = gym.make(env_id)
+    trained = 0
+    for t, state, s, res in zip(ts, learned, seeds, results):
+        stats, want = reference(t, state, s, **kw)
+        assert_close(res, stats, want)
+        if state is None:
+            state = learner.build(env.observation_space, env.action_space,
+                                  seed=derive_seed(s, 1)).get_state()
+        trained += not np.array_equal(res.learned["actor.0.weight"], state["actor.0.weight"])
+    assert trained >= 2  # rollouts filled and the networks were updated
+
+
+def test_ppo_same_seed_same_result_and_split_gives_the_whole():
+    env_id = "CartPole-v0"
+    pset = pset_of(env_id)
+    fn = partial(evaluate_population, pset=pset, env_id=env_id,
+                 learner=PPOLearner(**PPO_TINY), rewardless=0.3, infancy_episodes=3,
+                 eval_episodes=4)
+    ts = trees(env_id, 5, 7)
+    seeds = [derive_seed(4, 0, i) for i in range(5)]
+    whole = fn([Newborn(t) for t in ts], seeds)
+    again = fn([Newborn(t) for t in ts], seeds)
+    parts = fn([Newborn(t) for t in ts[:2]], seeds[:2]) + fn([Newborn(t) for t in ts[2:]],
+                                                             seeds[2:])
+    for a, b, c in zip(whole, again, parts):
         assert a.fitness == b.fitness == c.fitness and a.stats == b.stats == c.stats
         for k in a.learned:
             assert np.array_equal(a.learned[k], b.learned[k])

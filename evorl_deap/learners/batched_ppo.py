@@ -1,0 +1,407 @@
+"""Many PPO learners trained together: stacked actor and critic weights, batched updates.
+
+A population-batched infancy runs one row per individual in lockstep. :class:`StackedPPO`
+keeps every member's actor and critic as one flat row of a tensor with a leading member axis
+(so each member's gradient-norm clip and Adam moments cover both networks, as in
+:class:`~evorl_deap.learners.ppo.PPOAgent`), its rollout buffer as one slice of stacked numpy
+arrays, its own transition count, age, update count and ``np.random.default_rng(seed)``.
+
+Acting is one batched numpy forward of every member's actor (``np.matmul`` over a contiguous
+``(members, in, out)`` copy of the actor weights, refreshed after each update). An update
+fires when a member's own buffer holds ``n_steps`` transitions; the members whose buffers fill
+in the same :meth:`StackedPPO.observe` call train together: per minibatch one forward
+(``torch.baddbmm``) and one backward of the *sum* of their losses (members share no
+parameters, so each gets the gradient of its own loss), then a per-member gradient-norm clip
+and Adam step on one ``(members, parameters)`` tensor whose views are the autograd leaves.
+
+Measured on this project's 2-core machine (torch 2.13 CPU, one thread, the other core busy;
+30 members, 4-64-64-2 actor, default :class:`~evorl_deap.learners.ppo.PPOLearner`):
+
+* acting, one call for 30 rows: ``np.matmul`` 106 us, ``torch.baddbmm`` 178 us,
+  ``np.einsum`` 216 us; separate agents 31 us per member (930 us);
+* forward + backward of actor and critic on a 256-rollout, 10 members: hand-stacked leaves
+  5.5 ms, ``torch.func`` ``stack_module_state`` + ``vmap(grad)`` 10.4 ms, so hand-stacked;
+  with flat-row slices as leaves instead of views it was 1.6x slower at one member;
+* one whole update (20 epochs): 47 ms for one member (``PPOAgent``: 67 ms), 198 ms for ten
+  members together (ten agents: about 670 ms).
+
+Per member it is the algorithm of :class:`~evorl_deap.learners.ppo.PPOAgent`: the same
+initial weights, the same random draws in the same order (act: one uniform when exploring;
+update: one ``permutation(n)`` per epoch), the same semi-MDP GAE with chain breaks, the same
+annealing by the member's own transition count, the same entropy schedule by lineage age and
+the same :meth:`~StackedPPO.finish`. The floats agree with the single agent to rounding
+(batched matrix products sum in another order), not bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import torch
+
+from evorl_deap.learners.ppo import PPOAgent, PPOLearner
+from evorl_deap.learners.schedule import scheduled_value
+
+__all__ = ["StackedPPO"]
+
+_ADAM_BETAS = (0.9, 0.999)
+_ADAM_EPS = 1e-5  # PPOAgent's Adam(eps=1e-5)
+
+
+class StackedPPO:
+    """The networks, rollout buffers, optimizers and random streams of many PPO learners.
+
+    Build with :meth:`build`. Methods take ``members``, an int array of member indices (one
+    per row; distinct except in greedy :meth:`act`), and per-row arrays aligned with it.
+    """
+
+    def __init__(self, config: PPOLearner, agents: Sequence[PPOAgent]) -> None:
+        torch.set_num_threads(config.num_threads)
+        self.config = config
+        self.gamma = float(config.gamma)
+        self.n_actions = agents[0].n_actions
+        self.encoder = agents[0].encoder
+        n = len(agents)
+        self.n = n
+        nets = [[m for m in a.actor if isinstance(m, torch.nn.Linear)]
+                + [m for m in a.critic if isinstance(m, torch.nn.Linear)] for a in agents]
+        #: ``(out, in)`` of each layer, actor layers first; a member is one row of :attr:`flat`.
+        self.shapes = [tuple(lin.weight.shape) for lin in nets[0]]
+        self.n_actor = len(self.shapes) // 2
+        self.flat = torch.stack([
+            torch.cat([t.detach().reshape(-1) for lin in ls for t in (lin.weight, lin.bias)])
+            for ls in nets
+        ])
+        self._m = torch.zeros_like(self.flat)
+        self._v = torch.zeros_like(self.flat)
+        self._adam_steps = np.zeros(n, dtype=np.int64)
+        self.rngs = [a._rng for a in agents]
+        self.age = np.array([a.age for a in agents], dtype=np.float64)
+        #: Transitions observed by each member (the annealing clock).
+        self.steps = np.zeros(n, dtype=np.int64)
+        #: Updates run by each member.
+        self.updates = np.zeros(n, dtype=np.int64)
+        cap, dim = config.n_steps, self.encoder.dim
+        self._obs = np.zeros((n, cap, dim), dtype=np.float32)
+        self._next = np.zeros((n, cap, dim), dtype=np.float32)
+        self._act = np.zeros((n, cap), dtype=np.int64)
+        self._rew = np.zeros((n, cap), dtype=np.float32)
+        self._disc = np.zeros((n, cap), dtype=np.float32)
+        self._term = np.zeros((n, cap), dtype=np.float32)
+        self._brk = np.zeros((n, cap), dtype=bool)
+        #: Transitions in each member's buffer.
+        self.size = np.zeros(n, dtype=np.int64)
+        self._aw: list[np.ndarray] = []
+        self._ab: list[np.ndarray] = []
+        for w, b in self.layers(self.flat)[:self.n_actor]:
+            self._aw.append(np.ascontiguousarray(w.transpose(1, 2).numpy()))
+            self._ab.append(np.ascontiguousarray(b.unsqueeze(1).numpy()))
+
+    @classmethod
+    def build(
+        cls,
+        config: PPOLearner,
+        observation_space,
+        action_space,
+        states: Sequence[Mapping[str, np.ndarray] | None],
+        seeds: Sequence[int | None],
+    ) -> StackedPPO:
+        """Stack one learner per entry of ``states`` (``None``: fresh weights).
+
+        Member ``i`` starts as ``config.build(..., seed=seeds[i])`` after
+        ``set_state(states[i])``.
+
+        :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.ppo.PPOLearner`.
+        :raises ValueError: if the lengths differ or a state does not fit the networks.
+        """
+        if not isinstance(config, PPOLearner):
+            raise TypeError(f"config must be a PPOLearner; got {type(config).__name__}")
+        if len(states) != len(seeds) or len(seeds) == 0:
+            raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
+                             f"{len(states)} and {len(seeds)}")
+        agents = []
+        for state, seed in zip(states, seeds):
+            agent = config.build(observation_space, action_space, seed=seed)
+            if state is not None:
+                agent.set_state(state)
+            agents.append(agent)
+        return cls(config, agents)
+
+    # -- weights -----------------------------------------------------------------------------
+    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``
+        (actor layers, then critic layers)."""
+        out, o, k = [], 0, flat.shape[0]
+        for rows, cols in self.shapes:
+            w = flat[:, o:o + rows * cols].reshape(k, rows, cols)
+            o += rows * cols
+            out.append((w, flat[:, o:o + rows]))
+            o += rows
+        return out
+
+    def _refresh(self, members: np.ndarray) -> None:
+        """Copy the actor weights of ``members`` into the acting arrays."""
+        idx = torch.from_numpy(members)
+        for j, (w, b) in enumerate(self.layers(self.flat.index_select(0, idx))[:self.n_actor]):
+            self._aw[j][members] = w.transpose(1, 2).numpy()
+            self._ab[j][members] = b.unsqueeze(1).numpy()
+
+    # -- acting ------------------------------------------------------------------------------
+    def logits(self, members: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Actor outputs of each row's member for its encoded observation ``(rows, actions)``.
+
+        Rows of one member are stacked into one matrix product of that member's weights.
+        """
+        members = np.asarray(members, dtype=np.int64)
+        counts = np.bincount(members, minlength=self.n)
+        if counts.max(initial=0) <= 1:
+            h = np.zeros((self.n, 1, x.shape[1]), dtype=np.float32)
+            h[members, 0] = x
+            for j, (w, b) in enumerate(zip(self._aw, self._ab)):
+                h = np.matmul(h, w) + b
+                if j != self.n_actor - 1:
+                    np.tanh(h, out=h)
+            return h[members, 0]
+        used, inv = np.unique(members, return_inverse=True)
+        order = np.argsort(inv, kind="stable")
+        starts = np.concatenate(([0], np.cumsum(counts[used])[:-1]))
+        slot = np.empty(members.size, dtype=np.int64)
+        slot[order] = np.arange(members.size) - starts[inv[order]]
+        h = np.zeros((used.size, int(counts.max()), x.shape[1]), dtype=np.float32)
+        h[inv, slot] = x
+        for j, (w, b) in enumerate(zip(self._aw, self._ab)):
+            h = np.matmul(h, w[used]) + b[used]
+            if j != self.n_actor - 1:
+                np.tanh(h, out=h)
+        return h[inv, slot]
+
+    def act(self, members: np.ndarray, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Sampled (``explore``: one uniform of the row's member) or greedy actions."""
+        members = self._members(members)
+        x = self.encoder.encode_batch(obs)
+        if x.shape[0] != members.size:
+            raise ValueError(f"obs must have one row per member ({members.size}); got "
+                             f"{x.shape[0]}")
+        logits = self.logits(members, x)
+        if not explore:
+            return logits.argmax(axis=1).astype(np.int64)
+        p = np.exp(logits - logits.max(axis=1, keepdims=True))
+        cum = np.cumsum(p, axis=1)
+        u = np.array([self.rngs[m].random() for m in members.tolist()], dtype=np.float32)
+        # PPOAgent: searchsorted(cum, u * cum[-1], side="right"), all in float32.
+        draw = u * cum[:, -1]
+        actions = (cum <= draw[:, None]).sum(axis=1)
+        return np.minimum(actions, self.n_actions - 1).astype(np.int64)
+
+    # -- learning ----------------------------------------------------------------------------
+    def observe(
+        self,
+        members: np.ndarray,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        discounts: np.ndarray,
+        terminated: np.ndarray,
+        feedback: np.ndarray,
+    ) -> None:
+        """One semi-MDP transition per row (see :meth:`PPOAgent.observe`); the members whose
+        buffers reach ``n_steps`` then train together."""
+        members = self._members(members)
+        k = members.size
+        for name, arr in (("obs", obs), ("actions", actions), ("rewards", rewards),
+                          ("next_obs", next_obs), ("discounts", discounts),
+                          ("terminated", terminated), ("feedback", feedback)):
+            if len(arr) != k:
+                raise ValueError(f"{name} must have one entry per member ({k}); got {len(arr)}")
+        self.steps[members] += 1
+        feedback = np.asarray(feedback, dtype=bool)
+        if self.config.rewardless == "skip" and not feedback.all():
+            skipped = members[~feedback]
+            self._break(skipped)
+            store = feedback
+        else:
+            store = np.ones(k, dtype=bool)
+        if not store.any():
+            return
+        ms = members[store]
+        pos = self.size[ms]
+        self._obs[ms, pos] = self.encoder.encode_batch(np.asarray(obs)[store])
+        self._next[ms, pos] = self.encoder.encode_batch(np.asarray(next_obs)[store])
+        self._act[ms, pos] = np.asarray(actions)[store]
+        self._rew[ms, pos] = np.asarray(rewards)[store]
+        self._disc[ms, pos] = np.asarray(discounts)[store]
+        term = np.asarray(terminated, dtype=bool)[store]
+        self._term[ms, pos] = term
+        self._brk[ms, pos] = term
+        self.size[ms] = pos + 1
+        full = ms[self.size[ms] >= self.config.n_steps]
+        if full.size:
+            self._update(full)
+
+    def end_episode(self, members: np.ndarray) -> None:
+        """Break each member's chain and add one episode of age."""
+        members = self._members(members)
+        self._break(members)
+        self.age[members] += 1.0
+
+    def finish(self, members: np.ndarray) -> None:
+        """Train each member on the transitions collected since its last update (if at least
+        two), then empty its buffer: :meth:`PPOAgent.finish`. Members with equally many
+        transitions train together."""
+        members = self._members(members)
+        sizes = self.size[members]
+        for n in np.unique(sizes[sizes >= 2]).tolist():
+            self._update(members[sizes == n])
+        self.size[members] = 0
+
+    def _break(self, members: np.ndarray) -> None:
+        has = members[self.size[members] > 0]
+        self._brk[has, self.size[has] - 1] = True
+
+    def _update(self, members: np.ndarray) -> None:
+        """PPO's epochs of minibatch steps for ``members``, whose buffers hold equally many
+        transitions; empties their buffers."""
+        c = self.config
+        k = members.size
+        n = int(self.size[members[0]])
+        idx = torch.from_numpy(members)
+        obs = torch.from_numpy(self._obs[members, :n])
+        nxt = torch.from_numpy(self._next[members, :n])
+        act = torch.from_numpy(self._act[members, :n])
+        rew = self._rew[members, :n]
+        disc = self._disc[members, :n]
+        term = self._term[members, :n]
+        brk = self._brk[members, :n].astype(np.float32)
+        brk[:, -1] = 1.0
+        self.size[members] = 0
+        flat_p, params = self._leaves(self.flat.index_select(0, idx))
+        actor, critic = params[:2 * self.n_actor], params[2 * self.n_actor:]
+        with torch.no_grad():
+            values = _forward(critic, obs).squeeze(2).numpy()
+            next_values = _forward(critic, nxt).squeeze(2).numpy()
+            old_logp = torch.log_softmax(_forward(actor, obs), dim=2)
+            old_logp = old_logp.gather(2, act.unsqueeze(2)).squeeze(2)
+        delta = rew + disc * (1.0 - term) * next_values - values
+        link = disc * np.float32(c.gae_lambda) * (1.0 - brk)
+        # The float32 recurrence of PPOAgent, one time step for all members at a time.
+        delta_t, link_t = np.ascontiguousarray(delta.T), np.ascontiguousarray(link.T)
+        adv_rows = np.zeros((n, k), dtype=np.float32)
+        running = np.zeros(k, dtype=np.float32)
+        for t in range(n - 1, -1, -1):
+            running = delta_t[t] + link_t[t] * running
+            adv_rows[t] = running
+        adv = np.ascontiguousarray(adv_rows.T)
+        returns = torch.from_numpy(adv + values)
+        adv_t = torch.from_numpy(adv)
+        if c.anneal_steps is not None:
+            frac = np.maximum(1.0 - self.steps[members] / c.anneal_steps, 0.0)
+        else:
+            frac = np.ones(k)
+        lr = c.learning_rate * frac
+        clip = torch.from_numpy((c.clip_range * frac).astype(np.float32))[:, None]
+        ent = np.array([scheduled_value(c.entropy_schedule, c.ent_coef, float(self.age[m]),
+                                        c.ent_coef_start, c.ent_coef_end,
+                                        c.ent_decay_episodes) for m in members.tolist()])
+        ent_t = torch.from_numpy(ent.astype(np.float32)) if ent.any() else None
+        bs = min(c.batch_size, n)
+        rows = torch.arange(k)[:, None]
+        m_k, m_views = self._leaves(self._m.index_select(0, idx))
+        v_k, v_views = self._leaves(self._v.index_select(0, idx))
+        steps = self._adam_steps[members].astype(np.float64)
+        b1, b2 = _ADAM_BETAS
+        for p in params:
+            p.requires_grad_()
+        for _ in range(c.n_epochs):
+            perm = torch.from_numpy(np.stack([self.rngs[m].permutation(n)
+                                              for m in members.tolist()]))
+            for start in range(0, n, bs):
+                mb = perm[:, start:start + bs]
+                o_mb = obs[rows, mb]
+                logp_all = torch.log_softmax(_forward(actor, o_mb), dim=2)
+                logp = logp_all.gather(2, act[rows, mb].unsqueeze(2)).squeeze(2)
+                a = adv_t[rows, mb]
+                if c.normalize_advantage and mb.shape[1] > 1:
+                    a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
+                ratio = torch.exp(logp - old_logp[rows, mb])
+                clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
+                pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
+                v = _forward(critic, o_mb).squeeze(2)
+                v_loss = (v - returns[rows, mb]).pow(2).mean(dim=1)
+                loss = pg + c.vf_coef * v_loss
+                if ent_t is not None:
+                    entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
+                    loss = loss - ent_t * entropy
+                # Sum over members of each member's loss: per-member gradients.
+                grads = torch.autograd.grad(loss.sum(), params)
+                with torch.no_grad():
+                    grad = torch.cat([g.reshape(k, -1) for g in grads], dim=1)
+                    norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
+                    grad = grad * torch.clamp(c.max_grad_norm / (norm + 1e-6), max=1.0)
+                    steps += 1.0
+                    step_size = torch.from_numpy(lr / (1.0 - b1 ** steps)).float()[:, None]
+                    bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - b2 ** steps)).float()[:, None]
+                    m_k.lerp_(grad, 1.0 - b1)
+                    v_k.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
+                    denom = (v_k.sqrt() / bc2_sqrt).add_(_ADAM_EPS)
+                    flat_p.sub_(step_size * (m_k / denom))
+        self._adam_steps[members] = steps.astype(np.int64)
+        self._m.index_copy_(0, idx, self._flatten(m_views))
+        self._v.index_copy_(0, idx, self._flatten(v_views))
+        self.flat.index_copy_(0, idx, self._flatten(params).detach())
+        self._refresh(members)
+        self.updates[members] += 1
+
+    def _leaves(self, flat: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """Flat rows re-laid for an update: ``(rows, views)``, where ``rows`` (k, P) holds
+        each layer's ``W.T`` and ``b`` one after another and ``views`` are its
+        ``W.T (k, in, out)`` and ``b (k, 1, out)`` views. The views are the autograd leaves
+        (no view nodes to walk back), ``rows`` takes the elementwise Adam step in one go."""
+        k = flat.shape[0]
+        rows = torch.cat([t for w, b in self.layers(flat)
+                          for t in (w.transpose(1, 2).reshape(k, -1), b)], dim=1)
+        views, o = [], 0
+        for out, inp in self.shapes:
+            views.append(rows[:, o:o + inp * out].view(k, inp, out))
+            o += inp * out
+            views.append(rows[:, o:o + out].view(k, 1, out))
+            o += out
+        return rows, views
+
+    def _flatten(self, leaves: Sequence[torch.Tensor]) -> torch.Tensor:
+        """Flat rows of :meth:`_leaves`' tensors (its inverse)."""
+        k = leaves[0].shape[0]
+        return torch.cat([t.transpose(1, 2).reshape(k, -1) if i % 2 == 0 else t.reshape(k, -1)
+                          for i, t in enumerate(leaves)], dim=1)
+
+    def _members(self, members) -> np.ndarray:
+        members = np.asarray(members)
+        if members.ndim != 1 or (members.size and not np.issubdtype(members.dtype, np.integer)):
+            raise ValueError(f"members must be a 1-d int array of member indices; got "
+                             f"{members.dtype} of shape {members.shape}")
+        members = members.astype(np.int64, copy=False)
+        if members.size and (members.min() < 0 or members.max() >= self.n):
+            raise ValueError(f"members must be in [0, {self.n}); got {members.tolist()}")
+        return members
+
+    def state(self, member: int) -> dict[str, np.ndarray]:
+        """Member ``member``'s learned state, as ``PPOAgent.get_state`` returns it."""
+        out = {}
+        layers = self.layers(self.flat[member:member + 1])
+        for net, part in (("actor", layers[:self.n_actor]), ("critic", layers[self.n_actor:])):
+            for j, (w, b) in enumerate(part):
+                out[f"{net}.{2 * j}.weight"] = w[0].numpy().copy()
+                out[f"{net}.{2 * j}.bias"] = b[0].numpy().copy()
+        out["age"] = np.array(self.age[member], dtype=np.float64)
+        return out
+
+
+def _forward(leaves: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """Batched tanh MLP: ``x`` (k, rows, in) through per-member ``[W.T, b, W.T, b, ...]``."""
+    last = len(leaves) // 2 - 1
+    for i in range(last + 1):
+        x = torch.baddbmm(leaves[2 * i + 1], x, leaves[2 * i])
+        if i != last:
+            x = torch.tanh(x)
+    return x
