@@ -54,6 +54,7 @@ def ours_dqn(env_id, steps):
         learning_starts=z["starts"], gamma=z["gamma"], target_update_interval=z["target"],
         train_freq=z["freq"], gradient_steps=z["grad"], epsilon_schedule="steps",
         epsilon_end=z["eps"], epsilon_decay_steps=int(z["frac"] * steps),
+        weight_init="uniform",  # SB3's QNetwork keeps nn.Linear's initialisation
     )
 
 

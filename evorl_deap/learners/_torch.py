@@ -61,6 +61,9 @@ class ObsEncoder:
         return obs.reshape(len(obs), self.dim)
 
 
+INITS = ("orthogonal", "uniform")
+
+
 def make_mlp(
     in_dim: int,
     hidden: Sequence[int],
@@ -68,15 +71,31 @@ def make_mlp(
     activation: str,
     generator: torch.Generator,
     out_gain: float,
+    init: str = "orthogonal",
 ) -> nn.Sequential:
-    """An MLP with orthogonal weights (gain sqrt(2) hidden, ``out_gain`` output), zero biases."""
+    """An MLP drawn from ``generator``.
+
+    ``init="orthogonal"``: orthogonal weights (gain sqrt(2) hidden, ``out_gain`` output) and
+    zero biases (SB3's and CleanRL's PPO). ``init="uniform"``: PyTorch's own ``nn.Linear``
+    initialisation, weights and biases uniform in +-1/sqrt(fan_in) (SB3's and CleanRL's DQN);
+    ``out_gain`` is then unused.
+    """
+    if init not in INITS:
+        raise ValueError(f"init must be one of {list(INITS)}; got {init!r}")
     layers: list[nn.Module] = []
     sizes = [in_dim, *hidden, out_dim]
     for i in range(len(sizes) - 1):
         lin = nn.Linear(sizes[i], sizes[i + 1])
         last = i == len(sizes) - 2
-        nn.init.orthogonal_(lin.weight, gain=out_gain if last else np.sqrt(2), generator=generator)
-        nn.init.zeros_(lin.bias)
+        if init == "orthogonal":
+            nn.init.orthogonal_(lin.weight, gain=out_gain if last else np.sqrt(2),
+                                generator=generator)
+            nn.init.zeros_(lin.bias)
+        else:
+            bound = 1.0 / np.sqrt(sizes[i])  # = kaiming_uniform_(a=sqrt(5)), as nn.Linear
+            with torch.no_grad():
+                lin.weight.uniform_(-bound, bound, generator=generator)
+                lin.bias.uniform_(-bound, bound, generator=generator)
         layers.append(lin)
         if not last:
             layers.append(nn.ReLU() if activation == "relu" else nn.Tanh())

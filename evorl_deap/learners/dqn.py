@@ -25,6 +25,7 @@ from torch import nn
 
 from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._torch import (
+    INITS,
     ObsEncoder,
     forward_np,
     load_net,
@@ -66,6 +67,12 @@ class DQNLearner(NetStateMerging):
     learning_rate: float = 1e-3
     #: Hidden layer sizes of the Q-network (ReLU).
     hidden: tuple[int, ...] = (64, 64)
+    #: ``"orthogonal"``: orthogonal weights, gain sqrt(2), zero biases; ``"uniform"``:
+    #: PyTorch's ``nn.Linear`` initialisation (SB3's and CleanRL's DQN). Orthogonal learns
+    #: faster in short infancies (CartPole-v1, these defaults with ``train_freq=2``, 60
+    #: episodes: greedy return > 140 for 2 of 3 seeds vs 1 of 3); with the zoo's 50k steps
+    #: the two were within seed noise (see ``benchmarks/rl_only.py``, which uses "uniform").
+    weight_init: str = "orthogonal"
     #: Transitions per gradient step.
     batch_size: int = 64
     #: Replay buffer capacity (transitions; FIFO).
@@ -107,6 +114,7 @@ class DQNLearner(NetStateMerging):
         check_common(self)
         check_positive("learning_rate", self.learning_rate)
         check_choice("epsilon_schedule", self.epsilon_schedule, DQN_SCHEDULES)
+        check_choice("weight_init", self.weight_init, INITS)
         for name in ("epsilon", "epsilon_start", "epsilon_end"):
             check_unit(name, getattr(self, name))
         check_positive("epsilon_decay_episodes", self.epsilon_decay_episodes, allow_zero=True)
@@ -154,8 +162,9 @@ class DQNAgent:
         self._rng = np.random.default_rng(seed)
         gen = torch_generator(seed, self._rng)
         dim = encoder.dim
-        self.q_net = make_mlp(dim, config.hidden, n_actions, "relu", gen, 1.0)
-        self.target_net = make_mlp(dim, config.hidden, n_actions, "relu", gen, 1.0)
+        self.q_net = make_mlp(dim, config.hidden, n_actions, "relu", gen, 1.0, config.weight_init)
+        self.target_net = make_mlp(dim, config.hidden, n_actions, "relu", gen, 1.0,
+                                   config.weight_init)
         self.target_net.load_state_dict(self.q_net.state_dict())
         self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=config.learning_rate)
         self._views = numpy_views(self.q_net)

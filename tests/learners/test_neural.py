@@ -201,3 +201,22 @@ def test_a_pickled_live_learner_acts_with_its_trained_weights(cfg):
     acted = forward_np(copy._views, obs, hasattr(copy, "q_net"))  # what act() computes
     np.testing.assert_allclose(acted, expected, rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(copy.act_batch(obs), expected.argmax(axis=1))
+
+
+def test_dqn_weight_init_choices_are_seeded_and_bounded():
+    env = gym.make("CartPole-v1")
+    uni = DQNLearner(weight_init="uniform", hidden=(16,))
+    a = uni.build(env.observation_space, env.action_space, seed=3).get_state()
+    b = uni.build(env.observation_space, env.action_space, seed=3).get_state()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    w, bias = a["q_net.0.weight"], a["q_net.0.bias"]
+    bound = 1 / np.sqrt(4)  # 1/sqrt(fan_in), as nn.Linear
+    assert np.abs(w).max() <= bound and np.abs(bias).max() <= bound and np.any(bias != 0)
+    orth = DQNLearner(hidden=(16,)).build(env.observation_space, env.action_space, seed=3)
+    o = orth.get_state()
+    assert not np.any(o["q_net.0.bias"])
+    wo = o["q_net.0.weight"]  # (16, 4): orthonormal columns times sqrt(2)
+    np.testing.assert_allclose(wo.T @ wo, 2 * np.eye(4), atol=1e-5)
+    with pytest.raises(ValueError, match="weight_init"):
+        DQNLearner(weight_init="xavier")
