@@ -12,7 +12,9 @@ Part 2: QLearner alone (default settings: skip semantics, cells = the rewardless
 CartPole-v0 at 0/10/30/50% rewardless states, greedy return on the true reward.
 
 Full run: ``.venv/bin/python benchmarks/rl_only.py`` (about 1.5-2.5 hours on one core of the
-2-core machine; SB3 DQN on MountainCar alone is ~4 minutes). ``--quick``: tiny budgets, under
+2-core machine; SB3 DQN on MountainCar alone is ~4 minutes). DQN on CartPole is unstable from
+seed to seed, so compare several: ``--seeds 0 1 2 3`` runs each and the ratios compare the
+medians (a run that never solved counts as more than the budget). ``--quick``: tiny budgets, under
 60 s, for checking that the script works; its figures mean nothing. The last line printed is
 one JSON object with all figures.
 """
@@ -200,6 +202,18 @@ class _Linear:
         return self.value * progress_remaining
 
 
+def _medians(runs, budget):
+    """Medians over seeds; a run that never solved counts as needing more than ``budget``
+    steps (the median is ``None`` when half or more never solved)."""
+    unsolved = budget + 1
+    steps = [r["steps_to_solve"] if r["steps_to_solve"] is not None else unsolved for r in runs]
+    med = float(np.median(steps))
+    return {"steps_to_solve": None if med >= unsolved else int(med),
+            "solved_runs": sum(r["steps_to_solve"] is not None for r in runs),
+            "final_return": round(float(np.median([r["final_return"] for r in runs])), 1),
+            "steps_per_s": round(float(np.median([r["steps_per_s"] for r in runs])), 1)}
+
+
 def run_rewardless(fraction, episodes, eval_every, eval_episodes, seed):
     try:
         from evorl_deap.envs import make_env
@@ -226,7 +240,8 @@ def run_rewardless(fraction, episodes, eval_every, eval_episodes, seed):
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny budgets (< 60 s)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0],
+                   help="part 1 runs every seed; ratios compare medians over seeds (default 0)")
     p.add_argument("--envs", nargs="+", default=["CartPole-v1", "Acrobot-v1", "MountainCar-v0"],
                    choices=["CartPole-v1", "Acrobot-v1", "MountainCar-v0"],
                    help="part 1's environments (default: all three)")
@@ -253,19 +268,23 @@ def main(argv=None) -> None:
             every = max(steps // 2, 1) if quick else max(steps // 20, 1000)
             n_eval = 2 if quick else 10
             for impl, cfg in impls.items():
-                if impl == "ours":
-                    r = run_ours(env_id, cfg, steps, every, n_eval, args.seed)
-                else:
-                    r = run_sb3(cfg, env_id, steps, every, n_eval, args.seed)
-                results[f"{algo}/{impl}/{env_id}"] = r
-                rows.append((algo, impl, env_id, r))
-                print(f"{algo:4} {impl:5} {env_id:15} solve@steps={r['steps_to_solve']} "
-                      f"episodes={r['episodes_to_solve']} final={r['final_return']} "
-                      f"steps/s={r['steps_per_s']}", flush=True)
+                for seed in args.seeds:
+                    if impl == "ours":
+                        r = run_ours(env_id, cfg, steps, every, n_eval, seed)
+                    else:
+                        r = run_sb3(cfg, env_id, steps, every, n_eval, seed)
+                    results[f"{algo}/{impl}/{env_id}/s{seed}"] = r
+                    rows.append((algo, impl, env_id, seed, r))
+                    print(f"{algo:4} {impl:5} {env_id:15} seed {seed} "
+                          f"solve@steps={r['steps_to_solve']} episodes={r['episodes_to_solve']} "
+                          f"final={r['final_return']} steps/s={r['steps_per_s']}", flush=True)
+                results[f"{algo}/{impl}/{env_id}/median"] = _medians(
+                    [results[f"{algo}/{impl}/{env_id}/s{seed}"] for seed in args.seeds], steps)
     ratios = {}
     for algo in [a for a in ("dqn", "ppo") if a in args.algos]:
         for env_id in envs:
-            o, s = results[f"{algo}/ours/{env_id}"], results[f"{algo}/sb3/{env_id}"]
+            o = results[f"{algo}/ours/{env_id}/median"]
+            s = results[f"{algo}/sb3/{env_id}/median"]
             ratios[f"{algo}/{env_id}/speed_ours_over_sb3"] = round(
                 o["steps_per_s"] / s["steps_per_s"], 2)
             if o["steps_to_solve"] and s["steps_to_solve"]:
@@ -274,20 +293,20 @@ def main(argv=None) -> None:
     rewardless = {}
     for frac in () if args.no_rewardless else (0.0, 0.1, 0.3, 0.5):
         eps = 150 if quick else 10_000
-        r = run_rewardless(frac, eps, 75 if quick else 500, 5 if quick else 100, args.seed)
+        r = run_rewardless(frac, eps, 75 if quick else 500, 5 if quick else 100, args.seeds[0])
         rewardless[str(frac)] = r
         print(f"QLearner CartPole-v0 rewardless={frac:.0%}: final={r['final_return']} "
               f"solved@episodes={r['episodes_to_solve']}", flush=True)
 
     print()
-    print(f"{'algo':5} {'impl':5} {'env':15} {'solve steps':>11} {'solve eps':>9} "
+    print(f"{'algo':5} {'impl':5} {'env':15} {'seed':>4} {'solve steps':>11} {'solve eps':>9} "
           f"{'final':>8} {'steps/s':>9}")
-    for algo, impl, env_id, r in rows:
-        print(f"{algo:5} {impl:5} {env_id:15} {r['steps_to_solve']!s:>11} "
+    for algo, impl, env_id, seed, r in rows:
+        print(f"{algo:5} {impl:5} {env_id:15} {seed:>4} {r['steps_to_solve']!s:>11} "
               f"{r['episodes_to_solve']!s:>9} {r['final_return']:>8} {r['steps_per_s']:>9}")
     for k, v in ratios.items():
         print(f"{k}: {v}")
-    print(json.dumps({"quick": quick, "seed": args.seed, "runs": results, "ratios": ratios,
+    print(json.dumps({"quick": quick, "seeds": args.seeds, "runs": results, "ratios": ratios,
                       "q_rewardless_cartpole_v0": rewardless}))
 
 
