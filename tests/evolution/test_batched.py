@@ -13,12 +13,8 @@ from hypothesis import strategies as st
 
 from evorl_deap.bt import compile_bt, gen_bt, make_pset
 from evorl_deap.envs import make_env
-from evorl_deap.evolution.batched import (
-    BATCHED_ENV_IDS,
-    PopulationInstinct,
-    evaluate_chunk,
-    evaluate_population,
-)
+from evorl_deap.evolution.batched import evaluate_chunk, evaluate_population
+from evorl_deap.evolution.batched_physics import BATCHED_ENV_IDS
 from evorl_deap.evolution.evaluate import (
     CheckedObservations,
     EvaluationError,
@@ -28,6 +24,7 @@ from evorl_deap.evolution.evaluate import (
 )
 from evorl_deap.evolution.loop import _chunks, _workers
 from evorl_deap.evolution.parallel import ProcessMap
+from evorl_deap.evolution.population_instinct import PopulationInstinct
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
 

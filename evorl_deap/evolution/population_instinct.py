@@ -1,0 +1,123 @@
+"""Ticking many individuals' instincts at once, each on its own rows of one batch.
+
+:class:`PopulationInstinct` holds the compiled instincts of a population (one pset) and
+:meth:`PopulationInstinct.ticker` fixes which member ticks which row, so the batched loops of
+:mod:`evorl_deap.evolution.batched_rollouts` pay a few numpy calls per step for the whole
+population. The one idea: every member's conditions are padded to one width and its decision
+table appended to one long table, so a mixed batch is one gather, one comparison and one
+lookup; the results equal each instinct's own ``batch`` row for row.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PopulationInstinct"]
+
+# The compiled instinct's batched face falls back to other code paths above these sizes
+# (bt.compile's _MAX_TABLE_BITS and _MAX_BATCH_HEIGHT); such trees are ticked on their own.
+_MAX_TABLE_BITS = 16
+_MAX_BATCH_HEIGHT = 300
+
+
+class PopulationInstinct:
+    """The batched ticks of many instincts at once: row ``r`` is ticked by ``members[r]``.
+
+    Each :class:`~evorl_deap.bt.compile.Instinct` turns a batch into condition bits (one
+    strict comparison per distinct condition) and looks its decision up in a table; here the
+    conditions of all members are padded to one width and the tables concatenated, so a
+    mixed batch costs a few numpy calls instead of one call per member. Results equal
+    ``instincts[m].batch(obs)`` row for row.
+
+    :param instincts: compiled instincts of one pset.
+    """
+
+    def __init__(self, instincts: Sequence[Any]) -> None:
+        self.instincts = list(instincts)
+        n = len(self.instincts)
+        own = [i for i, inst in enumerate(self.instincts)
+               if inst.n_conditions <= _MAX_TABLE_BITS
+               and inst._root.height <= _MAX_BATCH_HEIGHT]
+        self.alone = np.ones(n, dtype=bool)
+        self.alone[own] = False
+        width = max([self.instincts[i].n_conditions for i in own], default=0)
+        self.width = 8 if width <= 8 else 16
+        self.feat = np.zeros((n, self.width), dtype=np.intp)
+        self.sign = {t: np.ones((n, self.width), dtype=t) for t in (np.float32, np.float64)}
+        self.bound = {t: np.full((n, self.width), -np.inf, dtype=t)
+                      for t in (np.float32, np.float64)}
+        self.offset = np.zeros(n, dtype=np.int64)
+        #: Members whose tree claims every step (the learner is never asked).
+        self.total = np.zeros(n, dtype=bool)
+        tables = []
+        start = 0
+        for i in own:
+            inst = self.instincts[i]
+            m = inst.n_conditions
+            # The compiled instinct's own condition arrays (bt.compile), so both faces share
+            # one definition of each comparison.
+            self.feat[i, :m] = inst._feat[:m]
+            for t in (np.float32, np.float64):
+                self.sign[t][i, :m] = inst._signs[t][:m]
+                self.bound[t][i, :m] = inst._bounds[t][:m]
+            table = inst._lookup()
+            self.total[i] = bool((table >= 0).all())
+            tables.append(table)
+            self.offset[i] = start
+            start += len(table)
+        self.table = np.concatenate(tables) if tables else np.zeros(1, dtype=np.int64)
+
+    def ticker(self, members: np.ndarray, n_features: int) -> _Ticker:
+        """A ticker for a fixed assignment of rows to members (cheap to tick every step)."""
+        return _Ticker(self, np.asarray(members, dtype=np.int64), n_features)
+
+    def batch(self, obs: np.ndarray, members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(actions, claimed)`` for ``obs`` of shape ``(n, n_features)``, row ``r`` ticked by
+        instinct ``members[r]`` (``-1`` and ``False`` where the learner decides)."""
+        arr = np.asarray(obs)
+        if arr.ndim != 2:
+            raise ValueError(f"obs must have shape (n, n_features); got {arr.shape}")
+        actions = self.ticker(members, arr.shape[1]).decide(arr)
+        return actions, actions >= 0
+
+
+class _Ticker:
+    """:class:`PopulationInstinct` with each row's condition arrays gathered once."""
+
+    def __init__(self, pop: PopulationInstinct, members: np.ndarray, n_features: int) -> None:
+        self.pop = pop
+        self.members = members
+        self.n_features = n_features
+        rows = members.size
+        w = pop.width
+        self._idx = (np.arange(rows, dtype=np.intp)[:, None] * n_features
+                     + pop.feat[members]).reshape(-1)
+        self._sign = {t: v[members] for t, v in pop.sign.items()}
+        self._bound = {t: v[members] for t, v in pop.bound.items()}
+        self._offset = pop.offset[members]
+        self._shape = (rows, w)
+        alone = pop.alone[members]
+        self._alone = [(int(m), np.flatnonzero(members == m))
+                       for m in np.unique(members[alone]).tolist()]
+
+    def select(self, keep: np.ndarray) -> _Ticker:
+        """The ticker of the rows where ``keep`` is True, in order."""
+        return _Ticker(self.pop, self.members[keep], self.n_features)
+
+    def decide(self, obs: np.ndarray) -> np.ndarray:
+        """Actions of every row (``-1``: the learner decides)."""
+        if obs.dtype != np.float32 and obs.dtype != np.float64:
+            obs = obs.astype(np.float64)
+        dtype = obs.dtype.type
+        values = np.ascontiguousarray(obs).reshape(-1).take(self._idx).reshape(self._shape)
+        values *= self._sign[dtype]
+        bits = values < self._bound[dtype]
+        codes = np.packbits(bits, axis=1, bitorder="little")
+        codes = codes[:, 0] if self.pop.width == 8 else codes.view("<u2")[:, 0]
+        actions = self.pop.table.take(self._offset + codes)
+        for m, rows in self._alone:
+            actions[rows] = self.pop.instincts[m].batch(obs[rows])[0]
+        return actions
