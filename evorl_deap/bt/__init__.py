@@ -5,7 +5,7 @@ Build a typed set with :func:`make_pset`, grow trees with :func:`gen_bt`, vary t
 :class:`Instinct` (a scalar and a batched tick), and read them with :func:`render`.
 """
 
-from evorl_deap.bt.compile import Instinct, compile_bt, decode_tree
+from evorl_deap.bt.compile import DecisionTable, Instinct, compile_bt, decode_tree
 from evorl_deap.bt.generate import count_dead, gen_bt
 from evorl_deap.bt.nodes import LEARN, Status, tick
 from evorl_deap.bt.pset import (
@@ -25,6 +25,7 @@ __all__ = [
     "BTSpec",
     "Behaviour",
     "DEFAULT_NODES",
+    "DecisionTable",
     "Feature",
     "Instinct",
     "LEARN",

@@ -17,6 +17,7 @@ reference semantics of :mod:`evorl_deap.bt.nodes`.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -25,7 +26,7 @@ from deap import gp
 from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
 from evorl_deap.bt.pset import ARITY, BTSpec, get_spec
 
-__all__ = ["Instinct", "compile_bt", "decode_tree"]
+__all__ = ["DecisionTable", "Instinct", "compile_bt", "decode_tree"]
 
 _LEARN = -1  # generated code's return value for a `learn` claim
 _FAIL = -2  # ... for no claim, status FAILURE
@@ -322,6 +323,35 @@ class _MaskRun:
         return succ
 
 
+@dataclass(frozen=True, eq=False)
+class DecisionTable:
+    """An instinct's batched face as data, for code that ticks many instincts at once.
+
+    For an observation ``x`` (a flat row of ``n_features`` values of dtype ``t``), bit ``j``
+    is ``signs[t][j] * x[features[j]] < bounds[t][j]`` (each ``le`` / ``gt`` condition as one
+    strict comparison, exact in both float32 and float64), and the decision is
+    ``table[sum(bit_j << j)]``: an action, or ``-1`` where the learner decides.
+    """
+
+    #: Feature index of each condition, shape ``(m,)``.
+    features: np.ndarray
+    #: ``{np.float32: (m,), np.float64: (m,)}`` signs (``+1`` for ``le``, ``-1`` for ``gt``).
+    signs: dict
+    #: ``{np.float32: (m,), np.float64: (m,)}`` strict upper bounds of the signed values.
+    bounds: dict
+    #: Decision per bit pattern, shape ``(2**m,)``, int64.
+    table: np.ndarray
+
+    @property
+    def n_conditions(self) -> int:
+        return len(self.features)
+
+    @property
+    def claims_everything(self) -> bool:
+        """True if every bit pattern gives an action: the learner is never asked."""
+        return bool((self.table >= 0).all())
+
+
 class Instinct:
     """A compiled behaviour tree: ``instinct(obs) -> int | None`` and ``instinct.batch``.
 
@@ -383,6 +413,20 @@ class Instinct:
     def n_conditions(self) -> int:
         """Number of distinct conditions (the batched face's bits)."""
         return len(self._index)
+
+    def decision_table(self) -> DecisionTable | None:
+        """The batched face as a :class:`DecisionTable` (computed once, then cached), or
+        ``None`` for a tree too large to tabulate (more than 16 distinct conditions, or deeper
+        than 300 levels), which :meth:`batch` ticks another way."""
+        m = len(self._index)
+        if m > _MAX_TABLE_BITS or self._root.height > _MAX_BATCH_HEIGHT:
+            return None
+        return DecisionTable(
+            features=self._feat[:m].copy(),
+            signs={t: v[:m].copy() for t, v in self._signs.items()},
+            bounds={t: v[:m].copy() for t, v in self._bounds.items()},
+            table=self._lookup(),
+        )
 
     def _values(self, obs: Any) -> list:
         arr = np.asarray(obs)

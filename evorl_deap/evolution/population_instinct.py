@@ -17,12 +17,6 @@ import numpy as np
 
 __all__ = ["PopulationInstinct"]
 
-# The compiled instinct's batched face falls back to other code paths above these sizes
-# (bt.compile's _MAX_TABLE_BITS and _MAX_BATCH_HEIGHT); such trees are ticked on their own.
-_MAX_TABLE_BITS = 16
-_MAX_BATCH_HEIGHT = 300
-
-
 class PopulationInstinct:
     """The batched ticks of many instincts at once: row ``r`` is ticked by ``members[r]``.
 
@@ -38,12 +32,11 @@ class PopulationInstinct:
     def __init__(self, instincts: Sequence[Any]) -> None:
         self.instincts = list(instincts)
         n = len(self.instincts)
-        own = [i for i, inst in enumerate(self.instincts)
-               if inst.n_conditions <= _MAX_TABLE_BITS
-               and inst._root.height <= _MAX_BATCH_HEIGHT]
+        decisions = [inst.decision_table() for inst in self.instincts]
+        own = [i for i, d in enumerate(decisions) if d is not None]
         self.alone = np.ones(n, dtype=bool)
         self.alone[own] = False
-        width = max([self.instincts[i].n_conditions for i in own], default=0)
+        width = max([decisions[i].n_conditions for i in own], default=0)
         self.width = 8 if width <= 8 else 16
         self.feat = np.zeros((n, self.width), dtype=np.intp)
         self.sign = {t: np.ones((n, self.width), dtype=t) for t in (np.float32, np.float64)}
@@ -55,19 +48,18 @@ class PopulationInstinct:
         tables = []
         start = 0
         for i in own:
-            inst = self.instincts[i]
-            m = inst.n_conditions
-            # The compiled instinct's own condition arrays (bt.compile), so both faces share
-            # one definition of each comparison.
-            self.feat[i, :m] = inst._feat[:m]
+            # The compiled instinct's own conditions (bt.compile), so both faces share one
+            # definition of each comparison.
+            d = decisions[i]
+            m = d.n_conditions
+            self.feat[i, :m] = d.features
             for t in (np.float32, np.float64):
-                self.sign[t][i, :m] = inst._signs[t][:m]
-                self.bound[t][i, :m] = inst._bounds[t][:m]
-            table = inst._lookup()
-            self.total[i] = bool((table >= 0).all())
-            tables.append(table)
+                self.sign[t][i, :m] = d.signs[t]
+                self.bound[t][i, :m] = d.bounds[t]
+            self.total[i] = d.claims_everything
+            tables.append(d.table)
             self.offset[i] = start
-            start += len(table)
+            start += len(d.table)
         self.table = np.concatenate(tables) if tables else np.zeros(1, dtype=np.int64)
 
     def ticker(self, members: np.ndarray, n_features: int) -> _Ticker:

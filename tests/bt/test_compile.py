@@ -181,3 +181,36 @@ def test_tree_from_another_pset(cart_pset, full_pset):
         compile_bt(gp.PrimitiveTree([cart_pset.mapping["sequence"]]), cart_pset)
     with pytest.raises(ValueError, match="pset"):
         compile_bt(foreign, plain)
+
+
+def apply_table(d, obs):
+    """Decisions from a DecisionTable alone, as its docstring defines them."""
+    t = obs.dtype.type
+    bits = d.signs[t] * obs[:, d.features] < d.bounds[t]
+    codes = (bits.astype(np.int64) << np.arange(d.n_conditions)).sum(axis=1)
+    return d.table[codes]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), dtype=st.sampled_from([np.float32, np.float64]))
+def test_decision_table_defines_the_batched_face(cart_pset, seed, dtype):
+    random.seed(seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        tree = gp.PrimitiveTree(gen_bt(cart_pset, 0, 5))
+        instinct = compile_bt(tree, cart_pset)
+        d = instinct.decision_table()
+        assert d.n_conditions == instinct.n_conditions
+        obs = random_obs(cart_pset, rng, 40).astype(dtype)
+        thr = [n.value for n in tree if n.ret is float]
+        if thr:  # on the (float32-rounded) thresholds: the edge of le / gt
+            obs[:5, :] = np.asarray(rng.choice(thr, size=(5, 4)), dtype=dtype)
+        np.testing.assert_array_equal(apply_table(d, obs), instinct.batch(obs)[0])
+        assert d.claims_everything == bool((d.table >= 0).all())
+
+
+def test_decision_table_is_none_beyond_16_conditions(cart_pset):
+    assert compile_bt(nested(14, cart_pset), cart_pset).decision_table() is None
+    always = compile_bt(gp.PrimitiveTree.from_string("a1", cart_pset), cart_pset)
+    d = always.decision_table()
+    assert d.n_conditions == 0 and d.claims_everything and d.table.tolist() == [1]
