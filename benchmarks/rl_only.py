@@ -241,19 +241,20 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny budgets (< 60 s)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0],
-                   help="part 1 runs every seed; ratios compare medians over seeds (default 0)")
+                   help="each part runs every seed; ratios compare medians over seeds (default 0)")
     p.add_argument("--envs", nargs="+", default=["CartPole-v1", "Acrobot-v1", "MountainCar-v0"],
                    choices=["CartPole-v1", "Acrobot-v1", "MountainCar-v0"],
                    help="part 1's environments (default: all three)")
     p.add_argument("--algos", nargs="+", default=["q", "dqn", "ppo"], choices=["q", "dqn", "ppo"],
                    help="part 1's learners (default: all three)")
     p.add_argument("--no-rewardless", action="store_true", help="skip part 2")
+    p.add_argument("--only-rewardless", action="store_true", help="skip part 1")
     args = p.parse_args(argv)
     quick = args.quick
     envs = args.envs
     results = {}
     rows = []
-    for env_id in envs:
+    for env_id in () if args.only_rewardless else envs:
         for algo in args.algos:
             if algo == "q":
                 steps = 3000 if quick else Q_STEPS[env_id]
@@ -281,7 +282,7 @@ def main(argv=None) -> None:
                 results[f"{algo}/{impl}/{env_id}/median"] = _medians(
                     [results[f"{algo}/{impl}/{env_id}/s{seed}"] for seed in args.seeds], steps)
     ratios = {}
-    for algo in [a for a in ("dqn", "ppo") if a in args.algos]:
+    for algo in [a for a in ("dqn", "ppo") if a in args.algos and not args.only_rewardless]:
         for env_id in envs:
             o = results[f"{algo}/ours/{env_id}/median"]
             s = results[f"{algo}/sb3/{env_id}/median"]
@@ -293,11 +294,17 @@ def main(argv=None) -> None:
     rewardless = {}
     for frac in () if args.no_rewardless else (0.0, 0.1, 0.3, 0.5):
         eps = 150 if quick else 10_000
-        r = run_rewardless(frac, eps, 75 if quick else 500, 5 if quick else 100, args.seeds[0])
-        rewardless[str(frac)] = r
-        print(f"QLearner CartPole-v0 rewardless={frac:.0%}: final={r['final_return']} "
-              f"solved@episodes={r['episodes_to_solve']}", flush=True)
-
+        per_seed = {}
+        for seed in args.seeds:
+            r = run_rewardless(frac, eps, 75 if quick else 500, 5 if quick else 100, seed)
+            per_seed[f"s{seed}"] = r
+            print(f"QLearner CartPole-v0 rewardless={frac:.0%} seed {seed}: "
+                  f"final={r['final_return']} solved@episodes={r['episodes_to_solve']}",
+                  flush=True)
+        finals = [r["final_return"] for r in per_seed.values()]
+        rewardless[str(frac)] = {**per_seed, "mean_final": round(float(np.mean(finals)), 1),
+                                 "solved_runs": sum(r["episodes_to_solve"] is not None
+                                                    for r in per_seed.values())}
     print()
     print(f"{'algo':5} {'impl':5} {'env':15} {'seed':>4} {'solve steps':>11} {'solve eps':>9} "
           f"{'final':>8} {'steps/s':>9}")
