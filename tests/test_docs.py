@@ -28,9 +28,16 @@ def test_results_page_comes_from_a_real_run():
     results = DOCS / "results"
     text = (DOCS / "results.rst").read_text()
     assert "scale" in text and "trials" in text
-    with open(results / "table1.csv") as f:
-        rows = list(csv.DictReader(f))
-    assert rows and all(int(r["n"]) >= 1 for r in rows if r["mean"])
-    for png in results.glob("*.png"):
-        assert png.name in text, f"{png.name} is not shown on the results page"
-        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    sections = [d for d in results.iterdir() if d.is_dir()]
+    assert sections
+    for section in sections:  # one report per section, each shown on the page
+        assert f"results/{section.name}/" in text, f"{section.name} is not on the results page"
+        tables = sorted(section.glob("table[0-9].csv"))
+        assert tables, f"{section.name} has no table"
+        for table in tables:
+            with open(table) as f:
+                rows = list(csv.DictReader(f))
+            assert rows and all(int(r["n"]) >= 1 for r in rows if r["mean"])
+        for png in section.glob("*.png"):
+            assert f"results/{section.name}/{png.name}" in text, f"{png} is not shown"
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
