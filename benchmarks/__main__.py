@@ -5,7 +5,8 @@
 
 For each env and learner it runs one generation of a fixed population (competent instincts,
 some with a ``learn`` branch, so episodes run long) through the batched evaluation
-(:func:`~evorl_deap.evolution.batched.evaluate_population`) and reports env-steps/s, the ratio
+(:func:`~evorl_deap.evolution.batched.evaluate_population`; the fastest of 3 identical seeded
+runs) and reports env-steps/s, the ratio
 to raw batched stepping of the same physics with random actions (the limit of this design on
 this machine), the same ratio for the maturity alone, and the ratio to the straightforward
 per-step reference loop of ``benchmarks/generation.py`` (run on a share of the population:
@@ -112,16 +113,21 @@ def seeds_of(n: int) -> list[int]:
     return [derive_seed(SEED, 0, i) for i in range(n)]
 
 
-def ours(case: Case, pset, infancy: int | None = None) -> tuple[float, int, int, list]:
-    """Wall time, infancy steps, maturity steps and results of one batched generation."""
+def ours(case: Case, pset, infancy: int | None = None,
+         repeats: int = 3) -> tuple[float, int, int, list]:
+    """Wall time (the fastest of ``repeats`` identical, seeded runs, as ``timeit`` does: the
+    others measure the machine's other load), infancy steps, maturity steps and results of
+    one batched generation."""
     pop = population(case.env_id, pset, case.population)
-    t0 = time.perf_counter()
-    res = evaluate_population(
-        pop, seeds_of(case.population), pset=pset, env_id=case.env_id, learner=case.learner,
-        rewardless=REWARDLESS, infancy_episodes=case.infancy if infancy is None else infancy,
-        eval_episodes=case.maturity, mask_seed=0,
-    )
-    wall = time.perf_counter() - t0
+    wall = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = evaluate_population(
+            pop, seeds_of(case.population), pset=pset, env_id=case.env_id, learner=case.learner,
+            rewardless=REWARDLESS, infancy_episodes=case.infancy if infancy is None else infancy,
+            eval_episodes=case.maturity, mask_seed=0,
+        )
+        wall = min(wall, time.perf_counter() - t0)
     return (wall, sum(r.stats["train_steps"] for r in res),
             sum(r.stats["eval_steps"] for r in res), res)
 
