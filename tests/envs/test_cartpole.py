@@ -35,6 +35,7 @@ def test_edge_states_copied_from_reference_match():
     ref.reset(seed=0)
     for i in range(n):
         ref.state = states[i].copy()
+        ref.steps_beyond_terminated = None  # a fresh state, not a step past the last end
         obs, _, r_term, _, _ = ref.step(int(actions[i]))
         assert np.array_equal(new[i], ref.state) and term[i] == r_term
         assert np.array_equal(cartpole.obs_batch(new[i:i + 1])[0], obs)
