@@ -24,12 +24,12 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
+from evorl_deap.learners._stacked import build_agents, clipped_adam_step, layer_views
 from evorl_deap.learners.dqn import DQNAgent, DQNLearner
 from evorl_deap.learners.schedule import linear_by_age, scheduled_value
 
 __all__ = ["StackedDQN"]
 
-_ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-8
 
 
@@ -89,30 +89,14 @@ class StackedDQN:
 
         :raises ValueError: if a state does not fit the network (as ``set_state`` would).
         """
-        if not isinstance(config, DQNLearner):
-            raise TypeError(f"config must be a DQNLearner; got {type(config).__name__}")
-        if len(states) != len(seeds) or len(seeds) == 0:
-            raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
-                             f"{len(states)} and {len(seeds)}")
-        small = _replace_buffer(config)
-        agents = []
-        for state, seed in zip(states, seeds):
-            agent = small.build(observation_space, action_space, seed=seed)
-            if state is not None:
-                agent.set_state(state)
-            agents.append(agent)
+        agents = build_agents(config, DQNLearner, observation_space, action_space, states, seeds,
+                              prepare=_replace_buffer)
         return cls(config, agents)
 
     # -- acting ------------------------------------------------------------------------------
     def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``."""
-        out, o, k = [], 0, flat.shape[0]
-        for rows, cols in self.shapes:
-            w = flat[:, o:o + rows * cols].reshape(k, rows, cols)
-            o += rows * cols
-            out.append((w, flat[:, o:o + rows]))
-            o += rows
-        return out
+        return layer_views(flat, self.shapes)
 
     def q_values(self, members: np.ndarray, x: np.ndarray, target: bool = False) -> torch.Tensor:
         """Q-values of each row's member for its encoded observation, shape ``(rows, actions)``."""
@@ -200,19 +184,14 @@ class StackedDQN:
         loss = torch.nn.functional.smooth_l1_loss(q, target, reduction="none").mean(dim=1).sum()
         (grad,) = torch.autograd.grad(loss, params)
         with torch.no_grad():
-            norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
-            grad = grad * torch.clamp(c.max_grad_norm / (norm + 1e-6), max=1.0)
             self._adam_steps[members] += 1
-            step = self._adam_steps[members].astype(np.float64)
-            b1, b2 = _ADAM_BETAS
-            step_size = torch.from_numpy(c.learning_rate / (1.0 - b1 ** step)).float()[:, None]
-            bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - b2 ** step)).float()[:, None]
-            m_k = self._m.index_select(0, t_idx).lerp_(grad, 1.0 - b1)
-            v_k = self._v.index_select(0, t_idx).mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
-            denom = (v_k.sqrt() / bc2_sqrt).add_(_ADAM_EPS)
+            m_k = self._m.index_select(0, t_idx)
+            v_k = self._v.index_select(0, t_idx)
+            update = clipped_adam_step(grad, m_k, v_k, self._adam_steps[members].astype(np.float64),
+                                       c.learning_rate, c.max_grad_norm, _ADAM_EPS)
             self._m.index_copy_(0, t_idx, m_k)
             self._v.index_copy_(0, t_idx, v_k)
-            self.flat.index_copy_(0, t_idx, params.detach() - step_size * (m_k / denom))
+            self.flat.index_copy_(0, t_idx, params.detach() - update)
 
     def end_episode(self, members: np.ndarray) -> None:
         """One more episode of age for each member; the age schedule follows."""

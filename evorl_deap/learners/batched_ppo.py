@@ -40,12 +40,12 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
+from evorl_deap.learners._stacked import build_agents, clipped_adam_step, layer_views
 from evorl_deap.learners.ppo import PPOAgent, PPOLearner
 from evorl_deap.learners.schedule import scheduled_value
 
 __all__ = ["StackedPPO"]
 
-_ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-5  # PPOAgent's Adam(eps=1e-5)
 
 
@@ -115,30 +115,14 @@ class StackedPPO:
         :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.ppo.PPOLearner`.
         :raises ValueError: if the lengths differ or a state does not fit the networks.
         """
-        if not isinstance(config, PPOLearner):
-            raise TypeError(f"config must be a PPOLearner; got {type(config).__name__}")
-        if len(states) != len(seeds) or len(seeds) == 0:
-            raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
-                             f"{len(states)} and {len(seeds)}")
-        agents = []
-        for state, seed in zip(states, seeds):
-            agent = config.build(observation_space, action_space, seed=seed)
-            if state is not None:
-                agent.set_state(state)
-            agents.append(agent)
+        agents = build_agents(config, PPOLearner, observation_space, action_space, states, seeds)
         return cls(config, agents)
 
     # -- weights -----------------------------------------------------------------------------
     def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``
         (actor layers, then critic layers)."""
-        out, o, k = [], 0, flat.shape[0]
-        for rows, cols in self.shapes:
-            w = flat[:, o:o + rows * cols].reshape(k, rows, cols)
-            o += rows * cols
-            out.append((w, flat[:, o:o + rows]))
-            o += rows
-        return out
+        return layer_views(flat, self.shapes)
 
     def _refresh(self, members: np.ndarray) -> None:
         """Copy the actor weights of ``members`` into the acting arrays."""
@@ -310,7 +294,6 @@ class StackedPPO:
         m_k, m_views = self._leaves(self._m.index_select(0, idx))
         v_k, v_views = self._leaves(self._v.index_select(0, idx))
         steps = self._adam_steps[members].astype(np.float64)
-        b1, b2 = _ADAM_BETAS
         for p in params:
             p.requires_grad_()
         for _ in range(c.n_epochs):
@@ -337,15 +320,9 @@ class StackedPPO:
                 grads = torch.autograd.grad(loss.sum(), params)
                 with torch.no_grad():
                     grad = torch.cat([g.reshape(k, -1) for g in grads], dim=1)
-                    norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
-                    grad = grad * torch.clamp(c.max_grad_norm / (norm + 1e-6), max=1.0)
                     steps += 1.0
-                    step_size = torch.from_numpy(lr / (1.0 - b1 ** steps)).float()[:, None]
-                    bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - b2 ** steps)).float()[:, None]
-                    m_k.lerp_(grad, 1.0 - b1)
-                    v_k.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
-                    denom = (v_k.sqrt() / bc2_sqrt).add_(_ADAM_EPS)
-                    flat_p.sub_(step_size * (m_k / denom))
+                    flat_p.sub_(clipped_adam_step(grad, m_k, v_k, steps, lr, c.max_grad_norm,
+                                                  _ADAM_EPS))
         self._adam_steps[members] = steps.astype(np.int64)
         self._m.index_copy_(0, idx, self._flatten(m_views))
         self._v.index_copy_(0, idx, self._flatten(v_views))
