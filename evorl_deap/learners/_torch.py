@@ -102,6 +102,24 @@ def make_mlp(
     return nn.Sequential(*layers)
 
 
+class ActsThroughViews:
+    """For a live learner that acts through :func:`numpy_views` (``self._views``) of the net
+    named by ``ACTING_NET``: it pickles without the views and rebuilds them when unpickled (a
+    copied view no longer shares memory with the parameters, so acting would use stale
+    weights)."""
+
+    ACTING_NET = ""
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_views"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views = numpy_views(getattr(self, self.ACTING_NET))
+
+
 def numpy_views(net: nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
     """``(W.T, b)`` numpy views of each Linear layer (shared memory with the parameters)."""
     out = []

@@ -26,6 +26,7 @@ from torch import nn
 from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._torch import (
     INITS,
+    ActsThroughViews,
     ObsEncoder,
     forward_np,
     load_net,
@@ -151,8 +152,10 @@ def _check_hidden(hidden) -> None:
         raise ValueError(f"hidden must be a tuple of ints >= 1; got {hidden!r}")
 
 
-class DQNAgent:
+class DQNAgent(ActsThroughViews):
     """A live DQN learner; see :class:`DQNLearner` for the settings."""
+
+    ACTING_NET = "q_net"
 
     def __init__(self, config: DQNLearner, encoder: ObsEncoder, n_actions: int, seed):
         torch.set_num_threads(config.num_threads)
@@ -180,15 +183,6 @@ class DQNAgent:
         self._steps = 0
         self._age = 0.0
         self._update_epsilon()
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["_views"]  # numpy views of the parameters: rebuilt, not copied
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._views = numpy_views(self.q_net)
 
     @property
     def epsilon(self) -> float:

@@ -27,6 +27,7 @@ from torch import nn
 
 from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._torch import (
+    ActsThroughViews,
     ObsEncoder,
     forward_np,
     load_net,
@@ -142,8 +143,10 @@ class PPOLearner(NetStateMerging):
         return PPOAgent(self, encoder, n_actions, seed)
 
 
-class PPOAgent:
+class PPOAgent(ActsThroughViews):
     """A live PPO learner; see :class:`PPOLearner` for the settings."""
+
+    ACTING_NET = "actor"
 
     def __init__(self, config: PPOLearner, encoder: ObsEncoder, n_actions: int, seed):
         torch.set_num_threads(config.num_threads)
@@ -163,15 +166,6 @@ class PPOAgent:
         self._steps = 0
         self._age = 0.0
         self.updates = 0
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["_views"]  # numpy views of the parameters: rebuilt, not copied
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._views = numpy_views(self.actor)
 
     @property
     def age(self) -> float:
