@@ -10,13 +10,6 @@ from evorl_deap.evolution.parallel import RayMap  # noqa: E402
 from .test_loop import run, same_populations  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield
-    ray.shutdown()
-
-
 @pytest.mark.parametrize("batched", [True, False], ids=["batched", "single"])
 def test_ray_gives_the_serial_result(local_ray, tiny_toolbox, batched):
     s_pop, s_log = run(tiny_toolbox(batched=batched))

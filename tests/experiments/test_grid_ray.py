@@ -10,13 +10,6 @@ from evorl_deap.experiments.runner import run_grid  # noqa: E402
 from .conftest import tiny  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield
-    ray.shutdown()
-
-
 def test_grid_as_ray_tasks_matches_serial_and_skips_finished(local_ray, tmp_path):
     configs = [tiny(method="eq", seed=0), tiny(method="q", seed=1)]
     run_grid(configs, tmp_path / "serial")

@@ -1,0 +1,13 @@
+"""Fixtures shared by the test packages."""
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """A real local Ray instance with 2 CPUs, started for the tests that cover distribution
+    (skipped where Ray is not installed) and shut down at the end of the session."""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
