@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="report folder (default <out>/report)")
     rep.add_argument("--no-report", action="store_true")
     rep.add_argument("--quiet", action="store_true")
+    rep.add_argument("--status", action="store_true",
+                     help="say which cells are finished, running or left, and the time left; "
+                     "runs nothing")
     _add_parallel(rep, 1)
 
     show_report = sub.add_parser("report", help="tables and figures from run folders")
@@ -203,6 +206,12 @@ def _cmd_reproduce(args) -> int:
         infancy_episodes=args.infancy, eval_episodes=args.eval_episodes,
     )
     root = Path(args.out)
+    if args.status:
+        from evorl_deap.experiments.status import grid_status
+
+        for line in grid_status(configs, root).lines(workers=args.workers):
+            print(line)
+        return 0
     if not args.quiet:
         print(f"reproduce: {len(configs)} runs of {configs[0].budget:,} training episodes "
               f"(scale {args.scale:g}, preset {args.preset}) -> {root}")

@@ -26,6 +26,7 @@ import gymnasium as gym
 from evorl_deap.evolution import PRESETS, evolve, make_toolbox, rl_only
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
+from evorl_deap.experiments.status import check_not_running, episodes_done, run_lock
 from evorl_deap.learners import save_state
 
 __all__ = ["Progress", "run_grid", "run_one"]
@@ -211,16 +212,20 @@ def run_one(
     :raises KeyboardInterrupt: after the checkpoint is written, on Ctrl-C.
     """
     folder = Path(folder)
+    check_not_running(folder)
     state = fs.prepare_folder(folder, config, resume=resume, force=force)
     if state == "done":
         return fs.read_summary(folder)
     bar = Progress(config.budget, config.name, enabled=progress, folder=folder)
+    episodes_before = episodes_done(folder) if state == "resume" else 0
     start = time.perf_counter()
     try:
-        if config.family == "rl":
-            logbook, best = _rl(config, folder, state == "resume", bar)
-        else:
-            logbook, best = _evolve(config, folder, state == "resume", bar, workers, ray_address)
+        with run_lock(folder):
+            if config.family == "rl":
+                logbook, best = _rl(config, folder, state == "resume", bar)
+            else:
+                logbook, best = _evolve(config, folder, state == "resume", bar, workers,
+                                        ray_address)
     finally:
         bar.close()
     fs.write_logbook(folder, logbook)
@@ -243,6 +248,7 @@ def run_one(
         "solved": bool(threshold is not None and final is not None and final >= threshold),
         "solved_at": _solved_at(rows, threshold),
         "wall_seconds": round(time.perf_counter() - start, 3),
+        "session_episodes": int(last["episodes"]) - episodes_before,
         **best,
     }
     fs.write_json(folder / fs.SUMMARY, summary)

@@ -1,0 +1,165 @@
+"""Grid status: finished, running, stopped and left runs, the time estimate, the run lock."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import socket
+
+import pytest
+
+from evorl_deap.cli import main
+from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.runner import Progress, run_one
+from evorl_deap.experiments.status import (
+    LOCK,
+    check_not_running,
+    format_seconds,
+    grid_status,
+    run_lock,
+)
+
+from .conftest import tiny
+
+
+def _write_lock(folder, pid, started, episodes=0, host=None):
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / LOCK).write_text(json.dumps({
+        "pid": pid, "host": host or socket.gethostname(), "started": started,
+        "episodes": episodes,
+    }))
+
+
+def _dead_pid() -> int:
+    proc = mp.get_context("fork").Process(target=os._exit, args=(0,))
+    proc.start()
+    proc.join()
+    return proc.pid
+
+
+@pytest.fixture()
+def grid(tmp_path, monkeypatch):
+    """Four runs of one cell: one finished, one interrupted, one running, one left."""
+    configs = [tiny(method="eq", seed=s, budget=20) for s in range(4)]
+    run_one(configs[0], tmp_path / configs[0].name, progress=False)
+    original = Progress.on_generation
+
+    def stop_at_one(self, gen, population, logbook):
+        original(self, gen, population, logbook)
+        if gen == 1:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Progress, "on_generation", stop_at_one)
+    for c in configs[1:3]:
+        with pytest.raises(KeyboardInterrupt):
+            run_one(c, tmp_path / c.name, progress=False)
+    monkeypatch.setattr(Progress, "on_generation", original)
+    # The third run's process is alive (this one) as far as its lock says: another pid that
+    # exists, the parent of this test process.
+    _write_lock(tmp_path / configs[2].name, os.getppid(), started=1000.0, episodes=0)
+    return tmp_path, configs
+
+
+def test_states_of_a_grid(grid):
+    root, configs = grid
+    status = grid_status(configs, root, now=1100.0)
+    assert [r.state for r in status.runs] == ["finished", "stopped", "running", "left"]
+    assert [r.episodes for r in status.runs] == [20, 8, 8, 0]
+    assert [r.left for r in status.runs] == [0, 12, 12, 20]
+    (cell,) = status.cells
+    assert cell.state == "running"
+    assert [cell.count(s) for s in ("finished", "running", "stopped", "left")] == [1, 1, 1, 1]
+
+
+def test_estimate_is_the_finished_runs_pace_times_episodes_left(grid):
+    root, configs = grid
+    status = grid_status(configs, root, now=1100.0)
+    finished = status.runs[0]
+    per_episode = finished.seconds / 20
+    assert status.seconds_left == pytest.approx(per_episode * (12 + 12 + 20))
+    assert status.unestimated == 0
+    assert status.eta(workers=2) == pytest.approx(status.seconds_left / 2)
+
+
+def test_a_running_run_alone_is_estimated_from_its_own_pace(grid):
+    root, configs = grid
+    status = grid_status(configs[1:], root, now=1100.0)  # no finished run of its kind
+    # the running run did 8 episodes in 100 s since its lock: 12.5 s per episode
+    assert status.seconds_left == pytest.approx(12.5 * 12)
+    assert status.unestimated == 2  # the stopped and the left run have no pace to go by
+    text = "\n".join(status.lines())
+    assert "at least: 2 runs have no estimate yet" in text
+
+
+def test_a_stale_lock_is_a_stopped_run(grid):
+    root, configs = grid
+    _write_lock(root / configs[2].name, _dead_pid(), started=1000.0)
+    assert grid_status(configs, root).runs[2].state == "stopped"
+    check_not_running(root / configs[2].name)  # no error: nobody runs it
+
+
+def test_status_reads_only(grid):
+    root, configs = grid
+    before = sorted((p.relative_to(root), p.stat().st_mtime_ns) for p in root.rglob("*"))
+    grid_status(configs, root)
+    assert sorted((p.relative_to(root), p.stat().st_mtime_ns) for p in root.rglob("*")) == before
+
+
+def test_a_live_lock_refuses_a_second_process(grid):
+    root, configs = grid
+    with pytest.raises(fs.FolderError, match="is being run by process"):
+        run_one(configs[2], root / configs[2].name, resume=True, progress=False)
+    with pytest.raises(fs.FolderError, match="is being run by process"):
+        run_one(configs[2], root / configs[2].name, force=True, progress=False)
+    assert len(fs.read_logbook(root / configs[2].name)) == 2  # nothing was touched
+
+
+def test_lock_is_held_during_the_run_and_removed_after(tmp_path, monkeypatch):
+    config = tiny()
+    seen = []
+    original = Progress.on_generation
+
+    def look(self, gen, population, logbook):
+        original(self, gen, population, logbook)
+        seen.append(json.loads((tmp_path / LOCK).read_text())["pid"])
+
+    monkeypatch.setattr(Progress, "on_generation", look)
+    run_one(config, tmp_path, progress=False)
+    assert seen and set(seen) == {os.getpid()}
+    assert not (tmp_path / LOCK).exists()
+
+
+def test_lock_goes_when_the_block_raises(tmp_path):
+    with pytest.raises(RuntimeError), run_lock(tmp_path):
+        assert (tmp_path / LOCK).exists()
+        raise RuntimeError
+    assert not (tmp_path / LOCK).exists()
+
+
+def test_resumed_run_paces_by_its_last_session(grid):
+    root, configs = grid
+    summary = run_one(configs[1], root / configs[1].name, resume=True, progress=False)
+    assert summary["session_episodes"] == 12
+    status = grid_status(configs[:2], root)
+    assert status.runs[1].episodes_at_start == 8
+
+
+@pytest.mark.parametrize("seconds, text", [(9.4, "9s"), (760, "12m 40s"), (11100, "3h 05m")])
+def test_format_seconds(seconds, text):
+    assert format_seconds(seconds) == text
+
+
+def test_cli_reproduce_status_runs_nothing(tmp_path, capsys):
+    args = ["reproduce", "--scale", "0.0002", "--trials", "2", "--envs", "CartPole-v0",
+            "--methods", "eq", "--fractions", "0", "--population", "4", "--infancy", "1",
+            "--eval-episodes", "2", "--out", str(tmp_path), "--quiet", "--no-report"]
+    assert main(args) == 0
+    assert main(args + ["--status"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert any("2 runs in 1 cells: 1 cells finished" in line for line in out)
+    before = sorted(p.stat().st_mtime_ns for p in tmp_path.rglob("*"))
+    assert main(args + ["--status", "--trials", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "1 left" in out and "estimated time left on 1 worker(s)" in out
+    assert sorted(p.stat().st_mtime_ns for p in tmp_path.rglob("*")) == before
