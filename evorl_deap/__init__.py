@@ -21,6 +21,7 @@ from evorl_deap.bt import (  # noqa: E402
     gen_bt,
     make_pset,
     mut_bt,
+    parse_bt,
     render,
 )
 from evorl_deap.envs import (  # noqa: E402
@@ -92,6 +93,7 @@ __all__ = [
     "mate",
     "mut_bt",
     "mutate",
+    "parse_bt",
     "plot_rewardless_mask",
     "render",
     "rl_only",

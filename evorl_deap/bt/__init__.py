@@ -1,13 +1,15 @@
 """Behaviour trees as DEAP primitive sets: the instinct half of Evo-RL.
 
 Build a typed set with :func:`make_pset`, grow trees with :func:`gen_bt`, vary them with
-:func:`cx_bt` / :func:`mut_bt`, compile them with :func:`compile_bt` into an
+:func:`cx_bt` / :func:`mut_bt`, read them back from text with :func:`parse_bt` (never
+``eval``), compile them with :func:`compile_bt` into an
 :class:`Instinct` (a scalar and a batched tick), and read them with :func:`render`.
 """
 
 from evorl_deap.bt.compile import DecisionTable, Instinct, compile_bt, decode_tree
 from evorl_deap.bt.generate import count_dead, gen_bt
 from evorl_deap.bt.nodes import LEARN, Status, tick
+from evorl_deap.bt.parse import parse_bt
 from evorl_deap.bt.pset import (
     ALL_NODES,
     DEFAULT_NODES,
@@ -39,6 +41,7 @@ __all__ = [
     "get_spec",
     "make_pset",
     "mut_bt",
+    "parse_bt",
     "render",
     "tick",
     "tree_height",

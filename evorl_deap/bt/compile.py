@@ -24,6 +24,7 @@ import numpy as np
 from deap import gp
 
 from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
+from evorl_deap.bt.parse import parse_bt
 from evorl_deap.bt.pset import ARITY, BTSpec, get_spec
 
 __all__ = ["DecisionTable", "Instinct", "compile_bt", "decode_tree"]
@@ -57,10 +58,7 @@ def decode_tree(tree: Any, pset: gp.PrimitiveSetTyped) -> tuple[tuple, ...]:
     """
     spec = get_spec(pset)
     if isinstance(tree, str):
-        try:
-            tree = gp.PrimitiveTree.from_string(tree, pset)
-        except (TypeError, KeyError, IndexError, SyntaxError) as exc:
-            raise ValueError(f"tree text does not parse with this pset: {exc}") from None
+        tree = parse_bt(tree, pset)
     if not isinstance(tree, (list, tuple)) or len(tree) == 0:
         raise ValueError(f"tree must be a non-empty gp.PrimitiveTree; got {tree!r}")
     actions = {a: k for k, a in enumerate(spec.action_names)}

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from deap import gp
 
-from evorl_deap.bt import compile_bt
+from evorl_deap.bt import compile_bt, parse_bt
 from evorl_deap.envs import make_env
 from evorl_deap.evolution import PRESETS, make_toolbox
 from evorl_deap.evolution.baselines import SilentInstinct
@@ -49,7 +49,7 @@ class Policy:
         if tree is not None:
             pset = run_pset(config)
             self.pset = pset
-            self.instinct = compile_bt(gp.PrimitiveTree.from_string(tree, pset), pset)
+            self.instinct = compile_bt(parse_bt(tree, pset), pset)
             self.default_action = pset.bt_spec.default_action
         else:
             self.pset = None
