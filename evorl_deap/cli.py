@@ -282,7 +282,7 @@ _COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "report": _cmd_report
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``evorl-deap`` and ``python -m evorl_deap``; returns the exit status."""
-    from evorl_deap.evolution import CheckpointError, EvaluationError
+    from evorl_deap.evolution import CheckpointError, EvaluationError, WorkerError
     from evorl_deap.experiments.folder import FolderError
 
     os.environ.setdefault("MPLBACKEND", "Agg")
@@ -293,7 +293,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _COMMANDS[args.command](args)
     except SystemExit as exc:  # --help and --version
         return exc.code if isinstance(exc.code, int) else 0
-    except (UsageError, FolderError, CheckpointError, ValueError, TypeError) as exc:
+    except (UsageError, FolderError, CheckpointError, WorkerError, ValueError,
+            TypeError) as exc:
         _error(exc)
         return 2
     except EvaluationError as exc:

@@ -6,7 +6,7 @@ from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, sa
 from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mutate
-from evorl_deap.evolution.parallel import ProcessMap, RayMap, make_map
+from evorl_deap.evolution.parallel import ProcessMap, RayMap, WorkerError, make_map
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import PRESETS, Preset, Settings, evolve, make_toolbox
 
@@ -24,6 +24,7 @@ __all__ = [
     "ProcessMap",
     "RayMap",
     "Settings",
+    "WorkerError",
     "SilentInstinct",
     "default_stats",
     "derive_seed",

@@ -80,6 +80,7 @@ def rl_only(
     verbose: bool = False,
     checkpoint=None,
     resume: bool = False,
+    trust_checkpoint: bool = False,
     on_eval=None,
 ):
     """Train one learner alone for ``budget`` episodes on the rewardless environment.
@@ -88,7 +89,9 @@ def rl_only(
         (default 300: one Evo-RL generation of the paper, so the curves share points).
     :param checkpoint: a file written atomically after every evaluation (``None``: none).
     :param resume: continue from ``checkpoint`` if it exists (same settings required; a
-        checkpoint of other settings raises :class:`~evorl_deap.evolution.CheckpointError`).
+        checkpoint of other settings raises :class:`~evorl_deap.evolution.CheckpointError`, as
+        does one not signed with this user's key).
+    :param trust_checkpoint: resume from a checkpoint signed with another key.
     :param on_eval: called as ``on_eval(point, logbook)`` after each evaluation and its
         checkpoint (an exception there stops the run, which can then resume).
     :returns: ``(learned_state, logbook)``; the logbook's ``fitness`` chapter holds the mean
@@ -109,7 +112,7 @@ def rl_only(
     digest = fingerprint(("rl_only", env_id, config, int(budget), float(rewardless), base,
                           int(eval_every), int(eval_episodes), bins, ranges))
     if resume and Path(checkpoint).exists():
-        saved = load_checkpoint(checkpoint, digest)
+        saved = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)
         env, live, logbook = saved["env"], saved["learner"], saved["logbook"]
         episodes, steps, eval_steps, point = saved["counters"]
         restore_random_states(saved["random"])

@@ -27,6 +27,7 @@ from evorl_deap.evolution.checkpoint import (
     save_checkpoint,
 )
 from evorl_deap.evolution.evaluate import Newborn, evaluate_job
+from evorl_deap.evolution.parallel import WorkerError
 from evorl_deap.evolution.seeding import derive_seed
 
 __all__ = ["ea_evorl", "default_stats", "same_agent", "INHERITANCE"]
@@ -168,6 +169,32 @@ def _vary(population, toolbox, cxpb: float, mutpb: float):
     return offspring
 
 
+def _check_sendable(toolbox) -> None:
+    """Before generation 0: a map whose workers must unpickle the evaluation (a
+    :class:`~evorl_deap.evolution.ProcessMap`) checks that they can, so an evaluation defined
+    where the workers cannot find it fails now with one line instead of in a worker."""
+    check = getattr(getattr(toolbox.map, "func", toolbox.map), "check", None)
+    if check is None:
+        return
+    for name in ("evaluate", "evaluate_population"):
+        fn = getattr(toolbox, name, None)
+        if fn is not None:
+            check(fn, f"toolbox.{name}")
+
+
+def _worker_died(exc: WorkerError, last, checkpoint) -> WorkerError:
+    """The one-line error of a run whose pool broke: the generation, and what is kept."""
+    gen = 0 if last is None else last["gen"] + 1
+    if checkpoint is None:
+        kept = "the run kept no checkpoint (checkpoint=None)"
+    elif last is None:
+        kept = "no generation was checkpointed yet; start the run again"
+    else:
+        kept = (f"the checkpoint of generation {last['gen']} in {checkpoint} is intact; "
+                f"resume the run (--resume, or resume=True)")
+    return WorkerError(f"generation {gen} stopped: {exc}; {kept}")
+
+
 def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every):
     if not population:
         raise ValueError("population must hold at least one individual; got an empty one")
@@ -204,6 +231,7 @@ def ea_evorl(
     checkpoint: str | os.PathLike | None = None,
     checkpoint_every: int = 1,
     resume: bool = False,
+    trust_checkpoint: bool = False,
     config=None,
     on_generation=None,
 ):
@@ -237,7 +265,10 @@ def ea_evorl(
     :param checkpoint: a file written atomically every ``checkpoint_every`` generations, at the
         end, and on ``KeyboardInterrupt``.
     :param resume: continue from ``checkpoint`` if it exists; the result equals that of an
-        uninterrupted run. Refused if the checkpoint's configuration differs.
+        uninterrupted run. Refused if the checkpoint's configuration differs, or if it is not
+        signed with this user's key (see :mod:`evorl_deap.evolution.checkpoint`).
+    :param trust_checkpoint: resume from a checkpoint signed with another key (one you moved
+        from another machine); it is unpickled, so only for files you trust.
     :param config: anything whose ``repr`` identifies the run's settings (default: the loop's
         own arguments and ``toolbox.evaluate``); stored in and checked against checkpoints.
     :param on_generation: called as ``on_generation(gen, population, logbook)`` after each
@@ -248,6 +279,7 @@ def ea_evorl(
     _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every)
     if stats is None:
         stats = default_stats()
+    _check_sendable(toolbox)
     digest = fingerprint((
         len(population), cxpb, mutpb, seed, inheritance, elitism,
         _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
@@ -259,7 +291,7 @@ def ea_evorl(
     episodes = steps = eval_steps = 0
     resumed = False
     if resume and checkpoint is not None and Path(checkpoint).exists():
-        state = load_checkpoint(checkpoint, digest)
+        state = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)
         population[:] = state["population"]
         if halloffame is not None and state["halloffame"] is not None:
             halloffame.clear()
@@ -346,6 +378,10 @@ def ea_evorl(
             if verbose:
                 print(f"interrupted: checkpoint of generation {last['gen']} in {checkpoint}")
         raise
+    except WorkerError as exc:
+        if checkpoint is not None and last is not None:
+            save_checkpoint(checkpoint, last, digest)
+        raise _worker_died(exc, last, checkpoint) from None
     if checkpoint is not None and last is not None:
         save_checkpoint(checkpoint, last, digest)
     return population, logbook

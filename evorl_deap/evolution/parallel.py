@@ -2,39 +2,109 @@
 
 Every map here returns a list in input order. The evaluation seeds come from the loop, not from
 the workers, so the choice of map never changes a run's results.
+
+:class:`ProcessMap` is a ``concurrent.futures.ProcessPoolExecutor``, not a
+``multiprocessing.Pool``: when a worker dies (``kill -9``, out of memory) the executor marks
+itself broken and every waiting call fails at once, where a ``Pool`` replaces the worker and
+waits forever for the task it lost. The failure reaches the caller as :class:`WorkerError`.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import pickle
+import signal
 from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
-__all__ = ["ProcessMap", "RayMap", "make_map"]
+__all__ = ["ProcessMap", "RayMap", "WorkerError", "make_map"]
+
+
+class WorkerError(RuntimeError):
+    """A worker process died (or its pool broke) before returning its task's result."""
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C reaches only the main process, which checkpoints and stops
+    the pool (no worker tracebacks)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _load(payload: bytes) -> None:
+    pickle.loads(payload)
 
 
 class ProcessMap:
-    """A ``multiprocessing`` pool as a map; ``start_method`` ``"fork"``, ``"spawn"`` or
-    ``"forkserver"`` (default: the platform's). Close it (or use ``with``) when done."""
+    """A process pool as a map; ``start_method`` ``"fork"``, ``"spawn"`` or ``"forkserver"``
+    (default: the platform's). Close it (or use ``with``) when done.
+
+    :raises WorkerError: from a call during which a worker process died.
+    """
 
     def __init__(self, workers: int, start_method: str | None = None):
         if int(workers) != workers or workers < 1:
             raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
         ctx = mp.get_context(start_method)
         self.workers = int(workers)
-        self._pool = ctx.Pool(self.workers)
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
+                                         initializer=_ignore_sigint)
 
     def __call__(self, fn: Callable, iterable: Iterable) -> list:
-        return self._pool.map(fn, list(iterable), chunksize=1)
+        futures = []
+        try:
+            futures = [self._pool.submit(fn, item) for item in iterable]
+            return [f.result() for f in futures]
+        except BrokenProcessPool as exc:
+            raise WorkerError(
+                f"a worker process died before returning its result ({exc})"
+            ) from None
+        finally:
+            for f in futures:
+                f.cancel()
+
+    def check(self, fn: Callable, what: str = "the evaluation") -> None:
+        """Raise ``TypeError`` now, not in the middle of a run, if ``fn`` cannot be sent to
+        the workers: it must pickle here and unpickle in a worker process.
+
+        :param what: how the message names ``fn``.
+        """
+        try:
+            payload = pickle.dumps(fn)
+        except Exception as exc:
+            raise TypeError(
+                f"{what} cannot be sent to worker processes ({type(exc).__name__}: {exc}); "
+                f"define it at the top level of an importable module, or use workers=1"
+            ) from None
+        try:
+            self._pool.submit(_load, payload).result()
+        except BrokenProcessPool as exc:
+            raise WorkerError(f"a worker process died while loading {what} ({exc})") from None
+        except Exception as exc:
+            raise TypeError(
+                f"{what} cannot be loaded by the worker processes ({type(exc).__name__}: "
+                f"{exc}); define it at the top level of an importable module (not in "
+                f"__main__ after the pool started), or use workers=1"
+            ) from None
 
     def close(self) -> None:
-        self._pool.close()
-        self._pool.join()
+        self._pool.shutdown(wait=True)
+
+    def terminate(self) -> None:
+        """Stop at once: pending tasks are cancelled and the workers killed."""
+        procs = list((getattr(self._pool, "_processes", None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in procs:
+            proc.join(timeout=5)
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:
-        self._pool.terminate() if exc[0] is not None else self.close()
+        self.terminate() if exc[0] is not None else self.close()
 
     def __getstate__(self):
         raise TypeError("a ProcessMap cannot be pickled; create one per process")
