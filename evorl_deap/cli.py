@@ -4,8 +4,9 @@
 rewardless states for the paper's budget (about 2 minutes on 2 cores) and writes a report;
 ``reproduce`` runs the paper's grid (Tables 1-2) at a chosen scale; ``report`` turns run
 folders into tables and figures; ``show`` prints a run's summary and best instinct, and can
-roll the agent out. Bad input gets one line
-on stderr and exit status 2; Ctrl-C leaves a run that ``--resume`` finishes (status 130).
+roll the agent out. Bad input, an unreadable or unwritable file, a forged checkpoint or a
+dead worker gets one line on stderr and exit status 2, with nothing written before the inputs
+are checked; Ctrl-C leaves a run that ``--resume`` finishes (status 130).
 """
 
 from __future__ import annotations
@@ -64,6 +65,48 @@ def _scale(text: str) -> float:
     return value
 
 
+def _add_trust(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--trust-checkpoint", action="store_true",
+                   help="resume from a checkpoint signed with another key (one you moved "
+                   "from another machine); it is unpickled, so only for files you trust")
+
+
+def _check_paths(args) -> None:
+    """One-line refusals of path options before anything runs: empty paths, and
+    ``--resume`` with ``--force``."""
+    for option in ("out", "report", "spec"):
+        value = getattr(args, option, None)
+        if value is not None and not str(value).strip():
+            raise UsageError(f"--{option} must name a path; got an empty string")
+    for option in ("run", "runs"):
+        values = getattr(args, option, None)
+        values = [values] if isinstance(values, str) else values or []
+        if any(not str(v).strip() for v in values):
+            raise UsageError(f"{option.upper().rstrip('S')} must name a folder; got an empty "
+                             f"string")
+    if getattr(args, "resume", False) and getattr(args, "force", False):
+        raise UsageError("--resume and --force exclude each other: --resume continues the run "
+                         "in --out, --force replaces it; pass one")
+
+
+def _claim_report(folder: Path, written: dict) -> None:
+    """Record the report files a run wrote into its folder, so ``--force`` removes them."""
+    from evorl_deap.experiments import folder as fs
+
+    root = folder.resolve()
+    fs.claim(folder, *(Path(p).resolve().relative_to(root).as_posix()
+                       for p in written.values() if root in Path(p).resolve().parents))
+
+
+def _interrupted(out: Path) -> str:
+    from evorl_deap.experiments import folder as fs
+
+    if (out / fs.CHECKPOINT).exists():
+        return f"interrupted: {out} is resumable; run the same command with --resume"
+    return f"interrupted before the first checkpoint: nothing of {out} was kept; run the " \
+        f"same command again to start over"
+
+
 def _add_parallel(p: argparse.ArgumentParser, default_workers: int) -> None:
     g = p.add_argument_group("parallelism")
     g.add_argument("--workers", type=_positive, default=default_workers,
@@ -112,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help="replace the run in --out")
     run.add_argument("--no-report", action="store_true", help="skip the report")
     run.add_argument("--quiet", action="store_true", help="no progress bar or lines")
+    _add_trust(run)
     _add_parallel(run, cores)
 
     rep = sub.add_parser("reproduce", help="the paper's grid (Tables 1-2)",
@@ -135,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="report folder (default <out>/report)")
     rep.add_argument("--no-report", action="store_true")
     rep.add_argument("--quiet", action="store_true")
+    _add_trust(rep)
     _add_parallel(rep, 1)
 
     show_report = sub.add_parser("report", help="tables and figures from run folders")
@@ -157,6 +202,7 @@ def _cmd_run(args) -> int:
 
     if args.generations is not None and args.generations < 0:
         raise UsageError(f"--generations must be >= 0; got {args.generations}")
+    _check_paths(args)
     config = RunConfig(
         env_id=args.env, method=args.method, rewardless=args.rewardless, seed=args.seed,
         budget=args.budget, population_size=args.population, infancy_episodes=args.infancy,
@@ -169,26 +215,38 @@ def _cmd_run(args) -> int:
     try:
         summary = run_one(config, out, resume=args.resume, force=args.force,
                           workers=args.workers, ray_address=args.ray_address,
-                          progress=not args.quiet)
+                          progress=not args.quiet, trust_checkpoint=args.trust_checkpoint)
     except KeyboardInterrupt:
-        print(f"\ninterrupted: {out} is resumable; run the same command with --resume",
-              file=sys.stderr)
+        print(f"\n{_interrupted(out)}", file=sys.stderr)
         return 130
     _print_summary(summary)
     if not args.no_report:
         written = write_report([out], out / "report")
+        _claim_report(out, written)
         print(f"report: {written['report.md']}")
     return 0
 
 
 def _print_summary(summary: dict) -> None:
-    solved = "solved" if summary["solved"] else "not solved"
-    at = f" at {summary['solved_at']:,} episodes" if summary.get("solved_at") else ""
-    print(f"{summary['name']}: final best {summary['final_best']:.2f} ({solved}{at}), "
+    print(f"{summary['name']}: final best {summary['final_best']:.2f} ({_solved(summary)}), "
           f"{summary['episodes']:,} training episodes, {summary['generations']} generations, "
           f"population instinct ratio {summary['final_instinct_ratio'] or 0.0:.2f}")
     if summary.get("best_tree"):
         print(f"best instinct: {summary['best_tree']}")
+
+
+def _solved(summary: dict) -> str:
+    """``solved at N episodes``, ``not solved``, or, for a run whose best reached the
+    threshold and then fell below it, ``not solved: reached T at N episodes, then fell below``."""
+    at = summary.get("solved_at")
+    if summary["solved"]:
+        return f"solved at {at:,} episodes" if isinstance(at, int) else "solved"
+    if isinstance(at, int):
+        threshold = summary.get("reward_threshold")
+        reached = f"reached {threshold:g}" if isinstance(threshold, (int, float)) else \
+            "reached the threshold"
+        return f"not solved: {reached} at {at:,} episodes, then fell below"
+    return "not solved"
 
 
 def _cmd_reproduce(args) -> int:
@@ -196,6 +254,7 @@ def _cmd_reproduce(args) -> int:
     from evorl_deap.experiments.runner import run_grid
     from evorl_deap.experiments.spec import expand_grid, load_grid
 
+    _check_paths(args)
     grid = load_grid(args.spec)
     configs = expand_grid(
         grid, scale=args.scale, trials=args.trials, envs=args.envs, methods=args.methods,
@@ -219,7 +278,7 @@ def _cmd_reproduce(args) -> int:
 
     try:
         results = run_grid(configs, root, workers=args.workers, ray_address=args.ray_address,
-                           on_done=on_done)
+                           on_done=on_done, trust_checkpoint=args.trust_checkpoint)
     except KeyboardInterrupt:
         print(f"\ninterrupted: rerun the same command to continue ({root})", file=sys.stderr)
         return 130
@@ -242,6 +301,7 @@ def _cmd_reproduce(args) -> int:
 def _cmd_report(args) -> int:
     from evorl_deap.experiments.report import write_report
 
+    _check_paths(args)
     written = write_report(args.runs, args.out)
     for name in sorted(written):
         print(written[name])
@@ -252,6 +312,9 @@ def _cmd_show(args) -> int:
     from evorl_deap.experiments import folder as fs
     from evorl_deap.experiments.policy import load_policy
 
+    _check_paths(args)
+    if args.episodes < 0:
+        raise UsageError(f"--episodes must be >= 0; got {args.episodes}")
     folder = Path(args.run)
     config = fs.read_config(folder)
     summary = fs.read_summary(folder)
@@ -260,9 +323,7 @@ def _cmd_show(args) -> int:
     _print_summary(summary)
     render = folder / fs.TREE_RENDER
     if render.exists():
-        print(render.read_text().rstrip())
-    if args.episodes < 0:
-        raise UsageError(f"--episodes must be >= 0; got {args.episodes}")
+        print(_printable(render.read_text(encoding="utf-8", errors="replace")).rstrip())
     if args.episodes:
         policy = load_policy(folder)
         result = policy.rollout(args.episodes, render_mode="human" if args.render else None)
@@ -271,9 +332,17 @@ def _cmd_show(args) -> int:
     return 0
 
 
+def _printable(text: str) -> str:
+    """``text`` without control characters (a shared file must not drive the terminal)."""
+    return "".join(c if c.isprintable() or c in "\n\t" else "?" for c in text)
+
+
 def _error(exc: BaseException) -> None:
-    text = " ".join(str(exc).split())
-    print(f"{_PROG}: error: {text}", file=sys.stderr)
+    if isinstance(exc, OSError) and exc.filename is not None:
+        text = f"{exc.filename}: {exc.strerror or exc}"
+    else:
+        text = str(exc)
+    print(f"{_PROG}: error: {_printable(' '.join(text.split()))}", file=sys.stderr)
 
 
 _COMMANDS = {"run": _cmd_run, "reproduce": _cmd_reproduce, "report": _cmd_report,
@@ -294,7 +363,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help and --version
         return exc.code if isinstance(exc.code, int) else 0
     except (UsageError, FolderError, CheckpointError, WorkerError, ValueError,
-            TypeError) as exc:
+            TypeError, OSError) as exc:
         _error(exc)
         return 2
     except EvaluationError as exc:

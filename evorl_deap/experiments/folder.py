@@ -6,10 +6,15 @@ unpickling code: ``config.json`` (the resolved configuration), ``logbook.csv`` a
 text) with ``best_tree_render.txt`` (indented) and ``best_tree.dot``, ``best_learned.npz``
 (its learned state, :func:`evorl_deap.save_state`), ``summary.json`` (written last: a folder
 with a summary is a finished run) and ``checkpoint.pkl`` (for ``--resume`` only).
+
+A run knows its own files: ``manifest.json`` lists every file the run (and its report) wrote,
+and ``force`` removes exactly those, so a user's notes or figures in the folder survive. Every
+read checks what it reads and fails with one :class:`FolderError` naming the file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -21,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from evorl_deap.evolution.checkpoint import file_mode
 from evorl_deap.experiments.spec import RunConfig
 
 __all__ = [
@@ -29,7 +35,11 @@ __all__ = [
     "FolderError",
     "LOGBOOK_CSV",
     "LOGBOOK_JSONL",
+    "MANIFEST",
     "SUMMARY",
+    "check_output",
+    "claim",
+    "discard_new_run",
     "find_runs",
     "flatten_logbook",
     "is_finished",
@@ -50,9 +60,16 @@ TREE = "best_tree.txt"
 TREE_RENDER = "best_tree_render.txt"
 TREE_DOT = "best_tree.dot"
 LEARNED = "best_learned.npz"
-#: Files a run writes; ``--force`` removes exactly these before a new run.
+MANIFEST = "manifest.json"
+#: Files a run writes. ``--force`` removes those the manifest lists; in a folder written
+#: before manifests existed, it removes these names only.
 RUN_FILES = (CONFIG, SUMMARY, LOGBOOK_CSV, LOGBOOK_JSONL, CHECKPOINT, TREE, TREE_RENDER,
-             TREE_DOT, "best_tree.png", LEARNED)
+             TREE_DOT, "best_tree.png", LEARNED, MANIFEST)
+#: ``summary.json`` keys that ``show`` and ``report`` read, with the types they need.
+SUMMARY_KEYS: dict[str, tuple[type, ...]] = {
+    "name": (str,), "solved": (bool,), "final_best": (int, float),
+    "episodes": (int,), "generations": (int,),
+}
 
 
 class FolderError(ValueError):
@@ -80,6 +97,7 @@ def write_json(path: str | os.PathLike, data: Any) -> None:
 def _atomic_write(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, file_mode())  # mkstemp's 0600 would differ from the run's other files
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
             f.write(text)
         os.replace(tmp, path)
@@ -123,7 +141,23 @@ def read_logbook(folder: str | os.PathLike) -> list[dict[str, Any]]:
     path = Path(folder) / LOGBOOK_JSONL
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FolderError(f"cannot read {path}: {exc}") from None
+    rows = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except ValueError as exc:
+            raise FolderError(f"{path} line {n} is not valid JSON: {exc}") from None
+        if not isinstance(row, dict) or not isinstance(row.get("episodes"), int):
+            raise FolderError(f"{path} line {n} is not a logbook row (an object with an "
+                              f"integer 'episodes')")
+        rows.append(row)
+    return rows
 
 
 def read_config(folder: str | os.PathLike) -> RunConfig:
@@ -148,13 +182,23 @@ def read_summary(folder: str | os.PathLike) -> dict[str, Any]:
     """
     path = Path(folder) / SUMMARY
     try:
-        return json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise FolderError(
             f"{folder} holds no finished run (no {SUMMARY}; resume it with --resume)"
         ) from None
     except (OSError, ValueError) as exc:
         raise FolderError(f"{path} is not readable: {exc}") from None
+    if not isinstance(data, dict):
+        raise FolderError(f"{path} is not a run summary (a JSON object)")
+    for key, types in SUMMARY_KEYS.items():
+        if key not in data:
+            raise FolderError(f"{path} has no {key!r}; it is not a summary written by a run")
+        value = data[key]
+        if not isinstance(value, types) or (bool not in types and isinstance(value, bool)):
+            raise FolderError(f"{path}: {key!r} is {value!r}; expected "
+                              f"{' or '.join(t.__name__ for t in types)}")
+    return data
 
 
 def is_finished(folder: str | os.PathLike, config: RunConfig | None = None) -> bool:
@@ -168,29 +212,116 @@ def is_finished(folder: str | os.PathLike, config: RunConfig | None = None) -> b
         return False
 
 
+def claim(folder: str | os.PathLike, *names: str) -> None:
+    """Record ``names`` (paths relative to ``folder``) in the run's manifest before they are
+    written, so that ``force`` later removes them and nothing else."""
+    folder = Path(folder)
+    owned = _manifest(folder)
+    added = [n for n in names if n not in owned]
+    if added:
+        write_json(folder / MANIFEST, {"files": sorted({*owned, *added, MANIFEST})})
+
+
+def _manifest(folder: Path) -> list[str]:
+    path = folder / MANIFEST
+    if not path.exists():
+        return []
+    try:
+        files = json.loads(path.read_text(encoding="utf-8"))["files"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise FolderError(f"{path} is not a readable manifest: {exc}") from None
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        raise FolderError(f"{path} is not a manifest (a list of file names)")
+    return files
+
+
+def _owned_paths(folder: Path, fallback: bool = True) -> list[Path]:
+    """The files ``force`` may remove: the manifest's (inside ``folder`` only), else (with
+    ``fallback``) the run's own names."""
+    if (folder / MANIFEST).exists():
+        names = _manifest(folder)
+    else:
+        names = list(RUN_FILES) if fallback else []
+    root = folder.resolve()
+    paths = []
+    for name in names:
+        path = (folder / name)
+        if path.resolve().parent != root and root not in path.resolve().parents:
+            raise FolderError(f"{folder / MANIFEST} lists {name!r}, outside the run folder")
+        paths.append(path)
+    return paths
+
+
+def _remove_owned(folder: Path, fallback: bool = True) -> None:
+    paths = _owned_paths(folder, fallback)
+    for path in paths:
+        if path.is_file() or path.is_symlink():
+            path.unlink()
+    parents = sorted({p.parent for p in paths if p.parent != folder}, key=lambda p: -len(p.parts))
+    for parent in parents:
+        with contextlib.suppress(OSError):
+            parent.rmdir()  # only when nothing of the user's is left in it
+
+
+def check_output(path: str | os.PathLike, what: str = "--out") -> Path:
+    """Refuse, before anything is written, an output folder that cannot be made or written.
+
+    :raises FolderError: if ``path`` is empty, exists as a file, lies under a file, or is in
+        a folder that is not writable.
+    """
+    if str(path).strip() == "":
+        raise FolderError(f"{what} must name a folder; got an empty string")
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise FolderError(f"{what} {path} exists and is not a folder")
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise FolderError(f"{what} {path} cannot be created: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise FolderError(f"{what} {path} cannot be written: {probe} is not writable")
+    return path
+
+
+def _make(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FolderError(f"cannot create output folder {folder}: "
+                          f"{exc.strerror or exc}") from None
+
+
 def prepare_folder(folder: str | os.PathLike, config: RunConfig, *, resume: bool,
                    force: bool) -> str:
     """Make ``folder`` ready for ``config``; say what to do: ``"new"``, ``"resume"`` or
     ``"done"`` (finished already, with ``resume``).
 
-    Nothing in a folder is overwritten without ``force``; with it, only the run's own files
-    (:data:`RUN_FILES`) and its ``report/`` are removed.
+    Nothing in a folder is overwritten without ``force``; with it, only the files the run
+    wrote (its manifest) are removed. ``resume`` needs the run's checkpoint; it never
+    restarts a run silently.
 
-    :raises FolderError: if the folder holds another run, or this run without ``--resume``.
+    :raises ValueError: if both ``resume`` and ``force`` are given.
+    :raises FolderError: if the folder holds another run, this run without ``resume``, no
+        checkpoint to resume from, or something that is not a run's (with ``force``).
     """
-    folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        raise FolderError(f"output {folder} exists and is not a folder")
+    if resume and force:
+        raise ValueError("resume and force exclude each other: resume continues the run in "
+                         "the folder, force replaces it; pass one")
+    folder = check_output(folder)
     has_run = (folder / CONFIG).exists()
     if has_run and force:
-        for name in RUN_FILES:
-            (folder / name).unlink(missing_ok=True)
-        report = folder / "report"
-        if report.is_dir():
-            for item in sorted(report.rglob("*"), reverse=True):
-                item.rmdir() if item.is_dir() else item.unlink()
-            report.rmdir()
-        has_run = False
+        try:
+            read_config(folder)
+        except FolderError:
+            raise FolderError(
+                f"output folder {folder} holds a {CONFIG} that is not an evorl-deap run's; "
+                f"refusing to replace it (choose another --out)"
+            ) from None
+        _remove_owned(folder)
+        has_run = (folder / CONFIG).exists()
     if has_run:
         old = read_config(folder)
         if old != config:
@@ -204,14 +335,44 @@ def prepare_folder(folder: str | os.PathLike, config: RunConfig, *, resume: bool
                 f"output folder {folder} already holds {state} run of this configuration; "
                 f"pass --resume to continue it or --force to start over"
             )
-        return "done" if is_finished(folder) else "resume"
-    if not force and folder.exists() and any(folder.iterdir()):
-        raise FolderError(
-            f"output folder {folder} is not empty and holds no run; choose another --out, "
-            f"or pass --force to write into it"
-        )
-    folder.mkdir(parents=True, exist_ok=True)
+        if is_finished(folder):
+            return "done"
+        if not (folder / CHECKPOINT).exists():
+            raise FolderError(
+                f"cannot resume the run in {folder}: it has no {CHECKPOINT} (it stopped "
+                f"before its first checkpoint); pass --force instead of --resume to start it "
+                f"over"
+            )
+        return "resume"
+    if resume:
+        raise FolderError(f"nothing to resume in {folder}: it holds no run (no {CONFIG}); "
+                          f"drop --resume to start one")
+    if folder.exists() and any(folder.iterdir()):
+        if not force:
+            raise FolderError(
+                f"output folder {folder} is not empty and holds no run; choose another "
+                f"--out, or pass --force to write into it"
+            )
+        clash = sorted(n for n in RUN_FILES if (folder / n).exists())
+        if clash:
+            raise FolderError(
+                f"output folder {folder} holds {', '.join(clash)}, which this run would "
+                f"overwrite and did not write; move them or choose another --out"
+            )
+    _make(folder)
     return "new"
+
+
+def discard_new_run(folder: str | os.PathLike, created: bool) -> None:
+    """Undo a run that failed before its first checkpoint: remove the files it wrote, and the
+    folder if this run created it and nothing else is in it. A rerun then starts cleanly."""
+    folder = Path(folder)
+    if (folder / CHECKPOINT).exists() or not folder.is_dir():
+        return
+    _remove_owned(folder, fallback=False)
+    if created:
+        with contextlib.suppress(OSError):
+            folder.rmdir()
 
 
 def find_runs(paths: list[str | os.PathLike]) -> list[Path]:

@@ -20,7 +20,7 @@ from evorl_deap.evolution.baselines import SilentInstinct
 from evorl_deap.evolution.toolbox import resolve_learner
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
-from evorl_deap.learners import load_state
+from evorl_deap.learners import check_state, load_state
 
 __all__ = ["Policy", "decision_grid", "load_policy", "run_pset"]
 
@@ -42,14 +42,21 @@ class Policy:
     :ivar learner: the live greedy learner, or ``None`` for EA-only.
     """
 
-    def __init__(self, config: RunConfig, tree: str | None, learned: dict | None):
+    def __init__(self, config: RunConfig, tree: str | None, learned: dict | None, *,
+                 folder: Path | None = None):
         self.config = config
         self.tree = tree
         self.default_action = 0
         if tree is not None:
             pset = run_pset(config)
             self.pset = pset
-            self.instinct = compile_bt(parse_bt(tree, pset), pset)
+            try:
+                parsed = parse_bt(tree, pset)
+            except ValueError as exc:
+                if folder is None:
+                    raise
+                raise ValueError(f"{folder / fs.TREE}: {exc}") from None
+            self.instinct = compile_bt(parsed, pset)
             self.default_action = pset.bt_spec.default_action
         else:
             self.pset = None
@@ -63,6 +70,9 @@ class Policy:
                                          binning=env.binning, env_id=config.env_id)
             finally:
                 env.close()
+            where = "learned state" if folder is None else f"learned-state file " \
+                f"{folder / fs.LEARNED}"
+            check_state(learned, self.learner.get_state(), where)
             self.learner.set_state(learned)
 
     def decide(self, obs: Any) -> tuple[int, bool]:
@@ -117,16 +127,26 @@ class Policy:
 def load_policy(folder: str | Path) -> Policy:
     """The best agent of a finished run folder.
 
+    Both files are read as data only: the tree with :func:`~evorl_deap.bt.parse_bt`, the
+    learned state with :func:`~evorl_deap.learners.load_state` and checked against the
+    learner it is loaded into.
+
     :raises FolderError: if the folder holds no finished run.
+    :raises ValueError: naming the file, if the tree or the learned state is not valid.
     """
     folder = Path(folder)
     config = fs.read_config(folder)
     fs.read_summary(folder)
     tree_file = folder / fs.TREE
-    tree = tree_file.read_text().strip() if tree_file.exists() else None
+    tree = None
+    if tree_file.exists():
+        try:
+            tree = tree_file.read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise fs.FolderError(f"cannot read {tree_file}: {exc}") from None
     learned_file = folder / fs.LEARNED
     learned = load_state(learned_file) if learned_file.exists() else None
-    return Policy(config, tree, learned)
+    return Policy(config, tree, learned, folder=folder)
 
 
 def decision_grid(policy: Policy, dims: tuple[int, int], edges: tuple[np.ndarray, np.ndarray],

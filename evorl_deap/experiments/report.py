@@ -22,6 +22,13 @@ from evorl_deap.experiments.tables import write_tables
 __all__ = ["write_report"]
 
 
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise fs.FolderError(f"cannot read {path}: {exc}") from None
+
+
 def _safe(name: str) -> str:
     return name.replace("/", "_")
 
@@ -62,16 +69,28 @@ def write_report(paths: list[str | Path], out: str | Path,
                  grid: dict[str, Any] | None = None) -> dict[str, Path]:
     """Read every finished run at or below ``paths`` and write the report into ``out``.
 
+    Every input is read and checked (the runs, the showcased agents' files) before ``out`` is
+    created or anything is written.
+
     :returns: ``{file name: path}`` of everything written.
-    :raises FolderError: if no finished run is found.
+    :raises FolderError: if no finished run is found, a run's files are not valid, or ``out``
+        cannot be written.
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     runs = load_runs(paths)
     cells = pool(runs)
-    written = write_tables(cells, out, grid)
     presets = sorted({k[0] for k in cells})
     envs = sorted({k[1] for k in cells})
+    shows = {env_id: _showcase(runs, env_id) for env_id in envs}
+    agents = {env_id: (load_policy(show.folder), _read(show.folder / fs.TREE_RENDER),
+                       _read(show.folder / fs.TREE_DOT))
+              for env_id, show in shows.items() if show is not None}
+    out = fs.check_output(out, "--out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise fs.FolderError(f"cannot create report folder {out}: "
+                             f"{exc.strerror or exc}") from None
+    written = write_tables(cells, out, grid)
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:
@@ -89,7 +108,7 @@ def write_report(paths: list[str | Path], out: str | Path,
             figures.plot_instinct_ratio(cells, preset, out / f"instinct_ratio_{preset}.png"))
     trees: list[str] = []
     for env_id in envs:
-        show = _showcase(runs, env_id)
+        show = shows[env_id]
         share = max(r.config.rewardless for r in runs if r.config.env_id == env_id)
         seed = show.config.seed if show is not None else 0
         if show is not None and show.config.family == "evo":
@@ -98,20 +117,18 @@ def write_report(paths: list[str | Path], out: str | Path,
             figures.plot_mask(env_id, share, seed, out / f"mask_{_safe(env_id)}.png"))
         if show is None:
             continue
-        policy = load_policy(show.folder)
+        policy, render, dot = agents[env_id]
         add(f"Instinct coverage over the mask: {show.config.name}",
             figures.plot_coverage(policy, out / f"coverage_{_safe(env_id)}.png"))
         tree_txt = out / f"tree_{_safe(env_id)}.txt"
-        render = (show.folder / fs.TREE_RENDER).read_text()
         tree_txt.write_text(f"# {show.config.name}: final best {show.summary['final_best']:.2f}"
-                            f"\n{show.summary['best_tree']}\n\n{render}")
+                            f"\n{show.summary.get('best_tree')}\n\n{render}")
         written[tree_txt.name] = tree_txt
-        png = figures.render_tree_png((show.folder / fs.TREE_DOT).read_text(),
-                                      out / f"tree_{_safe(env_id)}.png")
+        png = figures.render_tree_png(dot, out / f"tree_{_safe(env_id)}.png")
         add(f"Best tree of {show.config.name}", png)
         trees.append(f"**{env_id}** ({METHOD_LABELS[show.config.method]}, "
                      f"{show.config.rewardless:.0%} rewardless, seed {show.config.seed}): "
-                     f"`{show.summary['best_tree']}` (see `{tree_txt.name}`)")
+                     f"`{show.summary.get('best_tree')}` (see `{tree_txt.name}`)")
 
     parts = ["# evorl-deap report", "", *_scale_lines(runs, cells), ""]
     for name in ("table1.md", "table2.md", "significance.md"):

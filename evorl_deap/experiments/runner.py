@@ -23,7 +23,11 @@ from typing import Any
 
 import gymnasium as gym
 
-from evorl_deap.evolution import PRESETS, evolve, make_toolbox, rl_only
+from evorl_deap.bt import make_pset
+from evorl_deap.envs import make_env
+from evorl_deap.evolution import PRESETS, CheckpointError, evolve, make_toolbox, rl_only
+from evorl_deap.evolution.checkpoint import verify_checkpoint
+from evorl_deap.evolution.toolbox import resolve_learner
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.learners import save_state
@@ -139,8 +143,31 @@ def _resolved(config: RunConfig, toolbox=None) -> dict[str, Any]:
     return data
 
 
+def check_runnable(config: RunConfig) -> None:
+    """Build what the run needs from its environment (the primitive set, the learner) and
+    discard it, so a configuration that cannot run fails before its folder is touched.
+
+    :raises ValueError: or ``TypeError``, e.g. a tabular learner on continuous actions.
+    """
+    env = make_env(config.env_id)
+    try:
+        if config.family != "rl":
+            make_pset(env)
+        if config.learner is not None:
+            cfg = resolve_learner(config.learner, PRESETS[config.preset].exploration)
+            cfg.build(env.observation_space, env.action_space, seed=0, binning=env.binning,
+                      env_id=config.env_id)
+    finally:
+        env.close()
+
+
+#: The files of a run folder a run writes (the report's are claimed as they are written).
+_OWN = (fs.CONFIG, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.TREE, fs.TREE_RENDER,
+        fs.TREE_DOT, fs.LEARNED, fs.SUMMARY)
+
+
 def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, workers: int,
-            ray_address: str | None):
+            ray_address: str | None, trust: bool = False):
     with _sigint_ignored():
         toolbox = make_toolbox(
             config.env_id, learner=config.learner, rewardless=config.rewardless,
@@ -155,7 +182,7 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
             stack.enter_context(pmap)  # a pool is terminated, not joined, on Ctrl-C
         pop, logbook, hof = evolve(
             toolbox, ngen=config.ngen, budget=config.budget, verbose=False,
-            checkpoint=folder / fs.CHECKPOINT, resume=resume,
+            checkpoint=folder / fs.CHECKPOINT, resume=resume, trust_checkpoint=trust,
             on_generation=progress.on_generation,
         )
     best = hof[0]
@@ -175,14 +202,14 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
     }
 
 
-def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress):
+def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress, trust: bool = False):
     fs.write_json(folder / fs.CONFIG, _resolved(config))
     eval_every = min(config.generation_cost, config.budget)
     state, logbook = rl_only(
         config.env_id, config.learner, config.budget, config.rewardless, config.seed,
         eval_every=eval_every, eval_episodes=config.eval_episodes,
         exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
-        resume=resume, on_eval=progress.on_eval,
+        resume=resume, trust_checkpoint=trust, on_eval=progress.on_eval,
     )
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
@@ -199,28 +226,51 @@ def run_one(
     workers: int = 1,
     ray_address: str | None = None,
     progress: bool = True,
+    trust_checkpoint: bool = False,
 ) -> dict[str, Any]:
     """Run ``config`` into ``folder`` and return its summary (also ``summary.json``).
 
-    :param resume: continue an unfinished run in ``folder`` (a finished one is returned as is).
-    :param force: replace whatever run ``folder`` holds.
+    Everything is checked before anything is written: the folder can be written, the
+    configuration can run, and (``resume``) the checkpoint is this user's. A run that fails
+    before its first checkpoint removes what it wrote, so the same command can run again.
+
+    :param resume: continue an unfinished run in ``folder`` (a finished one is returned as is);
+        refused if the run has no checkpoint.
+    :param force: replace the run ``folder`` holds (only the files it wrote are removed).
+    :param trust_checkpoint: resume from a checkpoint signed with another key.
     :param workers: processes for the generation's evaluations (1: serial).
     :param ray_address: evaluate on this Ray cluster instead (``"local"``: start one here).
     :param progress: draw a progress bar and print one line per generation.
     :raises FolderError: if ``folder`` holds another run, or this one without ``resume``.
+    :raises CheckpointError: if the checkpoint to resume from is not this user's.
     :raises KeyboardInterrupt: after the checkpoint is written, on Ctrl-C.
     """
-    folder = Path(folder)
+    if resume and force:
+        raise ValueError("resume and force exclude each other: resume continues the run in "
+                         "the folder, force replaces it; pass one")
+    folder = fs.check_output(folder)
+    check_runnable(config)
+    created = not folder.exists()
+    if resume and fs.is_finished(folder, config):
+        return fs.read_summary(folder)
+    if resume and (folder / fs.CHECKPOINT).exists():
+        verify_checkpoint(folder / fs.CHECKPOINT, trust=trust_checkpoint)
     state = fs.prepare_folder(folder, config, resume=resume, force=force)
     if state == "done":
         return fs.read_summary(folder)
+    fs.claim(folder, *_OWN)
     bar = Progress(config.budget, config.name, enabled=progress, folder=folder)
     start = time.perf_counter()
     try:
         if config.family == "rl":
-            logbook, best = _rl(config, folder, state == "resume", bar)
+            logbook, best = _rl(config, folder, state == "resume", bar, trust_checkpoint)
         else:
-            logbook, best = _evolve(config, folder, state == "resume", bar, workers, ray_address)
+            logbook, best = _evolve(config, folder, state == "resume", bar, workers, ray_address,
+                                    trust_checkpoint)
+    except BaseException:
+        if state == "new":
+            fs.discard_new_run(folder, created)
+        raise
     finally:
         bar.close()
     fs.write_logbook(folder, logbook)
@@ -249,10 +299,22 @@ def run_one(
     return summary
 
 
-def _grid_job(args: tuple) -> tuple[str, str]:
-    config, folder, resume = args
+def _restart(folder: Path, config: RunConfig) -> bool:
+    """A folder of this run without a checkpoint stopped before its first generation was
+    kept: nothing of it is worth keeping, so the grid starts it over (its own files only)."""
+    if (folder / fs.CHECKPOINT).exists() or not (folder / fs.CONFIG).exists():
+        return False
     try:
-        run_one(config, folder, resume=resume, progress=False)
+        return fs.read_config(folder) == config
+    except fs.FolderError:
+        return False
+
+
+def _grid_job(args: tuple) -> tuple[str, str]:
+    config, folder, resume, force, trust = args
+    try:
+        run_one(config, folder, resume=resume, force=force, progress=False,
+                trust_checkpoint=trust)
     except fs.FolderError as exc:
         return config.name, f"skipped: {exc}"
     return config.name, "finished"
@@ -265,27 +327,45 @@ def run_grid(
     workers: int = 1,
     ray_address: str | None = None,
     on_done: Callable[[str, str], None] | None = None,
+    trust_checkpoint: bool = False,
 ) -> dict[str, str]:
     """Run every configuration into ``root/<config.name>``; finished runs are skipped and
-    unfinished ones resumed.
+    unfinished ones resumed from their checkpoints, which are all verified (this user's key)
+    before any run starts.
 
     :param workers: runs side by side in a process pool (each run evaluates serially).
     :param ray_address: run each configuration as a Ray task on this cluster instead.
     :param on_done: called as ``on_done(name, status)`` as each run ends.
+    :param trust_checkpoint: resume from checkpoints signed with another key.
     :returns: ``{name: "finished" | "skipped (finished before)" | "skipped: ..."}``.
+    :raises CheckpointError: before any run starts, if a checkpoint to resume is not this
+        user's (naming the first such file).
     """
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    done: dict[str, str] = {}
-    todo = []
+    root = fs.check_output(root)
+    configs = list(configs)
+    finished, todo, refused = [], [], []
     for config in configs:
         folder = root / config.name
         if fs.is_finished(folder, config):
-            done[config.name] = "skipped (finished before)"
-            if on_done is not None:
-                on_done(config.name, done[config.name])
-        else:
-            todo.append((config, folder, (folder / fs.CONFIG).exists()))
+            finished.append(config.name)
+            continue
+        ckpt = folder / fs.CHECKPOINT
+        if ckpt.exists():
+            try:
+                verify_checkpoint(ckpt, trust=trust_checkpoint)
+            except CheckpointError as exc:
+                refused.append(str(exc))
+        todo.append((config, folder, ckpt.exists(), _restart(folder, config),
+                     trust_checkpoint))
+    if refused:
+        more = f" (and {len(refused) - 1} more)" if len(refused) > 1 else ""
+        raise CheckpointError(refused[0] + more)
+    root.mkdir(parents=True, exist_ok=True)
+    done: dict[str, str] = {}
+    for name in finished:
+        done[name] = "skipped (finished before)"
+        if on_done is not None:
+            on_done(name, done[name])
 
     def finish(name: str, status: str) -> None:
         done[name] = status

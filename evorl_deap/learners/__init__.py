@@ -14,7 +14,13 @@ from evorl_deap.learners.ppo import PPOAgent, PPOLearner
 from evorl_deap.learners.qlearning import QLearner, TabularQAgent
 from evorl_deap.learners.runner import EpisodeStats, run_episode, train
 from evorl_deap.learners.schedule import linear_by_age
-from evorl_deap.learners.state import average_states, load_state, perturb_state, save_state
+from evorl_deap.learners.state import (
+    average_states,
+    check_state,
+    load_state,
+    perturb_state,
+    save_state,
+)
 
 __all__ = [
     "DQNAgent",
@@ -32,6 +38,7 @@ __all__ = [
     "TabularQAgent",
     "average_states",
     "linear_by_age",
+    "check_state",
     "load_state",
     "perturb_state",
     "run_episode",

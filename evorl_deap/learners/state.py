@@ -2,19 +2,29 @@
 
 A learned state is a flat ``dict[str, numpy.ndarray]`` (see ``Learner.get_state``). Files are
 ``.npz`` archives read with ``allow_pickle=False``, so a shared file cannot run code and a
-user can inspect it with ``numpy.load``. ``average_states`` and ``perturb_state`` dispatch to
-the learner config, which knows which arrays are learnable.
+user can inspect it with ``numpy.load``. :func:`load_state` trusts nothing in the file: it must
+be a zip of ``.npy`` members whose headers declare numeric dtypes (checked, with the shapes
+against an expected state when one is given, before any array is read), and every value must
+be finite; each failure is one ``ValueError`` naming the file. ``average_states`` and
+``perturb_state`` dispatch to the learner config, which knows which arrays are learnable.
 """
 
 from __future__ import annotations
 
 import os
+import zipfile
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["average_states", "load_state", "perturb_state", "save_state"]
+__all__ = ["MAX_STATE_BYTES", "average_states", "check_state", "load_state", "perturb_state",
+           "save_state"]
+
+#: Largest learned-state file :func:`load_state` reads (uncompressed bytes).
+MAX_STATE_BYTES = 1 << 30
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
 
 
 def save_state(path: str | os.PathLike, state: Mapping[str, np.ndarray]) -> None:
@@ -35,10 +45,98 @@ def save_state(path: str | os.PathLike, state: Mapping[str, np.ndarray]) -> None
     np.savez(path, **arrays)
 
 
-def load_state(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Read a state written by :func:`save_state` (no pickle is ever loaded)."""
-    with np.load(path, allow_pickle=False) as data:
-        return {key: data[key].copy() for key in data.files}
+def _headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """``{key: (shape, dtype)}`` from the ``.npy`` headers of an ``.npz``, no data read."""
+    out = {}
+    with zipfile.ZipFile(path) as zf:
+        members = zf.infolist()
+        total = sum(m.file_size for m in members)
+        if total > MAX_STATE_BYTES:
+            raise ValueError(f"it holds {total:,} bytes; at most {MAX_STATE_BYTES:,} are read")
+        for member in members:
+            if not member.filename.endswith(".npy"):
+                raise ValueError(f"member {member.filename!r} is not an .npy array")
+            with zf.open(member) as f:
+                version = np.lib.format.read_magic(f)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                else:
+                    raise ValueError(f"member {member.filename!r} has .npy format {version}")
+            out[member.filename[:-4]] = (tuple(shape), np.dtype(dtype))
+    return out
+
+
+def check_state(state: Mapping[str, np.ndarray], like: Mapping[str, np.ndarray] | None = None,
+                where: str = "state") -> None:
+    """Raise ``ValueError`` (naming ``where``) unless every value of ``state`` is a finite
+    numeric array and, given ``like``, ``state`` has its keys, shapes and kinds of dtype."""
+    for key, value in state.items():
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "biuf":
+            raise ValueError(f"{where}: {key!r} has dtype {arr.dtype}; numbers are expected")
+        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            raise ValueError(f"{where}: {key!r} holds {int((~np.isfinite(arr)).sum())} "
+                             f"non-finite value(s) (NaN or infinity)")
+    if like is not None:
+        _fits({k: (np.shape(v), np.asarray(v).dtype) for k, v in state.items()}, like, where)
+
+
+def load_state(path: str | os.PathLike,
+               like: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Read a state written by :func:`save_state` (no pickle is ever loaded).
+
+    :param like: an expected state (e.g. ``learner.get_state()``): the file must have its
+        keys, shapes and kinds of dtype, checked from the array headers before any data is read.
+    :raises ValueError: naming the file, if it is missing, a folder, not an ``.npz`` archive,
+        damaged, holds non-numeric or non-finite values, or does not fit ``like``.
+    """
+    path = Path(path)
+    where = f"learned-state file {path}"
+    if path.is_dir():
+        raise ValueError(f"{where} is a folder, not an .npz archive")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        raise ValueError(f"cannot read {where}: {exc.strerror or exc}") from None
+    if head not in _ZIP_MAGIC:
+        raise ValueError(f"{where} is not an .npz archive (empty, truncated or another format)")
+    try:
+        headers = _headers(path)
+        for key, (_, dtype) in headers.items():
+            if dtype.kind not in "biuf":
+                raise ValueError(f"{key!r} has dtype {dtype}; numbers are expected")
+        if like is not None:
+            _fits(headers, like, where)
+        with np.load(path, allow_pickle=False) as data:
+            state = {key: data[key].copy() for key in data.files}
+    except ValueError as exc:
+        text = str(exc)
+        raise ValueError(text if text.startswith(where) else f"{where}: {text}") from None
+    except (zipfile.BadZipFile, EOFError, OSError, KeyError) as exc:
+        raise ValueError(f"{where} is damaged ({type(exc).__name__}: {exc})") from None
+    check_state(state, like, where)
+    return state
+
+
+def _fits(headers: dict, like: Mapping[str, np.ndarray], where: str) -> None:
+    """``headers`` (``{key: (shape, dtype)}``) has the keys, shapes and dtype kinds of
+    ``like``."""
+    if set(headers) != set(like):
+        missing, extra = sorted(set(like) - set(headers)), sorted(set(headers) - set(like))
+        raise ValueError(f"{where} does not fit this learner: missing keys {missing}, "
+                         f"unexpected keys {extra}")
+    for key, ref in like.items():
+        want = np.asarray(ref)
+        shape, dtype = headers[key]
+        if shape != want.shape:
+            raise ValueError(f"{where}: {key!r} has shape {shape}; this learner needs "
+                             f"{want.shape}")
+        if not np.can_cast(dtype, want.dtype, "same_kind"):
+            raise ValueError(f"{where}: {key!r} has dtype {dtype}; this learner needs "
+                             f"{want.dtype}")
 
 
 def average_states(

@@ -7,6 +7,7 @@ import json
 import pytest
 from deap import tools
 
+from evorl_deap.evolution.checkpoint import save_checkpoint
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.runner import run_one
 
@@ -43,6 +44,9 @@ def test_unfinished_run_needs_resume(tmp_path):
     fs.write_json(tmp_path / fs.CONFIG, {"run": config.to_dict()})
     with pytest.raises(fs.FolderError, match="unfinished run"):
         fs.prepare_folder(tmp_path, config, resume=False, force=False)
+    with pytest.raises(fs.FolderError, match="no checkpoint.pkl .* pass --force"):
+        fs.prepare_folder(tmp_path, config, resume=True, force=False)
+    save_checkpoint(tmp_path / fs.CHECKPOINT, {"gen": 0}, "d")
     assert fs.prepare_folder(tmp_path, config, resume=True, force=False) == "resume"
 
 

@@ -14,13 +14,14 @@ from evorl_deap.learners import load_state
 from .conftest import tiny
 
 EVO_FILES = {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.TREE,
-             fs.TREE_RENDER, fs.TREE_DOT, fs.LEARNED}
+             fs.TREE_RENDER, fs.TREE_DOT, fs.LEARNED, fs.MANIFEST}
 
 
 @pytest.mark.parametrize("method, files", [
     ("eq", EVO_FILES),
     ("ea", EVO_FILES - {fs.LEARNED}),
-    ("q", {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.LEARNED}),
+    ("q", {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.LEARNED,
+           fs.MANIFEST}),
 ])
 def test_run_writes_a_complete_folder(tmp_path, method, files):
     config = tiny(method=method)

@@ -44,7 +44,7 @@ def test_save_rejects_object_arrays_and_load_never_unpickles(tmp_path):
     with pytest.raises(TypeError, match="mapping"):
         save_state(tmp_path / "x.npz", [np.zeros(2)])
     np.savez(tmp_path / "evil.npz", a=np.array([{"x": 1}], dtype=object))
-    with pytest.raises(ValueError, match="pickle"):
+    with pytest.raises(ValueError, match="dtype object"):
         load_state(tmp_path / "evil.npz")
 
 
