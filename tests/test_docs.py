@@ -17,7 +17,8 @@ def test_docs_build_warning_free(tmp_path):
         capture_output=True, text=True, timeout=300,
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    for page in ("index", "tutorial", "concepts", "compose", "ray", "cli", "api", "results"):
+    for page in ("index", "tutorial", "concepts", "compose", "ray", "cli", "api", "results",
+                 "safety"):
         assert (tmp_path / "html" / f"{page}.html").exists()
     api = (tmp_path / "html" / "api.html").read_text()
     for name in ("make_toolbox", "ea_evorl", "RewardlessStates", "RunConfig", "load_policy"):
