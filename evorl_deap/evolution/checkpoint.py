@@ -137,7 +137,8 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any], config_dig
               + _mac(key, digest, body))
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
-        os.fchmod(fd, file_mode())
+        if hasattr(os, "fchmod"):
+            os.fchmod(fd, file_mode())
         with os.fdopen(fd, "wb") as f:
             f.write(header + b"\n" + body)
             f.flush()

@@ -97,7 +97,8 @@ def write_json(path: str | os.PathLike, data: Any) -> None:
 def _atomic_write(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
-        os.fchmod(fd, file_mode())  # mkstemp's 0600 would differ from the run's other files
+        if hasattr(os, "fchmod"):  # mkstemp's 0600 would differ from the run's other files
+            os.fchmod(fd, file_mode())
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
             f.write(text)
         os.replace(tmp, path)

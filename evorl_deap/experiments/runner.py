@@ -18,6 +18,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,14 @@ import gymnasium as gym
 
 from evorl_deap.bt import make_pset
 from evorl_deap.envs import make_env
-from evorl_deap.evolution import PRESETS, CheckpointError, evolve, make_toolbox, rl_only
+from evorl_deap.evolution import (
+    PRESETS,
+    CheckpointError,
+    WorkerError,
+    evolve,
+    make_toolbox,
+    rl_only,
+)
 from evorl_deap.evolution.checkpoint import verify_checkpoint
 from evorl_deap.evolution.toolbox import resolve_learner
 from evorl_deap.experiments import folder as fs
@@ -389,8 +397,14 @@ def run_grid(
             pool = ProcessPoolExecutor(max_workers=workers)
         futures = [pool.submit(_grid_job, job) for job in todo]
         try:
-            for fut in as_completed(futures):
-                finish(*fut.result())
+            try:
+                for fut in as_completed(futures):
+                    finish(*fut.result())
+            except BrokenProcessPool as exc:
+                raise WorkerError(
+                    f"a grid worker process died ({exc}); finished runs are kept and the "
+                    f"others resume from their checkpoints: run the same command again"
+                ) from None
         except BaseException:
             # Every generation is checkpointed atomically, so stopping workers mid-run is safe.
             procs = list(getattr(pool, "_processes", {}).values())

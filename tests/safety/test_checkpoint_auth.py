@@ -17,26 +17,8 @@ from evorl_deap.evolution.checkpoint import (
     verify_checkpoint,
 )
 
-
-class Payload:
-    """Unpickling this creates ``path``: the proof that code ran."""
-
-    def __init__(self, path):
-        self.path = str(path)
-
-    def __reduce__(self):
-        return (open, (self.path, "w"))
-
-
-def forge(path, body_object, digest="d", version=2, mac=b"0" * 64):
-    """A checkpoint as an attacker writes it from the public code: magic, fingerprint and an
-    honest SHA-256, but no key."""
-    body = pickle.dumps(body_object)
-    lines = [f"EVORL-DEAP-CHECKPOINT {version}".encode(), digest.encode(),
-             hashlib.sha256(body).hexdigest().encode()]
-    if version == 2:
-        lines.append(mac)
-    path.write_bytes(b"\n".join(lines) + b"\n" + body)
+from .payloads import Payload
+from .payloads import forge_checkpoint as forge
 
 
 @pytest.fixture

@@ -3,10 +3,8 @@ nothing written before the inputs are checked, nothing of the user's lost."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
-import pickle
 import shutil
 import stat
 
@@ -19,29 +17,16 @@ from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.runner import run_one
 from evorl_deap.experiments.spec import expand_grid, load_grid
 
-from .test_parse import payload
+from .payloads import Payload, forge_checkpoint
+from .payloads import tree_payload as payload
 
 TINY = ["--population", "4", "--infancy", "1", "--eval-episodes", "2", "--budget", "12",
         "--workers", "1", "--quiet"]
 ROOT = os.geteuid() == 0
 
 
-class Payload:
-    """Unpickling this creates ``path``: the proof that code ran."""
-
-    def __init__(self, path):
-        self.path = str(path)
-
-    def __reduce__(self):
-        return (open, (self.path, "w"))
-
-
-def forge_checkpoint(path, ran, digest="d"):
-    """A checkpoint built from the public code alone: honest SHA-256, no key."""
-    body = pickle.dumps(Payload(ran))
-    path.write_bytes(b"\n".join([b"EVORL-DEAP-CHECKPOINT 2", digest.encode(),
-                                 hashlib.sha256(body).hexdigest().encode(), b"0" * 64])
-                     + b"\n" + body)
+def forge(path, ran):
+    forge_checkpoint(path, Payload(ran))
 
 
 def one_line_error(capsys, *argv) -> str:
@@ -105,7 +90,7 @@ def test_forged_checkpoint_on_resume_runs_nothing_and_writes_nothing(run_copy, t
                                                                    capsys):
     ran = tmp_path / "code-ran"
     unfinished(run_copy)
-    forge_checkpoint(run_copy / fs.CHECKPOINT, ran)
+    forge(run_copy / fs.CHECKPOINT, ran)
     before = snapshot(run_copy)
     line = one_line_error(capsys, "run", *TINY, "--out", run_copy, "--resume", "--no-report")
     assert str(run_copy / fs.CHECKPOINT) in line and "--trust-checkpoint" in line
@@ -122,7 +107,7 @@ def test_forged_checkpoint_in_reproduce_is_refused_before_any_run(tmp_path, caps
     run_one(configs[0], first, progress=False)
     unfinished(first)
     ran = tmp_path / "code-ran"
-    forge_checkpoint(first / fs.CHECKPOINT, ran)
+    forge(first / fs.CHECKPOINT, ran)
     before = snapshot(root)
     line = one_line_error(capsys, "reproduce", "--scale", "0.0002", "--trials", "1", "--envs",
                           "CartPole-v0", "--methods", "eq", "q", "--fractions", "0.3",

@@ -17,6 +17,8 @@ import evorl_deap
 from evorl_deap import compile_bt, gen_bt, make_pset, parse_bt
 from evorl_deap.bt import ALL_NODES
 
+from .payloads import tree_payload as payload
+
 PAPER_ENVS = ("CartPole-v0", "Acrobot-v1", "MountainCar-v0")
 
 
@@ -28,14 +30,6 @@ def _pset(env_id: str, **kwargs):
 
 PSETS = {env_id: _pset(env_id) for env_id in PAPER_ENVS}
 PSETS["all-nodes"] = _pset("Acrobot-v1", nodes=ALL_NODES)
-
-
-def payload(sentinel) -> str:
-    """The issue's payload class: one token without spaces, brackets or commas that rebinds a
-    name in ``deap.gp`` to ``exec`` and carries its code as ``\\x`` escapes."""
-    code = f"open({str(sentinel)!r},'w').write('ran')"
-    escaped = "".join(f"\\x{ord(c):02x}" for c in code)
-    return f"['{escaped}'for[sys.modules['deap.gp'].type]in[[exec]]][0]"
 
 
 def _nodes(tree):

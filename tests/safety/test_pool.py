@@ -158,3 +158,34 @@ def test_cli_kill_9_of_a_worker_is_one_line_and_resumable(tmp_path):
     assert "stopped: a worker process died" in lines[0] and "--resume" in lines[0]
     gen = load_checkpoint(out / fs.CHECKPOINT)["gen"]
     assert f"the checkpoint of generation {gen} " in lines[0]
+
+
+PARENT = os.getpid()
+
+
+class DiesInWorkers:
+    """A gymnasium env that kills its process with SIGKILL unless it is the test process."""
+
+    def __new__(cls, *args, **kwargs):
+        if os.getpid() != PARENT:
+            os.kill(os.getpid(), signal.SIGKILL)
+        import gymnasium as gym
+
+        return gym.make("CartPole-v1").unwrapped
+
+
+def test_grid_worker_death_is_one_error(tmp_path, deadline):
+    import gymnasium as gym
+
+    from evorl_deap.experiments.runner import run_grid
+    from evorl_deap.experiments.spec import RunConfig
+
+    gym.register("SafetyDiesInWorkers-v0", entry_point=DiesInWorkers, max_episode_steps=50)
+    try:
+        configs = [RunConfig(env_id="SafetyDiesInWorkers-v0", method="q", seed=s, budget=12,
+                             population_size=4, infancy_episodes=1, eval_episodes=2)
+                   for s in (0, 1)]
+        with deadline(60), pytest.raises(WorkerError, match="a grid worker process died"):
+            run_grid(configs, tmp_path / "grid", workers=2)
+    finally:
+        gym.registry.pop("SafetyDiesInWorkers-v0", None)
