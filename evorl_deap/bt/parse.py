@@ -21,12 +21,13 @@ __all__ = ["MAX_TREE_TEXT", "parse_bt"]
 #: Longest tree text accepted (characters); the readable trees of a run are far shorter.
 MAX_TREE_TEXT = 100_000
 
+# Names are identifiers (a pset's feature names may be any); numbers are ASCII only.
 _TOKEN = re.compile(
-    r"\s*(?:(?P<name>[A-Za-z_][A-Za-z0-9_]*)"
-    r"|(?P<number>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?(?![A-Za-z0-9_.]))"
+    r"\s*(?:(?P<name>[^\W\d]\w*)"
+    r"|(?P<number>[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?(?![\w.]))"
     r"|(?P<punct>[(),]))"
 )
-_INT = re.compile(r"[+-]?\d+")
+_INT = re.compile(r"[+-]?[0-9]+")
 
 
 def _tokens(text: str) -> list[tuple[str, str, int]]:

@@ -151,7 +151,7 @@ def _resolved(config: RunConfig, toolbox=None) -> dict[str, Any]:
     return data
 
 
-def check_runnable(config: RunConfig) -> None:
+def _check_runnable(config: RunConfig) -> None:
     """Build what the run needs from its environment (the primitive set, the learner) and
     discard it, so a configuration that cannot run fails before its folder is touched.
 
@@ -257,7 +257,7 @@ def run_one(
         raise ValueError("resume and force exclude each other: resume continues the run in "
                          "the folder, force replaces it; pass one")
     folder = fs.check_output(folder)
-    check_runnable(config)
+    _check_runnable(config)
     created = not folder.exists()
     if resume and fs.is_finished(folder, config):
         return fs.read_summary(folder)

@@ -91,6 +91,8 @@ def test_payload_is_real_against_deap_and_refused_here(tmp_path):
         ("le(x0, 0x10)", "unexpected '0x10)' at position 7"),
         ("__import__", "unknown name '__import__' at position 0"),
         ("selector(a0, a1);", "unexpected ';' at position 16"),
+        ("le(x0, \u0661.5)", "unexpected '\u0661.5)' at position 7"),
+        ("le(x0, 1.5.3)", "unexpected '1.5.3)' at position 7"),
     ],
 )
 def test_bad_text_is_one_value_error_naming_token_and_position(text, message):
@@ -119,6 +121,16 @@ def test_bad_argument_types():
         parse_bt("a0", object())
     with pytest.raises(ValueError, match="at most 100,000"):
         parse_bt("a0" + " " * 100_000, PSETS["CartPole-v0"])
+
+
+def test_unicode_feature_names_round_trip():
+    import numpy as np
+    from gymnasium import spaces
+
+    pset = make_pset((spaces.Box(-1.0, 1.0, (2,), np.float32), spaces.Discrete(2)),
+                     feature_names=["winkel", "\u00e9cart"])
+    text = "selector(le(\u00e9cart, -0.5), a1)"
+    assert str(parse_bt(text, pset)) == text
 
 
 def test_deep_trees_parse_without_recursion():
