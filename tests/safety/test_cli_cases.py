@@ -206,17 +206,21 @@ def _unwritable(tmp_path, case):
     return parent / "out" if case == "read-only parent" else parent
 
 
-UNWRITABLE = [
-    "/proc/x", "a file as parent", "an existing file",
-    pytest.param("read-only parent", marks=pytest.mark.skipif(ROOT, reason="root writes")),
-    pytest.param("read-only folder", marks=pytest.mark.skipif(ROOT, reason="root writes")),
-]
+UNWRITABLE = ["/proc/x", "a file as parent", "an existing file", "read-only parent",
+              "read-only folder"]
 
 
 @pytest.mark.parametrize("case", UNWRITABLE)
 @pytest.mark.parametrize("command", ["run", "report"])
-def test_unwritable_output_is_one_line(finished, tmp_path, capsys, case, command):
+def test_unwritable_output_is_one_line(finished, tmp_path, capsys, monkeypatch, case, command):
     out = _unwritable(tmp_path, case)
+    if ROOT and case.startswith("read-only"):
+        # root writes through mode 0555; the OS's answer for any other user is simulated
+        real = os.access
+        ro = str(tmp_path / "ro")
+        monkeypatch.setattr(os, "access", lambda p, mode: (not (mode & os.W_OK and
+                                                                str(p) == ro)
+                                                           and real(p, mode)))
     if command == "run":
         line = one_line_error(capsys, "run", *TINY, "--out", out, "--no-report")
     else:
@@ -341,3 +345,10 @@ def test_resume_and_force_together_are_refused(run_copy, capsys):
     line = one_line_error(capsys, "run", *TINY, "--out", run_copy, "--resume", "--force")
     assert "--resume and --force exclude each other" in line
     assert snapshot(run_copy) == before
+
+
+def test_show_prints_no_terminal_control_from_run_files(run_copy, capsys):
+    (run_copy / fs.TREE_RENDER).write_text("selector\x1b[2J\x1b]0;owned\x07\n")
+    assert main(["show", str(run_copy)]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\x07" not in out and "selector?[2J" in out
