@@ -228,11 +228,12 @@ def _cmd_run(args) -> int:
 
 
 def _print_summary(summary: dict) -> None:
-    print(f"{summary['name']}: final best {summary['final_best']:.2f} ({_solved(summary)}), "
+    name = _printable(str(summary["name"]))
+    print(f"{name}: final best {summary['final_best']:.2f} ({_solved(summary)}), "
           f"{summary['episodes']:,} training episodes, {summary['generations']} generations, "
           f"population instinct ratio {summary['final_instinct_ratio'] or 0.0:.2f}")
     if summary.get("best_tree"):
-        print(f"best instinct: {summary['best_tree']}")
+        print(f"best instinct: {_printable(str(summary['best_tree']))}")
 
 
 def _solved(summary: dict) -> str:

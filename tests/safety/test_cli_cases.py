@@ -349,6 +349,9 @@ def test_resume_and_force_together_are_refused(run_copy, capsys):
 
 def test_show_prints_no_terminal_control_from_run_files(run_copy, capsys):
     (run_copy / fs.TREE_RENDER).write_text("selector\x1b[2J\x1b]0;owned\x07\n")
+    summary = json.loads((run_copy / fs.SUMMARY).read_text())
+    summary.update(name="run\x1b[31m", best_tree="a0\x1b[0m")
+    (run_copy / fs.SUMMARY).write_text(json.dumps(summary))
     assert main(["show", str(run_copy)]) == 0
     out = capsys.readouterr().out
     assert "\x1b" not in out and "\x07" not in out and "selector?[2J" in out
