@@ -1,13 +1,14 @@
 """Behaviour trees as DEAP primitive sets: the instinct half of Evo-RL.
 
-Build a typed set with :func:`make_pset`, grow trees with :func:`gen_bt`, vary them with
-:func:`cx_bt` / :func:`mut_bt`, compile them with :func:`compile_bt` into an
-:class:`Instinct` (a scalar and a batched tick), and read them with :func:`render`.
+Every node type is one row of :data:`NODE_TYPES`. Build a typed set with :func:`make_pset`,
+grow trees with :func:`gen_bt`, vary them with :func:`cx_bt` / :func:`mut_bt`, compile them
+with :func:`compile_bt` into an :class:`Instinct` (a scalar and a batched tick), and read
+them with :func:`render`.
 """
 
 from evorl_deap.bt.compile import DecisionTable, Instinct, compile_bt, decode_tree
 from evorl_deap.bt.generate import count_dead, gen_bt
-from evorl_deap.bt.nodes import LEARN, Status, tick
+from evorl_deap.bt.nodes import LEARN, NODE_TYPES, NodeType, Status, tick
 from evorl_deap.bt.pset import (
     ALL_NODES,
     DEFAULT_NODES,
@@ -30,6 +31,8 @@ __all__ = [
     "Instinct",
     "LEARN",
     "MUTATIONS",
+    "NODE_TYPES",
+    "NodeType",
     "Status",
     "compile_bt",
     "count_dead",

@@ -1,38 +1,32 @@
 """Compile a behaviour tree into an :class:`Instinct` with a scalar and a batched face.
 
 The idea: a tick's decision is its first claim, and before a claim every status is SUCCESS
-or FAILURE (only actions and ``learn`` run). So the scalar face is generated Python source
-in which a condition is a comparison, ``sequence``/``selector`` are ``if`` blocks and an
-action is a ``return``: no per-node calls. Nesting is bounded (deep subtrees move into helper
-functions), so trees far deeper than ``gp.compile``'s ~200-level limit compile. The source is
-regenerated on unpickle from a flat program, never pickled as code.
-
-The batched face evaluates every distinct condition on all observations in one numpy
-comparison, packs the outcome bits of each row into an integer and looks the decision up in
-a table computed once (lazily) from the tree; trees with too many distinct conditions for a
-table fall back to a masked interpreter over the same bits. Both faces are tested against the
-reference semantics of :mod:`evorl_deap.bt.nodes`.
+or FAILURE (only actions and ``learn`` run). The scalar face
+(:mod:`~evorl_deap.bt.codegen`) is generated Python source in which conditions are
+comparisons and claims are ``return`` statements; the batched face
+(:mod:`~evorl_deap.bt.bits`) evaluates every distinct condition on all observations in one
+numpy comparison and looks each row's decision up in a table computed once (lazily) from
+the tree. Both follow the node table's rules (:mod:`~evorl_deap.bt.nodes`) and are tested
+against its reference semantics. The generated source is rebuilt on unpickle from a flat
+program, never pickled as code.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from deap import gp
 
+from evorl_deap.bt.bits import DecisionTable, MaskRun, comparisons, conditions_of, f32_bounds
+from evorl_deap.bt.codegen import parse_program, scalar_source
 from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
 from evorl_deap.bt.pset import ARITY, BTSpec, get_spec
 
 __all__ = ["DecisionTable", "Instinct", "compile_bt", "decode_tree"]
 
-_LEARN = -1  # generated code's return value for a `learn` claim
-_FAIL = -2  # ... for no claim, status FAILURE
-_SUCC = -3  # ... for no claim, status SUCCESS
-_MAX_DEPTH_PER_FUNCTION = 24
-_MAX_EXPR_HEIGHT = 12
 _MAX_TABLE_BITS = 16
 _MAX_BATCH_HEIGHT = 300
 
@@ -111,247 +105,6 @@ def decode_tree(tree: Any, pset: gp.PrimitiveSetTyped) -> tuple[tuple, ...]:
     return tuple(program)
 
 
-class _N:
-    """A parsed node: kind, children, payload, height, and whether it can claim."""
-
-    __slots__ = ("kind", "kids", "feature", "threshold", "action", "height", "pure")
-
-    def __init__(self, kind: str, kids: tuple = (), feature: int = -1, threshold: float = 0.0,
-                 action: int = -1) -> None:
-        self.kind = kind
-        self.kids = kids
-        self.feature = feature
-        self.threshold = threshold
-        self.action = action
-        self.height = 1 + max((k.height for k in kids), default=-1)
-        self.pure = kind in CONDITIONS or (bool(kids) and all(k.pure for k in kids))
-
-
-def _parse(program: tuple[tuple, ...]) -> _N:
-    stack: list[_N] = []
-    for op in reversed(program):
-        kind = op[0]
-        if kind in CONDITIONS:
-            stack.append(_N(kind, feature=op[1], threshold=op[2]))
-        elif kind == "a":
-            stack.append(_N("a", action=op[1]))
-        elif kind == "learn":
-            stack.append(_N("learn"))
-        else:
-            k = ARITY[kind]
-            kids = tuple(stack[-1:-k - 1:-1])
-            del stack[-k:]
-            stack.append(_N(kind, kids))
-    return stack[0]
-
-
-class _CodeGen:
-    """Generates the scalar tick's source; see the module docstring."""
-
-    def __init__(self, n_features: int) -> None:
-        self.args = ", ".join(f"v{d}" for d in range(n_features))
-        self.functions: list[list[str]] = []
-        self.queue: list[tuple[int, _N]] = []
-        self.temp = 0
-
-    def expr(self, node: _N) -> str:
-        kind = node.kind
-        if kind == "le":
-            return f"v{node.feature} <= {node.threshold!r}"
-        if kind == "gt":
-            return f"v{node.feature} > {node.threshold!r}"
-        parts = [self.expr(k) for k in node.kids]
-        # Without a claim below, children's statuses are pure functions of the observation,
-        # so ticking all (parallel) or ticking n times (repeat) equals short-circuit logic.
-        if kind in ("sequence", "sequence3", "parallel_all"):
-            return "(" + " and ".join(parts) + ")"
-        if kind in ("selector", "selector3", "parallel_one"):
-            return "(" + " or ".join(parts) + ")"
-        if kind == "repeat":
-            return parts[0]
-        return f"(not {parts[0]})"  # invert, until_fail
-
-    def function(self, root: _N) -> int:
-        fid = len(self.functions)
-        self.functions.append([])
-        self.queue.append((fid, root))
-        return fid
-
-    def build(self, root: _N) -> str:
-        self.function(root)
-        while self.queue:
-            fid, node = self.queue.pop(0)
-            lines = [f"def _f{fid}({self.args}):"]
-            need = fid != 0
-            lines += self.stmt(node, 1, 0, need)
-            lines.append("    return -3 if s else -2" if need else "    return -2")
-            self.functions[fid] = lines
-        return "\n".join(line for fn in self.functions for line in fn) + "\n"
-
-    def stmt(self, node: _N, ind: int, depth: int, need: bool) -> list[str]:
-        """Lines ticking ``node``; if ``need``, they leave its status in ``s``."""
-        pad = "    " * ind
-        if node.pure and node.height <= _MAX_EXPR_HEIGHT:
-            return [f"{pad}s = {self.expr(node)}"] if need else []
-        kind = node.kind
-        if kind == "a":
-            return [f"{pad}return {node.action}"]
-        if kind == "learn":
-            return [f"{pad}return {_LEARN}"]
-        if depth >= _MAX_DEPTH_PER_FUNCTION:
-            fid = self.function(node)
-            lines = [f"{pad}r = _f{fid}({self.args})", f"{pad}if r > {_FAIL}:",
-                     f"{pad}    return r"]
-            if need:
-                lines.append(f"{pad}s = r == {_SUCC}")
-            return lines
-        if kind in ("sequence", "sequence3", "selector", "selector3"):
-            return self.chain(node.kids, kind.startswith("sequence"), ind, depth, need)
-        if kind in ("parallel_all", "parallel_one"):
-            temp = f"t{self.temp}"
-            self.temp += 1
-            join = "and" if kind == "parallel_all" else "or"
-            lines = self.stmt(node.kids[0], ind, depth + 1, True)
-            lines.append(f"{pad}{temp} = s")
-            lines += self.stmt(node.kids[1], ind, depth + 1, True)
-            if need:
-                lines.append(f"{pad}s = {temp} {join} s")
-            return lines
-        lines = self.stmt(node.kids[0], ind, depth + 1, need)
-        if need and kind in ("invert", "until_fail"):
-            lines.append(f"{pad}s = not s")
-        return lines
-
-    def chain(self, kids: tuple, is_seq: bool, ind: int, depth: int, need: bool) -> list[str]:
-        pad = "    " * ind
-        first, rest = kids[0], kids[1:]
-        if not rest:
-            return self.stmt(first, ind, depth + 1, need)
-        inner = self.chain(rest, is_seq, ind + 1, depth + 1, need)
-        if not inner:
-            inner = [f"{pad}    pass"]
-        if first.pure and first.height <= _MAX_EXPR_HEIGHT:
-            test = self.expr(first)
-            if need:
-                return [f"{pad}s = {test}", f"{pad}if {'s' if is_seq else 'not s'}:"] + inner
-            return [f"{pad}if {test if is_seq else f'not ({test})'}:"] + inner
-        lines = self.stmt(first, ind, depth + 1, True)
-        return lines + [f"{pad}if {'s' if is_seq else 'not s'}:"] + inner
-
-
-def _conditions(root: _N) -> list[tuple[str, int, float]]:
-    found: dict[tuple[str, int, float], None] = {}
-    stack = [root]
-    while stack:
-        node = stack.pop()
-        if node.kind in CONDITIONS:
-            found.setdefault((node.kind, node.feature, node.threshold), None)
-        stack.extend(reversed(node.kids))
-    return list(found)
-
-
-def _f32_bounds(conds: list[tuple[str, int, float]], width: int) -> np.ndarray:
-    """Bounds ``b`` with ``sign * x < b`` exactly equal to each condition for float32 ``x``.
-
-    For float32 ``y`` and real ``s``: ``y < s`` iff ``y < c``, ``c`` the least float32 >= s;
-    and ``x <= t`` iff ``x < c``, ``c`` the least float32 > t.
-    """
-    out = np.full(width, -np.inf, dtype=np.float32)
-    inf32 = np.float32(np.inf)
-    with np.errstate(over="ignore"):
-        for j, (kind, _, t) in enumerate(conds):
-            s = t if kind == "le" else -t
-            c = np.float32(s)
-            if float(c) < s or (kind == "le" and float(c) == s):
-                c = np.nextafter(c, inf32)
-            out[j] = c
-    return out
-
-
-class _MaskRun:
-    """Batched reference tick over a boolean matrix of condition outcomes."""
-
-    def __init__(self, bits: np.ndarray, index: dict, loop_limit: int) -> None:
-        self.bits = bits
-        self.index = index
-        self.limit = loop_limit
-        self.free = np.ones(bits.shape[0], dtype=bool)
-        self.out = np.full(bits.shape[0], -1, dtype=np.int64)
-
-    def run(self, node: _N, act: np.ndarray) -> np.ndarray:
-        """Tick ``node`` on rows ``act`` (all unclaimed); returns rows that ended SUCCESS."""
-        kind = node.kind
-        if kind in CONDITIONS:
-            return act & self.bits[:, self.index[(kind, node.feature, node.threshold)]]
-        if kind in ("a", "learn"):
-            if kind == "a":
-                self.out[act] = node.action
-            self.free &= ~act
-            return np.zeros_like(act)
-        if kind in ("sequence", "sequence3"):
-            for kid in node.kids:
-                act = self.run(kid, act)
-            return act
-        if kind in ("selector", "selector3"):
-            succ = np.zeros_like(act)
-            for kid in node.kids:
-                s = self.run(kid, act)
-                succ |= s
-                act = act & self.free & ~s
-            return succ
-        if kind in ("parallel_all", "parallel_one"):
-            hits = np.zeros_like(act)
-            for kid in node.kids:
-                live = act & self.free
-                s = self.run(kid, live)
-                hits |= (live & self.free & ~s) if kind == "parallel_all" else s
-            if kind == "parallel_all":
-                return act & self.free & ~hits
-            return act & self.free & hits
-        if kind == "invert":
-            s = self.run(node.kids[0], act)
-            return act & self.free & ~s
-        if kind == "repeat":
-            for _ in range(self.limit):
-                act = self.run(node.kids[0], act)
-            return act
-        succ = np.zeros_like(act)  # until_fail
-        for _ in range(self.limit):
-            s = self.run(node.kids[0], act)
-            succ |= act & self.free & ~s
-            act = s
-        return succ
-
-
-@dataclass(frozen=True, eq=False)
-class DecisionTable:
-    """An instinct's batched face as data, for code that ticks many instincts at once.
-
-    For an observation ``x`` (a flat row of ``n_features`` values of dtype ``t``), bit ``j``
-    is ``signs[t][j] * x[features[j]] < bounds[t][j]`` (each ``le`` / ``gt`` condition as one
-    strict comparison, exact in both float32 and float64), and the decision is
-    ``table[sum(bit_j << j)]``: an action, or ``-1`` where the learner decides.
-    """
-
-    #: Feature index of each condition, shape ``(m,)``.
-    features: np.ndarray
-    #: ``{np.float32: (m,), np.float64: (m,)}`` signs (``+1`` for ``le``, ``-1`` for ``gt``).
-    signs: dict
-    #: ``{np.float32: (m,), np.float64: (m,)}`` strict upper bounds of the signed values.
-    bounds: dict
-    #: Decision per bit pattern, shape ``(2**m,)``, int64.
-    table: np.ndarray
-
-    @property
-    def n_conditions(self) -> int:
-        return len(self.features)
-
-    @property
-    def claims_everything(self) -> bool:
-        """True if every bit pattern gives an action: the learner is never asked."""
-        return bool((self.table >= 0).all())
-
-
 class Instinct:
     """A compiled behaviour tree: ``instinct(obs) -> int | None`` and ``instinct.batch``.
 
@@ -369,32 +122,24 @@ class Instinct:
         self._build()
 
     def _build(self) -> None:
-        self._root = _parse(self.program)
-        self.source = _CodeGen(self.spec.n_features).build(self._root)
+        self._root = parse_program(self.program)
+        self.source = scalar_source(self._root, self.spec.n_features)
         namespace: dict[str, Any] = {"__builtins__": {}}
         exec(compile(self.source, "<instinct>", "exec"), namespace)  # noqa: S102
         self._fn = namespace["_f0"]
-        conds = _conditions(self._root)
+        conds = conditions_of(self._root)
         self._index = {c: j for j, c in enumerate(conds)}
         m = len(conds)
         # Columns padded to whole bytes so one flat packbits turns a row's bits into its
-        # table index. x <= t  <=>  x < nextafter(t, inf), and x > t  <=>  -x < -t: a single
-        # strict comparison for both kinds, exact in float64 and False for NaN as in the
-        # scalar face. A pad column compares 0 < -inf: always False.
+        # table index; a pad column is always False.
         width = 8 if m <= 8 else 16
         self._width = width if m <= _MAX_TABLE_BITS else m
-        feat = np.zeros(self._width, dtype=np.intp)
-        sign = np.ones(self._width, dtype=np.float64)
-        bound = np.full(self._width, -np.inf, dtype=np.float64)
-        for j, (kind, f, t) in enumerate(conds):
-            feat[j] = f
-            sign[j] = 1.0 if kind == "le" else -1.0
-            bound[j] = np.nextafter(t, np.inf) if kind == "le" else -t
+        feat, sign, bound = comparisons(conds, self._width)
         self._feat = feat
         # Same-dtype operands avoid numpy's slow mixed-type loops: float32 observations get
-        # float32 bounds, exact by _f32_bounds.
+        # float32 bounds, exact by f32_bounds.
         self._signs = {np.float64: sign, np.float32: sign.astype(np.float32)}
-        self._bounds = {np.float64: bound, np.float32: _f32_bounds(conds, self._width)}
+        self._bounds = {np.float64: bound, np.float32: f32_bounds(conds, self._width)}
         self._table: np.ndarray | None = None
         self._tiles: dict = {}
 
@@ -408,6 +153,14 @@ class Instinct:
 
     def __repr__(self) -> str:
         return f"Instinct({len(self.program)} nodes, {self.spec.n_features} features)"
+
+    @property
+    def scalar_tick(self) -> Callable[..., int]:
+        """The scalar face as a plain function of the features' values, for loops that
+        already hold them as Python numbers: ``scalar_tick(*values)`` is an action ``>= 0``,
+        or a negative number where the learner decides. :meth:`__call__` checks and
+        converts an observation, then calls it."""
+        return self._fn
 
     @property
     def n_conditions(self) -> int:
@@ -467,7 +220,7 @@ class Instinct:
         return arr
 
     def _decide_bits(self, bits: np.ndarray) -> np.ndarray:
-        run = _MaskRun(bits, self._index, self.spec.loop_limit)
+        run = MaskRun(bits, self._index)
         run.run(self._root, np.ones(bits.shape[0], dtype=bool))
         return run.out
 

@@ -20,11 +20,11 @@ from typing import Any
 
 from deap import gp
 
-from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
+from evorl_deap.bt.nodes import NODES, NodeType
 from evorl_deap.bt.pset import Behaviour, BTSpec, Feature, get_spec
 
 __all__ = ["child_roles", "count_dead", "draw_threshold", "gen_bt", "make_threshold",
-           "round_threshold"]
+           "kind_of", "round_threshold", "row_of"]
 
 _SIG_DIGITS = 4
 _REDRAWS = 50
@@ -73,6 +73,19 @@ def _check_limit(name: str, value: Any) -> int:
     return value
 
 
+def row_of(node: Any) -> NodeType | None:
+    """The node-table row of a tree node: its primitive, condition or ``learn`` row; ``None``
+    for actions, features and thresholds."""
+    return NODES.get(node.name)
+
+
+def kind_of(node: Any) -> str | None:
+    """The node-table kind of a tree node (see :data:`~evorl_deap.bt.nodes.KINDS`), or
+    ``None`` for actions, features and thresholds."""
+    row = NODES.get(node.name)
+    return None if row is None else row.kind
+
+
 class _Parts:
     """The pset's nodes split by role, in the pset's registration order."""
 
@@ -81,15 +94,15 @@ class _Parts:
 
     def __init__(self, pset: gp.PrimitiveSetTyped) -> None:
         self.spec = spec = get_spec(pset)
-        names = [n for n in spec.nodes if n != "learn"]
-        self.internal = [pset.mapping[n] for n in names]
-        self.conditions = [pset.mapping[n] for n in names if n in CONDITIONS]
-        self.structural = [pset.mapping[n] for n in names if n not in CONDITIONS]
-        self.composites = [pset.mapping[n] for n in names if n in COMPOSITES]
-        self.decorators = [pset.mapping[n] for n in names if n in DECORATORS]
-        self.leaves = [pset.mapping[a] for a in spec.action_names]
-        if "learn" in spec.nodes:
-            self.leaves.append(pset.mapping["learn"])
+        rows = [NODES[n] for n in spec.nodes]
+        of = {kind: [pset.mapping[t.name] for t in rows if t.kind == kind]
+              for kind in ("condition", "composite", "decorator", "learn")}
+        self.internal = [pset.mapping[t.name] for t in rows if t.args]
+        self.conditions = of["condition"]
+        self.structural = [p for p in self.internal if kind_of(p) != "condition"]
+        self.composites = of["composite"]
+        self.decorators = of["decorator"]
+        self.leaves = [pset.mapping[a] for a in spec.action_names] + of["learn"]
         self.features = [pset.mapping[f] for f in spec.feature_names]
 
 
@@ -98,19 +111,24 @@ class _Parts:
 #: later siblings dead code. A ``WRAPPED`` slot (a decorator's child) additionally takes no
 #: decorator: ``invert(a1)`` acts exactly like ``a1``, ``invert(invert(c))`` like ``c``.
 FREE, INNER, WRAPPED = 0, 1, 2
-_PARALLELS = ("parallel_all", "parallel_one")
 
 
 def child_roles(node: Any) -> list[int]:
     """The slot role of each ``Behaviour`` child of ``node``, left to right."""
-    if node.name in _PARALLELS:
-        # Every child is ticked: one bare action would claim every tick.
-        return [INNER] * node.arity
-    if node.name in COMPOSITES:
-        return [INNER] * (node.arity - 1) + [FREE]
-    if node.name in DECORATORS:
+    row = row_of(node)
+    if row is None or row.kind not in ("composite", "decorator"):
+        return []
+    if row.kind == "decorator":
         return [WRAPPED]
-    return []
+    if row.ticks_all:
+        # Every child is ticked: one bare action would claim every tick.
+        return [INNER] * row.arity
+    return [INNER] * (row.arity - 1) + [FREE]
+
+
+def _ticks_all(node: Any) -> bool:
+    row = row_of(node)
+    return row is not None and row.ticks_all
 
 
 def _always_claims(tree: Any, begin: int) -> tuple[bool, int]:
@@ -118,18 +136,15 @@ def _always_claims(tree: Any, begin: int) -> tuple[bool, int]:
     node = tree[begin]
     if node.arity == 0:
         return True, begin + 1
-    if node.name in CONDITIONS:
+    if kind_of(node) == "condition":
         return False, begin + 3
     kids = []
     j = begin + 1
     for _ in range(node.arity):
         claims, j = _always_claims(tree, j)
         kids.append(claims)
-    if node.name in DECORATORS:
-        return kids[0], j
-    if node.name in _PARALLELS:
-        return any(kids), j
-    return kids[0], j
+    # A parallel ticks every child; otherwise only the first child is sure to be ticked.
+    return (any(kids) if _ticks_all(node) else kids[0]), j
 
 
 def _can_claim(tree: Any, begin: int, end: int) -> bool:
@@ -149,10 +164,12 @@ def count_dead(tree: Any) -> int:
     n = len(tree)
     while i < n:
         node = tree[i]
-        if node.name in CONDITIONS:
+        kind = kind_of(node)
+        if kind == "condition":
             i += 3
             continue
         if node.arity and node.ret is Behaviour:
+            parallel = _ticks_all(node)
             j = i + 1
             claimed = False
             silent = 0  # parallel children before the claim that can only set a status
@@ -160,20 +177,20 @@ def count_dead(tree: Any) -> int:
                 claims, end = _always_claims(tree, j)
                 if claimed:
                     dead += end - j
-                elif not claims and node.name in _PARALLELS and not _can_claim(tree, j, end):
+                elif not claims and parallel and not _can_claim(tree, j, end):
                     silent += end - j
                 claimed = claimed or claims
                 j = end
-            if claimed and node.name in _PARALLELS:
+            if claimed and parallel:
                 dead += silent
-            if node.name in DECORATORS and claimed:
+            if kind == "decorator" and claimed:
                 dead += 1
         i += 1
     return dead
 
 
 def _has_condition_and_claim(expr: list) -> bool:
-    return any(n.name in CONDITIONS for n in expr) and any(
+    return any(kind_of(n) == "condition" for n in expr) and any(
         n.arity == 0 and n.ret is Behaviour for n in expr
     )
 
@@ -217,7 +234,7 @@ def _generate(parts: _Parts, min_: int, height: int, grow: bool, type_: Any, rng
         depth, slot = stack.pop()
         options = _choices(parts, slot, height - depth, depth, min_, grow)
         prim = rng.choice(options)
-        if prim.name in CONDITIONS:
+        if kind_of(prim) == "condition":
             expr.extend(_condition(parts, prim, rng))
         elif prim.arity == 0:
             expr.append(prim)

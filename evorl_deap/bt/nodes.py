@@ -1,46 +1,65 @@
-"""Behaviour-tree statuses and the reference semantics of every node type.
+"""The node table: every behaviour-tree node type, and the reference semantics of a tick.
 
-This module is the executable form of DESIGN.md's status table, written for clarity rather
-than speed: :func:`tick` walks a tree of node objects exactly as the table says, including
-status propagation after a claim. :mod:`evorl_deap.bt.compile` produces the fast scalar and
-batched forms and is tested against this reference.
+:data:`NODE_TYPES` has one :class:`NodeType` per node type: its name, its children, its
+status rule in words and as data, its render label and whether it is on by default. The pset
+(:mod:`~evorl_deap.bt.pset`), the generator (:mod:`~evorl_deap.bt.generate`), both compiled
+faces (:mod:`~evorl_deap.bt.compile`), variation and rendering read only this table, so a new
+node type whose status rule is a combination the table already describes (an ordered or
+parallel ``all`` / ``any`` over its children, optionally negated, or a comparison) is one
+entry here.
 
 The one idea a reader needs: a tick is stateless, and its **decision** is the first claim in
 tick order (an action ``a<k>`` or ``learn``); later claims in the same tick change nothing.
 Before the first claim every status is SUCCESS or FAILURE, since only actions and ``learn``
-return RUNNING.
+return RUNNING. So a composite's effect on the decision is fixed by three facts: which
+boolean it computes over its children (``join``, ``negate``) and whether it ticks every child
+(``ticks_all``) or stops at the first child that settles its status. Ticking a child again
+within one tick repeats its status and claims nothing new, which is why the paper's
+Repeater and Repeat-Until-Fail need no bound here: ``repeat`` acts as its child, and
+``until_fail`` as ``invert``.
+
+:func:`tick` walks a tree of reference nodes (:class:`Condition`, :class:`Action`,
+:class:`Learn`, :class:`Composite`) with the full status rules, RUNNING included, written for
+clarity rather than speed; the compiled faces are tested against it.
 """
 
 from __future__ import annotations
 
 import enum
+import operator
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 __all__ = [
-    "Status",
-    "LEARN",
-    "BTNode",
-    "Condition",
-    "Le",
-    "Gt",
+    "ACTION",
     "Action",
+    "BTNode",
+    "Behaviour",
+    "COMPOSITES",
+    "CONDITIONS",
+    "Composite",
+    "Condition",
+    "DECORATORS",
+    "Feature",
+    "KINDS",
+    "LEARN",
     "Learn",
-    "Sequence2",
-    "Selector2",
-    "Sequence3",
-    "Selector3",
-    "ParallelAll",
-    "ParallelOne",
-    "Invert",
-    "Repeat",
-    "UntilFail",
+    "NODES",
+    "NODE_TYPES",
+    "NodeType",
+    "Status",
     "TickContext",
     "tick",
-    "NODE_CLASSES",
-    "COMPOSITES",
-    "DECORATORS",
-    "CONDITIONS",
 ]
+
+
+class Behaviour:
+    """DEAP type tag of every behaviour-tree node (what a node returns when ticked)."""
+
+
+class Feature:
+    """DEAP type tag of an observation feature terminal (``x0``, ``x1``, ...)."""
 
 
 class Status(enum.IntEnum):
@@ -66,6 +85,133 @@ class _LearnMarker:
 #: Sentinel recorded by :class:`TickContext` when ``learn`` claims a tick.
 LEARN = _LearnMarker()
 
+#: Node kinds: how a node type takes part in a tree (and in generation's slot roles).
+KINDS = ("condition", "action", "learn", "composite", "decorator")
+_COMPARE = {"<=": operator.le, "<": operator.lt, ">": operator.gt, ">=": operator.ge}
+_JOINS = ("all", "any")
+
+
+@dataclass(frozen=True)
+class NodeType:
+    """One row of the node table.
+
+    :param name: the name in ``str(tree)`` and in ``make_pset(nodes=...)`` (``a<k>`` stands
+        for the action terminals ``a0``, ``a1``, ...).
+    :param kind: one of :data:`KINDS`.
+    :param arity: number of ``Behaviour`` children (0 for conditions, which take a
+        ``Feature`` terminal and a ``float`` threshold instead).
+    :param semantics: the status rule in words (the docs' node table).
+    :param default: whether :data:`~evorl_deap.bt.pset.DEFAULT_NODES` holds it.
+    :param join: composites and decorators: ``"all"`` if the node's pre-claim status is
+        SUCCESS iff every child succeeds, ``"any"`` if iff some child succeeds (one child:
+        either).
+    :param negate: swap SUCCESS and FAILURE of the joined status.
+    :param ticks_all: tick every child (a parallel), rather than children in order until
+        one settles the status (SUCCESS ends ``any``, FAILURE ends ``all``, RUNNING both).
+    :param op: conditions: the comparison ``feature op threshold`` (``"<="``, ``"<"``,
+        ``">"`` or ``">="``).
+    :param label: the render label, a format string over ``name``, ``feature``,
+        ``threshold`` (its ``repr``) and ``action``.
+    """
+
+    name: str
+    kind: str
+    arity: int
+    semantics: str
+    default: bool = False
+    join: str = "all"
+    negate: bool = False
+    ticks_all: bool = False
+    op: str = ""
+    label: str = "{name}"
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {list(KINDS)}; got {self.kind!r}")
+        if self.join not in _JOINS:
+            raise ValueError(f"join must be one of {list(_JOINS)}; got {self.join!r}")
+        if (self.kind == "condition") != (self.op in _COMPARE):
+            raise ValueError(f"op must be one of {list(_COMPARE)} exactly for conditions; "
+                             f"got kind={self.kind!r}, op={self.op!r}")
+        branches = {"composite": self.arity >= 2, "decorator": self.arity == 1}
+        if not branches.get(self.kind, self.arity == 0):
+            raise ValueError(f"arity {self.arity} does not fit kind {self.kind!r}")
+
+    @property
+    def args(self) -> tuple[type, ...]:
+        """The DEAP argument types of the primitive (``()`` for a terminal)."""
+        return (Feature, float) if self.kind == "condition" else (Behaviour,) * self.arity
+
+    @property
+    def sign(self) -> float:
+        """Conditions: ``+1`` if the test is an upper bound on the feature, ``-1`` if lower."""
+        return 1.0 if self.op in ("<=", "<") else -1.0
+
+    @property
+    def strict(self) -> bool:
+        """Conditions: whether the comparison excludes equality."""
+        return self.op in ("<", ">")
+
+    def test(self, value: float, threshold: float) -> bool:
+        """Conditions: whether ``value`` passes (always False for NaN)."""
+        return _COMPARE[self.op](value, threshold)
+
+    def __call__(self, *args: Any) -> BTNode:
+        """A reference node of this type (what ``gp.compile`` builds from the pset)."""
+        if self.kind == "condition":
+            return Condition(self, *args)
+        if self.kind == "action":
+            return Action(*args)
+        if self.kind == "learn":
+            return Learn(*args)
+        return Composite(self, *args)
+
+
+#: The node table, in the order nodes are registered in a pset (which fixes generation).
+NODE_TYPES: tuple[NodeType, ...] = (
+    NodeType("sequence", "composite", 2, default=True, join="all",
+             semantics="ticks children in order; the first status that is not SUCCESS, "
+                       "else SUCCESS"),
+    NodeType("selector", "composite", 2, default=True, join="any",
+             semantics="ticks children in order; the first status that is not FAILURE, "
+                       "else FAILURE"),
+    NodeType("sequence3", "composite", 3, join="all",
+             semantics="``sequence`` with three children"),
+    NodeType("selector3", "composite", 3, join="any",
+             semantics="``selector`` with three children"),
+    NodeType("parallel_all", "composite", 2, join="all", ticks_all=True,
+             semantics="ticks every child; FAILURE if any failed, else RUNNING if any "
+                       "runs, else SUCCESS"),
+    NodeType("parallel_one", "composite", 2, join="any", ticks_all=True,
+             semantics="ticks every child; SUCCESS if any succeeded, else RUNNING if any "
+                       "runs, else FAILURE"),
+    NodeType("invert", "decorator", 1, default=True, negate=True,
+             semantics="swaps SUCCESS and FAILURE; RUNNING passes through"),
+    NodeType("repeat", "decorator", 1,
+             semantics="the paper's Repeater: ticks its child again after each SUCCESS; a "
+                       "stateless child repeats its status, so it returns its child's status"),
+    NodeType("until_fail", "decorator", 1, negate=True,
+             semantics="the paper's Repeat-Until-Fail: SUCCESS once its child fails, RUNNING "
+                       "if it runs; a stateless child that succeeds would succeed forever, so "
+                       "then FAILURE (it acts as ``invert``)"),
+    NodeType("le", "condition", 0, default=True, op="<=", label="{feature} <= {threshold}",
+             semantics="``le(x, t)``: SUCCESS if feature ``x`` is ``<= t``, else FAILURE"),
+    NodeType("gt", "condition", 0, default=True, op=">", label="{feature} > {threshold}",
+             semantics="``gt(x, t)``: SUCCESS if feature ``x`` is ``> t``, else FAILURE"),
+    NodeType("learn", "learn", 0, default=True,
+             semantics="claims the step for the learner and returns RUNNING"),
+)
+
+#: The action terminals ``a0``, ``a1``, ...: always registered, so not in :data:`NODE_TYPES`.
+ACTION = NodeType("a<k>", "action", 0, label="a{action}",
+                  semantics="claims environment action *k* and returns RUNNING")
+
+#: Node types by name.
+NODES: dict[str, NodeType] = {t.name: t for t in NODE_TYPES}
+COMPOSITES = tuple(t.name for t in NODE_TYPES if t.kind == "composite")
+DECORATORS = tuple(t.name for t in NODE_TYPES if t.kind == "decorator")
+CONDITIONS = tuple(t.name for t in NODE_TYPES if t.kind == "condition")
+
 
 class TickContext:
     """Claim bookkeeping for one tick: the first claim wins.
@@ -89,7 +235,7 @@ class TickContext:
 
 
 class BTNode:
-    """Base of all nodes: ``tick(obs, ctx) -> Status``."""
+    """Base of the reference nodes: ``tick(obs, ctx) -> Status``."""
 
     __slots__ = ()
     name = "node"
@@ -99,40 +245,24 @@ class BTNode:
 
 
 class Condition(BTNode):
-    """Compares feature ``feature`` (an index) against threshold ``threshold``."""
+    """A condition row of the table: compares feature ``feature`` (an index) against
+    ``threshold``; SUCCESS or FAILURE, never RUNNING."""
 
-    __slots__ = ("feature", "threshold")
+    __slots__ = ("type", "feature", "threshold")
 
-    def __init__(self, feature: int, threshold: float) -> None:
+    def __init__(self, type_: NodeType, feature: int, threshold: float) -> None:
+        self.type = type_
         self.feature = int(feature)
         self.threshold = float(threshold)
 
-    def test(self, value: float) -> bool:
-        raise NotImplementedError
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return self.type.name
 
     def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
         ctx.trace.append(self.name)
-        return Status.SUCCESS if self.test(obs[self.feature]) else Status.FAILURE
-
-
-class Le(Condition):
-    """``le(feature, t)``: SUCCESS if ``obs[feature] <= t``, else FAILURE; never RUNNING."""
-
-    __slots__ = ()
-    name = "le"
-
-    def test(self, value: float) -> bool:
-        return value <= self.threshold
-
-
-class Gt(Condition):
-    """``gt(feature, t)``: SUCCESS if ``obs[feature] > t``, else FAILURE; never RUNNING."""
-
-    __slots__ = ()
-    name = "gt"
-
-    def test(self, value: float) -> bool:
-        return value > self.threshold
+        passed = self.type.test(obs[self.feature], self.threshold)
+        return Status.SUCCESS if passed else Status.FAILURE
 
 
 class Action(BTNode):
@@ -165,180 +295,52 @@ class Learn(BTNode):
         return Status.RUNNING
 
 
-class _Composite(BTNode):
-    __slots__ = ("children",)
-    arity = 2
+_SWAP = {Status.SUCCESS: Status.FAILURE, Status.FAILURE: Status.SUCCESS,
+         Status.RUNNING: Status.RUNNING}
 
-    def __init__(self, *children: BTNode) -> None:
-        if len(children) != self.arity:
+
+class Composite(BTNode):
+    """A composite or decorator row of the table over its children, ticked by the row's
+    ``join``, ``ticks_all`` and ``negate``."""
+
+    __slots__ = ("type", "children")
+
+    def __init__(self, type_: NodeType, *children: BTNode) -> None:
+        if len(children) != type_.arity:
             raise ValueError(
-                f"{self.name} takes {self.arity} children; got {len(children)}"
+                f"{type_.name} takes {type_.arity} children; got {len(children)}"
             )
+        self.type = type_
         self.children = tuple(children)
 
-
-class Sequence2(_Composite):
-    """``sequence``: ticks children left to right; returns the first status that is not
-    SUCCESS; SUCCESS if all succeed."""
-
-    __slots__ = ()
-    name = "sequence"
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return self.type.name
 
     def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
         ctx.trace.append(self.name)
-        for child in self.children:
-            status = child.tick(obs, ctx)
-            if status is not Status.SUCCESS:
-                return status
-        return Status.SUCCESS
-
-
-class Sequence3(Sequence2):
-    """``sequence3``: :class:`Sequence2` with three children."""
-
-    __slots__ = ()
-    name = "sequence3"
-    arity = 3
-
-
-class Selector2(_Composite):
-    """``selector`` (fallback): ticks children left to right; returns the first status that
-    is not FAILURE; FAILURE if all fail."""
-
-    __slots__ = ()
-    name = "selector"
-
-    def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
-        ctx.trace.append(self.name)
-        for child in self.children:
-            status = child.tick(obs, ctx)
-            if status is not Status.FAILURE:
-                return status
-        return Status.FAILURE
-
-
-class Selector3(Selector2):
-    """``selector3``: :class:`Selector2` with three children."""
-
-    __slots__ = ()
-    name = "selector3"
-    arity = 3
-
-
-class ParallelAll(_Composite):
-    """``parallel_all`` (parallel-sequence): ticks every child; FAILURE if any failed, else
-    RUNNING if any is running, else SUCCESS."""
-
-    __slots__ = ()
-    name = "parallel_all"
-
-    def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
-        ctx.trace.append(self.name)
-        statuses = [child.tick(obs, ctx) for child in self.children]
-        if Status.FAILURE in statuses:
-            return Status.FAILURE
-        if Status.RUNNING in statuses:
-            return Status.RUNNING
-        return Status.SUCCESS
-
-
-class ParallelOne(_Composite):
-    """``parallel_one`` (parallel-selector): ticks every child; SUCCESS if any succeeded,
-    else RUNNING if any is running, else FAILURE."""
-
-    __slots__ = ()
-    name = "parallel_one"
-
-    def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
-        ctx.trace.append(self.name)
-        statuses = [child.tick(obs, ctx) for child in self.children]
-        if Status.SUCCESS in statuses:
-            return Status.SUCCESS
-        if Status.RUNNING in statuses:
-            return Status.RUNNING
-        return Status.FAILURE
-
-
-class Invert(_Composite):
-    """``invert``: swaps SUCCESS and FAILURE; RUNNING passes through."""
-
-    __slots__ = ()
-    name = "invert"
-    arity = 1
-
-    def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
-        ctx.trace.append(self.name)
-        status = self.children[0].tick(obs, ctx)
-        if status is Status.SUCCESS:
-            return Status.FAILURE
-        if status is Status.FAILURE:
-            return Status.SUCCESS
-        return status
-
-
-class _Loop(_Composite):
-    __slots__ = ("limit",)
-    arity = 1
-
-    def __init__(self, child: BTNode, limit: int = 3) -> None:
-        super().__init__(child)
-        if int(limit) != limit or limit < 1:
-            raise ValueError(f"limit must be an integer >= 1; got {limit!r}")
-        self.limit = int(limit)
-
-
-class Repeat(_Loop):
-    """``repeat``: the paper's Repeater, bounded: ticks its child up to ``limit`` times,
-    returning at once a status that is not SUCCESS; SUCCESS after ``limit`` successes."""
-
-    __slots__ = ()
-    name = "repeat"
-
-    def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
-        ctx.trace.append(self.name)
-        for _ in range(self.limit):
-            status = self.children[0].tick(obs, ctx)
-            if status is not Status.SUCCESS:
-                return status
-        return Status.SUCCESS
-
-
-class UntilFail(_Loop):
-    """``until_fail``: the paper's Repeat-Until-Fail, bounded: ticks its child until it
-    returns FAILURE (then SUCCESS), returns RUNNING at once if the child runs, and FAILURE if
-    the child succeeded ``limit`` times in a row (the bound cut the loop off)."""
-
-    __slots__ = ()
-    name = "until_fail"
-
-    def tick(self, obs: Sequence[float], ctx: TickContext) -> Status:
-        ctx.trace.append(self.name)
-        for _ in range(self.limit):
-            status = self.children[0].tick(obs, ctx)
-            if status is Status.FAILURE:
-                return Status.SUCCESS
-            if status is Status.RUNNING:
-                return status
-        return Status.FAILURE
-
-
-#: Composite and decorator classes by their node name (the name in ``str(tree)``).
-NODE_CLASSES: dict[str, type[BTNode]] = {
-    cls.name: cls
-    for cls in (
-        Sequence2, Selector2, Sequence3, Selector3, ParallelAll, ParallelOne,
-        Invert, Repeat, UntilFail, Le, Gt,
-    )
-}
-COMPOSITES = ("sequence", "selector", "sequence3", "selector3", "parallel_all", "parallel_one")
-DECORATORS = ("invert", "repeat", "until_fail")
-CONDITIONS = ("le", "gt")
+        # ``keep`` is the status that leaves the outcome open: SUCCESS for "all", FAILURE
+        # for "any"; its opposite settles it.
+        keep = Status.SUCCESS if self.type.join == "all" else Status.FAILURE
+        if self.type.ticks_all:
+            statuses = [child.tick(obs, ctx) for child in self.children]
+            if _SWAP[keep] in statuses:
+                status = _SWAP[keep]
+            else:
+                status = Status.RUNNING if Status.RUNNING in statuses else keep
+        else:
+            status = keep
+            for child in self.children:
+                status = child.tick(obs, ctx)
+                if status is not keep:
+                    break
+        return _SWAP[status] if self.type.negate else status
 
 
 def tick(root: BTNode, obs: Sequence[float]) -> tuple[Status, int | None, TickContext]:
     """Tick ``root`` once on ``obs`` by the reference semantics.
 
-    :param root: a tree of node objects.
+    :param root: a tree of reference nodes.
     :param obs: one observation, indexable by feature.
     :returns: ``(status of the root, decision, context)``: the decision is the claimed
         action, or ``None`` if ``learn`` claimed the tick or nothing did (silent); the

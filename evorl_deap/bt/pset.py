@@ -1,10 +1,11 @@
 """Behaviour-tree node types registered in a DEAP ``PrimitiveSetTyped``.
 
 :func:`make_pset` turns a gymnasium environment (or an observation/action space pair) into a
-typed primitive set whose trees are behaviour trees: every composite, decorator, condition and
-action returns the type :class:`Behaviour`; conditions take a :class:`Feature` terminal and a
-``float`` threshold. The set carries a frozen :class:`BTSpec` as ``pset.bt_spec``: everything
-the generator, compiler, variation and renderer need to know about the spaces.
+typed primitive set whose trees are behaviour trees: it registers rows of the node table
+(:data:`~evorl_deap.bt.nodes.NODE_TYPES`), all returning the type :class:`Behaviour`;
+conditions take a :class:`Feature` terminal and a ``float`` threshold. The set carries a
+frozen :class:`BTSpec` as ``pset.bt_spec``: everything the generator, compiler, variation
+and renderer need to know about the spaces.
 
 Thresholds have no terminals in the set on purpose: a threshold must lie inside its own
 feature's range, which DEAP's generators cannot know, so :func:`~evorl_deap.bt.gen_bt` draws
@@ -23,14 +24,7 @@ import numpy as np
 from deap import gp
 from gymnasium import spaces
 
-from evorl_deap.bt.nodes import (
-    COMPOSITES,
-    CONDITIONS,
-    DECORATORS,
-    NODE_CLASSES,
-    Action,
-    Learn,
-)
+from evorl_deap.bt.nodes import NODE_TYPES, NODES, Action, Behaviour, Feature
 from evorl_deap.envs.binning import default_ranges
 
 __all__ = [
@@ -45,32 +39,17 @@ __all__ = [
 ]
 
 
-class Behaviour:
-    """DEAP type tag of every behaviour-tree node (what a node returns when ticked)."""
+#: Every node type a pset can register, in table order (actions ``a<k>`` are always
+#: registered).
+ALL_NODES: tuple[str, ...] = tuple(t.name for t in NODE_TYPES)
 
+#: The default node set: the table's rows marked ``default`` (two-child
+#: ``sequence``/``selector``, ``invert``, both conditions and ``learn``). The others are
+#: opt-in through ``nodes=``; the docs' node table says why.
+DEFAULT_NODES: tuple[str, ...] = tuple(t.name for t in NODE_TYPES if t.default)
 
-class Feature:
-    """DEAP type tag of an observation feature terminal (``x0``, ``x1``, ...)."""
-
-
-#: Every node type a pset can register (actions ``a<k>`` are always registered).
-ALL_NODES: tuple[str, ...] = COMPOSITES + DECORATORS + CONDITIONS + ("learn",)
-
-#: The default node set: two-child ``sequence``/``selector``, ``invert``, both conditions and
-#: ``learn``. Measured with it, EA-only (``ea_only(env, budget=1500, eval_episodes=20)``,
-#: preset "paper", trees from ``gen_bt`` without dead code, seeds 0-3), best fitness:
-#: CartPole-v0 200 / 177 / 195.5 / 200, Acrobot-v1 -88.7 / -73.9 / -114.3 / -92.9,
-#: MountainCar-v0 -118.6 / -115.6 / -114.2 / -104.7. The other node types were not measured
-#: against it; the parallel and loop nodes are near-degenerate when ticks are stateless
-#: (DESIGN.md). All of them are opt-in through ``nodes=``.
-DEFAULT_NODES: tuple[str, ...] = ("sequence", "selector", "invert", "le", "gt", "learn")
-
-#: Children per node name (conditions count their feature and threshold).
-ARITY: dict[str, int] = {
-    "sequence": 2, "selector": 2, "sequence3": 3, "selector3": 3,
-    "parallel_all": 2, "parallel_one": 2, "invert": 1, "repeat": 1, "until_fail": 1,
-    "le": 2, "gt": 2,
-}
+#: DEAP arguments per primitive node name (conditions count their feature and threshold).
+ARITY: dict[str, int] = {t.name: len(t.args) for t in NODE_TYPES if t.args}
 
 
 @dataclass(frozen=True)
@@ -85,7 +64,6 @@ class BTSpec:
     :param default_action: the action taken when the tree is silent in EA-only mode.
     :param discrete_obs: ``True`` for a Discrete observation space (integer thresholds).
     :param obs_shape: shape of one observation from the space.
-    :param loop_limit: the bound of ``repeat`` and ``until_fail``.
     """
 
     n_features: int
@@ -96,7 +74,6 @@ class BTSpec:
     default_action: int = 0
     discrete_obs: bool = False
     obs_shape: tuple[int, ...] = ()
-    loop_limit: int = 3
 
     @property
     def action_names(self) -> tuple[str, ...]:
@@ -238,7 +215,6 @@ def make_pset(
     feature_names: Sequence[str] | None = None,
     ranges: Sequence[tuple[float, float] | None] | None = None,
     default_action: int = 0,
-    loop_limit: int = 3,
     env_id: str | None = None,
     name: str = "instinct",
 ) -> gp.PrimitiveSetTyped:
@@ -255,7 +231,6 @@ def make_pset(
         bounds; unbounded dimensions without one use
         :func:`evorl_deap.envs.binning.default_ranges` of the env's id.
     :param default_action: the action taken where the tree is silent in EA-only mode.
-    :param loop_limit: the bound of ``repeat`` and ``until_fail`` (>= 1).
     :param env_id: id used to look up default ranges when spaces are given as a pair.
     :param name: the pset's name.
     """
@@ -277,26 +252,23 @@ def make_pset(
         raise ValueError(
             f"default_action must be in [0, {n_actions}); got {default_action}"
         )
-    if isinstance(loop_limit, bool) or not isinstance(loop_limit, (int, np.integer)) \
-            or loop_limit < 1:
-        raise ValueError(f"loop_limit must be an integer >= 1; got {loop_limit!r}")
     action_names = [f"a{k}" for k in range(n_actions)]
     fnames = _check_feature_names(
         feature_names, len(franges), set(ALL_NODES) | set(action_names)
     )
 
     pset = gp.PrimitiveSetTyped(name, [], Behaviour)
-    # Registered in one fixed order so generation never depends on set or dict ordering.
-    for node in chosen:
-        if node in CONDITIONS:
-            pset.addPrimitive(NODE_CLASSES[node], [Feature, float], Behaviour, name=node)
-        elif node != "learn":
-            pset.addPrimitive(NODE_CLASSES[node], [Behaviour] * ARITY[node], Behaviour,
-                              name=node)
+    # Registered in table order, primitives before terminals, so that generation never
+    # depends on set or dict ordering.
+    types = [NODES[node] for node in chosen]
+    for t in types:
+        if t.args:
+            pset.addPrimitive(t, list(t.args), Behaviour, name=t.name)
     for k, aname in enumerate(action_names):
         pset.addTerminal(Action(k), Behaviour, name=aname)
-    if "learn" in chosen:
-        pset.addTerminal(Learn(), Behaviour, name="learn")
+    for t in types:
+        if not t.args:
+            pset.addTerminal(t(), Behaviour, name=t.name)
     for d, fname in enumerate(fnames):
         pset.addTerminal(d, Feature, name=fname)
     pset.bt_spec = BTSpec(
@@ -308,6 +280,5 @@ def make_pset(
         default_action=int(default_action),
         discrete_obs=discrete,
         obs_shape=shape,
-        loop_limit=int(loop_limit),
     )
     return pset

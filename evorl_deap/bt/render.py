@@ -1,7 +1,8 @@
 """Human-readable views of a behaviour tree: indented text and Graphviz DOT.
 
-Both walk the tree's flat program without recursion, so trees of any depth render.
-Conditions read as comparisons in the feature's own units (``x2 > 0.0``).
+Both walk the tree's flat program without recursion, so trees of any depth render. Each
+node reads as its row's ``label`` in the node table: conditions as comparisons in the
+feature's own units (``x2 > 0.0``), everything else by name.
 """
 
 from __future__ import annotations
@@ -11,28 +12,29 @@ from typing import Any
 from deap import gp
 
 from evorl_deap.bt.compile import decode_tree
-from evorl_deap.bt.nodes import CONDITIONS
-from evorl_deap.bt.pset import ARITY, get_spec
+from evorl_deap.bt.nodes import ACTION, NODES
+from evorl_deap.bt.pset import get_spec
 
 __all__ = ["render"]
 
 _FORMATS = ("text", "dot")
-_SYMBOL = {"le": "<=", "gt": ">"}
+_SHAPES = {"composite": "box", "decorator": "box", "condition": "ellipse",
+           "action": "box, style=rounded", "learn": "box, style=\"rounded,dashed\""}
 
 
 def _labels(program: tuple[tuple, ...], names: tuple[str, ...]) -> list[tuple[str, str, int]]:
-    """(label, role, arity) per node in prefix order."""
+    """(label, kind, children) per node in prefix order."""
     out = []
     for op in program:
-        kind = op[0]
-        if kind in CONDITIONS:
-            out.append((f"{names[op[1]]} {_SYMBOL[kind]} {op[2]!r}", "condition", 0))
-        elif kind == "a":
-            out.append((f"a{op[1]}", "action", 0))
-        elif kind == "learn":
-            out.append(("learn", "learn", 0))
+        if op[0] == "a":
+            out.append((ACTION.label.format(action=op[1]), ACTION.kind, 0))
+            continue
+        row = NODES[op[0]]
+        if row.kind == "condition":
+            label = row.label.format(name=row.name, feature=names[op[1]], threshold=repr(op[2]))
         else:
-            out.append((kind, "composite", ARITY[kind]))
+            label = row.label.format(name=row.name)
+        out.append((label, row.kind, row.arity))
     return out
 
 
@@ -47,13 +49,11 @@ def _text(labels: list[tuple[str, str, int]], indent: str) -> str:
 
 
 def _dot(labels: list[tuple[str, str, int]]) -> str:
-    shapes = {"composite": "box", "condition": "ellipse", "action": "box, style=rounded",
-              "learn": "box, style=\"rounded,dashed\""}
     lines = ["digraph instinct {", "  node [fontname=\"Helvetica\"];"]
     parents: list[int] = []
-    for i, (label, role, arity) in enumerate(labels):
+    for i, (label, kind, arity) in enumerate(labels):
         text = label.replace("\\", "\\\\").replace('"', '\\"')
-        lines.append(f"  n{i} [label=\"{text}\", shape={shapes[role]}];")
+        lines.append(f"  n{i} [label=\"{text}\", shape={_SHAPES[kind]}];")
         if parents:
             lines.append(f"  n{parents.pop()} -> n{i};")
         parents.extend([i] * arity)

@@ -28,10 +28,10 @@ from evorl_deap.bt.generate import (
     _Parts,
     child_roles,
     count_dead,
+    kind_of,
     make_threshold,
     round_threshold,
 )
-from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
 from evorl_deap.bt.pset import Behaviour
 
 __all__ = ["MUTATIONS", "cx_bt", "mut_bt", "slot_roles", "tree_height"]
@@ -76,7 +76,7 @@ def slot_roles(tree: Any) -> list[int]:
             if not kids:
                 pending.pop()
         if node.arity:
-            kids = child_roles(node) if node.ret is Behaviour and node.name not in CONDITIONS \
+            kids = child_roles(node) if node.ret is Behaviour and kind_of(node) != "condition" \
                 else [FREE] * node.arity
             pending.append(kids)
     return roles
@@ -101,7 +101,7 @@ def _points(tree: Any, include_root: bool) -> tuple[list[int], list[int]]:
         node = tree[i]
         if node.ret is not Behaviour:
             continue
-        if node.arity == 0 or node.name in CONDITIONS:
+        if node.arity == 0 or kind_of(node) == "condition":
             leaves.append(i)
         else:
             internal.append(i)
@@ -196,7 +196,7 @@ class _Mutator:
         self.subtree_height = subtree_height
         self.leaves, self.internal = _points(ind, True)
         self.roles = slot_roles(ind)
-        self.conds = [i for i in self.leaves if ind[i].name in CONDITIONS]
+        self.conds = [i for i in self.leaves if kind_of(ind[i]) == "condition"]
         self.acts = [i for i in self.leaves if ind[i].arity == 0]
 
     def subtree(self) -> tuple | None:
@@ -212,19 +212,18 @@ class _Mutator:
         options = []
         for i in sorted(self.internal + self.conds + self.acts):
             node = ind[i]
-            if node.name in CONDITIONS:
+            if kind_of(node) == "condition":
                 options.append(i)
             elif node.arity == 0:
                 if len(parts.leaves) > 1:
                     options.append(i)
-            elif any(p.name != node.name and p.arity == node.arity
-                     and p.name not in CONDITIONS for p in parts.internal):
+            elif self._same_arity(node):
                 options.append(i)
         if not options:
             return None
         i = random.choice(options)
         node = ind[i]
-        if node.name in CONDITIONS:
+        if kind_of(node) == "condition":
             other = [p for p in parts.conditions if p.name != node.name]
             if other and (len(parts.features) == 1 or random.random() < 0.5):
                 return i, i + 3, [other[0], ind[i + 1], ind[i + 2]]
@@ -236,10 +235,12 @@ class _Mutator:
             return i, i + 3, [node, parts.features[new], make_threshold(value)]
         if node.arity == 0:
             return i, i + 1, [random.choice([t for t in parts.leaves if t.name != node.name])]
-        same = [p for p in parts.internal
-                if p.name != node.name and p.arity == node.arity and p.name not in CONDITIONS]
         end = _end(ind, i)
-        return i, end, [random.choice(same)] + list(ind[i + 1:end])
+        return i, end, [random.choice(self._same_arity(node))] + list(ind[i + 1:end])
+
+    def _same_arity(self, node: Any) -> list:
+        """The pset's other composites and decorators with ``node``'s arity."""
+        return [p for p in self.parts.structural if p.name != node.name and p.arity == node.arity]
 
     def shrink(self) -> tuple | None:
         ind = self.ind
@@ -256,7 +257,7 @@ class _Mutator:
 
     def insert(self) -> tuple | None:
         parts = self.parts
-        wrappers = [p for p in parts.internal if p.name in COMPOSITES + DECORATORS]
+        wrappers = parts.structural
         if not wrappers:
             return None
         i = random.choice(sorted(self.leaves + self.internal))

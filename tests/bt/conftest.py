@@ -21,7 +21,7 @@ def full_pset():
     """Every node type, 3 features with different ranges, 3 actions."""
     obs = spaces.Box(np.array([-1.0, 0.0, -50.0]), np.array([1.0, 10.0, 50.0]),
                      dtype=np.float64)
-    return make_pset((obs, spaces.Discrete(3)), nodes=ALL_NODES, loop_limit=2)
+    return make_pset((obs, spaces.Discrete(3)), nodes=ALL_NODES)
 
 
 @pytest.fixture(scope="session")

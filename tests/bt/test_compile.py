@@ -12,17 +12,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evorl_deap.bt import compile_bt, gen_bt, make_pset, tick
-from evorl_deap.bt.nodes import NODE_CLASSES, Action, Learn
+from evorl_deap.bt.nodes import NODES, Action, Learn
 
 
 def reference(tree, pset):
-    """Node objects built from the prefix list (no eval), as in DESIGN.md's table."""
+    """Reference nodes built from the prefix list (no eval), row by row of the node table."""
     spec = pset.bt_spec
     stack = []
     for node in reversed(tree):
         if node.name in ("le", "gt"):
             feature, thr = stack.pop(), stack.pop()
-            stack.append(NODE_CLASSES[node.name](feature, thr))
+            stack.append(NODES[node.name](feature, thr))
         elif node.ret is float:
             stack.append(node.value)
         elif node.name in spec.feature_names:
@@ -33,9 +33,7 @@ def reference(tree, pset):
             stack.append(Action(int(node.name[1:])))
         else:
             kids = [stack.pop() for _ in range(node.arity)]
-            cls = NODE_CLASSES[node.name]
-            stack.append(cls(*kids, limit=spec.loop_limit) if node.name in
-                         ("repeat", "until_fail") else cls(*kids))
+            stack.append(NODES[node.name](*kids))
     return stack[0]
 
 
@@ -214,3 +212,32 @@ def test_decision_table_is_none_beyond_16_conditions(cart_pset):
     always = compile_bt(gp.PrimitiveTree.from_string("a1", cart_pset), cart_pset)
     d = always.decision_table()
     assert d.n_conditions == 0 and d.claims_everything and d.table.tolist() == [1]
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_loops_need_no_bound(full_pset, seed):
+    """Stateless ticks: ``repeat(c)`` decides as ``c`` and ``until_fail(c)`` as
+    ``invert(c)``, with the same status, on every face."""
+    random.seed(seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        child = str(gp.PrimitiveTree(gen_bt(full_pset, 0, 4)))
+        obs = random_obs(full_pset, rng, 30)
+        for loop, same in ((f"repeat({child})", child),
+                           (f"until_fail({child})", f"invert({child})")):
+            a, b = (gp.PrimitiveTree.from_string(t, full_pset) for t in (loop, same))
+            fa, fb = compile_bt(a, full_pset), compile_bt(b, full_pset)
+            assert fa.batch(obs)[0].tolist() == fb.batch(obs)[0].tolist()
+            ra, rb = reference(a, full_pset), reference(b, full_pset)
+            for row in obs:
+                assert fa(row) == fb(row)
+                assert tick(ra, row.tolist())[:2] == tick(rb, row.tolist())[:2]
+
+
+def test_scalar_tick_is_the_scalar_face_on_plain_values(cart_pset):
+    instinct = compile_bt("selector(sequence(gt(x2, 0.0), a1), sequence(le(x0, 0.5), learn))",
+                          cart_pset)
+    for obs, want in (([0, 0, 0.1, 0], 1), ([0, 0, -0.1, 0], None), ([1, 0, -0.1, 0], None)):
+        code = instinct.scalar_tick(*obs)
+        assert (None if code < 0 else code) == want == instinct(obs)

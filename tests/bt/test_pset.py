@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 
 import gymnasium as gym
@@ -82,13 +83,19 @@ def test_pset_pickles(full_pset):
         ({"feature_names": ["le", "c"]}, ValueError, "node or action"),
         ({"default_action": 2}, ValueError, "default_action"),
         ({"default_action": 1.0}, TypeError, "default_action"),
-        ({"loop_limit": 0}, ValueError, "loop_limit"),
     ],
 )
 def test_bad_input(kwargs, error, match):
     args = {"env_or_spaces": (spaces.Box(-1, 1, (2,)), spaces.Discrete(2))} | kwargs
     with pytest.raises(error, match=match):
         make_pset(args.pop("env_or_spaces"), **args)
+
+
+def test_loop_limit_is_gone():
+    """A loop bound changed no decision (stateless ticks), so there is none to set."""
+    with pytest.raises(TypeError, match="loop_limit"):
+        make_pset((spaces.Box(-1, 1, (2,)), spaces.Discrete(2)), loop_limit=3)
+    assert "loop_limit" not in {f.name for f in dataclasses.fields(BTSpec)}
 
 
 def test_all_nodes_register(full_pset):
