@@ -2,13 +2,15 @@
 
 Every node type is one row of :data:`NODE_TYPES`. Build a typed set with :func:`make_pset`,
 grow trees with :func:`gen_bt`, vary them with :func:`cx_bt` / :func:`mut_bt`, compile them
-with :func:`compile_bt` into an :class:`Instinct` (a scalar and a batched tick), and read
-them with :func:`render`.
+with :func:`compile_bt` into an :class:`Instinct` (a scalar and a batched tick), tick a
+population's instincts together with :class:`PopulationInstinct`, and read them with
+:func:`render`.
 """
 
 from evorl_deap.bt.compile import DecisionTable, Instinct, compile_bt, decode_tree
 from evorl_deap.bt.generate import count_dead, gen_bt
 from evorl_deap.bt.nodes import LEARN, NODE_TYPES, NodeType, Status, tick
+from evorl_deap.bt.population import PopulationInstinct
 from evorl_deap.bt.pset import (
     ALL_NODES,
     DEFAULT_NODES,
@@ -33,6 +35,7 @@ __all__ = [
     "MUTATIONS",
     "NODE_TYPES",
     "NodeType",
+    "PopulationInstinct",
     "Status",
     "compile_bt",
     "count_dead",

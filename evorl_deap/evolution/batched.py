@@ -13,7 +13,7 @@ population into batches, and for tabular Q it is *identical* to the per-individu
 library's ``train`` on ``make_env`` followed by ``maturity``, with the infancy env seeded once
 and its stream continuing from episode to episode. DQN and PPO agree with it to float rounding.
 
-The pieces: :mod:`~evorl_deap.evolution.population_instinct` (the instincts ticked on their own
+The pieces: :mod:`~evorl_deap.bt.population` (the instincts ticked on their own
 rows), :mod:`~evorl_deap.evolution.batched_physics` (the batched envs and cell keys) and
 :mod:`~evorl_deap.evolution.batched_rollouts` (the lockstep infancy and maturity loops).
 """
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from evorl_deap.bt import compile_bt
+from evorl_deap.bt import PopulationInstinct, compile_bt
 from evorl_deap.envs import make_env
 from evorl_deap.evolution.batched_physics import (
     BATCHED_ENV_IDS,
@@ -46,7 +46,6 @@ from evorl_deap.evolution.evaluate import (
     _evaluate,
     _reward_threshold,
 )
-from evorl_deap.evolution.population_instinct import PopulationInstinct
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
 from evorl_deap.learners.batched_nets import StackedDQN

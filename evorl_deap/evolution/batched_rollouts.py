@@ -26,10 +26,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from evorl_deap.bt import PopulationInstinct
 from evorl_deap.envs import cartpole
 from evorl_deap.evolution.batched_physics import F32, CellIndex, Physics, scalar_cells
 from evorl_deap.evolution.evaluate import infancy
-from evorl_deap.evolution.population_instinct import PopulationInstinct
 from evorl_deap.learners.batched_q import StackedQ
 
 __all__ = ["InfancyStats", "infancy_loop", "maturity_loop", "single_infancy"]
@@ -197,7 +197,7 @@ def _cartpole_q_row(physics: Physics, instinct, stacked: StackedQ, m: int, env_b
     them, cells are ``Binning.index``'s, the instinct runs its scalar face, and the member's
     table, counts, age, epsilon and random numbers are those of ``stacked``.
     """
-    fn = instinct._fn  # the scalar tick's generated function (bt.compile), floats in
+    fn = instinct.scalar_tick
     n_actions = stacked.n_actions
     q = stacked.q[m].reshape(-1).tolist()
     visits = stacked.visits[m].reshape(-1).tolist()

@@ -8,8 +8,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from deap import gp
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from evorl_deap.bt import compile_bt, gen_bt, make_pset
 from evorl_deap.envs import make_env
@@ -24,7 +22,6 @@ from evorl_deap.evolution.evaluate import (
 )
 from evorl_deap.evolution.loop import _chunks, _workers
 from evorl_deap.evolution.parallel import ProcessMap
-from evorl_deap.evolution.population_instinct import PopulationInstinct
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
 
@@ -287,44 +284,6 @@ def test_unbatched_env_ids_fall_back_to_the_per_individual_path():
     for t, s, r in zip(ts, [1, 2, 3], res):
         ind = Newborn(t)
         assert evaluate(ind, seed=s, **kw) == r.fitness and ind.stats == r.stats
-
-
-@settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**31), env_id=st.sampled_from(BATCHED_ENV_IDS))
-def test_population_instinct_equals_each_instinct(seed, env_id):
-    pset = pset_of(env_id)
-    random.seed(seed)
-    instincts = [compile_bt(gp.PrimitiveTree(gen_bt(pset, 1, 6)), pset) for _ in range(5)]
-    pop = PopulationInstinct(instincts)
-    rng = np.random.default_rng(seed)
-    lo, hi = np.array(pset.bt_spec.ranges).T
-    obs = rng.uniform(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), size=(40, len(lo)))
-    for dtype in (np.float32, np.float64):
-        o = obs.astype(dtype)
-        members = rng.integers(0, 5, 40)
-        actions, claimed = pop.batch(o, members)
-        for m in range(5):
-            rows = members == m
-            want_a, want_c = instincts[m].batch(o[rows])
-            assert actions[rows].tolist() == want_a.tolist()
-            assert claimed[rows].tolist() == want_c.tolist()
-
-
-def test_many_condition_trees_are_ticked_on_their_own():
-    pset = pset_of("CartPole-v0")
-    conds = [f"le(x{i % 4}, {0.01 * i})" for i in range(18)]
-    text = "a1"
-    for c in conds:
-        text = f"selector(sequence({c}, a0), {text})"
-    big = compile_bt(text, pset)
-    small = compile_bt("selector(sequence(gt(x2, 0.0), a1), learn)", pset)
-    assert big.n_conditions > 16
-    pop = PopulationInstinct([small, big])
-    obs = np.random.default_rng(0).normal(scale=0.2, size=(30, 4)).astype(np.float32)
-    members = np.arange(30) % 2
-    actions, _ = pop.batch(obs, members)
-    assert actions[members == 1].tolist() == big.batch(obs[members == 1])[0].tolist()
-    assert actions[members == 0].tolist() == small.batch(obs[members == 0])[0].tolist()
 
 
 def failing_population(newborns, seeds):

@@ -1,21 +1,25 @@
 """Ticking many individuals' instincts at once, each on its own rows of one batch.
 
 :class:`PopulationInstinct` holds the compiled instincts of a population (one pset) and
-:meth:`PopulationInstinct.ticker` fixes which member ticks which row, so the batched loops of
-:mod:`evorl_deap.evolution.batched_rollouts` pay a few numpy calls per step for the whole
-population. The one idea: every member's conditions are padded to one width and its decision
-table appended to one long table, so a mixed batch is one gather, one comparison and one
-lookup; the results equal each instinct's own ``batch`` row for row.
+:meth:`PopulationInstinct.ticker` fixes which member ticks which row, so a loop that steps a
+whole population's environments together pays a few numpy calls per step for all of them.
+The one idea: every member's conditions are padded to one width and its decision table
+appended to one long table, so a mixed batch is one gather, one comparison and one lookup;
+the results equal each instinct's own ``batch`` row for row. It reads only the instincts'
+public faces: :meth:`~evorl_deap.bt.compile.Instinct.decision_table` and, for a tree too
+large to tabulate, :meth:`~evorl_deap.bt.compile.Instinct.batch`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
-__all__ = ["PopulationInstinct"]
+from evorl_deap.bt.compile import Instinct
+
+__all__ = ["PopulationInstinct", "Ticker"]
+
 
 class PopulationInstinct:
     """The batched ticks of many instincts at once: row ``r`` is ticked by ``members[r]``.
@@ -29,7 +33,7 @@ class PopulationInstinct:
     :param instincts: compiled instincts of one pset.
     """
 
-    def __init__(self, instincts: Sequence[Any]) -> None:
+    def __init__(self, instincts: Sequence[Instinct]) -> None:
         self.instincts = list(instincts)
         n = len(self.instincts)
         decisions = [inst.decision_table() for inst in self.instincts]
@@ -62,9 +66,9 @@ class PopulationInstinct:
             start += len(d.table)
         self.table = np.concatenate(tables) if tables else np.zeros(1, dtype=np.int64)
 
-    def ticker(self, members: np.ndarray, n_features: int) -> _Ticker:
+    def ticker(self, members: np.ndarray, n_features: int) -> Ticker:
         """A ticker for a fixed assignment of rows to members (cheap to tick every step)."""
-        return _Ticker(self, np.asarray(members, dtype=np.int64), n_features)
+        return Ticker(self, np.asarray(members, dtype=np.int64), n_features)
 
     def batch(self, obs: np.ndarray, members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(actions, claimed)`` for ``obs`` of shape ``(n, n_features)``, row ``r`` ticked by
@@ -76,8 +80,11 @@ class PopulationInstinct:
         return actions, actions >= 0
 
 
-class _Ticker:
-    """:class:`PopulationInstinct` with each row's condition arrays gathered once."""
+class Ticker:
+    """:class:`PopulationInstinct` with each row's condition arrays gathered once.
+
+    :ivar members: the member that ticks each row.
+    """
 
     def __init__(self, pop: PopulationInstinct, members: np.ndarray, n_features: int) -> None:
         self.pop = pop
@@ -95,9 +102,9 @@ class _Ticker:
         self._alone = [(int(m), np.flatnonzero(members == m))
                        for m in np.unique(members[alone]).tolist()]
 
-    def select(self, keep: np.ndarray) -> _Ticker:
+    def select(self, keep: np.ndarray) -> Ticker:
         """The ticker of the rows where ``keep`` is True, in order."""
-        return _Ticker(self.pop, self.members[keep], self.n_features)
+        return Ticker(self.pop, self.members[keep], self.n_features)
 
     def decide(self, obs: np.ndarray) -> np.ndarray:
         """Actions of every row (``-1``: the learner decides)."""
