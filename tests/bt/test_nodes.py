@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import ast
 import re
 from pathlib import Path
 
@@ -175,3 +176,23 @@ def test_docs_node_table_is_the_node_table():
     norm = [[re.sub(r"\s+", " ", cell) for cell in row] for row in rows]
     assert norm == want, "docs/concepts.rst's node table must list, row by row:\n" + "\n".join(
         " | ".join(row) for row in want)
+
+
+def string_constants(source: str) -> list[str]:
+    """The string constants of a module's code (docstrings left out)."""
+    tree = ast.parse(source)
+    docs = {id(node.body[0].value) for node in ast.walk(tree)
+            if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef))
+            and node.body and isinstance(node.body[0], ast.Expr)}
+    return [node.value for node in ast.walk(tree) if isinstance(node, ast.Constant)
+            and isinstance(node.value, str) and id(node) not in docs]
+
+
+def test_no_module_but_the_table_names_a_node_type():
+    """Consumers read rows, not names: only ``learn``, also a kind, may be spelled out."""
+    names = {t.name for t in NODE_TYPES} - {"learn"}
+    package = Path(__file__).resolve().parents[2] / "evorl_deap" / "bt"
+    for path in sorted(package.glob("*.py")):
+        if path.name != "nodes.py":
+            found = sorted(names & set(string_constants(path.read_text())))
+            assert not found, f"{path.name} names node types {found}; read NODE_TYPES instead"
