@@ -20,11 +20,11 @@ from typing import Any
 
 from deap import gp
 
-from evorl_deap.bt.nodes import NODES, NodeType
+from evorl_deap.bt.nodes import CONDITIONS, DECORATORS, NODES, PARALLELS, NodeType
 from evorl_deap.bt.pset import Behaviour, BTSpec, Feature, get_spec
 
 __all__ = ["child_roles", "count_dead", "draw_threshold", "gen_bt", "make_threshold",
-           "kind_of", "round_threshold", "row_of"]
+           "round_threshold", "row_of"]
 
 _SIG_DIGITS = 4
 _REDRAWS = 50
@@ -79,13 +79,6 @@ def row_of(node: Any) -> NodeType | None:
     return NODES.get(node.name)
 
 
-def kind_of(node: Any) -> str | None:
-    """The node-table kind of a tree node (see :data:`~evorl_deap.bt.nodes.KINDS`), or
-    ``None`` for actions, features and thresholds."""
-    row = NODES.get(node.name)
-    return None if row is None else row.kind
-
-
 class _Parts:
     """The pset's nodes split by role, in the pset's registration order."""
 
@@ -94,14 +87,14 @@ class _Parts:
 
     def __init__(self, pset: gp.PrimitiveSetTyped) -> None:
         self.spec = spec = get_spec(pset)
-        rows = [NODES[n] for n in spec.nodes]
-        of = {kind: [pset.mapping[t.name] for t in rows if t.kind == kind]
-              for kind in ("condition", "composite", "decorator", "learn")}
-        self.internal = [pset.mapping[t.name] for t in rows if t.args]
+        of: dict[str, list] = {"condition": [], "composite": [], "decorator": [], "learn": []}
+        for name in spec.nodes:
+            of[NODES[name].kind].append(pset.mapping[name])
         self.conditions = of["condition"]
-        self.structural = [p for p in self.internal if kind_of(p) != "condition"]
         self.composites = of["composite"]
         self.decorators = of["decorator"]
+        self.internal = [pset.mapping[n] for n in spec.nodes if NODES[n].args]
+        self.structural = [p for p in self.internal if p.name not in CONDITIONS]
         self.leaves = [pset.mapping[a] for a in spec.action_names] + of["learn"]
         self.features = [pset.mapping[f] for f in spec.feature_names]
 
@@ -126,17 +119,12 @@ def child_roles(node: Any) -> list[int]:
     return [INNER] * (row.arity - 1) + [FREE]
 
 
-def _ticks_all(node: Any) -> bool:
-    row = row_of(node)
-    return row is not None and row.ticks_all
-
-
 def _always_claims(tree: Any, begin: int) -> tuple[bool, int]:
     """Whether the subtree at ``begin`` claims every tick (and where it ends)."""
     node = tree[begin]
     if node.arity == 0:
         return True, begin + 1
-    if kind_of(node) == "condition":
+    if node.name in CONDITIONS:
         return False, begin + 3
     kids = []
     j = begin + 1
@@ -144,7 +132,7 @@ def _always_claims(tree: Any, begin: int) -> tuple[bool, int]:
         claims, j = _always_claims(tree, j)
         kids.append(claims)
     # A parallel ticks every child; otherwise only the first child is sure to be ticked.
-    return (any(kids) if _ticks_all(node) else kids[0]), j
+    return (any(kids) if node.name in PARALLELS else kids[0]), j
 
 
 def _can_claim(tree: Any, begin: int, end: int) -> bool:
@@ -164,12 +152,11 @@ def count_dead(tree: Any) -> int:
     n = len(tree)
     while i < n:
         node = tree[i]
-        kind = kind_of(node)
-        if kind == "condition":
+        if node.name in CONDITIONS:
             i += 3
             continue
         if node.arity and node.ret is Behaviour:
-            parallel = _ticks_all(node)
+            parallel = node.name in PARALLELS
             j = i + 1
             claimed = False
             silent = 0  # parallel children before the claim that can only set a status
@@ -183,14 +170,14 @@ def count_dead(tree: Any) -> int:
                 j = end
             if claimed and parallel:
                 dead += silent
-            if kind == "decorator" and claimed:
+            if claimed and node.name in DECORATORS:
                 dead += 1
         i += 1
     return dead
 
 
 def _has_condition_and_claim(expr: list) -> bool:
-    return any(kind_of(n) == "condition" for n in expr) and any(
+    return any(n.name in CONDITIONS for n in expr) and any(
         n.arity == 0 and n.ret is Behaviour for n in expr
     )
 
@@ -234,7 +221,7 @@ def _generate(parts: _Parts, min_: int, height: int, grow: bool, type_: Any, rng
         depth, slot = stack.pop()
         options = _choices(parts, slot, height - depth, depth, min_, grow)
         prim = rng.choice(options)
-        if kind_of(prim) == "condition":
+        if prim.name in CONDITIONS:
             expr.extend(_condition(parts, prim, rng))
         elif prim.arity == 0:
             expr.append(prim)

@@ -48,6 +48,7 @@ __all__ = [
     "NODES",
     "NODE_TYPES",
     "NodeType",
+    "PARALLELS",
     "Status",
     "TickContext",
     "tick",
@@ -208,9 +209,11 @@ ACTION = NodeType("a<k>", "action", 0, label="a{action}",
 
 #: Node types by name.
 NODES: dict[str, NodeType] = {t.name: t for t in NODE_TYPES}
+#: Names by kind, and of the nodes that tick every child: views of the table for hot loops.
 COMPOSITES = tuple(t.name for t in NODE_TYPES if t.kind == "composite")
 DECORATORS = tuple(t.name for t in NODE_TYPES if t.kind == "decorator")
 CONDITIONS = tuple(t.name for t in NODE_TYPES if t.kind == "condition")
+PARALLELS = tuple(t.name for t in NODE_TYPES if t.ticks_all)
 
 
 class TickContext:

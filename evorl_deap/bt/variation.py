@@ -28,10 +28,10 @@ from evorl_deap.bt.generate import (
     _Parts,
     child_roles,
     count_dead,
-    kind_of,
     make_threshold,
     round_threshold,
 )
+from evorl_deap.bt.nodes import CONDITIONS
 from evorl_deap.bt.pset import Behaviour
 
 __all__ = ["MUTATIONS", "cx_bt", "mut_bt", "slot_roles", "tree_height"]
@@ -76,7 +76,7 @@ def slot_roles(tree: Any) -> list[int]:
             if not kids:
                 pending.pop()
         if node.arity:
-            kids = child_roles(node) if node.ret is Behaviour and kind_of(node) != "condition" \
+            kids = child_roles(node) if node.ret is Behaviour and node.name not in CONDITIONS \
                 else [FREE] * node.arity
             pending.append(kids)
     return roles
@@ -101,7 +101,7 @@ def _points(tree: Any, include_root: bool) -> tuple[list[int], list[int]]:
         node = tree[i]
         if node.ret is not Behaviour:
             continue
-        if node.arity == 0 or kind_of(node) == "condition":
+        if node.arity == 0 or node.name in CONDITIONS:
             leaves.append(i)
         else:
             internal.append(i)
@@ -196,7 +196,7 @@ class _Mutator:
         self.subtree_height = subtree_height
         self.leaves, self.internal = _points(ind, True)
         self.roles = slot_roles(ind)
-        self.conds = [i for i in self.leaves if kind_of(ind[i]) == "condition"]
+        self.conds = [i for i in self.leaves if ind[i].name in CONDITIONS]
         self.acts = [i for i in self.leaves if ind[i].arity == 0]
 
     def subtree(self) -> tuple | None:
@@ -212,7 +212,7 @@ class _Mutator:
         options = []
         for i in sorted(self.internal + self.conds + self.acts):
             node = ind[i]
-            if kind_of(node) == "condition":
+            if node.name in CONDITIONS:
                 options.append(i)
             elif node.arity == 0:
                 if len(parts.leaves) > 1:
@@ -223,7 +223,7 @@ class _Mutator:
             return None
         i = random.choice(options)
         node = ind[i]
-        if kind_of(node) == "condition":
+        if node.name in CONDITIONS:
             other = [p for p in parts.conditions if p.name != node.name]
             if other and (len(parts.features) == 1 or random.random() < 0.5):
                 return i, i + 3, [other[0], ind[i + 1], ind[i + 2]]
