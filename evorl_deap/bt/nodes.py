@@ -27,8 +27,9 @@ from __future__ import annotations
 
 import enum
 import operator
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 __all__ = [
@@ -204,11 +205,11 @@ NODE_TYPES: tuple[NodeType, ...] = (
 )
 
 #: The action terminals ``a0``, ``a1``, ...: always registered, so not in :data:`NODE_TYPES`.
-ACTION = NodeType("a<k>", "action", 0, label="a{action}",
+ACTION = NodeType("a<k>", "action", 0, default=True, label="a{action}",
                   semantics="claims environment action *k* and returns RUNNING")
 
-#: Node types by name.
-NODES: dict[str, NodeType] = {t.name: t for t in NODE_TYPES}
+#: Node types by name (read-only).
+NODES: Mapping[str, NodeType] = MappingProxyType({t.name: t for t in NODE_TYPES})
 #: Names by kind, and of the nodes that tick every child: views of the table for hot loops.
 COMPOSITES = tuple(t.name for t in NODE_TYPES if t.kind == "composite")
 DECORATORS = tuple(t.name for t in NODE_TYPES if t.kind == "decorator")

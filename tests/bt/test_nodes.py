@@ -165,7 +165,7 @@ def docs_rows() -> list[list[str]]:
 
 def expected_row(t: NodeType) -> list[str]:
     children = {"condition": "feature, threshold"}.get(t.kind, str(t.arity))
-    return [f"``{t.name}``", t.kind, children, "yes" if t.default or t is ACTION else "no",
+    return [f"``{t.name}``", t.kind, children, "yes" if t.default else "no",
             t.semantics]
 
 
