@@ -20,11 +20,11 @@ from typing import Any
 
 from deap import gp
 
-from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
+from evorl_deap.bt.nodes import CONDITIONS, DECORATORS, NODES, PARALLELS, NodeType
 from evorl_deap.bt.pset import Behaviour, BTSpec, Feature, get_spec
 
 __all__ = ["child_roles", "count_dead", "draw_threshold", "gen_bt", "make_threshold",
-           "round_threshold"]
+           "round_threshold", "row_of"]
 
 _SIG_DIGITS = 4
 _REDRAWS = 50
@@ -73,6 +73,12 @@ def _check_limit(name: str, value: Any) -> int:
     return value
 
 
+def row_of(node: Any) -> NodeType | None:
+    """The node-table row of a tree node: its primitive, condition or ``learn`` row; ``None``
+    for actions, features and thresholds."""
+    return NODES.get(node.name)
+
+
 class _Parts:
     """The pset's nodes split by role, in the pset's registration order."""
 
@@ -81,15 +87,15 @@ class _Parts:
 
     def __init__(self, pset: gp.PrimitiveSetTyped) -> None:
         self.spec = spec = get_spec(pset)
-        names = [n for n in spec.nodes if n != "learn"]
-        self.internal = [pset.mapping[n] for n in names]
-        self.conditions = [pset.mapping[n] for n in names if n in CONDITIONS]
-        self.structural = [pset.mapping[n] for n in names if n not in CONDITIONS]
-        self.composites = [pset.mapping[n] for n in names if n in COMPOSITES]
-        self.decorators = [pset.mapping[n] for n in names if n in DECORATORS]
-        self.leaves = [pset.mapping[a] for a in spec.action_names]
-        if "learn" in spec.nodes:
-            self.leaves.append(pset.mapping["learn"])
+        of: dict[str, list] = {"condition": [], "composite": [], "decorator": [], "learn": []}
+        for name in spec.nodes:
+            of[NODES[name].kind].append(pset.mapping[name])
+        self.conditions = of["condition"]
+        self.composites = of["composite"]
+        self.decorators = of["decorator"]
+        self.internal = [pset.mapping[n] for n in spec.nodes if NODES[n].args]
+        self.structural = [p for p in self.internal if p.name not in CONDITIONS]
+        self.leaves = [pset.mapping[a] for a in spec.action_names] + of["learn"]
         self.features = [pset.mapping[f] for f in spec.feature_names]
 
 
@@ -98,19 +104,19 @@ class _Parts:
 #: later siblings dead code. A ``WRAPPED`` slot (a decorator's child) additionally takes no
 #: decorator: ``invert(a1)`` acts exactly like ``a1``, ``invert(invert(c))`` like ``c``.
 FREE, INNER, WRAPPED = 0, 1, 2
-_PARALLELS = ("parallel_all", "parallel_one")
 
 
 def child_roles(node: Any) -> list[int]:
     """The slot role of each ``Behaviour`` child of ``node``, left to right."""
-    if node.name in _PARALLELS:
-        # Every child is ticked: one bare action would claim every tick.
-        return [INNER] * node.arity
-    if node.name in COMPOSITES:
-        return [INNER] * (node.arity - 1) + [FREE]
-    if node.name in DECORATORS:
+    row = row_of(node)
+    if row is None or row.kind not in ("composite", "decorator"):
+        return []
+    if row.kind == "decorator":
         return [WRAPPED]
-    return []
+    if row.ticks_all:
+        # Every child is ticked: one bare action would claim every tick.
+        return [INNER] * row.arity
+    return [INNER] * (row.arity - 1) + [FREE]
 
 
 def _always_claims(tree: Any, begin: int) -> tuple[bool, int]:
@@ -125,11 +131,8 @@ def _always_claims(tree: Any, begin: int) -> tuple[bool, int]:
     for _ in range(node.arity):
         claims, j = _always_claims(tree, j)
         kids.append(claims)
-    if node.name in DECORATORS:
-        return kids[0], j
-    if node.name in _PARALLELS:
-        return any(kids), j
-    return kids[0], j
+    # A parallel ticks every child; otherwise only the first child is sure to be ticked.
+    return (any(kids) if node.name in PARALLELS else kids[0]), j
 
 
 def _can_claim(tree: Any, begin: int, end: int) -> bool:
@@ -153,6 +156,7 @@ def count_dead(tree: Any) -> int:
             i += 3
             continue
         if node.arity and node.ret is Behaviour:
+            parallel = node.name in PARALLELS
             j = i + 1
             claimed = False
             silent = 0  # parallel children before the claim that can only set a status
@@ -160,13 +164,13 @@ def count_dead(tree: Any) -> int:
                 claims, end = _always_claims(tree, j)
                 if claimed:
                     dead += end - j
-                elif not claims and node.name in _PARALLELS and not _can_claim(tree, j, end):
+                elif not claims and parallel and not _can_claim(tree, j, end):
                     silent += end - j
                 claimed = claimed or claims
                 j = end
-            if claimed and node.name in _PARALLELS:
+            if claimed and parallel:
                 dead += silent
-            if node.name in DECORATORS and claimed:
+            if claimed and node.name in DECORATORS:
                 dead += 1
         i += 1
     return dead

@@ -31,7 +31,7 @@ from evorl_deap.bt.generate import (
     make_threshold,
     round_threshold,
 )
-from evorl_deap.bt.nodes import COMPOSITES, CONDITIONS, DECORATORS
+from evorl_deap.bt.nodes import CONDITIONS
 from evorl_deap.bt.pset import Behaviour
 
 __all__ = ["MUTATIONS", "cx_bt", "mut_bt", "slot_roles", "tree_height"]
@@ -217,8 +217,7 @@ class _Mutator:
             elif node.arity == 0:
                 if len(parts.leaves) > 1:
                     options.append(i)
-            elif any(p.name != node.name and p.arity == node.arity
-                     and p.name not in CONDITIONS for p in parts.internal):
+            elif self._same_arity(node):
                 options.append(i)
         if not options:
             return None
@@ -236,10 +235,12 @@ class _Mutator:
             return i, i + 3, [node, parts.features[new], make_threshold(value)]
         if node.arity == 0:
             return i, i + 1, [random.choice([t for t in parts.leaves if t.name != node.name])]
-        same = [p for p in parts.internal
-                if p.name != node.name and p.arity == node.arity and p.name not in CONDITIONS]
         end = _end(ind, i)
-        return i, end, [random.choice(same)] + list(ind[i + 1:end])
+        return i, end, [random.choice(self._same_arity(node))] + list(ind[i + 1:end])
+
+    def _same_arity(self, node: Any) -> list:
+        """The pset's other composites and decorators with ``node``'s arity."""
+        return [p for p in self.parts.structural if p.name != node.name and p.arity == node.arity]
 
     def shrink(self) -> tuple | None:
         ind = self.ind
@@ -256,7 +257,7 @@ class _Mutator:
 
     def insert(self) -> tuple | None:
         parts = self.parts
-        wrappers = [p for p in parts.internal if p.name in COMPOSITES + DECORATORS]
+        wrappers = parts.structural
         if not wrappers:
             return None
         i = random.choice(sorted(self.leaves + self.internal))
