@@ -168,6 +168,14 @@ def _vary(population, toolbox, cxpb: float, mutpb: float):
     return offspring
 
 
+def _price(logbook: tools.Logbook, n_offspring: int) -> int:
+    """Training episodes the next generation will cost: the last generation's cost per
+    evaluation times ``n_offspring`` (read from the logbook, so a resumed run prices alike)."""
+    last = logbook[-1]
+    spent = last["episodes"] - (logbook[-2]["episodes"] if len(logbook) > 1 else 0)
+    return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
+
+
 def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every):
     if not population:
         raise ValueError("population must hold at least one individual; got an empty one")
@@ -246,13 +254,65 @@ def ea_evorl(
         training ``episodes`` and ``steps``, ``eval_steps`` and the statistics' chapters.
     """
     _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every)
-    if stats is None:
-        stats = default_stats()
     digest = fingerprint((
         len(population), cxpb, mutpb, seed, inheritance, elitism,
         _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
     ))
 
+    def breed(population):
+        offspring = toolbox.select(population, len(population))
+        offspring = _vary(offspring, toolbox, cxpb, mutpb)
+        if elitism:
+            offspring[:elitism] = [toolbox.clone(ind)
+                                   for ind in tools.selBest(population, elitism)]
+        return offspring
+
+    return run_generations(
+        population, toolbox, ngen, breed, len(population), digest, stats=stats,
+        halloffame=halloffame, verbose=verbose, seed=seed, inheritance=inheritance,
+        budget=budget, stop_when_solved=stop_when_solved, checkpoint=checkpoint,
+        checkpoint_every=checkpoint_every, resume=resume, on_generation=on_generation,
+    )
+
+
+def run_generations(
+    population,
+    toolbox,
+    ngen: int,
+    breed,
+    n_offspring: int,
+    digest: str,
+    *,
+    stats=None,
+    halloffame=None,
+    verbose: bool = False,
+    seed: int | None = None,
+    inheritance: str = "lamarckian",
+    budget: int | None = None,
+    stop_when_solved: bool = False,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_every: int = 1,
+    resume: bool = False,
+    on_generation=None,
+    survive=None,
+):
+    """The generation loop that :func:`ea_evorl` and :mod:`evorl_deap.algorithms` share.
+
+    Everything but the breeding is here: generation 0, evaluation through ``toolbox.map``
+    with the learned state carried back, the budget, the hall of fame, the logbook,
+    checkpoints and resuming. Arguments are checked by the callers.
+
+    :param breed: ``breed(population) -> offspring``, a list of ``n_offspring`` new
+        individuals; every one of them is evaluated (each is newborn).
+    :param n_offspring: how many individuals ``breed`` returns (prices a generation for the
+        budget before it is bred).
+    :param digest: the configuration fingerprint stored in and checked against checkpoints.
+    :param survive: ``survive(population, offspring) -> next population`` (default: the
+        offspring replace the population).
+    :returns: ``(population, logbook)`` as :func:`ea_evorl`.
+    """
+    if stats is None:
+        stats = default_stats()
     logbook = tools.Logbook()
     _set_headers(logbook, stats)
     start_gen = 0
@@ -312,28 +372,20 @@ def ea_evorl(
                 on_generation(0, population, logbook)
         else:
             last = snapshot(start_gen)
-        gen_cost = None
         for gen in range(start_gen + 1, ngen + 1):
             if stop_when_solved and solved():
                 break
-            if budget is not None:
-                gen_cost = gen_cost or max(episodes // max(gen, 1), 1)
-                if episodes + gen_cost > budget:
-                    break
-            offspring = toolbox.select(population, len(population))
-            offspring = _vary(offspring, toolbox, cxpb, mutpb)
-            if elitism:
-                offspring[:elitism] = [toolbox.clone(ind)
-                                       for ind in tools.selBest(population, elitism)]
+            if budget is not None and episodes + _price(logbook, n_offspring) > budget:
+                break
+            offspring = breed(population)
             if inheritance == "baldwinian":
                 for ind in offspring:
                     ind.learned = None
             e, s, es = _evaluate_all(offspring, toolbox, gen, seed)
-            gen_cost = e
-            population[:] = offspring
+            population[:] = offspring if survive is None else survive(population, offspring)
             episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
             if halloffame is not None:
-                halloffame.update(population)
+                halloffame.update(offspring)
             record(gen, len(offspring))
             last = snapshot(gen)
             if checkpoint is not None and gen % checkpoint_every == 0:
