@@ -34,7 +34,7 @@ from functools import partial
 
 import gymnasium as gym
 import numpy as np
-from deap import creator, gp
+from deap import gp
 
 from benchmarks.generation import reference_generation
 from evorl_deap.bt import make_pset
@@ -46,7 +46,7 @@ from evorl_deap.evolution.evaluate import Newborn
 from evorl_deap.evolution.loop import _evaluate_all
 from evorl_deap.evolution.parallel import ProcessMap, RayMap
 from evorl_deap.evolution.seeding import derive_seed
-from evorl_deap.evolution.toolbox import _ensure_creator
+from evorl_deap.evolution.toolbox import EvoRLIndividual
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
 
 SEED = 1
@@ -233,10 +233,9 @@ def scaling(quick: bool) -> dict:
     fn = partial(evaluate_population, pset=pset, env_id=env_id, learner=QLearner(),
                  rewardless=REWARDLESS, infancy_episodes=10, eval_episodes=100, mask_seed=0)
 
-    _ensure_creator()
 
     def one(map_fn) -> float:
-        pop = [creator.Agent(nb) for nb in population(env_id, pset, n)]
+        pop = [EvoRLIndividual(nb) for nb in population(env_id, pset, n)]
         t0 = time.perf_counter()
         _evaluate_all(pop, _Box(fn, map_fn), 0, SEED)
         return time.perf_counter() - t0

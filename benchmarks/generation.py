@@ -25,7 +25,7 @@ from functools import partial
 
 import gymnasium as gym
 import numpy as np
-from deap import creator, gp
+from deap import gp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -35,7 +35,7 @@ from evorl_deap.evolution.evaluate import evaluate  # noqa: E402
 from evorl_deap.evolution.loop import _evaluate_all  # noqa: E402
 from evorl_deap.evolution.parallel import ProcessMap  # noqa: E402
 from evorl_deap.evolution.seeding import derive_seed  # noqa: E402
-from evorl_deap.evolution.toolbox import _ensure_creator  # noqa: E402
+from evorl_deap.evolution.toolbox import EvoRLIndividual  # noqa: E402
 
 ENV_ID = "CartPole-v0"
 TREES = (
@@ -121,8 +121,7 @@ class _Toolbox:
 
 
 def make_population(pset, n):
-    _ensure_creator()
-    return [creator.Agent(gp.PrimitiveTree.from_string(TREES[i % len(TREES)], pset))
+    return [EvoRLIndividual(gp.PrimitiveTree.from_string(TREES[i % len(TREES)], pset))
             for i in range(n)]
 
 

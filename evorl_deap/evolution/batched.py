@@ -20,6 +20,7 @@ rows), :mod:`~evorl_deap.evolution.batched_physics` (the batched envs and cell k
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 from typing import Any
 
@@ -101,7 +102,8 @@ def evaluate_population(
 
     :param newborns: trees (``gp.PrimitiveTree``) with a ``learned`` attribute (``None``: a
         fresh learner).
-    :param seeds: one evaluation seed per newborn (``None``: as ``evaluate``'s default).
+    :param seeds: one evaluation seed per newborn (``None``: drawn from Python's ``random``,
+        as ``evaluate``'s default).
     :param pset: the primitive set of the trees.
     :param env_id: a gymnasium id; see :data:`BATCHED_ENV_IDS` for those run batched.
     :param learner: ``QLearner()``, ``DQNLearner()``, ``PPOLearner()`` or ``None`` (EA-only).
@@ -119,6 +121,7 @@ def evaluate_population(
     _check_settings(newborns, seeds, infancy_episodes, eval_episodes, rewardless)
     if not newborns:
         return []
+    seeds = [random.getrandbits(63) if s is None else s for s in seeds]
     if default_action is None:
         default_action = pset.bt_spec.default_action
     mask_seed = 0 if mask_seed is None else mask_seed
@@ -140,7 +143,7 @@ def evaluate_population(
         except Exception as exc:
             raise _tag(exc, i) from None
     n = len(newborns)
-    coords = [[derive_seed(0 if s is None else s, k) for k in range(3)] for s in seeds]
+    coords = [[derive_seed(s, k) for k in range(3)] for s in seeds]
     infancy_seeds = [c[0] for c in coords]
     learner_seeds = [c[1] for c in coords]
     maturity_seeds = [c[2] for c in coords]

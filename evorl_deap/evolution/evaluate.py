@@ -13,6 +13,7 @@ statistics are also part of an :class:`EvaluationResult` that the loop carries b
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,6 +23,7 @@ from deap import gp
 
 from evorl_deap.bt import compile_bt
 from evorl_deap.envs import make_env, make_vec_env
+from evorl_deap.evolution.carry import FitnessValues
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import train
 
@@ -206,21 +208,27 @@ def evaluate(
     :param infancy_episodes: training episodes (the paper: 10). EA-only spends none; its one
         counted "training episode" per evaluation is reported in ``stats``.
     :param eval_episodes: greedy maturity episodes that make the fitness (the paper: 100).
-    :param seed: seeds the infancy env, the learner and the maturity envs.
+    :param seed: seeds the infancy env, the learner and the maturity envs. ``None`` (what
+        DEAP's stock algorithms pass) draws one from Python's ``random``, so ``random.seed``
+        still makes a run repeatable and every call sees new episodes.
     :param mask_seed: chooses the rewardless bins; the same for every individual of a run
         (default: 0, one fixed problem).
     :param bins: bins per dimension of the rewardless mask (and the Q-learner's states).
     :param ranges: clipping ranges for unbounded dimensions.
     :param default_action: the EA-only action for silent ticks (default: the pset's).
     :returns: ``(mean maturity return,)``; sets ``individual.learned`` and ``individual.stats``.
+        From a worker process, only a map that carries them back keeps the two
+        (:mod:`~evorl_deap.evolution.carry`); any other warns once that they are lost.
     """
+    if seed is None:
+        seed = random.getrandbits(63)
     result = _evaluate(
         individual, getattr(individual, "learned", None), pset, env_id, learner, rewardless,
         infancy_episodes, eval_episodes, seed, mask_seed, bins, ranges, default_action,
     )
     individual.learned = result.learned
     individual.stats = result.stats
-    return result.fitness
+    return FitnessValues(result.fitness)
 
 
 def _evaluate(

@@ -28,6 +28,7 @@ from evorl_deap.evolution.checkpoint import (
 )
 from evorl_deap.evolution.evaluate import Newborn, evaluate_job
 from evorl_deap.evolution.seeding import derive_seed
+from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 
 __all__ = ["ea_evorl", "default_stats", "same_agent", "INHERITANCE"]
 
@@ -176,6 +177,18 @@ def _price(logbook: tools.Logbook, n_offspring: int) -> int:
     return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
 
 
+def _chain(first, then):
+    """One ``on_generation`` hook that calls ``first`` and then ``then`` (if any)."""
+    if then is None:
+        return first
+
+    def both(gen, population, logbook):
+        first(gen, population, logbook)
+        then(gen, population, logbook)
+
+    return both
+
+
 def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every):
     if not population:
         raise ValueError("population must hold at least one individual; got an empty one")
@@ -214,6 +227,7 @@ def ea_evorl(
     resume: bool = False,
     config=None,
     on_generation=None,
+    tensorboard: str | os.PathLike | None = None,
 ):
     """The Evo-RL loop, shaped like ``deap.algorithms.eaSimple``.
 
@@ -250,14 +264,12 @@ def ea_evorl(
         own arguments and ``toolbox.evaluate``); stored in and checked against checkpoints.
     :param on_generation: called as ``on_generation(gen, population, logbook)`` after each
         generation (progress bars, early plots).
+    :param tensorboard: a folder for TensorBoard event files of every generation's statistics
+        (needs the ``tensorboard`` extra), beside whatever ``on_generation`` writes.
     :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals``, cumulative
         training ``episodes`` and ``steps``, ``eval_steps`` and the statistics' chapters.
     """
     _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every)
-    digest = fingerprint((
-        len(population), cxpb, mutpb, seed, inheritance, elitism,
-        _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
-    ))
 
     def breed(population):
         offspring = toolbox.select(population, len(population))
@@ -268,10 +280,12 @@ def ea_evorl(
         return offspring
 
     return run_generations(
-        population, toolbox, ngen, breed, len(population), digest, stats=stats,
-        halloffame=halloffame, verbose=verbose, seed=seed, inheritance=inheritance,
-        budget=budget, stop_when_solved=stop_when_solved, checkpoint=checkpoint,
-        checkpoint_every=checkpoint_every, resume=resume, on_generation=on_generation,
+        population, toolbox, ngen, breed, len(population),
+        identity=(len(population), cxpb, mutpb, seed, inheritance, elitism), config=config,
+        stats=stats, halloffame=halloffame, verbose=verbose, seed=seed,
+        inheritance=inheritance, budget=budget, stop_when_solved=stop_when_solved,
+        checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume,
+        on_generation=on_generation, tensorboard=tensorboard,
     )
 
 
@@ -281,8 +295,9 @@ def run_generations(
     ngen: int,
     breed,
     n_offspring: int,
-    digest: str,
     *,
+    identity: tuple = (),
+    config=None,
     stats=None,
     halloffame=None,
     verbose: bool = False,
@@ -294,25 +309,32 @@ def run_generations(
     checkpoint_every: int = 1,
     resume: bool = False,
     on_generation=None,
+    tensorboard: str | os.PathLike | None = None,
     survive=None,
 ):
     """The generation loop that :func:`ea_evorl` and :mod:`evorl_deap.algorithms` share.
 
     Everything but the breeding is here: generation 0, evaluation through ``toolbox.map``
     with the learned state carried back, the budget, the hall of fame, the logbook,
-    checkpoints and resuming. Arguments are checked by the callers.
+    checkpoints and resuming. The callers check their own breeding arguments.
 
     :param breed: ``breed(population) -> offspring``, a list of ``n_offspring`` new
         individuals; every one of them is evaluated (each is newborn).
     :param n_offspring: how many individuals ``breed`` returns (prices a generation for the
         budget before it is bred).
-    :param digest: the configuration fingerprint stored in and checked against checkpoints.
+    :param identity: the caller's settings that a checkpoint must match (with ``config``,
+        or ``toolbox.evaluate`` when ``config`` is ``None``).
+    :param tensorboard: a folder for TensorBoard event files of every generation's row.
     :param survive: ``survive(population, offspring) -> next population`` (default: the
         offspring replace the population).
     :returns: ``(population, logbook)`` as :func:`ea_evorl`.
     """
+    _check_args(population, 0.0, 0.0, ngen, inheritance, 0, budget, checkpoint_every)
     if stats is None:
         stats = default_stats()
+    digest = fingerprint(tuple(identity) + (
+        _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
+    ))
     logbook = tools.Logbook()
     _set_headers(logbook, stats)
     start_gen = 0
@@ -357,6 +379,9 @@ def run_generations(
         return any((getattr(ind, "stats", None) or {}).get("solved", False)
                    for ind in population)
 
+    board = None if tensorboard is None else TensorBoardLog(tensorboard)
+    if board is not None:
+        on_generation = _chain(board, on_generation)
     last = None
     try:
         if not resumed:
@@ -398,6 +423,9 @@ def run_generations(
             if verbose:
                 print(f"interrupted: checkpoint of generation {last['gen']} in {checkpoint}")
         raise
+    finally:
+        if board is not None:
+            board.close()
     if checkpoint is not None and last is not None:
         save_checkpoint(checkpoint, last, digest)
     return population, logbook

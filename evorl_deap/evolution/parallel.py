@@ -1,6 +1,8 @@
 """Maps for ``toolbox.map``: serial, a process pool, or Ray.
 
-Every map here returns a list in input order. The evaluation seeds come from the loop, not from
+Every map here returns a list in input order, and sets the learned state and statistics that
+the function left on each item back on the caller's item (:mod:`~evorl_deap.evolution.carry`),
+so DEAP's stock algorithms keep them too. The evaluation seeds come from the loop, not from
 the workers, so the choice of map never changes a run's results.
 """
 
@@ -8,6 +10,9 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from collections.abc import Callable, Iterable
+from functools import partial
+
+from evorl_deap.evolution.carry import carry_call, write_back
 
 __all__ = ["ProcessMap", "RayMap", "make_map"]
 
@@ -24,7 +29,8 @@ class ProcessMap:
         self._pool = ctx.Pool(self.workers)
 
     def __call__(self, fn: Callable, iterable: Iterable) -> list:
-        return self._pool.map(fn, list(iterable), chunksize=1)
+        items = list(iterable)
+        return write_back(items, self._pool.map(partial(carry_call, fn), items, chunksize=1))
 
     def close(self) -> None:
         self._pool.close()
@@ -63,8 +69,10 @@ class RayMap:
         self._remote = ray.remote(_apply)
 
     def __call__(self, fn: Callable, iterable: Iterable) -> list:
-        fn_ref = self._ray.put(fn)
-        return self._ray.get([self._remote.remote(fn_ref, item) for item in iterable])
+        items = list(iterable)
+        fn_ref = self._ray.put(partial(carry_call, fn))
+        return write_back(items, self._ray.get([self._remote.remote(fn_ref, item)
+                                                for item in items]))
 
     def close(self) -> None:
         """Ray stays up for the caller: shut it down with ``ray.shutdown()``."""

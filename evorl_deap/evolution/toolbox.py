@@ -17,7 +17,7 @@ import random
 from dataclasses import dataclass, field
 from typing import Any
 
-from deap import base, creator, gp, tools
+from deap import base, gp, tools
 
 from evorl_deap.bt import gen_bt, make_pset
 from evorl_deap.envs import make_env
@@ -28,7 +28,10 @@ from evorl_deap.evolution.operators import mate, mutate
 from evorl_deap.evolution.parallel import make_map
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
 
-__all__ = ["PRESETS", "Preset", "Settings", "evolve", "make_toolbox", "resolve_learner"]
+__all__ = [
+    "PRESETS", "EvoRLFitness", "EvoRLIndividual", "Preset", "Settings", "evolve", "make_toolbox",
+    "resolve_learner",
+]
 
 LEARNERS = {"q": QLearner, "dqn": DQNLearner, "ppo": PPOLearner}
 
@@ -104,12 +107,30 @@ def resolve_learner(learner, exploration: str | None = None):
     return learner
 
 
-def _ensure_creator() -> None:
-    if not hasattr(creator, "FitnessMax"):
-        creator.create("FitnessMax", base.Fitness, weights=(1.0,))
-    if not hasattr(creator, "Agent"):
-        creator.create("Agent", gp.PrimitiveTree, fitness=creator.FitnessMax, learned=None,
-                       stats=None)
+class EvoRLFitness(base.Fitness):
+    """The fitness of :class:`EvoRLIndividual`: one maximised objective, the mean return."""
+
+    weights = (1.0,)
+
+
+class EvoRLIndividual(gp.PrimitiveTree):
+    """The individual :func:`make_toolbox` builds: a tree with a fitness, learned state and
+    statistics.
+
+    A class of this module rather than a ``deap.creator`` one, so that it never meets a
+    user's own ``creator.FitnessMax`` or ``creator.Agent`` (a 2-objective ``FitnessMax``
+    would not fit), and so that spawned workers can unpickle it.
+
+    :ivar fitness: an :class:`EvoRLFitness`.
+    :ivar learned: the learned state (``None`` before the first infancy).
+    :ivar stats: the statistics of the last evaluation.
+    """
+
+    def __init__(self, content):
+        super().__init__(content)
+        self.fitness = EvoRLFitness()
+        self.learned = None
+        self.stats = None
 
 
 def make_toolbox(
@@ -178,14 +199,13 @@ def make_toolbox(
     finally:
         probe.close()
 
-    _ensure_creator()
     toolbox = base.Toolbox()
     toolbox.pset = pset
     toolbox.settings = Settings(env_id, method, config, rewardless, seed, preset, params,
                                 workers, ray_address)
     lo, hi = params.init_depth
     toolbox.register("expr", gen_bt, pset=pset, min_=lo, max_=hi)
-    toolbox.register("individual", tools.initIterate, creator.Agent, toolbox.expr)
+    toolbox.register("individual", tools.initIterate, EvoRLIndividual, toolbox.expr)
     toolbox.register("population", tools.initRepeat, list, toolbox.individual)
     eval_settings = dict(
         pset=pset, env_id=env_id, learner=config, rewardless=rewardless,

@@ -1,15 +1,15 @@
+import random
+
 import gymnasium as gym
 import numpy as np
 import pytest
-from deap import creator, gp
+from deap import gp
 
 from evorl_deap.bt import make_pset
 from evorl_deap.envs import DEFAULT_RANGES
 from evorl_deap.evolution.evaluate import evaluate
-from evorl_deap.evolution.toolbox import _ensure_creator
+from evorl_deap.evolution.toolbox import EvoRLIndividual
 from evorl_deap.learners import QLearner
-
-_ensure_creator()
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +18,7 @@ def pset():
 
 
 def agent(text, pset):
-    return creator.Agent(gp.PrimitiveTree.from_string(text, pset))
+    return EvoRLIndividual(gp.PrimitiveTree.from_string(text, pset))
 
 
 def test_sets_learned_state_and_stats(pset):
@@ -115,3 +115,44 @@ def test_nan_observation_is_a_clear_error(learner):
     with pytest.raises(ValueError, match="NaN observation"):
         evaluate(agent("learn", pset), pset=pset, env_id="NaNCartPole-v0", learner=learner,
                  infancy_episodes=2, eval_episodes=2, seed=0, ranges=ranges)
+
+
+def unseeded(pset):
+    """Two evaluations without a seed (as DEAP's stock algorithms call): fitness and
+    learned Q-tables."""
+    out = []
+    for _ in range(2):
+        ind = agent("learn", pset)
+        fit = evaluate(ind, pset=pset, env_id="CartPole-v0", learner=QLearner(),
+                       infancy_episodes=3, eval_episodes=5)
+        out.append((fit, ind.learned["q"].copy()))
+    return out
+
+
+def test_without_a_seed_each_call_sees_new_episodes(pset):
+    random.seed(7)
+    (fit_a, q_a), (fit_b, q_b) = unseeded(pset)
+    assert not np.array_equal(q_a, q_b)
+
+
+def test_without_a_seed_random_seed_makes_it_repeatable(pset):
+    random.seed(7)
+    first = unseeded(pset)
+    random.seed(7)
+    second = unseeded(pset)
+    for (fit_a, q_a), (fit_b, q_b) in zip(first, second):
+        assert fit_a == fit_b
+        np.testing.assert_array_equal(q_a, q_b)
+
+
+def test_without_a_seed_the_seed_comes_from_random(pset):
+    random.seed(7)
+    drawn = random.getrandbits(63)
+    ind = agent("learn", pset)
+    evaluate(ind, pset=pset, env_id="CartPole-v0", learner=QLearner(), infancy_episodes=3,
+             eval_episodes=5, seed=drawn)
+    random.seed(7)
+    twin = agent("learn", pset)
+    evaluate(twin, pset=pset, env_id="CartPole-v0", learner=QLearner(), infancy_episodes=3,
+             eval_episodes=5)
+    np.testing.assert_array_equal(ind.learned["q"], twin.learned["q"])

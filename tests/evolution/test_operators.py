@@ -3,14 +3,12 @@ import random
 import gymnasium as gym
 import numpy as np
 import pytest
-from deap import creator, gp
+from deap import gp
 
 from evorl_deap.bt import compile_bt, make_pset
 from evorl_deap.evolution.operators import mate, mutate
-from evorl_deap.evolution.toolbox import _ensure_creator
+from evorl_deap.evolution.toolbox import EvoRLIndividual
 from evorl_deap.learners import QLearner
-
-_ensure_creator()
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +23,7 @@ def q_state(seed, n_bins=10_000):
 
 
 def agent(text, pset, state):
-    ind = creator.Agent(gp.PrimitiveTree.from_string(text, pset))
+    ind = EvoRLIndividual(gp.PrimitiveTree.from_string(text, pset))
     ind.learned = state
     return ind
 

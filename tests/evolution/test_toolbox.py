@@ -1,6 +1,16 @@
-import pytest
+import pickle
 
-from evorl_deap.evolution.toolbox import PRESETS, evolve, make_toolbox
+import numpy as np
+import pytest
+from deap import base, creator
+
+from evorl_deap.evolution.toolbox import (
+    PRESETS,
+    EvoRLFitness,
+    EvoRLIndividual,
+    evolve,
+    make_toolbox,
+)
 from evorl_deap.learners import DQNLearner, QLearner
 
 
@@ -120,3 +130,32 @@ def test_a_re_registered_evaluate_is_used_instead_of_the_batched_one():
         assert all(ind.fitness.values[0] == len(ind) for ind in pop)
     finally:
         toolbox.close()
+
+
+def test_users_own_creator_classes_are_left_alone():
+    # a user's 2-objective FitnessMax and their own Agent, made before make_toolbox
+    if not hasattr(creator, "FitnessMax"):
+        creator.create("FitnessMax", base.Fitness, weights=(1.0, 1.0))
+    if not hasattr(creator, "Agent"):
+        creator.create("Agent", list, fitness=creator.FitnessMax)
+    before = (creator.FitnessMax, creator.FitnessMax.weights, creator.Agent)
+    tb = make_toolbox("CartPole-v0", seed=1, population_size=4, infancy_episodes=1,
+                      eval_episodes=2)
+    pop, log, hof = evolve(tb, ngen=1, verbose=False)
+    tb.close()
+    assert (creator.FitnessMax, creator.FitnessMax.weights, creator.Agent) == before
+    assert all(type(ind) is EvoRLIndividual for ind in pop)
+    assert all(type(ind.fitness) is EvoRLFitness and ind.fitness.weights == (1.0,)
+               for ind in pop)
+
+
+def test_individuals_pickle_and_clone_with_their_state():
+    tb = make_toolbox("CartPole-v0", seed=1, population_size=2, infancy_episodes=1,
+                      eval_episodes=2)
+    pop, _, _ = evolve(tb, ngen=0, verbose=False)
+    tb.close()
+    for copy in (pickle.loads(pickle.dumps(pop[0])), tb.clone(pop[0])):
+        assert type(copy) is EvoRLIndividual and str(copy) == str(pop[0])
+        assert copy.fitness.values == pop[0].fitness.values
+        assert copy.stats == pop[0].stats
+        np.testing.assert_array_equal(copy.learned["q"], pop[0].learned["q"])

@@ -1,0 +1,182 @@
+"""Evo-RL versions of DEAP's algorithms: ``from evorl_deap import algorithms`` as a drop-in.
+
+:func:`eaMuPlusLambda` and :func:`eaMuCommaLambda` take DEAP's arguments, in DEAP's order, and
+breed as DEAP does (``deap.algorithms.varOr``, then ``toolbox.select``). What changes is what
+:func:`ea_evorl` guarantees: every offspring is newborn and evaluated, clones made by varOr's
+reproduction branch included (DEAP skips them, which would freeze their learners); the learned
+state and statistics come back from any ``toolbox.map``; and the run has a training-episode
+budget, checkpoints that resume to the uninterrupted result, and the logbook columns of
+:func:`ea_evorl`.
+
+A parent that survives a (mu + lambda) generation keeps its fitness and its learned state, as
+in DEAP: it is not retrained.
+"""
+
+from __future__ import annotations
+
+import os
+
+from deap import algorithms as deap_algorithms
+
+from evorl_deap.evolution.loop import INHERITANCE, ea_evorl, run_generations
+
+__all__ = ["INHERITANCE", "eaMuCommaLambda", "eaMuPlusLambda", "ea_evorl"]
+
+
+def _check(mu, lambda_, cxpb, mutpb, comma: bool) -> None:
+    for name, value in (("mu", mu), ("lambda_", lambda_)):
+        if isinstance(value, bool) or int(value) != value or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+    for name, p in (("cxpb", cxpb), ("mutpb", mutpb)):
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
+    if cxpb + mutpb > 1.0:
+        raise ValueError(f"cxpb + mutpb must be <= 1 (varOr applies one operator per child); "
+                         f"got {cxpb!r} + {mutpb!r}")
+    if comma and lambda_ < mu:
+        raise ValueError(f"lambda_ must be >= mu in (mu, lambda); got mu={mu!r}, "
+                         f"lambda_={lambda_!r}")
+
+
+def _mu_lambda(population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame,
+               verbose, comma: bool, **options):
+    _check(mu, lambda_, cxpb, mutpb, comma)
+    mu, lambda_ = int(mu), int(lambda_)
+
+    def breed(population):
+        return deap_algorithms.varOr(population, toolbox, lambda_, cxpb, mutpb)
+
+    def survive(population, offspring):
+        return toolbox.select(offspring if comma else population + offspring, mu)
+
+    name = "mu_comma_lambda" if comma else "mu_plus_lambda"
+    identity = (name, len(population), mu, lambda_, cxpb, mutpb, options.get("seed"),
+                options.get("inheritance", "lamarckian"))
+    return run_generations(population, toolbox, ngen, breed, lambda_, identity=identity,
+                           stats=stats, halloffame=halloffame, verbose=verbose,
+                           survive=survive, **options)
+
+
+_OPTIONS_DOC = """
+    :param seed: seeds Python's ``random`` at the start and derives every evaluation's seed
+        from (seed, generation, index), so serial and parallel maps give one logbook.
+    :param inheritance: ``"lamarckian"`` (children start from their parents' learned state)
+        or ``"baldwinian"`` (every infancy starts fresh).
+    :param budget: stop before a generation that would push the cumulative training
+        episodes past ``budget``.
+    :param stop_when_solved: stop after a generation whose best individual is ``solved``.
+    :param checkpoint: a file written every ``checkpoint_every`` generations, at the end and
+        on ``KeyboardInterrupt``; ``resume=True`` continues from it to the result of an
+        uninterrupted run.
+    :param config: what identifies the run's settings in checkpoints (see :func:`ea_evorl`).
+    :param on_generation: called as ``on_generation(gen, population, logbook)``.
+    :param tensorboard: a folder for TensorBoard event files of the logbook's statistics
+        (needs the ``tensorboard`` extra).
+    :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals`` (the offspring
+        evaluated), cumulative training ``episodes`` and ``steps``, ``eval_steps`` and the
+        statistics' chapters, as :func:`ea_evorl`'s.
+"""
+
+
+def eaMuPlusLambda(  # DEAP's name: this module is a drop-in
+    population,
+    toolbox,
+    mu: int,
+    lambda_: int,
+    cxpb: float,
+    mutpb: float,
+    ngen: int,
+    stats=None,
+    halloffame=None,
+    verbose: bool = __debug__,
+    *,
+    seed: int | None = None,
+    inheritance: str = "lamarckian",
+    budget: int | None = None,
+    stop_when_solved: bool = False,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_every: int = 1,
+    resume: bool = False,
+    config=None,
+    on_generation=None,
+    tensorboard: str | os.PathLike | None = None,
+):
+    return _mu_lambda(
+        population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame, verbose,
+        comma=False, seed=seed, inheritance=inheritance, budget=budget,
+        stop_when_solved=stop_when_solved, checkpoint=checkpoint,
+        checkpoint_every=checkpoint_every, resume=resume, config=config,
+        on_generation=on_generation, tensorboard=tensorboard,
+    )
+
+
+def eaMuCommaLambda(  # DEAP's name: this module is a drop-in
+    population,
+    toolbox,
+    mu: int,
+    lambda_: int,
+    cxpb: float,
+    mutpb: float,
+    ngen: int,
+    stats=None,
+    halloffame=None,
+    verbose: bool = __debug__,
+    *,
+    seed: int | None = None,
+    inheritance: str = "lamarckian",
+    budget: int | None = None,
+    stop_when_solved: bool = False,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_every: int = 1,
+    resume: bool = False,
+    config=None,
+    on_generation=None,
+    tensorboard: str | os.PathLike | None = None,
+):
+    return _mu_lambda(
+        population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame, verbose,
+        comma=True, seed=seed, inheritance=inheritance, budget=budget,
+        stop_when_solved=stop_when_solved, checkpoint=checkpoint,
+        checkpoint_every=checkpoint_every, resume=resume, config=config,
+        on_generation=on_generation, tensorboard=tensorboard,
+    )
+
+
+eaMuPlusLambda.__doc__ = """The (mu + lambda) Evo-RL loop, shaped like
+    ``deap.algorithms.eaMuPlusLambda``.
+
+    Generation 0 evaluates ``population``. Each later generation breeds ``lambda_`` offspring
+    with ``deap.algorithms.varOr`` (crossover with probability ``cxpb``, else mutation with
+    probability ``mutpb``, else a clone), evaluates *every* offspring (each one trains its
+    learner in its own infancy), and selects the next ``mu`` individuals from parents and
+    offspring with ``toolbox.select``.
+
+    :param population: individuals with ``fitness`` and ``learned`` attributes.
+    :param toolbox: as :func:`ea_evorl`'s (``evaluate``, ``mate``, ``mutate``, ``select``,
+        ``clone``, ``map``; optionally ``evaluate_population``).
+    :param mu: individuals selected for the next generation.
+    :param lambda_: offspring bred per generation.
+    :param cxpb: probability that an offspring is made by crossover.
+    :param mutpb: probability that an offspring is made by mutation (``cxpb + mutpb <= 1``).
+    :param ngen: generations after generation 0.
+    :param stats: a DEAP ``Statistics`` (default :func:`~evorl_deap.default_stats`).
+    :param halloffame: a DEAP ``HallOfFame``, updated with every generation's offspring; pass
+        ``similar=same_agent``.
+    :param verbose: print the logbook's stream.""" + _OPTIONS_DOC
+
+eaMuCommaLambda.__doc__ = """The (mu, lambda) Evo-RL loop, shaped like
+    ``deap.algorithms.eaMuCommaLambda``.
+
+    As :func:`eaMuPlusLambda`, except that the next ``mu`` individuals are selected from the
+    ``lambda_`` offspring only (``lambda_ >= mu``): no parent survives its generation.
+
+    :param population: individuals with ``fitness`` and ``learned`` attributes.
+    :param toolbox: as :func:`ea_evorl`'s.
+    :param mu: individuals selected for the next generation.
+    :param lambda_: offspring bred per generation (at least ``mu``).
+    :param cxpb: probability that an offspring is made by crossover.
+    :param mutpb: probability that an offspring is made by mutation (``cxpb + mutpb <= 1``).
+    :param ngen: generations after generation 0.
+    :param stats: a DEAP ``Statistics`` (default :func:`~evorl_deap.default_stats`).
+    :param halloffame: a DEAP ``HallOfFame``, updated with every generation's offspring.
+    :param verbose: print the logbook's stream.""" + _OPTIONS_DOC
