@@ -112,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help="replace the run in --out")
     run.add_argument("--no-report", action="store_true", help="skip the report")
     run.add_argument("--quiet", action="store_true", help="no progress bar or lines")
+    run.add_argument("--tensorboard", default=None, metavar="DIR",
+                     help="also log each generation's statistics as TensorBoard events in "
+                     "DIR (needs the tensorboard extra)")
     _add_parallel(run, cores)
 
     rep = sub.add_parser("reproduce", help="the paper's grid (Tables 1-2)",
@@ -147,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--episodes", type=int, default=0,
                       help="roll the best agent out for this many episodes")
     show.add_argument("--render", action="store_true", help="render the roll-out in a window")
+    show.add_argument("--video", default=None, metavar="FILE",
+                      help="film the roll-out (--episodes, default 1) into FILE.mp4 or "
+                      "FILE.gif (needs the video extra)")
     return parser
 
 
@@ -169,7 +175,7 @@ def _cmd_run(args) -> int:
     try:
         summary = run_one(config, out, resume=args.resume, force=args.force,
                           workers=args.workers, ray_address=args.ray_address,
-                          progress=not args.quiet)
+                          progress=not args.quiet, tensorboard=args.tensorboard)
     except KeyboardInterrupt:
         print(f"\ninterrupted: {out} is resumable; run the same command with --resume",
               file=sys.stderr)
@@ -263,12 +269,22 @@ def _cmd_show(args) -> int:
         print(render.read_text().rstrip())
     if args.episodes < 0:
         raise UsageError(f"--episodes must be >= 0; got {args.episodes}")
-    if args.episodes:
+    if args.video is not None:
+        if Path(args.video).suffix.lower() not in (".mp4", ".gif"):
+            raise UsageError(f"--video must name a .mp4 or .gif file; got {args.video!r}")
+        result = load_policy(folder).record_video(args.video, max(args.episodes, 1))
+        _print_rollout(result)
+        print(f"video: {result['path']}")
+    elif args.episodes:
         policy = load_policy(folder)
-        result = policy.rollout(args.episodes, render_mode="human" if args.render else None)
-        returns = ", ".join(f"{r:.1f}" for r in result["returns"])
-        print(f"roll-out returns: {returns} (instinct ratio {result['instinct_ratio']:.2f})")
+        _print_rollout(policy.rollout(args.episodes,
+                                      render_mode="human" if args.render else None))
     return 0
+
+
+def _print_rollout(result: dict) -> None:
+    returns = ", ".join(f"{r:.1f}" for r in result["returns"])
+    print(f"roll-out returns: {returns} (instinct ratio {result['instinct_ratio']:.2f})")
 
 
 def _error(exc: BaseException) -> None:

@@ -172,3 +172,33 @@ def test_module_entry_point_help():
     assert done.returncode == 0
     for command in (b"run", b"reproduce", b"report", b"show"):
         assert command in done.stdout
+
+
+@pytest.mark.parametrize("name", ["out.mp4", "out.gif"])
+def test_show_films_the_best_agent(finished_run, tmp_path, capsys, name):
+    pytest.importorskip("moviepy", reason="videos need the video extra")
+    pytest.importorskip("pygame", reason="rendering needs gymnasium[classic-control]")
+    code, out, _ = run_cli(capsys, "show", finished_run, "--video", tmp_path / name)
+    assert code == 0 and f"video: {tmp_path / name}" in out and "roll-out returns:" in out
+    assert (tmp_path / name).stat().st_size > 0
+
+
+def test_show_video_needs_a_film_format(finished_run, tmp_path, capsys):
+    code, _, err = run_cli(capsys, "show", finished_run, "--video", tmp_path / "out.avi")
+    assert code == 2 and "--video must name a .mp4 or .gif file" in err
+    assert not (tmp_path / "out.avi").exists()
+
+
+def test_run_logs_to_tensorboard(tmp_path, capsys):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    code, _, _ = run_cli(capsys, "run", *TINY, "--out", tmp_path / "run", "--no-report",
+                         "--tensorboard", tmp_path / "tb")
+    assert code == 0
+    acc = EventAccumulator(str(tmp_path / "tb"))
+    acc.Reload()
+    rows = fs.read_logbook(tmp_path / "run")
+    assert [e.value for e in acc.Scalars("fitness/max")] == \
+        pytest.approx([r["fitness_max"] for r in rows])
+    assert [e.step for e in acc.Scalars("progress/episodes")] == [r["gen"] for r in rows]

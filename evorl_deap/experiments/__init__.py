@@ -4,9 +4,12 @@
   (``grid.json``, shipped with the package);
 * :func:`run_one` / :func:`run_grid`: run into run folders (resumable, skips finished runs);
 * :func:`write_report`: tables (Markdown + CSV, significance tests) and figures;
-* :func:`load_policy`: a run's best agent as a callable policy that can roll out.
+* :func:`load_policy`: a run's best agent as a callable policy that can roll out, film and
+  ``predict`` as Stable-Baselines3 does; :class:`Agent`: an in-memory individual saved to a
+  folder that ``evorl-deap show`` and ``load_policy`` read.
 """
 
+from evorl_deap.experiments.agent import Agent
 from evorl_deap.experiments.folder import FolderError, find_runs, read_logbook, read_summary
 from evorl_deap.experiments.policy import Policy, load_policy
 from evorl_deap.experiments.report import write_report
@@ -20,6 +23,7 @@ from evorl_deap.experiments.spec import (
 )
 
 __all__ = [
+    "Agent",
     "DEFAULT_BUDGET",
     "FolderError",
     "METHODS",

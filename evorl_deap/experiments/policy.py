@@ -22,7 +22,7 @@ from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.learners import load_state
 
-__all__ = ["Policy", "decision_grid", "load_policy", "run_pset"]
+__all__ = ["Policy", "decision_grid", "load_policy", "read_tree", "run_pset"]
 
 
 def run_pset(config: RunConfig) -> gp.PrimitiveSetTyped:
@@ -33,37 +33,86 @@ def run_pset(config: RunConfig) -> gp.PrimitiveSetTyped:
     return toolbox.pset
 
 
+def read_tree(text: str, pset: gp.PrimitiveSetTyped) -> gp.PrimitiveTree:
+    """A tree from its canonical text (``str(tree)``), checked against ``pset``.
+
+    Every tree this package reads back from a file goes through this one function.
+    """
+    return gp.PrimitiveTree.from_string(text, pset)
+
+
 class Policy:
-    """A run's best agent: ``policy(obs) -> action``.
+    """A run's best agent: ``policy(obs) -> action``, and ``predict`` as Stable-Baselines3's.
 
     :ivar config: the run's :class:`RunConfig`.
     :ivar tree: the instinct's text (``None`` for RL-only).
     :ivar instinct: the compiled instinct (never claims a state for RL-only).
     :ivar learner: the live greedy learner, or ``None`` for EA-only.
+    :ivar learned: the learned state the learner was built from (``None`` without one).
+    :ivar observation_space: the environment's observation space.
+    :ivar action_space: the environment's action space.
     """
 
-    def __init__(self, config: RunConfig, tree: str | None, learned: dict | None):
+    def __init__(self, config: RunConfig, tree: str | None, learned: dict | None, *,
+                 pset: gp.PrimitiveSetTyped | None = None, learner=None):
         self.config = config
         self.tree = tree
+        self.learned = learned
         self.default_action = 0
         if tree is not None:
-            pset = run_pset(config)
+            pset = run_pset(config) if pset is None else pset
             self.pset = pset
-            self.instinct = compile_bt(gp.PrimitiveTree.from_string(tree, pset), pset)
+            self.instinct = compile_bt(read_tree(tree, pset), pset)
             self.default_action = pset.bt_spec.default_action
         else:
             self.pset = None
             self.instinct = SilentInstinct()
         self.learner = None
-        if config.learner is not None and learned is not None:
-            cfg = resolve_learner(config.learner, PRESETS[config.preset].exploration)
-            env = make_env(config.env_id)
-            try:
+        env = make_env(config.env_id)
+        try:
+            self.observation_space = env.observation_space
+            self.action_space = env.action_space
+            if config.learner is not None and learned is not None:
+                cfg = learner if learner is not None else resolve_learner(
+                    config.learner, PRESETS[config.preset].exploration)
                 self.learner = cfg.build(env.observation_space, env.action_space, seed=0,
                                          binning=env.binning, env_id=config.env_id)
-            finally:
-                env.close()
-            self.learner.set_state(learned)
+                self.learner.set_state(learned)
+        finally:
+            env.close()
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Actions for one observation or a batch, in Stable-Baselines3's shape.
+
+        The instinct decides where it claims the state, the learner elsewhere (greedy if
+        ``deterministic``, else exploring as in infancy); EA-only agents take the default
+        action there. ``state`` and ``episode_start`` exist for SB3's signature: the agent has
+        no recurrent state, so ``state`` is returned as given.
+
+        :param observation: one observation of :attr:`observation_space`, or a batch of them
+            (one more leading axis).
+        :returns: ``(actions, state)``: an int64 array of shape ``()`` for one observation,
+            ``(n,)`` for a batch of ``n``.
+        """
+        obs = np.asarray(observation)
+        single_ndim = max(len(self.observation_space.shape or ()), 0)
+        if obs.ndim not in (single_ndim, single_ndim + 1):
+            raise ValueError(
+                f"observation must have shape {self.observation_space.shape} or (n, "
+                f"*{self.observation_space.shape}); got {obs.shape}"
+            )
+        batch = obs.reshape((1, *obs.shape)) if obs.ndim == single_ndim else obs
+        actions = np.empty(len(batch), dtype=np.int64)
+        for i, row in enumerate(batch):
+            claim = self.instinct(row)
+            if claim is not None:
+                actions[i] = int(claim)
+            elif self.learner is None:
+                actions[i] = self.default_action
+            else:
+                actions[i] = int(self.learner.act(row, explore=not deterministic))
+        return (actions.reshape(()) if obs.ndim == single_ndim else actions), state
 
     def decide(self, obs: Any) -> tuple[int, bool]:
         """``(action, by_instinct)`` for one observation."""
@@ -112,6 +161,73 @@ class Policy:
             env.close()
         return {"returns": returns, "instinct_ratio": by_instinct / max(steps, 1),
                 "frames": frames}
+
+    def record_video(self, path: str | Path, episodes: int = 1, seed: int | None = 0) -> dict:
+        """Film ``episodes`` episodes of the true-reward environment into ``path``.
+
+        Recorded through gymnasium's ``RecordVideo`` (needs the ``video`` extra: moviepy);
+        ``.mp4`` is written as recorded, ``.gif`` converted from it.
+
+        :returns: the roll-out's ``{"returns": [...], "instinct_ratio": float, "path": str}``.
+        """
+        import shutil
+        import tempfile
+
+        from gymnasium.wrappers import RecordVideo
+
+        path = Path(path)
+        if path.suffix.lower() not in (".mp4", ".gif"):
+            raise ValueError(f"video path must end in .mp4 or .gif; got {str(path)!r}")
+        if int(episodes) != episodes or episodes < 1:
+            raise ValueError(f"episodes must be an integer >= 1; got {episodes!r}")
+        try:
+            import moviepy  # noqa: F401  (RecordVideo's writer)
+        except ImportError as exc:
+            raise ImportError("a video needs moviepy: pip install 'evorl-deap[video]'") from exc
+        with tempfile.TemporaryDirectory() as tmp:
+            frames = Path(tmp) / "episodes"
+            env = RecordVideo(make_env(self.config.env_id, render_mode="rgb_array"), frames,
+                              episode_trigger=lambda _: True, name_prefix="episode",
+                              disable_logger=True)
+            try:
+                result = self._play(env, int(episodes), seed)
+            finally:
+                env.close()
+            clips = sorted(frames.glob("episode-episode-*.mp4"),
+                           key=lambda f: int(f.stem.rsplit("-", 1)[1]))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if len(clips) == 1 and path.suffix.lower() == ".mp4":
+                shutil.move(str(clips[0]), path)
+            else:
+                from moviepy import VideoFileClip, concatenate_videoclips
+
+                parts = [VideoFileClip(str(c)) for c in clips]
+                video = concatenate_videoclips(parts)
+                try:
+                    if path.suffix.lower() == ".gif":
+                        video.write_gif(str(path), logger=None)
+                    else:
+                        video.write_videofile(str(path), logger=None)
+                finally:
+                    for part in parts:
+                        part.close()
+        return {**result, "path": str(path)}
+
+    def _play(self, env, episodes: int, seed: int | None) -> dict:
+        returns = []
+        steps = by_instinct = 0
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=None if seed is None else seed + ep)
+            total, done = 0.0, False
+            while not done:
+                action, claimed = self.decide(obs)
+                obs, reward, terminated, truncated, _ = env.step(action)
+                total += float(reward)
+                steps += 1
+                by_instinct += claimed
+                done = terminated or truncated
+            returns.append(total)
+        return {"returns": returns, "instinct_ratio": by_instinct / max(steps, 1)}
 
 
 def load_policy(folder: str | Path) -> Policy:

@@ -24,6 +24,7 @@ from typing import Any
 import gymnasium as gym
 
 from evorl_deap.evolution import PRESETS, evolve, make_toolbox, rl_only
+from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.learners import save_state
@@ -140,7 +141,7 @@ def _resolved(config: RunConfig, toolbox=None) -> dict[str, Any]:
 
 
 def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, workers: int,
-            ray_address: str | None):
+            ray_address: str | None, tensorboard=None):
     with _sigint_ignored():
         toolbox = make_toolbox(
             config.env_id, learner=config.learner, rewardless=config.rewardless,
@@ -156,7 +157,7 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
         pop, logbook, hof = evolve(
             toolbox, ngen=config.ngen, budget=config.budget, verbose=False,
             checkpoint=folder / fs.CHECKPOINT, resume=resume,
-            on_generation=progress.on_generation,
+            on_generation=progress.on_generation, tensorboard=tensorboard,
         )
     best = hof[0]
     (folder / fs.TREE).write_text(str(best) + "\n")
@@ -175,15 +176,28 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
     }
 
 
-def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress):
+def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress, tensorboard=None):
     fs.write_json(folder / fs.CONFIG, _resolved(config))
     eval_every = min(config.generation_cost, config.budget)
-    state, logbook = rl_only(
-        config.env_id, config.learner, config.budget, config.rewardless, config.seed,
-        eval_every=eval_every, eval_episodes=config.eval_episodes,
-        exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
-        resume=resume, on_eval=progress.on_eval,
-    )
+    on_eval = progress.on_eval
+    board = None
+    if tensorboard is not None:
+        board = TensorBoardLog(tensorboard)
+
+        def on_eval(point, logbook):
+            board(point, None, logbook)
+            progress.on_eval(point, logbook)
+
+    try:
+        state, logbook = rl_only(
+            config.env_id, config.learner, config.budget, config.rewardless, config.seed,
+            eval_every=eval_every, eval_episodes=config.eval_episodes,
+            exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
+            resume=resume, on_eval=on_eval,
+        )
+    finally:
+        if board is not None:
+            board.close()
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
     return logbook, {"best_fitness": float(last), "best_tree": None,
@@ -199,6 +213,7 @@ def run_one(
     workers: int = 1,
     ray_address: str | None = None,
     progress: bool = True,
+    tensorboard: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` into ``folder`` and return its summary (also ``summary.json``).
 
@@ -207,6 +222,8 @@ def run_one(
     :param workers: processes for the generation's evaluations (1: serial).
     :param ray_address: evaluate on this Ray cluster instead (``"local"``: start one here).
     :param progress: draw a progress bar and print one line per generation.
+    :param tensorboard: also write each generation's statistics as TensorBoard events into
+        this folder (per evaluation point for RL-only; needs the ``tensorboard`` extra).
     :raises FolderError: if ``folder`` holds another run, or this one without ``resume``.
     :raises KeyboardInterrupt: after the checkpoint is written, on Ctrl-C.
     """
@@ -218,9 +235,10 @@ def run_one(
     start = time.perf_counter()
     try:
         if config.family == "rl":
-            logbook, best = _rl(config, folder, state == "resume", bar)
+            logbook, best = _rl(config, folder, state == "resume", bar, tensorboard)
         else:
-            logbook, best = _evolve(config, folder, state == "resume", bar, workers, ray_address)
+            logbook, best = _evolve(config, folder, state == "resume", bar, workers, ray_address,
+                                    tensorboard)
     finally:
         bar.close()
     fs.write_logbook(folder, logbook)

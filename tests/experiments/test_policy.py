@@ -87,3 +87,50 @@ def test_decision_grid_matches_scalar_ticks(eq_run):
             obs[2], obs[3] = xs[i], ys[j]
             claim = policy.instinct(obs)
             assert decision[j, i] == (-1 if claim is None else claim)
+
+
+def test_predict_has_stable_baselines3s_shape(eq_run):
+    policy = load_policy(eq_run)
+    env = make_env("CartPole-v0")
+    obs, _ = env.reset(seed=1)
+    batch = [obs]
+    for _ in range(7):
+        obs, *_ = env.step(policy(obs))
+        batch.append(obs)
+    env.close()
+    batch = np.stack(batch)
+    one, state = policy.predict(batch[0])
+    assert one.shape == () and one.dtype == np.int64 and state is None
+    actions, state = policy.predict(batch, state="kept", episode_start=np.zeros(8, bool))
+    assert actions.shape == (8,) and state == "kept"
+    assert actions.tolist() == [policy(o) for o in batch]
+
+
+def test_predict_refuses_a_wrong_shape(eq_run):
+    with pytest.raises(ValueError, match=r"observation must have shape \(4,\) .* got \(2, 2, 4\)"):
+        load_policy(eq_run).predict(np.zeros((2, 2, 4)))
+
+
+def test_stable_baselines3_evaluate_policy_runs_on_a_loaded_policy(eq_run):
+    evaluation = pytest.importorskip("stable_baselines3.common.evaluation")
+    policy = load_policy(eq_run)
+    rewards, lengths = evaluation.evaluate_policy(
+        policy, make_env("CartPole-v0"), n_eval_episodes=3, return_episode_rewards=True,
+        warn=False)
+    assert len(rewards) == 3 and rewards == [float(n) for n in lengths]  # CartPole: 1 per step
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_record_video_writes_a_film(eq_run, tmp_path, suffix):
+    pytest.importorskip("moviepy", reason="videos need the video extra")
+    pytest.importorskip("pygame", reason="rendering needs gymnasium[classic-control]")
+    policy = load_policy(eq_run)
+    result = policy.record_video(tmp_path / f"out{suffix}", episodes=2, seed=4)
+    assert result["returns"] == policy.rollout(2, seed=4)["returns"]
+    head = (tmp_path / f"out{suffix}").read_bytes()[:12]
+    assert head[:6] == b"GIF89a" if suffix == ".gif" else head[4:8] == b"ftyp"
+
+
+def test_record_video_refuses_other_formats(eq_run, tmp_path):
+    with pytest.raises(ValueError, match=r"must end in \.mp4 or \.gif; got .*out\.avi"):
+        load_policy(eq_run).record_video(tmp_path / "out.avi")
