@@ -4,13 +4,17 @@ Behaviour trees evolved by genetic programming are an agent's *instinct*; a rein
 learner trained during each fitness evaluation (the agent's *infancy*) decides wherever the
 instinct is silent, and children inherit the average of their parents' learned weights.
 
-The names below are the public surface (DESIGN.md); subpackages hold the rest:
-``evorl_deap.bt`` (behaviour trees), ``evorl_deap.envs`` (rewardless and batched
-environments), ``evorl_deap.learners`` and ``evorl_deap.evolution``.
+The names below are the public surface; subpackages hold the rest: ``evorl_deap.bt``
+(behaviour trees), ``evorl_deap.envs`` (rewardless and batched environments),
+``evorl_deap.learners``, ``evorl_deap.evolution``, ``evorl_deap.algorithms`` (DEAP's
+algorithms with Evo-RL's guarantees) and ``evorl_deap.experiments`` (run folders, reports,
+saved agents).
 """
 
+#: The package version.
 __version__ = "0.1.0.dev0"
 
+from evorl_deap import algorithms  # noqa: E402
 from evorl_deap.bt import (  # noqa: E402
     BTSpec,
     Instinct,
@@ -73,6 +77,7 @@ __all__ = [
     "RewardlessVectorEnv",
     "Status",
     "__version__",
+    "algorithms",
     "compile_bt",
     "count_dead",
     "cx_bt",

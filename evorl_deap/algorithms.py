@@ -155,7 +155,7 @@ eaMuPlusLambda.__doc__ = """The (mu + lambda) Evo-RL loop, shaped like
     :param toolbox: as :func:`ea_evorl`'s (``evaluate``, ``mate``, ``mutate``, ``select``,
         ``clone``, ``map``; optionally ``evaluate_population``).
     :param mu: individuals selected for the next generation.
-    :param lambda_: offspring bred per generation.
+    :param lambda\\_: offspring bred per generation.
     :param cxpb: probability that an offspring is made by crossover.
     :param mutpb: probability that an offspring is made by mutation (``cxpb + mutpb <= 1``).
     :param ngen: generations after generation 0.
@@ -173,7 +173,7 @@ eaMuCommaLambda.__doc__ = """The (mu, lambda) Evo-RL loop, shaped like
     :param population: individuals with ``fitness`` and ``learned`` attributes.
     :param toolbox: as :func:`ea_evorl`'s.
     :param mu: individuals selected for the next generation.
-    :param lambda_: offspring bred per generation (at least ``mu``).
+    :param lambda\\_: offspring bred per generation (at least ``mu``).
     :param cxpb: probability that an offspring is made by crossover.
     :param mutpb: probability that an offspring is made by mutation (``cxpb + mutpb <= 1``).
     :param ngen: generations after generation 0.

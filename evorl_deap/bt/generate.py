@@ -243,9 +243,9 @@ def gen_bt(pset: gp.PrimitiveSetTyped, min_: int, max_: int, type_: Any = None) 
     condition and one action or ``learn``.
 
     :param pset: a set made by :func:`make_pset`.
-    :param min_: minimum height (root alone is height 0).
-    :param max_: maximum height, ``>= min_``.
-    :param type_: the root type; ``None`` for the pset's return type.
+    :param min\\_: minimum height (root alone is height 0).
+    :param max\\_: maximum height, ``>= min_``.
+    :param type\\_: the root type; ``None`` for the pset's return type.
     :returns: the prefix list of nodes (wrap it in ``gp.PrimitiveTree`` or a creator class).
     """
     parts = _Parts(pset)

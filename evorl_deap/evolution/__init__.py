@@ -2,13 +2,23 @@
 
 from evorl_deap.evolution.baselines import SilentInstinct, ea_only, rl_only
 from evorl_deap.evolution.batched import BATCHED_ENV_IDS, PopulationInstinct, evaluate_population
+from evorl_deap.evolution.carry import LearnedStateLost
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, make_map
 from evorl_deap.evolution.seeding import derive_seed
-from evorl_deap.evolution.toolbox import PRESETS, Preset, Settings, evolve, make_toolbox
+from evorl_deap.evolution.tensorboard_log import TensorBoardLog
+from evorl_deap.evolution.toolbox import (
+    PRESETS,
+    EvoRLFitness,
+    EvoRLIndividual,
+    Preset,
+    Settings,
+    evolve,
+    make_toolbox,
+)
 
 __all__ = [
     "BATCHED_ENV_IDS",
@@ -18,13 +28,17 @@ __all__ = [
     "CheckpointError",
     "EvaluationError",
     "EvaluationResult",
+    "EvoRLFitness",
+    "EvoRLIndividual",
     "INHERITANCE",
+    "LearnedStateLost",
     "PRESETS",
     "Preset",
     "ProcessMap",
     "RayMap",
     "Settings",
     "SilentInstinct",
+    "TensorBoardLog",
     "default_stats",
     "derive_seed",
     "ea_evorl",

@@ -71,6 +71,8 @@ class Preset:
     max_size: int = 48
 
 
+#: The presets by name: ``"paper"`` (the paper's Section 5 protocol) and ``"default"`` (ours:
+#: ``exploration="age"``, ``merge="visits"``).
 PRESETS: dict[str, Preset] = {
     "paper": Preset(),
     "default": Preset(exploration="age", merge="visits"),

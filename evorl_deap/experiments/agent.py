@@ -25,9 +25,10 @@ __all__ = ["Agent"]
 class Agent(Policy):
     """A policy that can be saved: ``Agent.from_individual(ind, toolbox).save(folder)``.
 
+    The other parameters are :class:`~evorl_deap.experiments.Policy`'s.
+
     :param fitness: the agent's fitness (``None``: unknown).
     :param stats: its last evaluation's statistics.
-    Other parameters as :class:`~evorl_deap.experiments.Policy`'s.
     """
 
     def __init__(self, config: RunConfig, tree: str | None, learned: dict | None, *,
