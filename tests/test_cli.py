@@ -140,6 +140,15 @@ def test_reproduce_skips_finished_runs(tmp_path, capsys):
     assert "reproduce: 0 run, 4 skipped as finished" in out
     assert (tmp_path / "grid" / runs[0] / fs.SUMMARY).stat().st_mtime_ns == stamp
     assert (tmp_path / "grid" / "report" / "significance.csv").exists()
+    # the README's `evorl-deap report runs/reproduce/* --out report`: the glob names report/
+    code, out, err = run_cli(capsys, "report", *sorted((tmp_path / "grid").iterdir()),
+                             "--out", tmp_path / "again")
+    assert code == 0, err
+    assert (tmp_path / "again" / "table1.csv").read_text() == \
+        (tmp_path / "grid" / "report" / "table1.csv").read_text()
+    code, _, err = run_cli(capsys, "report", tmp_path / "grid" / "report", "--out",
+                           tmp_path / "none")
+    assert code == 2 and "only reports" in err
 
 
 def test_ctrl_c_leaves_a_resumable_run(tmp_path):

@@ -2,15 +2,13 @@
 
 Convergence curves with SEM bands per rewardless level (the paper's Figure 5), EA-only curves
 (Figure 6), the instinct ratio against the rewardless share (Figure 7), the rewardless mask
-(Figure 4), the best agent's tree (text, and a PNG where Graphviz's ``dot`` is on PATH), and a
-figure the paper lacks: where the best instinct claims which action and where it leaves the
-decision to the learner, over two state dimensions, drawn on top of the rewardless mask.
+(Figure 4), and a figure the paper lacks: where the best instinct claims which action and where
+it leaves the decision to the learner, over two state dimensions, drawn on top of the
+rewardless mask. The best agent's tree is drawn by :func:`evorl_deap.render`.
 """
 
 from __future__ import annotations
 
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,6 @@ __all__ = [
     "plot_ea_only",
     "plot_instinct_ratio",
     "plot_mask",
-    "render_tree_png",
 ]
 
 #: The two observation dimensions drawn per env family, with their names.
@@ -65,6 +62,13 @@ def _threshold(ax, cells: list[Cell]) -> None:
         ax.axhline(threshold, color="red", linewidth=1.0, linestyle="--", label="threshold")
 
 
+def _suptitle(fig, text: str) -> None:
+    """A figure title wrapped to the figure's width, so a one-panel figure does not cut it."""
+    import textwrap
+
+    fig.suptitle(textwrap.fill(text, width=max(24, int(fig.get_figwidth() * 8))))
+
+
 def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     return path
@@ -86,7 +90,7 @@ def plot_convergence(cells: dict[tuple, Cell], preset: str, env_id: str, path: P
         ax.set_xlabel("training episodes")
         ax.set_ylabel("best return (true reward)")
         ax.legend(title="rewardless", fontsize=7, title_fontsize=7)
-    fig.suptitle(f"Convergence, mean ± SEM over trials (preset {preset})")
+    _suptitle(fig, f"Convergence, mean ± SEM over trials (preset {preset})")
     return _save(fig, path)
 
 
@@ -103,7 +107,7 @@ def plot_ea_only(cells: dict[tuple, Cell], preset: str, path: Path) -> Path | No
         ax.set_xlabel("evaluations (training episodes)")
         ax.set_ylabel("best return")
         ax.legend(fontsize=7)
-    fig.suptitle(f"EA-only, mean ± SEM over trials (preset {preset})")
+    _suptitle(fig, f"EA-only, mean ± SEM over trials (preset {preset})")
     return _save(fig, path)
 
 
@@ -130,7 +134,7 @@ def plot_instinct_ratio(cells: dict[tuple, Cell], preset: str, path: Path) -> Pa
         ax.set_ylabel("share of maturity steps by the instinct")
         ax.set_ylim(-0.02, 1.02)
         ax.legend(fontsize=7)
-    fig.suptitle(f"Instinct ratio vs rewardless share (preset {preset})")
+    _suptitle(fig, f"Instinct ratio vs rewardless share (preset {preset})")
     return _save(fig, path)
 
 
@@ -209,14 +213,3 @@ def plot_coverage(policy, path: Path, resolution: int = 80) -> Path:
                  f"rewardless and {share_out:.0%} of rewarded points in this slice",
                  fontsize=9)
     return _save(fig, path)
-
-
-def render_tree_png(dot_source: str, path: Path) -> Path | None:
-    """Render DOT source to PNG with Graphviz's ``dot``; ``None`` where it is not on PATH."""
-    exe = shutil.which("dot")
-    if exe is None:
-        return None
-    subprocess.run([exe, "-Tpng", "-o", str(path)], input=dot_source.encode(), check=True,
-                   capture_output=True, timeout=60)
-    return path
-

@@ -217,7 +217,11 @@ def prepare_folder(folder: str | os.PathLike, config: RunConfig, *, resume: bool
 def find_runs(paths: list[str | os.PathLike]) -> list[Path]:
     """Run folders at or below ``paths`` (folders holding a ``config.json``), sorted.
 
-    :raises FolderError: for a path that does not exist or holds no run folder.
+    A report folder among ``paths`` (one holding a ``report.md``, as ``reproduce`` writes
+    beside its runs, so ``runs/reproduce/*`` names it) is passed over.
+
+    :raises FolderError: for a path that does not exist or holds no run folder, or if no
+        path holds one.
     """
     found: set[Path] = set()
     for p in paths:
@@ -226,7 +230,11 @@ def find_runs(paths: list[str | os.PathLike]) -> list[Path]:
             raise FolderError(f"no such run folder: {p}")
         hits = [p] if (p / CONFIG).exists() else [c.parent for c in p.rglob(CONFIG)]
         hits = [h for h in hits if h.parent.name != "report"]
+        if not hits and (p / "report.md").exists():
+            continue
         if not hits:
             raise FolderError(f"{p} holds no run folder (no {CONFIG} at or below it)")
         found.update(hits)
+    if not found:
+        raise FolderError(f"no run folder in {', '.join(str(p) for p in paths)} (only reports)")
     return sorted(found)

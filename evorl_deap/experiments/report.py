@@ -3,7 +3,7 @@
 The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``significance.md/.csv``, the
 figures (``convergence_<preset>_<env>.png``, ``ea_only_<preset>.png``,
 ``instinct_ratio_<preset>.png``, ``mask_<env>.png``, ``coverage_<env>.png``,
-``tree_<env>.txt`` and, with Graphviz, ``tree_<env>.png``) and ``report.md``, which states the
+``tree_<env>.txt`` and ``tree_<env>.png``) and ``report.md``, which states the
 scale (budget, trials, sizes) the numbers come from and links everything.
 """
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from evorl_deap.bt import render as render_tree
 from evorl_deap.experiments import figures
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.policy import load_policy
@@ -106,8 +107,8 @@ def write_report(paths: list[str | Path], out: str | Path,
         tree_txt.write_text(f"# {show.config.name}: final best {show.summary['final_best']:.2f}"
                             f"\n{show.summary['best_tree']}\n\n{render}")
         written[tree_txt.name] = tree_txt
-        png = figures.render_tree_png((show.folder / fs.TREE_DOT).read_text(),
-                                      out / f"tree_{_safe(env_id)}.png")
+        png = out / f"tree_{_safe(env_id)}.png"
+        png.write_bytes(render_tree(policy.tree, policy.pset, fmt="png"))
         add(f"Best tree of {show.config.name}", png)
         trees.append(f"**{env_id}** ({METHOD_LABELS[show.config.method]}, "
                      f"{show.config.rewardless:.0%} rewardless, seed {show.config.seed}): "

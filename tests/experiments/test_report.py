@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import math
-import shutil
 
 import numpy as np
 import pytest
@@ -34,9 +33,7 @@ def test_every_file_is_written_and_pngs_decode(report):
                 "significance.csv", "significance_display.csv", "report.md",
                 "convergence_default_CartPole-v0.png", "ea_only_default.png",
                 "instinct_ratio_default.png", "mask_CartPole-v0.png",
-                "coverage_CartPole-v0.png", "tree_CartPole-v0.txt"}
-    if shutil.which("dot"):
-        expected.add("tree_CartPole-v0.png")
+                "coverage_CartPole-v0.png", "tree_CartPole-v0.txt", "tree_CartPole-v0.png"}
     assert set(written) == expected
     for name in expected:
         assert (out / name).stat().st_size > 0
@@ -116,3 +113,13 @@ def test_report_without_finished_runs_is_an_error(tmp_path):
     fs.write_json(tmp_path / fs.CONFIG, {"run": RunConfig().to_dict()})
     with pytest.raises(fs.FolderError, match="has finished"):
         write_report([tmp_path], tmp_path / "report")
+
+
+def test_a_one_panel_figure_keeps_its_whole_title(two_cell_runs, tmp_path):
+    run = two_cell_runs / "CartPole-v0-eq-r00-default-s0"
+    written = write_report([run], tmp_path)
+    pixels = image.imread(written["convergence_default_CartPole-v0.png"])
+    ink = pixels[..., :3].mean(axis=2) < 0.5  # dark pixels: text and lines
+    title = ink[: pixels.shape[0] // 8]  # the title band above the panel
+    assert title.any()
+    assert not title[:, :3].any() and not title[:, -3:].any()  # no letter cut at an edge
