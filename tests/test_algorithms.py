@@ -172,3 +172,23 @@ def test_stock_easimple_over_a_plain_pool_map_warns_once(toolbox_factory):
     assert "make_toolbox(..., workers=N)" in text and "evorl_deap.algorithms" in text
     assert all(ind.learned is None for ind in pop)  # lost, but said so
 
+
+
+@pytest.mark.parametrize("algorithm", ["ea_evorl", "eaMuPlusLambda"])
+def test_ours_keep_the_state_over_a_plain_pool_map(toolbox_factory, algorithm):
+    def go(tb):
+        if algorithm == "ea_evorl":
+            random.seed(0)
+            return algorithms.ea_evorl(tb.population(n=6), tb, 0.5, 0.2, 2, verbose=False,
+                                       seed=11)
+        return run(tb, algorithm)
+
+    s_pop, s_log = go(toolbox_factory(batched=False))
+    tb = toolbox_factory(batched=False)
+    with mp.get_context("fork").Pool(2) as pool:
+        tb.register("map", pool.map)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", LearnedStateLost)
+            p_pop, p_log = go(tb)
+    assert p_log == s_log
+    same_populations(s_pop, p_pop)
