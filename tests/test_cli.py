@@ -34,7 +34,7 @@ def finished_run(tmp_path_factory):
 def test_run_writes_folder_and_report(finished_run):
     names = {p.name for p in finished_run.iterdir()}
     assert {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.TREE,
-            fs.LEARNED, "report"} <= names
+            fs.TREE_PNG, fs.LEARNED, "report"} <= names
     summary = json.loads((finished_run / fs.SUMMARY).read_text())
     assert (summary["env_id"], summary["method"], summary["rewardless"]) == \
         ("CartPole-v0", "eq", 0.3)

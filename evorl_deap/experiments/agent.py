@@ -2,10 +2,10 @@
 
 :class:`Agent` is a :class:`~evorl_deap.experiments.Policy` made from an individual and the
 toolbox that evaluated it. :meth:`Agent.save` writes the files a run folder keeps of its best
-agent (``config.json``, ``summary.json``, ``best_tree.txt`` and its renderings,
-``best_learned.npz``; plain files, no pickle; its "episodes" are the lineage's training
-episodes), so ``evorl-deap show FOLDER``,
-:func:`~evorl_deap.experiments.load_policy` and :meth:`Agent.load` all read it back.
+agent (``config.json``, ``summary.json``, ``best_tree.txt`` with its text, DOT and PNG
+renderings, ``best_learned.npz``: plain files, no pickle), so ``evorl-deap show FOLDER``,
+:func:`~evorl_deap.experiments.load_policy` and :meth:`Agent.load` all read it back. In its
+summary, "episodes" are the training episodes of the agent's lineage.
 """
 
 from __future__ import annotations
@@ -96,8 +96,8 @@ class Agent(Policy):
                                  f"another folder")
         folder.mkdir(parents=True, exist_ok=True)
         learned_file = folder / fs.LEARNED
-        if learned_file.exists():
-            learned_file.unlink()
+        for stale in (learned_file, folder / fs.TREE_PNG):
+            stale.unlink(missing_ok=True)
         from evorl_deap import __version__
 
         fs.write_json(folder / fs.CONFIG, {
@@ -108,6 +108,7 @@ class Agent(Policy):
             (folder / fs.TREE).write_text(self.tree + "\n")
             (folder / fs.TREE_RENDER).write_text(render(self.tree, self.pset) + "\n")
             (folder / fs.TREE_DOT).write_text(render(self.tree, self.pset, fmt="dot") + "\n")
+            fs.write_tree_picture(folder, self.tree, self.pset)
         if self.learned is not None:
             save_state(learned_file, self.learned)
         stats, fitness = self.stats, self.fitness

@@ -3,7 +3,8 @@
 One folder per run holds plain files a person can read and a program can load without
 unpickling code: ``config.json`` (the resolved configuration), ``logbook.csv`` and
 ``logbook.jsonl`` (one row per generation), ``best_tree.txt`` (the best instinct's canonical
-text) with ``best_tree_render.txt`` (indented) and ``best_tree.dot``, ``best_learned.npz``
+text) with ``best_tree_render.txt`` (indented), ``best_tree.dot`` and ``best_tree.png`` (where
+matplotlib is installed), ``best_learned.npz``
 (its learned state, :func:`evorl_deap.save_state`), ``summary.json`` (written last: a folder
 with a summary is a finished run) and ``checkpoint.pkl`` (for ``--resume`` only).
 """
@@ -49,10 +50,11 @@ CHECKPOINT = "checkpoint.pkl"
 TREE = "best_tree.txt"
 TREE_RENDER = "best_tree_render.txt"
 TREE_DOT = "best_tree.dot"
+TREE_PNG = "best_tree.png"
 LEARNED = "best_learned.npz"
 #: Files a run writes; ``--force`` removes exactly these before a new run.
 RUN_FILES = (CONFIG, SUMMARY, LOGBOOK_CSV, LOGBOOK_JSONL, CHECKPOINT, TREE, TREE_RENDER,
-             TREE_DOT, "best_tree.png", LEARNED)
+             TREE_DOT, TREE_PNG, LEARNED)
 
 
 class FolderError(ValueError):
@@ -70,6 +72,19 @@ def _plain(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def write_tree_picture(folder: str | os.PathLike, tree, pset) -> Path | None:
+    """Write ``best_tree.png`` (drawn with matplotlib); ``None`` without matplotlib."""
+    from evorl_deap.bt import render
+
+    try:
+        data = render(tree, pset, fmt="png")
+    except ImportError:
+        return None
+    path = Path(folder) / TREE_PNG
+    path.write_bytes(data)
+    return path
 
 
 def write_json(path: str | os.PathLike, data: Any) -> None:

@@ -165,6 +165,7 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
 
     (folder / fs.TREE_RENDER).write_text(render(best, toolbox.pset) + "\n")
     (folder / fs.TREE_DOT).write_text(render(best, toolbox.pset, fmt="dot") + "\n")
+    fs.write_tree_picture(folder, best, toolbox.pset)
     if best.learned is not None:
         save_state(folder / fs.LEARNED, best.learned)
     stats = dict(best.stats or {})

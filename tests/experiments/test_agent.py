@@ -55,6 +55,7 @@ def test_save_and_load_give_the_same_agent(evolved, tmp_path, learner):
     np.testing.assert_array_equal(loaded.predict(obs)[0], agent.predict(obs)[0])
     np.testing.assert_array_equal(load_policy(tmp_path / "agent").predict(obs)[0],
                                   agent.predict(obs)[0])
+    assert (tmp_path / "agent" / fs.TREE_PNG).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     if learner is None:
         assert loaded.learner is None and not (tmp_path / "agent" / fs.LEARNED).exists()
     else:

@@ -14,7 +14,7 @@ from evorl_deap.learners import load_state
 from .conftest import tiny
 
 EVO_FILES = {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.TREE,
-             fs.TREE_RENDER, fs.TREE_DOT, fs.LEARNED}
+             fs.TREE_RENDER, fs.TREE_DOT, fs.TREE_PNG, fs.LEARNED}
 
 
 @pytest.mark.parametrize("method, files", [
