@@ -29,6 +29,7 @@ from evorl_deap.evolution.checkpoint import (
 from evorl_deap.evolution.evaluate import Newborn, evaluate_job
 from evorl_deap.evolution.parallel import WorkerError
 from evorl_deap.evolution.seeding import derive_seed
+from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 
 __all__ = ["ea_evorl", "default_stats", "same_agent", "INHERITANCE"]
 
@@ -195,6 +196,26 @@ def _worker_died(exc: WorkerError, last, checkpoint) -> WorkerError:
     return WorkerError(f"generation {gen} stopped: {exc}; {kept}")
 
 
+def _price(logbook: tools.Logbook, n_offspring: int) -> int:
+    """Training episodes the next generation will cost: the last generation's cost per
+    evaluation times ``n_offspring`` (read from the logbook, so a resumed run prices alike)."""
+    last = logbook[-1]
+    spent = last["episodes"] - (logbook[-2]["episodes"] if len(logbook) > 1 else 0)
+    return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
+
+
+def _chain(first, then):
+    """One ``on_generation`` hook that calls ``first`` and then ``then`` (if any)."""
+    if then is None:
+        return first
+
+    def both(gen, population, logbook):
+        first(gen, population, logbook)
+        then(gen, population, logbook)
+
+    return both
+
+
 def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every):
     if not population:
         raise ValueError("population must hold at least one individual; got an empty one")
@@ -234,6 +255,7 @@ def ea_evorl(
     trust_checkpoint: bool = False,
     config=None,
     on_generation=None,
+    tensorboard: str | os.PathLike | None = None,
 ):
     """The Evo-RL loop, shaped like ``deap.algorithms.eaSimple``.
 
@@ -273,18 +295,79 @@ def ea_evorl(
         own arguments and ``toolbox.evaluate``); stored in and checked against checkpoints.
     :param on_generation: called as ``on_generation(gen, population, logbook)`` after each
         generation (progress bars, early plots).
+    :param tensorboard: a folder for TensorBoard event files of every generation's statistics
+        (needs the ``tensorboard`` extra), beside whatever ``on_generation`` writes.
     :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals``, cumulative
         training ``episodes`` and ``steps``, ``eval_steps`` and the statistics' chapters.
     """
     _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every)
+
+    def breed(population):
+        offspring = toolbox.select(population, len(population))
+        offspring = _vary(offspring, toolbox, cxpb, mutpb)
+        if elitism:
+            offspring[:elitism] = [toolbox.clone(ind)
+                                   for ind in tools.selBest(population, elitism)]
+        return offspring
+
+    return run_generations(
+        population, toolbox, ngen, breed, len(population),
+        identity=(len(population), cxpb, mutpb, seed, inheritance, elitism), config=config,
+        stats=stats, halloffame=halloffame, verbose=verbose, seed=seed,
+        inheritance=inheritance, budget=budget, stop_when_solved=stop_when_solved,
+        checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume,
+        trust_checkpoint=trust_checkpoint, on_generation=on_generation, tensorboard=tensorboard,
+    )
+
+
+def run_generations(
+    population,
+    toolbox,
+    ngen: int,
+    breed,
+    n_offspring: int,
+    *,
+    identity: tuple = (),
+    config=None,
+    stats=None,
+    halloffame=None,
+    verbose: bool = False,
+    seed: int | None = None,
+    inheritance: str = "lamarckian",
+    budget: int | None = None,
+    stop_when_solved: bool = False,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_every: int = 1,
+    resume: bool = False,
+    trust_checkpoint: bool = False,
+    on_generation=None,
+    tensorboard: str | os.PathLike | None = None,
+    survive=None,
+):
+    """The generation loop that :func:`ea_evorl` and :mod:`evorl_deap.algorithms` share.
+
+    Everything but the breeding is here: generation 0, evaluation through ``toolbox.map``
+    with the learned state carried back, the budget, the hall of fame, the logbook,
+    checkpoints and resuming. The callers check their own breeding arguments.
+
+    :param breed: ``breed(population) -> offspring``, a list of ``n_offspring`` new
+        individuals; every one of them is evaluated (each is newborn).
+    :param n_offspring: how many individuals ``breed`` returns (prices a generation for the
+        budget before it is bred).
+    :param identity: the caller's settings that a checkpoint must match (with ``config``,
+        or ``toolbox.evaluate`` when ``config`` is ``None``).
+    :param tensorboard: a folder for TensorBoard event files of every generation's row.
+    :param survive: ``survive(population, offspring) -> next population`` (default: the
+        offspring replace the population).
+    :returns: ``(population, logbook)`` as :func:`ea_evorl`.
+    """
+    _check_args(population, 0.0, 0.0, ngen, inheritance, 0, budget, checkpoint_every)
     if stats is None:
         stats = default_stats()
     _check_sendable(toolbox)
-    digest = fingerprint((
-        len(population), cxpb, mutpb, seed, inheritance, elitism,
+    digest = fingerprint(tuple(identity) + (
         _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
     ))
-
     logbook = tools.Logbook()
     _set_headers(logbook, stats)
     start_gen = 0
@@ -329,6 +412,9 @@ def ea_evorl(
         return any((getattr(ind, "stats", None) or {}).get("solved", False)
                    for ind in population)
 
+    board = None if tensorboard is None else TensorBoardLog(tensorboard)
+    if board is not None:
+        on_generation = _chain(board, on_generation)
     last = None
     try:
         if not resumed:
@@ -344,28 +430,20 @@ def ea_evorl(
                 on_generation(0, population, logbook)
         else:
             last = snapshot(start_gen)
-        gen_cost = None
         for gen in range(start_gen + 1, ngen + 1):
             if stop_when_solved and solved():
                 break
-            if budget is not None:
-                gen_cost = gen_cost or max(episodes // max(gen, 1), 1)
-                if episodes + gen_cost > budget:
-                    break
-            offspring = toolbox.select(population, len(population))
-            offspring = _vary(offspring, toolbox, cxpb, mutpb)
-            if elitism:
-                offspring[:elitism] = [toolbox.clone(ind)
-                                       for ind in tools.selBest(population, elitism)]
+            if budget is not None and episodes + _price(logbook, n_offspring) > budget:
+                break
+            offspring = breed(population)
             if inheritance == "baldwinian":
                 for ind in offspring:
                     ind.learned = None
             e, s, es = _evaluate_all(offspring, toolbox, gen, seed)
-            gen_cost = e
-            population[:] = offspring
+            population[:] = offspring if survive is None else survive(population, offspring)
             episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
             if halloffame is not None:
-                halloffame.update(population)
+                halloffame.update(offspring)
             record(gen, len(offspring))
             last = snapshot(gen)
             if checkpoint is not None and gen % checkpoint_every == 0:
@@ -382,6 +460,9 @@ def ea_evorl(
         if checkpoint is not None and last is not None:
             save_checkpoint(checkpoint, last, digest)
         raise _worker_died(exc, last, checkpoint) from None
+    finally:
+        if board is not None:
+            board.close()
     if checkpoint is not None and last is not None:
         save_checkpoint(checkpoint, last, digest)
     return population, logbook

@@ -1,6 +1,8 @@
 """Maps for ``toolbox.map``: serial, a process pool, or Ray.
 
-Every map here returns a list in input order. The evaluation seeds come from the loop, not from
+Every map here returns a list in input order, and sets the learned state and statistics that
+the function left on each item back on the caller's item (:mod:`~evorl_deap.evolution.carry`),
+so DEAP's stock algorithms keep them too. The evaluation seeds come from the loop, not from
 the workers, so the choice of map never changes a run's results.
 
 :class:`ProcessMap` is a ``concurrent.futures.ProcessPoolExecutor``, not a
@@ -17,6 +19,9 @@ import signal
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from functools import partial
+
+from evorl_deap.evolution.carry import carry_call, write_back
 
 __all__ = ["ProcessMap", "RayMap", "WorkerError", "make_map"]
 
@@ -51,10 +56,12 @@ class ProcessMap:
                                          initializer=_ignore_sigint)
 
     def __call__(self, fn: Callable, iterable: Iterable) -> list:
+        items = list(iterable)
+        call = partial(carry_call, fn)
         futures = []
         try:
-            futures = [self._pool.submit(fn, item) for item in iterable]
-            return [f.result() for f in futures]
+            futures = [self._pool.submit(call, item) for item in items]
+            return write_back(items, [f.result() for f in futures])
         except BrokenProcessPool as exc:
             raise WorkerError(
                 f"a worker process died before returning its result ({exc})"
@@ -133,8 +140,10 @@ class RayMap:
         self._remote = ray.remote(_apply)
 
     def __call__(self, fn: Callable, iterable: Iterable) -> list:
-        fn_ref = self._ray.put(fn)
-        return self._ray.get([self._remote.remote(fn_ref, item) for item in iterable])
+        items = list(iterable)
+        fn_ref = self._ray.put(partial(carry_call, fn))
+        return write_back(items, self._ray.get([self._remote.remote(fn_ref, item)
+                                                for item in items]))
 
     def close(self) -> None:
         """Ray stays up for the caller: shut it down with ``ray.shutdown()``."""

@@ -3,7 +3,8 @@
 One folder per run holds plain files a person can read and a program can load without
 unpickling code: ``config.json`` (the resolved configuration), ``logbook.csv`` and
 ``logbook.jsonl`` (one row per generation), ``best_tree.txt`` (the best instinct's canonical
-text) with ``best_tree_render.txt`` (indented) and ``best_tree.dot``, ``best_learned.npz``
+text) with ``best_tree_render.txt`` (indented), ``best_tree.dot`` and ``best_tree.png`` (where
+matplotlib is installed), ``best_learned.npz``
 (its learned state, :func:`evorl_deap.save_state`), ``summary.json`` (written last: a folder
 with a summary is a finished run) and ``checkpoint.pkl`` (for ``--resume`` only).
 
@@ -59,12 +60,13 @@ CHECKPOINT = "checkpoint.pkl"
 TREE = "best_tree.txt"
 TREE_RENDER = "best_tree_render.txt"
 TREE_DOT = "best_tree.dot"
+TREE_PNG = "best_tree.png"
 LEARNED = "best_learned.npz"
 MANIFEST = "manifest.json"
 #: Files a run writes. ``--force`` removes those the manifest lists; in a folder written
 #: before manifests existed, it removes these names only.
 RUN_FILES = (CONFIG, SUMMARY, LOGBOOK_CSV, LOGBOOK_JSONL, CHECKPOINT, TREE, TREE_RENDER,
-             TREE_DOT, "best_tree.png", LEARNED, MANIFEST)
+             TREE_DOT, TREE_PNG, LEARNED, MANIFEST)
 #: ``summary.json`` keys that ``show`` and ``report`` read, with the types they need.
 SUMMARY_KEYS: dict[str, tuple[type, ...]] = {
     "name": (str,), "solved": (bool,), "final_best": (int, float),
@@ -87,6 +89,19 @@ def _plain(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def write_tree_picture(folder: str | os.PathLike, tree, pset) -> Path | None:
+    """Write ``best_tree.png`` (drawn with matplotlib); ``None`` without matplotlib."""
+    from evorl_deap.bt import render
+
+    try:
+        data = render(tree, pset, fmt="png")
+    except ImportError:
+        return None
+    path = Path(folder) / TREE_PNG
+    path.write_bytes(data)
+    return path
 
 
 def write_json(path: str | os.PathLike, data: Any) -> None:
@@ -379,7 +394,11 @@ def discard_new_run(folder: str | os.PathLike, created: bool) -> None:
 def find_runs(paths: list[str | os.PathLike]) -> list[Path]:
     """Run folders at or below ``paths`` (folders holding a ``config.json``), sorted.
 
-    :raises FolderError: for a path that does not exist or holds no run folder.
+    A report folder among ``paths`` (one holding a ``report.md``, as ``reproduce`` writes
+    beside its runs, so ``runs/reproduce/*`` names it) is passed over.
+
+    :raises FolderError: for a path that does not exist or holds no run folder, or if no
+        path holds one.
     """
     found: set[Path] = set()
     for p in paths:
@@ -388,7 +407,11 @@ def find_runs(paths: list[str | os.PathLike]) -> list[Path]:
             raise FolderError(f"no such run folder: {p}")
         hits = [p] if (p / CONFIG).exists() else [c.parent for c in p.rglob(CONFIG)]
         hits = [h for h in hits if h.parent.name != "report"]
+        if not hits and (p / "report.md").exists():
+            continue
         if not hits:
             raise FolderError(f"{p} holds no run folder (no {CONFIG} at or below it)")
         found.update(hits)
+    if not found:
+        raise FolderError(f"no run folder in {', '.join(str(p) for p in paths)} (only reports)")
     return sorted(found)

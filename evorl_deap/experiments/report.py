@@ -3,7 +3,7 @@
 The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``significance.md/.csv``, the
 figures (``convergence_<preset>_<env>.png``, ``ea_only_<preset>.png``,
 ``instinct_ratio_<preset>.png``, ``mask_<env>.png``, ``coverage_<env>.png``,
-``tree_<env>.txt`` and, with Graphviz, ``tree_<env>.png``) and ``report.md``, which states the
+``tree_<env>.txt`` and ``tree_<env>.png``) and ``report.md``, which states the
 scale (budget, trials, sizes) the numbers come from and links everything.
 """
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from evorl_deap.bt import render as render_tree
 from evorl_deap.experiments import figures
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.policy import load_policy
@@ -81,8 +82,7 @@ def write_report(paths: list[str | Path], out: str | Path,
     presets = sorted({k[0] for k in cells})
     envs = sorted({k[1] for k in cells})
     shows = {env_id: _showcase(runs, env_id) for env_id in envs}
-    agents = {env_id: (load_policy(show.folder), _read(show.folder / fs.TREE_RENDER),
-                       _read(show.folder / fs.TREE_DOT))
+    agents = {env_id: (load_policy(show.folder), _read(show.folder / fs.TREE_RENDER))
               for env_id, show in shows.items() if show is not None}
     out = fs.check_output(out, "--out")
     try:
@@ -117,14 +117,15 @@ def write_report(paths: list[str | Path], out: str | Path,
             figures.plot_mask(env_id, share, seed, out / f"mask_{_safe(env_id)}.png"))
         if show is None:
             continue
-        policy, render, dot = agents[env_id]
+        policy, render = agents[env_id]
         add(f"Instinct coverage over the mask: {show.config.name}",
             figures.plot_coverage(policy, out / f"coverage_{_safe(env_id)}.png"))
         tree_txt = out / f"tree_{_safe(env_id)}.txt"
         tree_txt.write_text(f"# {show.config.name}: final best {show.summary['final_best']:.2f}"
                             f"\n{show.summary.get('best_tree')}\n\n{render}")
         written[tree_txt.name] = tree_txt
-        png = figures.render_tree_png(dot, out / f"tree_{_safe(env_id)}.png")
+        png = out / f"tree_{_safe(env_id)}.png"
+        png.write_bytes(render_tree(policy.tree, policy.pset, fmt="png"))
         add(f"Best tree of {show.config.name}", png)
         trees.append(f"**{env_id}** ({METHOD_LABELS[show.config.method]}, "
                      f"{show.config.rewardless:.0%} rewardless, seed {show.config.seed}): "

@@ -35,6 +35,7 @@ from evorl_deap.evolution import (
     rl_only,
 )
 from evorl_deap.evolution.checkpoint import verify_checkpoint
+from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 from evorl_deap.evolution.toolbox import resolve_learner
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
@@ -172,11 +173,11 @@ def _check_runnable(config: RunConfig) -> None:
 
 #: The files of a run folder a run writes (the report's are claimed as they are written).
 _OWN = (fs.CONFIG, fs.LOGBOOK_CSV, fs.LOGBOOK_JSONL, fs.CHECKPOINT, fs.TREE, fs.TREE_RENDER,
-        fs.TREE_DOT, fs.LEARNED, fs.SUMMARY)
+        fs.TREE_DOT, fs.TREE_PNG, fs.LEARNED, fs.SUMMARY)
 
 
 def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, workers: int,
-            ray_address: str | None, trust: bool = False):
+            ray_address: str | None, trust: bool = False, tensorboard=None):
     with _sigint_ignored():
         toolbox = make_toolbox(
             config.env_id, learner=config.learner, rewardless=config.rewardless,
@@ -192,7 +193,7 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
         pop, logbook, hof = evolve(
             toolbox, ngen=config.ngen, budget=config.budget, verbose=False,
             checkpoint=folder / fs.CHECKPOINT, resume=resume, trust_checkpoint=trust,
-            on_generation=progress.on_generation,
+            on_generation=progress.on_generation, tensorboard=tensorboard,
         )
     best = hof[0]
     (folder / fs.TREE).write_text(str(best) + "\n")
@@ -200,6 +201,7 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
 
     (folder / fs.TREE_RENDER).write_text(render(best, toolbox.pset) + "\n")
     (folder / fs.TREE_DOT).write_text(render(best, toolbox.pset, fmt="dot") + "\n")
+    fs.write_tree_picture(folder, best, toolbox.pset)
     if best.learned is not None:
         save_state(folder / fs.LEARNED, best.learned)
     stats = dict(best.stats or {})
@@ -211,15 +213,29 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
     }
 
 
-def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress, trust: bool = False):
+def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress, trust: bool = False,
+        tensorboard=None):
     fs.write_json(folder / fs.CONFIG, _resolved(config))
     eval_every = min(config.generation_cost, config.budget)
-    state, logbook = rl_only(
-        config.env_id, config.learner, config.budget, config.rewardless, config.seed,
-        eval_every=eval_every, eval_episodes=config.eval_episodes,
-        exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
-        resume=resume, trust_checkpoint=trust, on_eval=progress.on_eval,
-    )
+    on_eval = progress.on_eval
+    board = None
+    if tensorboard is not None:
+        board = TensorBoardLog(tensorboard)
+
+        def on_eval(point, logbook):
+            board(point, None, logbook)
+            progress.on_eval(point, logbook)
+
+    try:
+        state, logbook = rl_only(
+            config.env_id, config.learner, config.budget, config.rewardless, config.seed,
+            eval_every=eval_every, eval_episodes=config.eval_episodes,
+            exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
+            resume=resume, trust_checkpoint=trust, on_eval=on_eval,
+        )
+    finally:
+        if board is not None:
+            board.close()
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
     return logbook, {"best_fitness": float(last), "best_tree": None,
@@ -236,6 +252,7 @@ def run_one(
     ray_address: str | None = None,
     progress: bool = True,
     trust_checkpoint: bool = False,
+    tensorboard: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` into ``folder`` and return its summary (also ``summary.json``).
 
@@ -250,6 +267,8 @@ def run_one(
     :param workers: processes for the generation's evaluations (1: serial).
     :param ray_address: evaluate on this Ray cluster instead (``"local"``: start one here).
     :param progress: draw a progress bar and print one line per generation.
+    :param tensorboard: also write each generation's statistics as TensorBoard events into
+        this folder (per evaluation point for RL-only; needs the ``tensorboard`` extra).
     :raises FolderError: if ``folder`` holds another run, or this one without ``resume``.
     :raises CheckpointError: if the checkpoint to resume from is not this user's.
     :raises KeyboardInterrupt: after the checkpoint is written, on Ctrl-C.
@@ -275,10 +294,11 @@ def run_one(
     try:
         with run_lock(folder):
             if config.family == "rl":
-                logbook, best = _rl(config, folder, state == "resume", bar, trust_checkpoint)
+                logbook, best = _rl(config, folder, state == "resume", bar, trust_checkpoint,
+                                    tensorboard)
             else:
                 logbook, best = _evolve(config, folder, state == "resume", bar, workers,
-                                        ray_address, trust_checkpoint)
+                                        ray_address, trust_checkpoint, tensorboard)
     except BaseException:
         if state == "new":
             fs.discard_new_run(folder, created)
