@@ -5,7 +5,7 @@ from evorl_deap.evolution.batched import BATCHED_ENV_IDS, PopulationInstinct, ev
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
-from evorl_deap.evolution.operators import mate, mutate
+from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, make_map
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import PRESETS, Preset, Settings, evolve, make_toolbox
@@ -36,6 +36,7 @@ __all__ = [
     "make_toolbox",
     "mate",
     "maturity",
+    "mut_learned",
     "mutate",
     "rl_only",
     "save_checkpoint",

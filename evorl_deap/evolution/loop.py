@@ -156,22 +156,31 @@ def _evaluate_all(population, toolbox, gen: int, seed: int | None) -> tuple[int,
     return episodes, steps, eval_steps
 
 
-def _vary(population, toolbox, cxpb: float, mutpb: float):
-    """eaSimple's varAnd, without invalidating fitness: everyone is re-evaluated anyway."""
+def _vary(population, toolbox, cxpb: float, mutpb: float, learned_mutpb: float = 0.0):
+    """eaSimple's varAnd, without invalidating fitness: everyone is re-evaluated anyway.
+
+    After the tree's mutation (``mutpb``) each child gets ``toolbox.mutate_learned``, if the
+    toolbox has one, with its own probability ``learned_mutpb``: the two mutations are
+    independent, as in the paper's protocol.
+    """
     offspring = [toolbox.clone(ind) for ind in population]
     for i in range(1, len(offspring), 2):
         if random.random() < cxpb:
             offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
+    mutate_learned = getattr(toolbox, "mutate_learned", None)
     for i in range(len(offspring)):
         if random.random() < mutpb:
             (offspring[i],) = toolbox.mutate(offspring[i])
+        if mutate_learned is not None and random.random() < learned_mutpb:
+            (offspring[i],) = mutate_learned(offspring[i])
     return offspring
 
 
-def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every):
+def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
+                learned_mutpb=0.0):
     if not population:
         raise ValueError("population must hold at least one individual; got an empty one")
-    for name, p in (("cxpb", cxpb), ("mutpb", mutpb)):
+    for name, p in (("cxpb", cxpb), ("mutpb", mutpb), ("learned_mutpb", learned_mutpb)):
         if not 0.0 <= p <= 1.0:
             raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
     if int(ngen) != ngen or ngen < 0:
@@ -197,6 +206,7 @@ def ea_evorl(
     verbose: bool = __debug__,
     *,
     seed: int | None = None,
+    learned_mutpb: float = 0.2,
     inheritance: str = "lamarckian",
     elitism: int = 0,
     budget: int | None = None,
@@ -210,14 +220,16 @@ def ea_evorl(
     """The Evo-RL loop, shaped like ``deap.algorithms.eaSimple``.
 
     Generation 0 evaluates ``population``; each later generation selects
-    (``toolbox.select``), clones, mates (``toolbox.mate``, probability ``cxpb`` per pair) and
-    mutates (``toolbox.mutate``, probability ``mutpb``) and then evaluates *every* offspring:
-    each one is newborn and trains its learner in its own infancy.
+    (``toolbox.select``), clones, mates (``toolbox.mate``, probability ``cxpb`` per pair),
+    mutates the tree (``toolbox.mutate``, probability ``mutpb``) and, independently, the
+    learned state (``toolbox.mutate_learned``, probability ``learned_mutpb``) and then
+    evaluates *every* offspring: each one is newborn and trains its learner in its own infancy.
 
     :param population: individuals with ``fitness`` and ``learned`` attributes.
     :param toolbox: provides ``evaluate`` (called as ``evaluate(ind, seed=...)``, returning
         the fitness tuple and setting ``ind.learned`` and ``ind.stats``), ``mate``,
-        ``mutate``, ``select``, ``clone`` and ``map``; optionally ``evaluate_population``
+        ``mutate``, ``select``, ``clone`` and ``map``; optionally ``mutate_learned`` (see
+        ``learned_mutpb``) and ``evaluate_population``
         (called as ``evaluate_population(newborns, seeds)``, returning one
         ``EvaluationResult`` each), which then evaluates one batch per worker of the map.
     :param stats: a DEAP ``Statistics``; default :func:`default_stats` (fitness, instinct
@@ -227,6 +239,9 @@ def ea_evorl(
     :param seed: seeds Python's ``random`` at the start and derives every evaluation's seed from
         (seed, generation, index), so serial and parallel maps give one logbook. ``None``:
         evaluation seeds are drawn from ``random``.
+    :param learned_mutpb: probability that a child gets ``toolbox.mutate_learned``
+        (:func:`~evorl_deap.mut_learned`), drawn independently of the tree's ``mutpb`` (the
+        paper: 0.2). Without a ``mutate_learned`` entry (EA-only toolboxes) nothing is drawn.
     :param inheritance: ``"lamarckian"`` (the paper: learned states are passed on) or
         ``"baldwinian"`` (every infancy starts fresh).
     :param elitism: copies of the best ``elitism`` individuals replace the first offspring (off
@@ -245,11 +260,12 @@ def ea_evorl(
     :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals``, cumulative
         training ``episodes`` and ``steps``, ``eval_steps`` and the statistics' chapters.
     """
-    _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every)
+    _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
+                learned_mutpb)
     if stats is None:
         stats = default_stats()
     digest = fingerprint((
-        len(population), cxpb, mutpb, seed, inheritance, elitism,
+        len(population), cxpb, mutpb, learned_mutpb, seed, inheritance, elitism,
         _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
     ))
 
@@ -321,7 +337,7 @@ def ea_evorl(
                 if episodes + gen_cost > budget:
                     break
             offspring = toolbox.select(population, len(population))
-            offspring = _vary(offspring, toolbox, cxpb, mutpb)
+            offspring = _vary(offspring, toolbox, cxpb, mutpb, learned_mutpb)
             if elitism:
                 offspring[:elitism] = [toolbox.clone(ind)
                                        for ind in tools.selBest(population, elitism)]

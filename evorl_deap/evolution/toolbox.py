@@ -1,11 +1,14 @@
 """``make_toolbox``: a ready Evo-RL composition, with the paper's preset and ours.
 
 A DEAP user composes a ``base.Toolbox`` by hand; this module does the same with our pieces for
-users who would rather not. ``preset="paper"`` is the paper's Section 5 protocol exactly;
-``preset="default"`` adds only the improvements FINDINGS.md measured, each one switchable:
+users who would rather not. ``preset="paper"`` is the paper's evolutionary settings (its
+Section 5) exactly plus our RL settings: the paper gives no RL hyperparameter at all (no
+epsilon, learning rate, network, replay or target setting), so the learner configs'
+documented defaults are ours, as is the constant exploration schedule. ``preset="default"``
+adds improvements we measured, each one switchable:
 
 * ``exploration="age"`` (ours): the learner's exploration decays with its lineage's age, the
-  number of infancy episodes its ancestors trained, instead of the paper's constant epsilon;
+  number of infancy episodes its ancestors trained, instead of a constant epsilon;
 * ``merge="visits"`` (ours, tabular Q only): the mate's Q-table merge weights each parent's
   entry by its visit count instead of the paper's plain mean.
 """
@@ -24,7 +27,7 @@ from evorl_deap.envs import make_env
 from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.evaluate import evaluate
 from evorl_deap.evolution.loop import ea_evorl, same_agent
-from evorl_deap.evolution.operators import mate, mutate
+from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import make_map
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
 
@@ -35,15 +38,19 @@ LEARNERS = {"q": QLearner, "dqn": DQNLearner, "ppo": PPOLearner}
 
 @dataclass(frozen=True)
 class Preset:
-    """The settings a preset fixes (the paper's Section 5 values unless marked ours)."""
+    """The settings a preset fixes: the paper's Section 5 values unless marked ours.
+
+    Every evolutionary setting the paper states is here with its value; the paper states no RL
+    setting, so ``exploration`` and the learner configs' defaults are ours.
+    """
 
     #: Crossover probability per pair.
     cxpb: float = 0.5
     #: Tree mutation probability per individual.
     mutpb: float = 0.15
-    #: Probability that a mutated individual's learned state is perturbed.
+    #: Learned-state mutation probability per individual, independent of the tree's.
     learned_mutpb: float = 0.2
-    #: Probability that each element of a perturbed learned state changes.
+    #: Probability that each element of a mutated learned state changes.
     learned_indpb: float = 0.1
     #: Tournament size of the selection.
     tournsize: int = 3
@@ -55,7 +62,9 @@ class Preset:
     infancy_episodes: int = 10
     #: Greedy evaluation episodes that make the fitness.
     eval_episodes: int = 100
-    #: ``"constant"`` (the paper) or ``"age"`` (ours): the learner's exploration schedule.
+    #: The learner's exploration schedule, ours either way (the paper states none):
+    #: ``"constant"`` (the learner config's fixed ``epsilon``) or ``"age"`` (decaying with the
+    #: lineage's age).
     exploration: str = "constant"
     #: ``"mean"`` (the paper) or ``"visits"`` (ours, Q-tables only): how the mate merges.
     merge: str = "mean"
@@ -68,6 +77,9 @@ class Preset:
     max_size: int = 48
 
 
+#: ``"paper"``: the paper's evolutionary settings exactly plus our RL settings (constant
+#: exploration, the learner configs' defaults); ``"default"``: ``"paper"`` with exploration by
+#: lineage age and, for tabular Q, the visit-weighted merge.
 PRESETS: dict[str, Preset] = {
     "paper": Preset(),
     "default": Preset(exploration="age", merge="visits"),
@@ -146,8 +158,9 @@ def make_toolbox(
     :param overrides: any :class:`Preset` field, e.g. ``population_size=10``,
         ``exploration="constant"``.
     :returns: a ``deap.base.Toolbox`` with ``pset``, ``expr``, ``individual``, ``population``,
-        ``evaluate`` (and ``evaluate_population`` if ``batched``), ``mate``, ``mutate``,
-        ``select``, ``map`` and ``close`` registered, and
+        ``evaluate`` (and ``evaluate_population`` if ``batched``), ``mate``, ``mutate`` (the
+        tree only), ``mutate_learned`` (the learned state, with ``learned_indpb``; not for
+        EA-only), ``select``, ``map`` and ``close`` registered, and
         the resolved :class:`Settings` as ``toolbox.settings``.
     """
     if not isinstance(batched, bool):
@@ -199,9 +212,10 @@ def make_toolbox(
         toolbox.evaluate_population.pairs_with = toolbox.evaluate
     limits = {"max_height": params.max_height, "max_size": params.max_size}
     toolbox.register("mate", mate, learner=config, merge=merge, **limits)
-    toolbox.register("mutate", mutate, pset=pset, learner=config,
-                     learned_mutpb=params.learned_mutpb, learned_indpb=params.learned_indpb,
-                     **limits)
+    toolbox.register("mutate", mutate, pset=pset, **limits)
+    if config is not None:  # applied by ea_evorl with learned_mutpb, apart from mutate
+        toolbox.register("mutate_learned", mut_learned, learner=config,
+                         indpb=params.learned_indpb)
     toolbox.register("select", tools.selTournament, tournsize=params.tournsize)
     pmap = make_map(workers, ray_address, start_method)
     toolbox.register("map", pmap)
@@ -244,6 +258,7 @@ def evolve(
         population = toolbox.population(n=p.population_size)
     hof = tools.HallOfFame(halloffame, similar=same_agent)
     kwargs.setdefault("config", _run_config(s))
+    kwargs.setdefault("learned_mutpb", p.learned_mutpb)
     pop, logbook = ea_evorl(
         population, toolbox, p.cxpb, p.mutpb, p.ngen if ngen is None else ngen,
         halloffame=hof, verbose=verbose, seed=s.seed, budget=budget, **kwargs,

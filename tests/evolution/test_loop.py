@@ -221,3 +221,72 @@ def test_bad_arguments(tiny_toolbox):
     with pytest.raises(ValueError, match="population"):
         ea_evorl([], tb, 0.5, 0.1, 1)
 
+
+
+
+def recording_trees(inner, seen, newborns, seeds):
+    seen.extend((str(nb), nb.learned) for nb in newborns)
+    return inner(newborns, seeds)
+
+
+def parents_and_newborns(tb, **kwargs):
+    """Gen-0 agents after their lives, and the gen-1 newborns: ``[(tree, learned state)]``."""
+    parents, seen = [], []
+    inner = tb.evaluate_population
+    tb.register("evaluate_population", partial(recording_trees, inner, seen))
+    tb.evaluate_population.pairs_with = inner.pairs_with
+
+    def keep_parents(gen, population, logbook):
+        if gen == 0:
+            parents.extend((str(ind), ind.learned) for ind in population)
+
+    run(tb, ngen=1, on_generation=keep_parents, **kwargs)
+    return parents, seen[len(parents):]
+
+
+def parent_of(tree, state, parents):
+    """The parent a newborn was cloned from: same tree, same visit counts (a learned-state
+    mutation changes Q-values only; every parent trained on its own seed)."""
+    found = [p for t, p in parents if t == tree and np.array_equal(p["visits"], state["visits"])]
+    assert found, f"no parent has the tree {tree} and these visits"
+    return found[0]
+
+
+def test_learned_state_mutates_in_a_fifth_of_children_when_trees_never_mutate(tiny_toolbox):
+    tb = tiny_toolbox(population_size=100, infancy_episodes=1, eval_episodes=1, cxpb=0.0,
+                      mutpb=0.0)
+    assert tb.mutate_learned.keywords["indpb"] == 0.1
+    parents, newborns = parents_and_newborns(tb, learned_mutpb=0.2)
+    assert len(newborns) == 100
+    shares = []
+    for tree, state in newborns:
+        changed = state["q"] != parent_of(tree, state, parents)["q"]
+        if changed.any():
+            shares.append(changed.mean())
+    assert 8 <= len(shares) <= 32  # binomial(100, 0.2): mean 20, sd 4
+    assert all(0.06 < s < 0.14 for s in shares)  # each element with probability 0.1
+    assert abs(np.mean(shares) - 0.1) < 0.01
+
+
+def test_tree_mutation_leaves_learned_states_alone(tiny_toolbox):
+    tb = tiny_toolbox(population_size=20, infancy_episodes=1, eval_episodes=1, cxpb=0.0,
+                      mutpb=1.0)
+    parents, newborns = parents_and_newborns(tb, learned_mutpb=0.0)
+    states = [p for _, p in parents]
+    assert sum(tree not in {t for t, _ in parents} for tree, _ in newborns) > 10
+    for _, state in newborns:  # every inherited state is exactly one parent's
+        assert any(np.array_equal(state["q"], p["q"]) and
+                   np.array_equal(state["visits"], p["visits"]) for p in states)
+
+
+def test_ea_only_toolbox_has_no_learned_mutation(tiny_toolbox):
+    tb = tiny_toolbox(learner=None)
+    assert not hasattr(tb, "mutate_learned")
+    pop, log = run(tb, ngen=1, learned_mutpb=0.2)
+    assert all(ind.learned is None for ind in pop)
+
+
+def test_bad_learned_mutpb(tiny_toolbox):
+    tb = tiny_toolbox()
+    with pytest.raises(ValueError, match="learned_mutpb must be in"):
+        ea_evorl(tb.population(n=2), tb, 0.5, 0.1, 1, learned_mutpb=1.2)
