@@ -4,8 +4,10 @@ and a loop you write.
 Our pieces are a behaviour-tree primitive set (``make_pset``, ``gen_bt``), the Evo-RL fitness
 (``evaluate``: infancy with a Q-learner where the tree is silent, then greedy maturity), and the
 inheriting variation (``mate`` averages the parents' Q-tables into the children, ``mutate``
-changes the tree and perturbs the learned state). The loop below is ``eaSimple``'s shape, with
-one difference: every offspring is re-evaluated, since each one is newborn and must learn.
+changes the tree, ``mut_learned`` perturbs the learned state, each with its own probability as
+in the paper: 15% and 20%). The loop below is ``eaSimple``'s shape, with two differences: the
+learned-state mutation is a step of its own, and every offspring is re-evaluated, since each
+one is newborn and must learn.
 
     python examples/compose_your_own_toolbox.py [--quick]
 """
@@ -18,7 +20,17 @@ import random
 import numpy as np
 from deap import base, creator, gp, tools
 
-from evorl_deap import QLearner, evaluate, gen_bt, make_env, make_pset, mate, mutate, render
+from evorl_deap import (
+    QLearner,
+    evaluate,
+    gen_bt,
+    make_env,
+    make_pset,
+    mate,
+    mut_learned,
+    mutate,
+    render,
+)
 
 ENV_ID = "CartPole-v0"
 
@@ -50,7 +62,8 @@ def main(argv=None) -> None:
                      mask_seed=args.seed)
     toolbox.register("select", tools.selTournament, tournsize=3)
     toolbox.register("mate", mate, learner=learner)
-    toolbox.register("mutate", mutate, pset=pset, learner=learner)
+    toolbox.register("mutate", mutate, pset=pset)  # the tree only
+    toolbox.register("mutate_learned", mut_learned, learner=learner, indpb=0.1)
 
     stats = tools.Statistics(lambda ind: ind.fitness.values[0])
     stats.register("avg", np.mean)
@@ -68,6 +81,8 @@ def main(argv=None) -> None:
             for ind in pop:
                 if random.random() < 0.15:
                     toolbox.mutate(ind)
+                if random.random() < 0.2:  # independent of the tree's mutation
+                    toolbox.mutate_learned(ind)
         # evaluate() also sets ind.learned and ind.stats; the builtin map keeps them (a
         # process pool would not: see ea_evorl, which carries them back explicitly).
         for i, ind in enumerate(pop):

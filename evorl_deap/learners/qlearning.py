@@ -44,8 +44,9 @@ MERGES = ("mean", "visits")
 class QLearner:
     """Configuration of a tabular Q-learner (build a live one with :meth:`build`).
 
-    The default explores by lineage age (ours, FINDINGS.md); the paper's constant epsilon is
-    ``QLearner(epsilon_schedule="constant", epsilon=0.1)``.
+    The default explores by lineage age (ours, measured); a constant epsilon is
+    ``QLearner(epsilon_schedule="constant", epsilon=0.1)`` (the ``paper`` preset's schedule;
+    the value 0.1 is ours: the paper states no epsilon).
     """
 
     #: Discount per environment step.
@@ -54,7 +55,7 @@ class QLearner:
     learning_rate: float = 0.2
     #: Initial value of every Q entry (see the module docstring for why it matters).
     q_init: float = 0.0
-    #: ``"age"``: epsilon decays linearly with the lineage age; ``"constant"``: the paper's.
+    #: ``"age"``: epsilon decays linearly with the lineage age; ``"constant"``: fixed.
     epsilon_schedule: str = "age"
     #: Epsilon of the ``"constant"`` schedule.
     epsilon: float = 0.1
@@ -62,7 +63,7 @@ class QLearner:
     epsilon_start: float = 1.0
     #: Epsilon from age ``epsilon_decay_episodes`` on under the ``"age"`` schedule.
     epsilon_end: float = 0.05
-    #: Episodes of lineage age over which epsilon decays (FINDINGS: 200-500 works).
+    #: Episodes of lineage age over which epsilon decays (200-500 worked in our runs).
     epsilon_decay_episodes: float = 400.0
     #: ``"skip"``: transitions without feedback are not used; ``"zero"``: used with reward 0.
     rewardless: str = "skip"

@@ -1,11 +1,11 @@
 """Exploration schedules that follow a learner's lineage age.
 
 The age of a learned state is the number of infancy episodes trained by it and its ancestors
-(averaged in the mate). ``"constant"`` keeps one value (the paper's epsilon 0.1); ``"age"``
-moves linearly from ``start`` to ``end`` over ``decay`` episodes of age and then stays at
-``end``. An RL-only learner's age is just its own episode count, so ``"age"`` is then the
+(averaged in the mate). ``"constant"`` keeps one value (ours; the paper states no epsilon);
+``"age"`` moves linearly from ``start`` to ``end`` over ``decay`` episodes of age and then stays
+at ``end``. An RL-only learner's age is just its own episode count, so ``"age"`` is then the
 familiar decaying epsilon; inside Evo-RL a lineage keeps decaying across generations instead of
-restarting each infancy (FINDINGS.md: the largest single effect measured).
+restarting each infancy (the largest single effect we measured).
 """
 
 from __future__ import annotations

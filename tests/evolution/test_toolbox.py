@@ -4,13 +4,35 @@ from evorl_deap.evolution.toolbox import PRESETS, evolve, make_toolbox
 from evorl_deap.learners import DQNLearner, QLearner
 
 
-def test_paper_preset_is_the_papers_protocol():
+def test_paper_preset_has_the_papers_evolutionary_settings():
     p = PRESETS["paper"]
     assert (p.tournsize, p.cxpb, p.mutpb, p.learned_mutpb, p.learned_indpb) == (
         3, 0.5, 0.15, 0.2, 0.1)
     assert (p.population_size, p.infancy_episodes, p.eval_episodes) == (30, 10, 100)
     assert (p.ngen + 1) * p.population_size * p.infancy_episodes == 60_000
-    assert (p.exploration, p.merge) == ("constant", "mean")
+    assert p.merge == "mean"
+    assert p.exploration == "constant"  # ours: the paper states no exploration schedule
+
+
+def test_toolbox_registers_the_two_mutations_apart():
+    tb = make_toolbox("CartPole-v0", "q", preset="paper")
+    assert "learner" not in tb.mutate.keywords  # the tree only
+    assert tb.mutate_learned.keywords == {"learner": tb.settings.learner, "indpb": 0.1}
+
+
+def test_evolve_passes_the_presets_learned_mutpb(monkeypatch):
+    import evorl_deap.evolution.toolbox as module
+
+    seen = {}
+
+    def fake_ea_evorl(population, toolbox, cxpb, mutpb, ngen, **kwargs):
+        seen.update(kwargs, cxpb=cxpb, mutpb=mutpb)
+        return population, None
+
+    monkeypatch.setattr(module, "ea_evorl", fake_ea_evorl)
+    tb = make_toolbox("CartPole-v0", "q", population_size=2, learned_mutpb=0.35)
+    evolve(tb, ngen=1, verbose=False)
+    assert (seen["cxpb"], seen["mutpb"], seen["learned_mutpb"]) == (0.5, 0.15, 0.35)
 
 
 def test_default_preset_adds_our_improvements():
