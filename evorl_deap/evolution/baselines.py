@@ -3,12 +3,19 @@
 EA-only is :func:`~evorl_deap.ea_evorl` with no learner (trees without ``learn``; silent ticks
 take the pset's default action), each evaluation counted as one training episode, as the paper
 counts 2,000 generations of 30. RL-only is the learner alone on the rewardless environment for
-the whole budget, scored greedily on the true reward every ``eval_every`` episodes. Both write
-the Evo-RL logbook's columns, so the three methods plot on one axis of training episodes.
+the whole budget, scored greedily on the true reward every ``eval_every`` episodes (default 10:
+the paper's RL-only ``@N`` values are multiples of 10). Both write the Evo-RL logbook's
+columns, so the three methods plot on one axis of training episodes.
 
-RL-only checkpoints (``checkpoint=``) after each evaluation: the live learner (with its replay
-buffer and optimizer), the environment with its random stream, the logbook and the counters,
-so ``resume=True`` continues exactly where the run stopped.
+An evaluation only watches: RL-only trains as one uninterrupted run of ``budget`` episodes
+(the learner's ``finish`` is called once, at the end), so the learned state does not depend on
+``eval_every``. Each evaluation is the batched maturity (``maturity``: all
+``eval_episodes`` greedy episodes side by side), which keeps frequent evaluations cheap.
+
+RL-only checkpoints (``checkpoint=``) after every ``checkpoint_every``-th evaluation and at
+the end: the live learner (with its replay buffer, optimizer and pending rollout), the
+environment with its random stream, the logbook and the counters, so ``resume=True``
+continues exactly where the run stopped.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from evorl_deap.evolution.checkpoint import (
 from evorl_deap.evolution.evaluate import maturity
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import evolve, make_toolbox, resolve_learner
-from evorl_deap.learners import train
+from evorl_deap.learners import run_episode
 
 __all__ = ["SilentInstinct", "ea_only", "rl_only"]
 
@@ -71,7 +78,7 @@ def rl_only(
     rewardless: float = 0.0,
     seed: int | None = None,
     *,
-    eval_every: int = 300,
+    eval_every: int = 10,
     eval_episodes: int = 100,
     exploration: str | None = None,
     bins=None,
@@ -79,14 +86,19 @@ def rl_only(
     stop_when_solved: bool = False,
     verbose: bool = False,
     checkpoint=None,
+    checkpoint_every: int = 1,
     resume: bool = False,
     on_eval=None,
 ):
     """Train one learner alone for ``budget`` episodes on the rewardless environment.
 
     :param eval_every: training episodes between greedy evaluations on the true reward
-        (default 300: one Evo-RL generation of the paper, so the curves share points).
-    :param checkpoint: a file written atomically after every evaluation (``None``: none).
+        (default 10, so that ``@N`` resolves to 10 episodes, as in the paper's RL-only
+        cells); the learned state is the same for any value.
+    :param checkpoint: a file written atomically after every ``checkpoint_every``-th
+        evaluation and after the last one (``None``: none).
+    :param checkpoint_every: evaluations between checkpoints (an interrupted run resumes from
+        the last one written).
     :param resume: continue from ``checkpoint`` if it exists (same settings required; a
         checkpoint of other settings raises :class:`~evorl_deap.evolution.CheckpointError`).
     :param on_eval: called as ``on_eval(point, logbook)`` after each evaluation and its
@@ -98,6 +110,8 @@ def rl_only(
         raise ValueError(f"budget must be an integer >= 1; got {budget!r}")
     if int(eval_every) != eval_every or eval_every < 1:
         raise ValueError(f"eval_every must be an integer >= 1; got {eval_every!r}")
+    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
     config = resolve_learner(learner, exploration)
     if config is None:
         raise ValueError("rl_only needs a learner; got None (use ea_only for EA-only)")
@@ -130,9 +144,13 @@ def rl_only(
                     and logbook.chapters["fitness"][-1]["max"] >= threshold:
                 break
             chunk = min(eval_every, budget - episodes)
-            stats = train(env, live, chunk, None, seed=derive_seed(base, 2) if point == 0 else None)
-            episodes += chunk
-            steps += sum(e.steps for e in stats)
+            for _ in range(chunk):
+                first = episodes == 0
+                steps += run_episode(env, live, None,
+                                     seed=derive_seed(base, 2) if first else None).steps
+                episodes += 1
+            if episodes >= budget:
+                live.finish()  # the end of training: flush what is pending (PPO's rollout)
             returns, es, _ = maturity(instinct, live, env_id, eval_episodes,
                                       derive_seed(base, 3, point), bins=bins, ranges=ranges)
             eval_steps += es
@@ -147,7 +165,7 @@ def rl_only(
                 print(f"episodes {episodes:>7d}  steps {steps:>9d}  greedy return {mean:9.2f}",
                       flush=True)
             point += 1
-            if checkpoint is not None:
+            if checkpoint is not None and (point % checkpoint_every == 0 or episodes >= budget):
                 save_checkpoint(checkpoint, {
                     "env": env, "learner": live, "logbook": logbook,
                     "counters": (episodes, steps, eval_steps, point), "random": random_states(),

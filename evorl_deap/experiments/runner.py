@@ -38,11 +38,16 @@ class Progress:
     :param label: the bar's title (the run's name).
     :param enabled: ``False`` prints and draws nothing (grid workers, tests).
     :param folder: the run folder, whose logbook files are rewritten after every generation.
+    :param every: RL-only: training episodes between printed lines and logbook writes (its
+        evaluations come every 10 episodes; the logbook is rewritten at this coarser pace).
     """
 
-    def __init__(self, total: int, label: str, enabled: bool = True, folder: Path | None = None):
+    def __init__(self, total: int, label: str, enabled: bool = True, folder: Path | None = None,
+                 every: int = 1):
         self.enabled = enabled
         self.folder = folder
+        self.total = total
+        self.every = max(int(every), 1)
         self.bar = None
         self.out = sys.stdout
         if enabled:
@@ -76,15 +81,18 @@ class Progress:
         self.advance(int(row["episodes"]))
 
     def on_eval(self, point: int, logbook) -> None:
-        """``rl_only``'s hook: write the logbook so far, print a line, move the bar."""
+        """``rl_only``'s hook: every ``every`` training episodes (and at the end) write the
+        logbook so far and print a line; move the bar."""
+        row = logbook[-1]
+        self.advance(int(row["episodes"]))
+        if row["episodes"] % self.every and row["episodes"] < self.total:
+            return
         if self.folder is not None:
             fs.write_logbook(self.folder, logbook)
-        row = logbook[-1]
         self.line(
             f"eval {point:>4d}  episodes {row['episodes']:>8,d}  steps {row['steps']:>10,d}  "
             f"greedy return {logbook.chapters['fitness'][-1]['max']:>9.2f}"
         )
-        self.advance(int(row["episodes"]))
 
     def close(self) -> None:
         if self.bar is not None:
@@ -129,6 +137,7 @@ def _resolved(config: RunConfig, toolbox=None) -> dict[str, Any]:
         "family": config.family,
         "ngen": config.ngen,
         "generation_cost": config.generation_cost,
+        "eval_every": config.eval_every,
         "preset_params": dataclasses.asdict(PRESETS[config.preset]),
         "evorl_deap": __version__,
     }
@@ -177,12 +186,14 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
 
 def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress):
     fs.write_json(folder / fs.CONFIG, _resolved(config))
-    eval_every = min(config.generation_cost, config.budget)
+    # A checkpoint (the learner with its replay buffer) per generation's worth of episodes,
+    # not per evaluation: evaluations come every 10 episodes.
+    per_checkpoint = max(config.generation_cost // config.eval_every, 1)
     state, logbook = rl_only(
         config.env_id, config.learner, config.budget, config.rewardless, config.seed,
-        eval_every=eval_every, eval_episodes=config.eval_episodes,
+        eval_every=config.eval_every, eval_episodes=config.eval_episodes,
         exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
-        resume=resume, on_eval=progress.on_eval,
+        checkpoint_every=per_checkpoint, resume=resume, on_eval=progress.on_eval,
     )
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
@@ -214,7 +225,8 @@ def run_one(
     state = fs.prepare_folder(folder, config, resume=resume, force=force)
     if state == "done":
         return fs.read_summary(folder)
-    bar = Progress(config.budget, config.name, enabled=progress, folder=folder)
+    bar = Progress(config.budget, config.name, enabled=progress, folder=folder,
+                   every=config.generation_cost)
     start = time.perf_counter()
     try:
         if config.family == "rl":

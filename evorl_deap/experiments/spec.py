@@ -25,6 +25,7 @@ __all__ = [
     "EVO_METHODS",
     "METHODS",
     "METHOD_LABELS",
+    "RL_EVAL_EVERY",
     "RL_METHODS",
     "RunConfig",
     "expand_grid",
@@ -48,6 +49,12 @@ METHOD_LABELS: dict[str, str] = {
 #: of 30 agents with 10 infancy episodes) of eQ-learning on CartPole-v0, which took 1 min 56 s on
 #: 2 cores with the population-batched evaluation (measured 2026-12-12).
 DEFAULT_BUDGET = 60_000
+
+#: Training episodes between an RL-only run's greedy evaluations: the paper's RL-only ``@N``
+#: values are multiples of 10 (160, 880, 910, ...), so its RL-only runs were scored at least
+#: that often. Each evaluation is the batched maturity (``eval_episodes`` greedy episodes side
+#: by side).
+RL_EVAL_EVERY = 10
 
 
 def _check_int(name: str, value: Any, low: int) -> int:
@@ -123,6 +130,14 @@ class RunConfig:
         if self.family == "ea":
             return self.population_size
         return self.population_size * self.infancy_episodes
+
+    @property
+    def eval_every(self) -> int:
+        """Training episodes between greedy evaluations: RL-only every :data:`RL_EVAL_EVERY`
+        (or every generation cost, if smaller); Evo-RL and EA-only once per generation."""
+        if self.family == "rl":
+            return min(RL_EVAL_EVERY, self.generation_cost, self.budget)
+        return self.generation_cost
 
     @property
     def ngen(self) -> int:

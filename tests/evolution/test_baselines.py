@@ -88,3 +88,38 @@ def test_rl_only_resume_needs_a_checkpoint_and_a_callable_hook():
         rl_only("CartPole-v0", "q", budget=2, resume=True)
     with pytest.raises(TypeError, match="on_eval"):
         rl_only("CartPole-v0", "q", budget=2, on_eval=3)
+
+
+def test_rl_only_evaluates_every_10_episodes_by_default():
+    _, log = rl_only("CartPole-v0", "q", budget=35, seed=0, eval_episodes=2)
+    assert log.select("episodes") == [10, 20, 30, 35]
+
+
+@pytest.mark.parametrize("learner", ["q", "dqn", "ppo"])
+def test_rl_only_learned_state_does_not_depend_on_eval_every(learner):
+    kw = dict(budget=12, rewardless=0.3, seed=4, eval_episodes=2)
+    states = [rl_only("CartPole-v0", learner, eval_every=every, **kw)[0] for every in (12, 5, 1)]
+    for other in states[1:]:
+        assert other.keys() == states[0].keys()
+        for k in other:
+            np.testing.assert_array_equal(other[k], states[0][k])
+
+
+def test_rl_only_checkpoints_every_k_evaluations_and_resumes_from_the_last(tmp_path):
+    kw = dict(budget=10, rewardless=0.3, seed=1, eval_every=2, eval_episodes=2)
+    ref_state, ref_log = rl_only("CartPole-v0", "q", **kw)
+    ckpt = tmp_path / "rl.ckpt"
+    stop = _StopAfter(3)
+    with pytest.raises(KeyboardInterrupt):
+        rl_only("CartPole-v0", "q", checkpoint=ckpt, checkpoint_every=2, on_eval=stop, **kw)
+    seen = []
+    state, log = rl_only("CartPole-v0", "q", checkpoint=ckpt, checkpoint_every=2, resume=True,
+                         on_eval=lambda p, lb: seen.append(p), **kw)
+    assert seen == [2, 3, 4]  # the checkpoint after evaluation 1; evaluation 2 is done again
+    assert log == ref_log
+    np.testing.assert_array_equal(state["q"], ref_state["q"])
+
+
+def test_rl_only_bad_checkpoint_every():
+    with pytest.raises(ValueError, match="checkpoint_every must be an integer >= 1; got 0"):
+        rl_only("CartPole-v0", "q", budget=3, checkpoint_every=0)

@@ -138,3 +138,36 @@ def test_grid_in_a_process_pool_matches_serial(tmp_path):
     for c in configs:
         assert fs.read_logbook(tmp_path / "serial" / c.name) == \
             fs.read_logbook(tmp_path / "pool" / c.name)
+
+
+def test_rl_only_is_evaluated_every_10_episodes(tmp_path, capsys):
+    config = tiny(method="q", infancy_episodes=10, budget=80)  # a "generation" of 40 episodes
+    assert config.eval_every == 10
+    summary = run_one(config, tmp_path, progress=True)
+    rows = fs.read_logbook(tmp_path)
+    assert [r["episodes"] for r in rows] == list(range(10, 81, 10))
+    assert summary["final_best"] == rows[-1]["fitness_max"]
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("eval ")]
+    assert len(lines) == 2  # one line per 40 episodes, not per evaluation
+    assert json.loads((tmp_path / fs.CONFIG).read_text())["eval_every"] == 10
+
+
+def test_rl_only_resume_from_a_sparser_checkpoint_equals_uninterrupted(tmp_path, monkeypatch):
+    config = tiny(method="q", infancy_episodes=10, budget=80, rewardless=0.3)
+    run_one(config, tmp_path / "whole", progress=False)
+    original = Progress.on_eval
+
+    def interrupt_at_five(self, point, logbook):
+        original(self, point, logbook)
+        if point == 5:  # 60 episodes; the last checkpoint holds 40
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Progress, "on_eval", interrupt_at_five)
+    with pytest.raises(KeyboardInterrupt):
+        run_one(config, tmp_path / "cut", progress=False)
+    assert [r["episodes"] for r in fs.read_logbook(tmp_path / "cut")] == [10, 20, 30, 40]
+    monkeypatch.setattr(Progress, "on_eval", original)
+    run_one(config, tmp_path / "cut", resume=True, progress=False)
+    assert fs.read_logbook(tmp_path / "cut") == fs.read_logbook(tmp_path / "whole")
+    np.testing.assert_array_equal(load_state(tmp_path / "cut" / fs.LEARNED)["q"],
+                                  load_state(tmp_path / "whole" / fs.LEARNED)["q"])

@@ -107,3 +107,23 @@ def test_load_grid_errors(tmp_path):
     partial.write_text('{"budget": 10}')
     with pytest.raises(ValueError, match="lacks the key 'trials'"):
         load_grid(partial)
+
+
+@pytest.mark.parametrize("kwargs, every", [
+    ({"method": "q"}, 10),  # the paper's sizes: RL-only scored every 10 of 60,000 episodes
+    ({"method": "dqn", "budget": 600}, 10),
+    ({"method": "ppo", "population_size": 4, "infancy_episodes": 1, "budget": 12}, 4),
+    ({"method": "eq"}, 300),  # Evo-RL and EA-only: once per generation
+    ({"method": "ea"}, 30),
+])
+def test_eval_every(kwargs, every):
+    assert RunConfig(**kwargs).eval_every == every
+
+
+@settings(max_examples=50, deadline=None)
+@given(pop=st.integers(2, 40), infancy=st.integers(1, 20), gens=st.integers(1, 30))
+def test_rl_only_is_scored_at_least_every_10_episodes(pop, infancy, gens):
+    config = RunConfig(method="q", population_size=pop, infancy_episodes=infancy,
+                       budget=pop * infancy * gens)
+    assert 1 <= config.eval_every <= 10
+    assert config.eval_every <= config.generation_cost
