@@ -4,7 +4,9 @@ The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``significance.md
 figures (``convergence_<preset>_<env>.png``, ``ea_only_<preset>.png``,
 ``instinct_ratio_<preset>.png``, ``mask_<env>.png``, ``coverage_<env>.png``,
 ``tree_<env>.txt`` and, with Graphviz, ``tree_<env>.png``) and ``report.md``, which states the
-scale (budget, trials, sizes) the numbers come from and links everything.
+scale (budget, trials, sizes) the numbers come from, what each preset is (which settings are
+the paper's and which are ours), which final values the tables and tests use, and links
+everything.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 from evorl_deap.experiments import figures
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.policy import load_policy
+from evorl_deap.experiments.rescore import RESCORE_EPISODES
 from evorl_deap.experiments.results import Run, load_runs, pool
 from evorl_deap.experiments.spec import METHOD_LABELS
 from evorl_deap.experiments.tables import write_tables
@@ -38,6 +41,38 @@ def _showcase(runs: list[Run], env_id: str) -> Run | None:
     return None
 
 
+#: What each preset is, in the report's words.
+PRESET_LINES = {
+    "paper": "the paper's evolutionary settings (its Section 5) exactly, plus our RL settings: "
+             "the paper states no RL hyperparameter (no epsilon, learning rate, network, "
+             "replay or target setting), so the learner configs' defaults and the constant "
+             "exploration are ours",
+    "default": "the paper preset plus our measured changes: exploration decaying with the "
+               "lineage's age and, for Q-tables, the visit-weighted merge",
+}
+
+
+def _final_value_lines(runs: list[Run]) -> list[str]:
+    missing = sum(r.summary.get("final_rescored") is None for r in runs)
+    lines = [
+        "* final values: the best of the last generation (the paper's \"final rewards after "
+        "the last evaluation\"; RL-only: its last greedy evaluation) and, in brackets, the "
+        f"re-scored value: each run's final best agent (hall of fame; RL-only: the final "
+        f"policy) on {RESCORE_EPISODES} fresh episodes whose seeds no training or selection "
+        "used; the significance tests use the re-scored values",
+    ]
+    if missing:
+        lines.append(f"* {missing} of {len(runs)} runs predate re-scoring: their "
+                     "last-generation value stands in (marked `n/a` or `*` in the tables)")
+    spacing = sorted({int(r.rows[0]["episodes"]) for r in runs
+                      if r.config.family == "rl" and r.rows})
+    if spacing:
+        lines.append("* RL-only greedy evaluations every "
+                     f"{', '.join(f'{s:,}' for s in spacing)} training episodes "
+                     "(`@ N` resolves to that step)")
+    return lines
+
+
 def _scale_lines(runs: list[Run], cells: dict) -> list[str]:
     budgets = sorted({r.config.budget for r in runs})
     trials = sorted({c.n for c in cells.values()})
@@ -49,7 +84,8 @@ def _scale_lines(runs: list[Run], cells: dict) -> list[str]:
         f"{', '.join(map(str, trials))}",
         f"* budget per run (training episodes): {', '.join(f'{b:,}' for b in budgets)} "
         f"(the paper: 60,000)",
-        f"* preset(s): {', '.join(presets)}",
+        *[f"* preset {p}: {PRESET_LINES.get(p, 'not one of the shipped presets')}"
+          for p in presets],
     ]
     if sizes:
         lines.append("* population / infancy / maturity episodes: "
@@ -113,13 +149,14 @@ def write_report(paths: list[str | Path], out: str | Path,
                      f"{show.config.rewardless:.0%} rewardless, seed {show.config.seed}): "
                      f"`{show.summary['best_tree']}` (see `{tree_txt.name}`)")
 
-    parts = ["# evorl-deap report", "", *_scale_lines(runs, cells), ""]
+    parts = ["# evorl-deap report", "", *_scale_lines(runs, cells), *_final_value_lines(runs),
+             ""]
     for name in ("table1.md", "table2.md", "significance.md"):
         if name in written:
             parts += [written[name].read_text(), ""]
-    parts += ["✓ solved (mean final value reaches the reward threshold), ✗ not solved; "
-              "`@ N`: training episodes until the mean curve first reached the threshold. "
-              "EA-only ignores the reward mask, so its runs fill every row.", ""]
+    parts += ["✓ solved (the mean last-generation value reaches the reward threshold), ✗ not "
+              "solved; `@ N`: training episodes until the mean curve first reached the "
+              "threshold. EA-only ignores the reward mask, so its runs fill every row.", ""]
     if trees:
         parts += ["### Best instincts", "", *[f"* {t}" for t in trees], ""]
     parts += ["### Figures", ""] + [f"* [{t}]({p.name})" for t, p in figs]

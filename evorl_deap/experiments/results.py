@@ -1,9 +1,14 @@
 """Finished runs read back and pooled over trials: the numbers tables and figures share.
 
-A :class:`Cell` pools the trials (seeds) of one (preset, env, method, rewardless share). Its
-final value per trial is the best fitness of the last generation (RL-only: the last greedy
-evaluation), as in the paper's tables; its curve is the mean over trials of the per-generation
-best, with the standard error of the mean (SEM = sample standard deviation / sqrt(trials)).
+A :class:`Cell` pools the trials (seeds) of one (preset, env, method, rewardless share). It
+has two final values per trial: the best fitness of the last generation (RL-only: the last
+greedy evaluation), as in the paper's tables ("the final rewards after the last evaluation"),
+and the **re-scored** value, the run's final best agent on 100 fresh episodes
+(:mod:`~evorl_deap.experiments.rescore`), which the significance tests use. A run folder from
+before re-scoring has no re-scored value; its last-generation value stands in, and the cell
+counts how many did (:attr:`Cell.rescored_missing`). Its curve is the mean over trials of the
+per-generation best, with the standard error of the mean (SEM = sample standard deviation /
+sqrt(trials)).
 """
 
 from __future__ import annotations
@@ -74,6 +79,27 @@ class Cell:
     @property
     def finals(self) -> np.ndarray:
         return np.array([r.summary["final_best"] for r in self.runs], dtype=np.float64)
+
+    @property
+    def rescored(self) -> np.ndarray:
+        """The re-scored final value per trial; a trial without one (a run folder from before
+        re-scoring) gives its last-generation value instead."""
+        return np.array([r.summary["final_rescored"] if r.summary.get("final_rescored")
+                         is not None else r.summary["final_best"] for r in self.runs],
+                        dtype=np.float64)
+
+    @property
+    def rescored_missing(self) -> int:
+        """How many trials have no re-scored value (their last-generation value stands in)."""
+        return sum(r.summary.get("final_rescored") is None for r in self.runs)
+
+    @property
+    def rescored_mean(self) -> float:
+        return float(self.rescored.mean())
+
+    @property
+    def rescored_sem(self) -> float:
+        return sem(self.rescored)
 
     @property
     def instinct(self) -> np.ndarray:

@@ -4,7 +4,9 @@
 (``ea``) run through :func:`~evorl_deap.make_toolbox` and :func:`~evorl_deap.evolve` with a
 checkpoint after every generation, so Ctrl-C leaves a run that ``resume=True`` finishes with
 the logbook of an uninterrupted run; RL-only (``q``, ``dqn``, ``ppo``) runs through
-:func:`~evorl_deap.rl_only` with a checkpoint after every evaluation, resumed the same way.
+:func:`~evorl_deap.rl_only`, evaluated every 10 training episodes and checkpointed once per
+generation's worth of episodes, resumed the same way. Each finished run's final agent is
+re-scored on fresh episodes (:mod:`~evorl_deap.experiments.rescore`) into ``summary.json``.
 :func:`run_grid` runs many
 configurations, skipping finished ones, serially, over a process pool or as Ray tasks.
 """
@@ -23,8 +25,11 @@ from typing import Any
 
 import gymnasium as gym
 
-from evorl_deap.evolution import PRESETS, evolve, make_toolbox, rl_only
+from evorl_deap.bt import compile_bt
+from evorl_deap.evolution import PRESETS, SilentInstinct, evolve, make_toolbox, rl_only
+from evorl_deap.evolution.toolbox import resolve_learner
 from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.rescore import live_learner, rescore, rescore_seed
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.learners import save_state
 
@@ -176,11 +181,17 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
     if best.learned is not None:
         save_state(folder / fs.LEARNED, best.learned)
     stats = dict(best.stats or {})
+    rescored = rescore(
+        config.env_id, compile_bt(best, toolbox.pset),
+        live_learner(toolbox.settings.learner, config.env_id, best.learned),
+        seed=rescore_seed(config.seed), default_action=toolbox.pset.bt_spec.default_action,
+    )
     return logbook, {
         "best_fitness": float(best.fitness.values[0]),
         "best_tree": str(best),
         "best_instinct_ratio": float(stats.get("instinct_ratio", 0.0)),
         "best_size": len(best),
+        **rescored,
     }
 
 
@@ -197,8 +208,12 @@ def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress):
     )
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
+    learner = resolve_learner(config.learner, PRESETS[config.preset].exploration)
+    rescored = rescore(config.env_id, SilentInstinct(),
+                       live_learner(learner, config.env_id, state),
+                       seed=rescore_seed(config.seed))
     return logbook, {"best_fitness": float(last), "best_tree": None,
-                     "best_instinct_ratio": 0.0, "best_size": 0}
+                     "best_instinct_ratio": 0.0, "best_size": 0, **rescored}
 
 
 def run_one(

@@ -1,11 +1,16 @@
 """The paper's Tables 1-2 from pooled runs, as Markdown and CSV, with significance tests.
 
-A cell reads ``mean ± SEM``, then ``@ N`` (training episodes until the mean curve reached the
+A cell reads ``mean ± SEM`` of the paper's final value (the best of the last generation;
+RL-only: the last evaluation), then ``@ N`` (training episodes until the mean curve reached the
 reward threshold) and a mark: ✓ solved (the paper's blue), ✗ not solved (red); solved means are
-bold. EA-only never trains on the rewardless reward, so its runs (share 0) fill every row.
-The paper claims significance without a test; here each Evo-RL cell is compared with its
-RL-only and its EA-only cell by a two-sided Mann-Whitney U test over the trials' final values
-(``scipy.stats.mannwhitneyu``; no normality assumed).
+bold. In brackets follows the re-scored value, ``mean ± SEM`` of each run's final best agent on
+100 fresh episodes (``n/a`` for run folders from before re-scoring; ``*`` when some trials lack
+it and their last-generation value stands in). EA-only never trains on the rewardless reward,
+so its runs (share 0) fill every row. The paper claims significance without a test; here each
+Evo-RL cell is compared with its RL-only and its EA-only cell by a two-sided Mann-Whitney U
+test over the trials' re-scored values (``scipy.stats.mannwhitneyu``; no normality assumed):
+the best of 30 noisy scores is biased upward against RL-only's single policy, a re-scored
+agent is not.
 """
 
 from __future__ import annotations
@@ -21,7 +26,18 @@ from scipy import stats
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
 
-__all__ = ["format_cell", "row_keys", "significance", "table_rows", "write_tables"]
+__all__ = ["LEGEND", "format_cell", "format_rescored", "row_keys", "significance",
+           "table_rows", "write_tables"]
+
+#: The line under every table that says what its numbers are.
+LEGEND = (
+    "Each cell: the best of the last generation (the paper's final value; RL-only: the last "
+    "greedy evaluation), mean ± SEM over trials, `@ N` training episodes to the threshold, ✓ "
+    "solved / ✗ not; in brackets the re-scored value: each run's final best agent (hall of fame; "
+    "RL-only: the final policy) on 100 fresh episodes whose seeds no training or selection used. "
+    "`re-scored n/a`: run folders from before re-scoring; `*`: some trials lack it and their "
+    "last-generation value stands in."
+)
 
 #: Evo-RL method -> its RL-only counterpart.
 COUNTERPART = {evo: learner for evo, learner in EVO_METHODS.items()}
@@ -36,6 +52,26 @@ def format_cell(cell: Cell | None) -> str:
         where = f" @ {at:,}" if at is not None else ""
         return f"**{cell.mean:.1f}** ± {cell.sem:.1f}{where} ✓"
     return f"{cell.mean:.1f} ± {cell.sem:.1f} ✗"
+
+
+def format_rescored(cell: Cell | None) -> str:
+    """The re-scored value: ``190.1 ± 1.2``; ``n/a`` if no trial has one; a trailing ``*`` if
+    some trials lack it (their last-generation value stands in)."""
+    if cell is None or cell.rescored_missing == cell.n:
+        return "n/a"
+    mark = "*" if cell.rescored_missing else ""
+    return f"{cell.rescored_mean:.1f} ± {cell.rescored_sem:.1f}{mark}"
+
+
+def _values_label(*cells: Cell) -> str:
+    """Which final values a test compared: re-scored, last generation, or a mix."""
+    missing = sum(c.rescored_missing for c in cells)
+    total = sum(c.n for c in cells)
+    if missing == 0:
+        return "re-scored"
+    if missing == total:
+        return "last generation (no re-scored values)"
+    return f"re-scored ({missing} of {total} trials: last generation)"
 
 
 def row_keys(cells: dict[tuple, Cell]) -> list[tuple[str, str, float]]:
@@ -70,7 +106,11 @@ def table_rows(cells: dict[tuple, Cell], methods: list[str]) -> list[dict[str, A
                 "sem": round(cell.sem, 4) if cell else None,
                 "solved": cell.solved if cell else None,
                 "solved_at": cell.solved_at if cell else None,
+                "rescored_mean": round(cell.rescored_mean, 4) if cell else None,
+                "rescored_sem": round(cell.rescored_sem, 4) if cell else None,
+                "rescored_missing": cell.rescored_missing if cell else None,
                 "cell": format_cell(cell),
+                "rescored_cell": format_rescored(cell),
             })
     return rows
 
@@ -78,10 +118,11 @@ def table_rows(cells: dict[tuple, Cell], methods: list[str]) -> list[dict[str, A
 def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
     if a is None or b is None:
         return None
-    out: dict[str, Any] = {"mean_a": round(a.mean, 4), "mean_b": round(b.mean, 4),
-                           "n_a": a.n, "n_b": b.n, "u": None, "p": None, "significant": None}
+    out: dict[str, Any] = {"values": _values_label(a, b), "mean_a": round(a.rescored_mean, 4),
+                           "mean_b": round(b.rescored_mean, 4), "n_a": a.n, "n_b": b.n,
+                           "u": None, "p": None, "significant": None}
     if a.n >= 2 and b.n >= 2:
-        res = stats.mannwhitneyu(a.finals, b.finals, alternative="two-sided")
+        res = stats.mannwhitneyu(a.rescored, b.rescored, alternative="two-sided")
         p = float(res.pvalue)
         out.update(u=float(res.statistic), p=None if math.isnan(p) else round(p, 6))
         out["significant"] = out["p"] is not None and out["p"] < 0.05
@@ -119,13 +160,15 @@ def _display(rows: list[dict[str, Any]], methods: list[str]) -> list[list[str]]:
         group = rows[i:i + len(methods)]
         first = group[0]
         grid.append([first["preset"], first["env_id"], f"{first['rewardless']:.0%}"]
-                    + [r["cell"] for r in group])
+                    + [f"{r['cell']} (re-scored {r['rescored_cell']})" for r in group])
     return grid
 
 
-def _markdown(title: str, grid: list[list[str]]) -> str:
+def _markdown(title: str, grid: list[list[str]], legend: str | None = None) -> str:
     lines = [f"### {title}", "", "| " + " | ".join(grid[0]) + " |", "|" + "---|" * len(grid[0])]
     lines += ["| " + " | ".join(row) + " |" for row in grid[1:]]
+    if legend:
+        lines += ["", legend]
     return "\n".join(lines) + "\n"
 
 
@@ -162,20 +205,21 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
             continue
         rows = table_rows(cells, methods)
         display = _display(rows, methods)
-        files = {f"{spec['name']}.md": _markdown(spec["title"], display),
+        files = {f"{spec['name']}.md": _markdown(spec["title"], display, LEGEND),
                  f"{spec['name']}.csv": _csv(rows),
                  f"{spec['name']}_display.csv": _display_csv(display)}
         for name, text in files.items():
             (out / name).write_text(text)
             written[name] = out / name
     sig = significance(cells)
-    display = [["Preset", "Environment", "Rewardless", "Comparison", "Mean A", "Mean B", "p"]]
+    display = [["Preset", "Environment", "Rewardless", "Comparison", "Values", "Mean A",
+                "Mean B", "p"]]
     for r in sig:
         a, b = r["comparison"].split(" vs ")
         display.append([r["preset"], r["env_id"], f"{r['rewardless']:.0%}",
-                        f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}", f"{r['mean_a']:.1f}",
-                        f"{r['mean_b']:.1f}", _p_text(r)])
-    title = "Significance (two-sided Mann-Whitney U over trials' final values)"
+                        f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}", r["values"],
+                        f"{r['mean_a']:.1f}", f"{r['mean_b']:.1f}", _p_text(r)])
+    title = "Significance (two-sided Mann-Whitney U over trials' re-scored final values)"
     files = {"significance.md": _markdown(title, display), "significance.csv": _csv(sig),
              "significance_display.csv": _display_csv(display)}
     if not sig:

@@ -14,7 +14,10 @@ from scipy import stats
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.report import write_report
 from evorl_deap.experiments.results import load_runs, pool, sem
-from evorl_deap.experiments.tables import format_cell
+from evorl_deap.experiments.runner import run_one
+from evorl_deap.experiments.tables import format_cell, format_rescored
+
+from .conftest import tiny
 
 
 @pytest.fixture(scope="module")
@@ -23,9 +26,9 @@ def report(two_cell_runs, tmp_path_factory):
     return out, write_report([two_cell_runs], out)
 
 
-def _finals(root, method, share):
-    return [fs.read_summary(root / f"CartPole-v0-{method}-r{share:02d}-default-s{s}")
-            ["final_best"] for s in (0, 1)]
+def _finals(root, method, share, key="final_best"):
+    return [fs.read_summary(root / f"CartPole-v0-{method}-r{share:02d}-default-s{s}")[key]
+            for s in (0, 1)]
 
 
 def test_every_file_is_written_and_pngs_decode(report):
@@ -62,6 +65,13 @@ def test_table_cells_hold_mean_sem_and_solved(report, two_cell_runs):
         assert row["solved"] == "False"  # tiny runs never reach 195
         want_sem = np.std(finals, ddof=1) / math.sqrt(2)
         assert row["cell"] == f"{np.mean(finals):.1f} ± {want_sem:.1f} ✗"
+        rescored = _finals(two_cell_runs, row["method"], share, "final_rescored")
+        assert math.isclose(float(row["rescored_mean"]), np.mean(rescored), abs_tol=1e-4)
+        assert math.isclose(float(row["rescored_sem"]),
+                            np.std(rescored, ddof=1) / math.sqrt(2), abs_tol=1e-4)
+        assert row["rescored_missing"] == "0"
+        assert row["rescored_cell"] == (f"{np.mean(rescored):.1f} ± "
+                                        f"{np.std(rescored, ddof=1) / math.sqrt(2):.1f}")
     md = (out / "table1.md").read_text()
     assert "| EA-only | Q-learning | eQ-learning |" in md
     assert md.count("| default | CartPole-v0 |") == 2
@@ -70,7 +80,8 @@ def test_table_cells_hold_mean_sem_and_solved(report, two_cell_runs):
     assert display[0] == ["Preset", "Environment", "Rewardless", "EA-only", "Q-learning",
                           "eQ-learning"]
     assert display[2][:3] == ["default", "CartPole-v0", "30%"]
-    assert display[2][3:] == [r["cell"] for r in rows[3:]]
+    assert display[2][3:] == [f"{r['cell']} (re-scored {r['rescored_cell']})" for r in rows[3:]]
+    assert "in brackets the re-scored value" in md
     for line in display[1:]:
         assert "| " + " | ".join(line) + " |" in md
 
@@ -81,9 +92,14 @@ def test_significance_is_mann_whitney(report, two_cell_runs):
         rows = {(r["rewardless"], r["comparison"]): r for r in csv.DictReader(f)}
     assert set(rows) == {("0.0", "eq vs q"), ("0.0", "eq vs ea"), ("0.3", "eq vs q"),
                          ("0.3", "eq vs ea")}
-    a, b = _finals(two_cell_runs, "eq", 30), _finals(two_cell_runs, "q", 30)
+    a = _finals(two_cell_runs, "eq", 30, "final_rescored")
+    b = _finals(two_cell_runs, "q", 30, "final_rescored")
     expected = stats.mannwhitneyu(a, b, alternative="two-sided").pvalue
-    assert math.isclose(float(rows[("0.3", "eq vs q")]["p"]), expected, abs_tol=1e-6)
+    row = rows[("0.3", "eq vs q")]
+    assert math.isclose(float(row["p"]), expected, abs_tol=1e-6)
+    assert row["values"] == "re-scored"
+    assert math.isclose(float(row["mean_a"]), np.mean(a), abs_tol=1e-4)
+    assert "re-scored final values" in (out / "significance.md").read_text()
 
 
 def test_solved_cell_format(two_cell_runs):
@@ -108,6 +124,72 @@ def test_report_states_its_scale(report):
     assert "10 finished runs in 5 cells; trials per cell: 2" in text
     assert "budget per run (training episodes): 12" in text
     assert "4 / 1 / 2" in text
+    assert "* preset default: the paper preset plus our measured changes" in text
+    assert "on 100 fresh episodes whose seeds no training or selection used" in text
+    assert "predate re-scoring" not in text
+
+
+def _without_rescored(root, tmp_path, keep_seeds=()):
+    """A copy of the run folders whose summaries lack the re-scored value (older folders),
+    except for the seeds in ``keep_seeds``."""
+    copy = tmp_path / "old"
+    shutil.copytree(root, copy)
+    for folder in copy.iterdir():
+        summary = fs.read_summary(folder)
+        if summary["seed"] not in keep_seeds:
+            for key in ("final_rescored", "final_rescored_sem", "rescore_episodes",
+                        "rescore_seed"):
+                summary.pop(key)
+            fs.write_json(folder / fs.SUMMARY, summary)
+    return copy
+
+
+def test_old_run_folders_report_with_the_last_generation_labelled(two_cell_runs, tmp_path):
+    old = _without_rescored(two_cell_runs, tmp_path)
+    write_report([old], tmp_path / "report")
+    with open(tmp_path / "report" / "significance.csv") as f:
+        sig = {(r["rewardless"], r["comparison"]): r for r in csv.DictReader(f)}
+    row = sig[("0.3", "eq vs q")]
+    assert row["values"] == "last generation (no re-scored values)"
+    a, b = _finals(old, "eq", 30), _finals(old, "q", 30)
+    assert math.isclose(float(row["p"]),
+                        stats.mannwhitneyu(a, b, alternative="two-sided").pvalue, abs_tol=1e-6)
+    md = (tmp_path / "report" / "table1.md").read_text()
+    assert md.count("(re-scored n/a)") == 6
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "10 of 10 runs predate re-scoring" in text
+
+
+def test_a_cell_with_some_old_trials_marks_its_rescored_value(two_cell_runs, tmp_path):
+    cells = pool(load_runs([_without_rescored(two_cell_runs, tmp_path, keep_seeds=(1,))]))
+    cell = cells[("default", "CartPole-v0", "eq", 0.3)]
+    assert cell.rescored_missing == 1
+    by_seed = {r.config.seed: r.summary for r in cell.runs}
+    np.testing.assert_array_equal(cell.rescored, [by_seed[0]["final_best"],
+                                                  by_seed[1]["final_rescored"]])
+    assert format_rescored(cell).endswith("*")
+    assert format_rescored(None) == "n/a"
+
+
+def test_rl_only_at_n_resolves_to_10_episodes(tmp_path):
+    """An RL-only cell solved at its second evaluation reads @ 20, not @ one generation."""
+    for seed in (0, 1):
+        config = tiny(method="q", infancy_episodes=10, budget=80, seed=seed, preset="paper")
+        run_one(config, tmp_path / config.name, progress=False)
+    cells = pool(load_runs([tmp_path]))
+    (cell,) = cells.values()
+    assert [row["episodes"] for row in cell.runs[0].rows] == list(range(10, 81, 10))
+    for run in cell.runs:  # pretend both trials reached the threshold at 20 episodes
+        for row in run.rows[1:]:
+            row["fitness_max"] = 200.0
+        run.summary["final_best"] = 200.0
+    assert cell.solved and cell.solved_at == 20
+    assert " @ 20 ✓" in format_cell(cell)
+    write_report([tmp_path], tmp_path / "report")
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "* preset paper: the paper's evolutionary settings (its Section 5) exactly, plus " \
+           "our RL settings" in text
+    assert "RL-only greedy evaluations every 10 training episodes" in text
 
 
 def test_report_without_finished_runs_is_an_error(tmp_path):
