@@ -4,12 +4,14 @@
   (``grid.json``, shipped with the package);
 * :func:`run_one` / :func:`run_grid`: run into run folders (resumable, skips finished runs);
 * :func:`write_report`: tables (Markdown + CSV, significance tests) and figures;
+* :func:`rescore` / :func:`rescore_seed`: a run's final agent on fresh episodes;
 * :func:`load_policy`: a run's best agent as a callable policy that can roll out.
 """
 
 from evorl_deap.experiments.folder import FolderError, find_runs, read_logbook, read_summary
 from evorl_deap.experiments.policy import Policy, load_policy
 from evorl_deap.experiments.report import write_report
+from evorl_deap.experiments.rescore import rescore, rescore_seed
 from evorl_deap.experiments.runner import run_grid, run_one
 from evorl_deap.experiments.spec import (
     DEFAULT_BUDGET,
@@ -31,6 +33,8 @@ __all__ = [
     "load_policy",
     "read_logbook",
     "read_summary",
+    "rescore",
+    "rescore_seed",
     "run_grid",
     "run_one",
     "write_report",
