@@ -18,16 +18,21 @@ import os
 
 from deap import algorithms as deap_algorithms
 
-from evorl_deap.evolution.loop import INHERITANCE, ea_evorl, run_generations
+from evorl_deap.evolution.loop import (
+    INHERITANCE,
+    ea_evorl,
+    mutate_learned_maybe,
+    run_generations,
+)
 
 __all__ = ["INHERITANCE", "eaMuCommaLambda", "eaMuPlusLambda", "ea_evorl"]
 
 
-def _check(mu, lambda_, cxpb, mutpb, comma: bool) -> None:
+def _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma: bool) -> None:
     for name, value in (("mu", mu), ("lambda_", lambda_)):
         if isinstance(value, bool) or int(value) != value or value < 1:
             raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
-    for name, p in (("cxpb", cxpb), ("mutpb", mutpb)):
+    for name, p in (("cxpb", cxpb), ("mutpb", mutpb), ("learned_mutpb", learned_mutpb)):
         if not 0.0 <= p <= 1.0:
             raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
     if cxpb + mutpb > 1.0:
@@ -39,18 +44,19 @@ def _check(mu, lambda_, cxpb, mutpb, comma: bool) -> None:
 
 
 def _mu_lambda(population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame,
-               verbose, comma: bool, **options):
-    _check(mu, lambda_, cxpb, mutpb, comma)
+               verbose, comma: bool, learned_mutpb: float, **options):
+    _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma)
     mu, lambda_ = int(mu), int(lambda_)
 
     def breed(population):
-        return deap_algorithms.varOr(population, toolbox, lambda_, cxpb, mutpb)
+        offspring = deap_algorithms.varOr(population, toolbox, lambda_, cxpb, mutpb)
+        return [mutate_learned_maybe(ind, toolbox, learned_mutpb) for ind in offspring]
 
     def survive(population, offspring):
         return toolbox.select(offspring if comma else population + offspring, mu)
 
     name = "mu_comma_lambda" if comma else "mu_plus_lambda"
-    identity = (name, len(population), mu, lambda_, cxpb, mutpb, options.get("seed"),
+    identity = (name, len(population), mu, lambda_, cxpb, mutpb, learned_mutpb, options.get("seed"),
                 options.get("inheritance", "lamarckian"))
     return run_generations(population, toolbox, ngen, breed, lambda_, identity=identity,
                            stats=stats, halloffame=halloffame, verbose=verbose,
@@ -58,6 +64,9 @@ def _mu_lambda(population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, hallo
 
 
 _OPTIONS_DOC = """
+    :param learned_mutpb: probability that an offspring then gets ``toolbox.mutate_learned``
+        (the learned-state mutation, independent of the tree's; the paper: 0.2), where the
+        toolbox has that step.
     :param seed: seeds Python's ``random`` at the start and derives every evaluation's seed
         from (seed, generation, index), so serial and parallel maps give one logbook.
     :param inheritance: ``"lamarckian"`` (children start from their parents' learned state)
@@ -90,6 +99,7 @@ def eaMuPlusLambda(  # DEAP's name: this module is a drop-in
     halloffame=None,
     verbose: bool = __debug__,
     *,
+    learned_mutpb: float = 0.2,
     seed: int | None = None,
     inheritance: str = "lamarckian",
     budget: int | None = None,
@@ -103,7 +113,7 @@ def eaMuPlusLambda(  # DEAP's name: this module is a drop-in
 ):
     return _mu_lambda(
         population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame, verbose,
-        comma=False, seed=seed, inheritance=inheritance, budget=budget,
+        comma=False, learned_mutpb=learned_mutpb, seed=seed, inheritance=inheritance, budget=budget,
         stop_when_solved=stop_when_solved, checkpoint=checkpoint,
         checkpoint_every=checkpoint_every, resume=resume, config=config,
         on_generation=on_generation, tensorboard=tensorboard,
@@ -122,6 +132,7 @@ def eaMuCommaLambda(  # DEAP's name: this module is a drop-in
     halloffame=None,
     verbose: bool = __debug__,
     *,
+    learned_mutpb: float = 0.2,
     seed: int | None = None,
     inheritance: str = "lamarckian",
     budget: int | None = None,
@@ -135,7 +146,7 @@ def eaMuCommaLambda(  # DEAP's name: this module is a drop-in
 ):
     return _mu_lambda(
         population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame, verbose,
-        comma=True, seed=seed, inheritance=inheritance, budget=budget,
+        comma=True, learned_mutpb=learned_mutpb, seed=seed, inheritance=inheritance, budget=budget,
         stop_when_solved=stop_when_solved, checkpoint=checkpoint,
         checkpoint_every=checkpoint_every, resume=resume, config=config,
         on_generation=on_generation, tensorboard=tensorboard,

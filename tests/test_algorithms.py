@@ -192,3 +192,26 @@ def test_ours_keep_the_state_over_a_plain_pool_map(toolbox_factory, algorithm):
             p_pop, p_log = go(tb)
     assert p_log == s_log
     same_populations(s_pop, p_pop)
+
+
+@ALGORITHMS
+@pytest.mark.parametrize("learned_mutpb, calls", [(0.0, 0), (1.0, 12)])
+def test_learned_state_mutation_is_its_own_step(toolbox_factory, algorithm, learned_mutpb,
+                                                calls):
+    toolbox = toolbox_factory()
+    seen = []
+    original = toolbox.mutate_learned
+
+    def counted(ind):
+        seen.append(ind.learned is not None)
+        return original(ind)
+
+    toolbox.register("mutate_learned", counted)
+    run(toolbox, algorithm, learned_mutpb=learned_mutpb)
+    assert len(seen) == calls  # once per offspring (2 generations of 6) at probability 1
+    assert all(seen)
+
+
+def test_learned_mutpb_out_of_range_is_refused(toolbox_factory):
+    with pytest.raises(ValueError, match="learned_mutpb must be in"):
+        run(toolbox_factory(), "eaMuPlusLambda", learned_mutpb=1.5)

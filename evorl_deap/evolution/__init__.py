@@ -6,7 +6,7 @@ from evorl_deap.evolution.carry import LearnedStateLost
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
-from evorl_deap.evolution.operators import mate, mutate
+from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, WorkerError, make_map
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.tensorboard_log import TensorBoardLog
@@ -51,6 +51,7 @@ __all__ = [
     "make_toolbox",
     "mate",
     "maturity",
+    "mut_learned",
     "mutate",
     "rl_only",
     "save_checkpoint",

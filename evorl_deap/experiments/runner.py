@@ -4,7 +4,9 @@
 (``ea``) run through :func:`~evorl_deap.make_toolbox` and :func:`~evorl_deap.evolve` with a
 checkpoint after every generation, so Ctrl-C leaves a run that ``resume=True`` finishes with
 the logbook of an uninterrupted run; RL-only (``q``, ``dqn``, ``ppo``) runs through
-:func:`~evorl_deap.rl_only` with a checkpoint after every evaluation, resumed the same way.
+:func:`~evorl_deap.rl_only`, evaluated every 10 training episodes and checkpointed once per
+generation's worth of episodes, resumed the same way. Each finished run's final agent is
+re-scored on fresh episodes (:mod:`~evorl_deap.experiments.rescoring`) into ``summary.json``.
 :func:`run_grid` runs many
 configurations, skipping finished ones, serially, over a process pool or as Ray tasks.
 """
@@ -24,11 +26,12 @@ from typing import Any
 
 import gymnasium as gym
 
-from evorl_deap.bt import make_pset
+from evorl_deap.bt import compile_bt, make_pset
 from evorl_deap.envs import make_env
 from evorl_deap.evolution import (
     PRESETS,
     CheckpointError,
+    SilentInstinct,
     WorkerError,
     evolve,
     make_toolbox,
@@ -38,6 +41,7 @@ from evorl_deap.evolution.checkpoint import verify_checkpoint
 from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 from evorl_deap.evolution.toolbox import resolve_learner
 from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.rescoring import live_learner, rescore, rescore_seed
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.experiments.status import LOCK, check_not_running, episodes_done, run_lock
 from evorl_deap.learners import save_state
@@ -52,11 +56,16 @@ class Progress:
     :param label: the bar's title (the run's name).
     :param enabled: ``False`` prints and draws nothing (grid workers, tests).
     :param folder: the run folder, whose logbook files are rewritten after every generation.
+    :param every: RL-only: training episodes between printed lines and logbook writes (its
+        evaluations come every 10 episodes; the logbook is rewritten at this coarser pace).
     """
 
-    def __init__(self, total: int, label: str, enabled: bool = True, folder: Path | None = None):
+    def __init__(self, total: int, label: str, enabled: bool = True, folder: Path | None = None,
+                 every: int = 1):
         self.enabled = enabled
         self.folder = folder
+        self.total = total
+        self.every = max(int(every), 1)
         self.bar = None
         self.out = sys.stdout
         if enabled:
@@ -90,15 +99,18 @@ class Progress:
         self.advance(int(row["episodes"]))
 
     def on_eval(self, point: int, logbook) -> None:
-        """``rl_only``'s hook: write the logbook so far, print a line, move the bar."""
+        """``rl_only``'s hook: every ``every`` training episodes (and at the end) write the
+        logbook so far and print a line; move the bar."""
+        row = logbook[-1]
+        self.advance(int(row["episodes"]))
+        if row["episodes"] % self.every and row["episodes"] < self.total:
+            return
         if self.folder is not None:
             fs.write_logbook(self.folder, logbook)
-        row = logbook[-1]
         self.line(
             f"eval {point:>4d}  episodes {row['episodes']:>8,d}  steps {row['steps']:>10,d}  "
             f"greedy return {logbook.chapters['fitness'][-1]['max']:>9.2f}"
         )
-        self.advance(int(row["episodes"]))
 
     def close(self) -> None:
         if self.bar is not None:
@@ -143,6 +155,7 @@ def _resolved(config: RunConfig, toolbox=None) -> dict[str, Any]:
         "family": config.family,
         "ngen": config.ngen,
         "generation_cost": config.generation_cost,
+        "eval_every": config.eval_every,
         "preset_params": dataclasses.asdict(PRESETS[config.preset]),
         "evorl_deap": __version__,
     }
@@ -205,18 +218,26 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
     if best.learned is not None:
         save_state(folder / fs.LEARNED, best.learned)
     stats = dict(best.stats or {})
+    rescored = rescore(
+        config.env_id, compile_bt(best, toolbox.pset),
+        live_learner(toolbox.settings.learner, config.env_id, best.learned),
+        seed=rescore_seed(config.seed), default_action=toolbox.pset.bt_spec.default_action,
+    )
     return logbook, {
         "best_fitness": float(best.fitness.values[0]),
         "best_tree": str(best),
         "best_instinct_ratio": float(stats.get("instinct_ratio", 0.0)),
         "best_size": len(best),
+        **rescored,
     }
 
 
 def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress, trust: bool = False,
         tensorboard=None):
     fs.write_json(folder / fs.CONFIG, _resolved(config))
-    eval_every = min(config.generation_cost, config.budget)
+    # A checkpoint (the learner with its replay buffer) per generation's worth of episodes,
+    # not per evaluation: evaluations come every 10 episodes.
+    per_checkpoint = max(config.generation_cost // config.eval_every, 1)
     on_eval = progress.on_eval
     board = None
     if tensorboard is not None:
@@ -229,17 +250,22 @@ def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress, trust
     try:
         state, logbook = rl_only(
             config.env_id, config.learner, config.budget, config.rewardless, config.seed,
-            eval_every=eval_every, eval_episodes=config.eval_episodes,
+            eval_every=config.eval_every, eval_episodes=config.eval_episodes,
             exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
-            resume=resume, trust_checkpoint=trust, on_eval=on_eval,
+            checkpoint_every=per_checkpoint, resume=resume, trust_checkpoint=trust,
+            on_eval=on_eval,
         )
     finally:
         if board is not None:
             board.close()
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
+    learner = resolve_learner(config.learner, PRESETS[config.preset].exploration)
+    rescored = rescore(config.env_id, SilentInstinct(),
+                       live_learner(learner, config.env_id, state),
+                       seed=rescore_seed(config.seed))
     return logbook, {"best_fitness": float(last), "best_tree": None,
-                     "best_instinct_ratio": 0.0, "best_size": 0}
+                     "best_instinct_ratio": 0.0, "best_size": 0, **rescored}
 
 
 def run_one(
@@ -288,7 +314,8 @@ def run_one(
     if state == "done":
         return fs.read_summary(folder)
     fs.claim(folder, *_OWN, LOCK)
-    bar = Progress(config.budget, config.name, enabled=progress, folder=folder)
+    bar = Progress(config.budget, config.name, enabled=progress, folder=folder,
+                   every=config.generation_cost)
     episodes_before = episodes_done(folder) if state == "resume" else 0
     start = time.perf_counter()
     try:
