@@ -16,7 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["Binning", "DEFAULT_BINS", "DEFAULT_RANGES", "default_ranges", "make_binning"]
+__all__ = [
+    "Binning",
+    "DEFAULT_BINS",
+    "DEFAULT_RANGES",
+    "MAX_DEFAULT_CELLS",
+    "default_bins",
+    "default_ranges",
+    "make_binning",
+]
 
 #: Ranges for the paper's environments, per observation dimension. CartPole's position and
 #: angle use the termination bounds (2.4 m, 12 degrees); its velocities, which gymnasium leaves
@@ -33,11 +41,28 @@ DEFAULT_BINS: dict[str, int] = {"CartPole": 10, "Acrobot": 6, "MountainCar": 16}
 
 _FALLBACK_BINS = 10
 
+#: Other environments get 10 bins per dimension, fewer where that grid would exceed this many
+#: cells: LunarLander's 8 dimensions get 4 bins each (65,536 cells), not 10^8.
+MAX_DEFAULT_CELLS = 100_000
+
 
 def _family(env_id: str | None) -> str | None:
     if not env_id:
         return None
     return env_id.split("/")[-1].split("-")[0]
+
+
+def default_bins(env_id: str | None, ndim: int) -> int:
+    """Bins per dimension used when ``bins`` is not given: the documented count of a paper
+    environment, else the largest count <= 10 whose grid has at most
+    :data:`MAX_DEFAULT_CELLS` cells (at least 2)."""
+    family = _family(env_id) or ""
+    if family in DEFAULT_BINS:
+        return DEFAULT_BINS[family]
+    count = _FALLBACK_BINS
+    while count > 2 and count ** max(int(ndim), 1) > MAX_DEFAULT_CELLS:
+        count -= 1
+    return count
 
 
 def default_ranges(env_id: str | None) -> tuple[tuple[float, float], ...] | None:
@@ -169,8 +194,9 @@ def make_binning(
     """Build the :class:`Binning` of an observation space.
 
     :param observation_space: a ``Box`` (any shape, flattened) or ``Discrete`` space.
-    :param bins: one count for every dimension, or one per dimension; default from
-        ``DEFAULT_BINS`` for the paper's environments, else 10.
+    :param bins: one count for every dimension, or one per dimension; default
+        :func:`default_bins` (``DEFAULT_BINS`` for the paper's environments, else 10 per
+        dimension up to :data:`MAX_DEFAULT_CELLS` cells).
     :param ranges: ``(low, high)`` per dimension, or ``None`` entries to use the space's own
         finite bounds; needed for unbounded dimensions of environments without defaults.
     :param env_id: used to look up documented defaults for bins and ranges.
@@ -207,7 +233,7 @@ def make_binning(
                 f"(low, high) for it"
             )
     if bins is None:
-        bins = DEFAULT_BINS.get(_family(env_id) or "", _FALLBACK_BINS)
+        bins = default_bins(env_id, ndim)
     if isinstance(bins, (int, np.integer)):
         counts = (int(bins),) * ndim
     else:

@@ -8,11 +8,17 @@ terminations and truncations are untouched, and the true reward is always in
 
 :class:`RewardlessStates` wraps one ``gymnasium.Env``; :class:`RewardlessVectorEnv` wraps a
 ``gymnasium.vector.VectorEnv`` with the same mask semantics row by row.
+
+Some environments legitimately leave their declared observation bounds (LunarLander's
+velocities). Binning clips such an observation into the outermost bin of each dimension; the
+wrappers say so once per environment with an :class:`ObservationBoundsWarning` and never
+change the observation itself, so learners and fitness see the true values.
 """
 
 from __future__ import annotations
 
 import numbers
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,12 +30,56 @@ from gymnasium.vector import VectorEnv, VectorWrapper
 from evorl_deap.envs.binning import Binning, make_binning
 
 __all__ = [
+    "ObservationBoundsWarning",
     "RewardlessStates",
     "RewardlessVectorEnv",
     "check_fraction",
     "make_mask",
     "rewardless_batch",
 ]
+
+
+class ObservationBoundsWarning(UserWarning):
+    """An environment returned an observation outside its observation space's bounds; it is
+    clipped into the outermost bins for binning only."""
+
+
+# The paper's environments keep their observations inside their declared bounds (gymnasium
+# clips Acrobot's and MountainCar's velocities; CartPole terminates well inside its position
+# and angle bounds), so their steps skip the bounds test.
+_IN_BOUNDS_IDS = ("CartPole-v0", "CartPole-v1", "Acrobot-v1", "MountainCar-v0")
+
+
+class _BoundsWatch:
+    """Tests observations against a Box space's finite bounds until the first one outside
+    them, then warns once and stops testing."""
+
+    def __init__(self, space: spaces.Space, env_id: str | None):
+        self.active = False
+        self.env_id = env_id
+        if isinstance(space, spaces.Box) and env_id not in _IN_BOUNDS_IDS:
+            low = np.asarray(space.low, dtype=np.float64).reshape(-1)
+            high = np.asarray(space.high, dtype=np.float64).reshape(-1)
+            finite = np.isfinite(low) | np.isfinite(high)
+            if finite.any():
+                self.active = True
+                self.low = np.where(np.isfinite(low), low, -np.inf)
+                self.high = np.where(np.isfinite(high), high, np.inf)
+
+    def check(self, obs, batch: bool = False) -> None:
+        arr = np.asarray(obs, dtype=np.float64)
+        arr = arr.reshape(len(arr), -1) if batch else arr.reshape(-1)
+        outside = (arr < self.low) | (arr > self.high)
+        if outside.any():
+            self.active = False
+            # One text per env id, so Python's warning filter shows it once per process.
+            warnings.warn(
+                f"{self.env_id or 'the environment'} returned an observation outside its "
+                f"observation space's bounds; for binning (the rewardless "
+                f"mask, Q-table cells) it is clipped into the outermost bins, while learners "
+                f"and fitness see the true value. Pass ranges= to bin a wider range.",
+                ObservationBoundsWarning, stacklevel=3,
+            )
 
 
 def check_fraction(fraction: Any, name: str = "fraction") -> float:
@@ -117,7 +167,7 @@ class _MaskMixin:
         )
 
 
-class RewardlessStates(_MaskMixin, gym.Wrapper):
+class RewardlessStates(_MaskMixin, gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Withhold the reward in a seeded, exact share of the observation space's bins.
 
     ``step`` returns reward 0.0 and ``info["rewardless"] = True`` when the new observation's
@@ -136,6 +186,10 @@ class RewardlessStates(_MaskMixin, gym.Wrapper):
     :param seed: chooses the mask (``np.random.default_rng(seed)``).
     :param reset_seed: if given, the first ``reset()`` called without a seed uses it (this is
         how :func:`~evorl_deap.envs.make_env` seeds the environment).
+
+    The constructor arguments are recorded (``gymnasium.utils.RecordConstructorArgs``), so
+    ``env.spec`` lists this wrapper and ``gym.make(env.spec)`` rebuilds the same rewardless
+    environment, with the same mask.
     """
 
     def __init__(
@@ -148,13 +202,17 @@ class RewardlessStates(_MaskMixin, gym.Wrapper):
         *,
         reset_seed: int | None = None,
     ) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(
+            self, fraction=fraction, bins=bins, ranges=ranges, seed=seed, reset_seed=reset_seed
+        )
+        gym.Wrapper.__init__(self, env)
         self.fraction = check_fraction(fraction)
         env_id = env.spec.id if env.spec is not None else None
         self._single_space = env.observation_space
         self.binning = _binning_for(env.observation_space, bins, ranges, env_id)
         self.mask = make_mask(self.binning.n_bins, self.fraction, seed)
         self._reset_seed = reset_seed
+        self._bounds = _BoundsWatch(env.observation_space, env_id)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -165,6 +223,8 @@ class RewardlessStates(_MaskMixin, gym.Wrapper):
             seed = self._reset_seed
         self._reset_seed = None
         obs, info = self.env.reset(seed=seed, options=options)
+        if self._bounds.active:
+            self._bounds.check(obs)
         cell = self.binning.index(obs)
         info["bin"] = cell
         info["rewardless"] = bool(self.mask[cell])
@@ -172,6 +232,8 @@ class RewardlessStates(_MaskMixin, gym.Wrapper):
 
     def step(self, action) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
+        if self._bounds.active:
+            self._bounds.check(obs)
         cell = self.binning.index(obs)
         rewardless = bool(self.mask[cell])
         info["bin"] = cell
@@ -217,6 +279,7 @@ class RewardlessVectorEnv(_MaskMixin, VectorWrapper):
         self.binning = _binning_for(env.single_observation_space, bins, ranges, env_id)
         self.mask = make_mask(self.binning.n_bins, self.fraction, seed)
         self._reset_seed = reset_seed
+        self._bounds = _BoundsWatch(env.single_observation_space, env_id)
 
     def reset(
         self,
@@ -230,6 +293,8 @@ class RewardlessVectorEnv(_MaskMixin, VectorWrapper):
             seed = self._reset_seed
         self._reset_seed = None
         obs, info = self.env.reset(seed=seed, options=options)
+        if self._bounds.active:
+            self._bounds.check(obs, batch=True)
         cells = self.binning.index_batch(self._flat(obs))
         info["bin"] = cells
         info["rewardless"] = self.mask[cells]
@@ -240,6 +305,8 @@ class RewardlessVectorEnv(_MaskMixin, VectorWrapper):
 
     def step(self, actions) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(actions)
+        if self._bounds.active:
+            self._bounds.check(obs, batch=True)
         cells = self.binning.index_batch(self._flat(obs))
         rewardless = self.mask[cells]
         info["bin"] = cells

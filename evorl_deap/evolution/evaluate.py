@@ -58,23 +58,24 @@ class EvaluationResult:
 
 
 class ObservationCheck:
-    """Refuses NaN and out-of-space observations (a comparison with NaN is False, so one
-    bounds test catches both). Works on one observation or a batch."""
+    """Refuses NaN and infinite observations. Works on one observation or a batch.
+
+    Observations outside a finite observation space's bounds are allowed (LunarLander leaves
+    them legitimately): the rewardless wrappers warn once and clip them for binning only.
+    """
 
     def __init__(self, space: gym.Space):
         self.box = isinstance(space, gym.spaces.Box)
-        if self.box:
-            self.low = np.asarray(space.low, dtype=np.float64).reshape(-1)
-            self.high = np.asarray(space.high, dtype=np.float64).reshape(-1)
         self.space = space
 
     def __call__(self, obs, where: str) -> None:
         if not self.box:
             return
         arr = np.asarray(obs)
-        if not ((arr >= self.low) & (arr <= self.high)).all():
-            bad = arr if arr.ndim == 1 else arr[~((arr >= self.low) & (arr <= self.high)).all(1)][0]
-            kind = "a NaN" if np.isnan(bad).any() else "an out-of-space"
+        finite = np.isfinite(arr)
+        if not finite.all():
+            bad = arr if arr.ndim == 1 else arr[~finite.all(axis=1)][0]
+            kind = "a NaN" if np.isnan(bad).any() else "an infinite"
             raise ValueError(
                 f"the environment returned {kind} observation during {where}: {bad.tolist()} "
                 f"(observation space {self.space})"
@@ -84,7 +85,7 @@ class ObservationCheck:
 class CheckedObservations(gym.Wrapper):
     """Raises a clear ValueError on a NaN or infinite observation during infancy.
 
-    Per step only finiteness is checked (one sum, ~2 us); the full bounds check of
+    Per step only finiteness is checked (one sum, ~2 us); the full check of
     :class:`ObservationCheck` runs on the reset observation and in the batched maturity, where
     it costs little per observation.
     """

@@ -14,38 +14,21 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-ENCODINGS = ("none", "one_hot")
+from evorl_deap.learners.base import resolve_obs_encoding
 
 
 class ObsEncoder:
-    """Turns observations of a space into float32 vectors: flatten a Box, one-hot a Discrete."""
+    """Turns observations of a space into float32 vectors: flatten a Box, one-hot a Discrete
+    (the encoding resolved by :func:`~evorl_deap.learners.base.resolve_obs_encoding`)."""
 
     def __init__(self, observation_space: spaces.Space, encoding: str, learner: str):
-        if encoding not in ENCODINGS:
-            raise ValueError(f"obs_encoding must be one of {list(ENCODINGS)}; got {encoding!r}")
-        self.one_hot = False
-        if isinstance(observation_space, spaces.Discrete):
-            if encoding != "one_hot":
-                raise ValueError(
-                    f"observation_space is {observation_space}: {learner} needs vector "
-                    f"observations; pass obs_encoding='one_hot' to encode the states"
-                )
-            self.one_hot = True
+        self.one_hot = resolve_obs_encoding(observation_space, encoding, learner) == "one_hot"
+        if self.one_hot:
             self.start = int(observation_space.start)
             self.dim = int(observation_space.n)
             self._eye = np.eye(self.dim, dtype=np.float32)
-        elif isinstance(observation_space, spaces.Box):
-            if encoding != "none":
-                raise ValueError(
-                    f"obs_encoding={encoding!r} applies to Discrete observation spaces; "
-                    f"use 'none' for {type(observation_space).__name__}"
-                )
-            self.dim = int(np.prod(observation_space.shape))
         else:
-            raise TypeError(
-                f"observation_space must be a Box or Discrete space for {learner}; got "
-                f"{type(observation_space).__name__}"
-            )
+            self.dim = int(np.prod(observation_space.shape))
 
     def encode(self, obs) -> np.ndarray:
         if self.one_hot:

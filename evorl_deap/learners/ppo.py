@@ -100,8 +100,9 @@ class PPOLearner(NetStateMerging):
     ent_decay_episodes: float = 300.0
     #: ``"skip"``: transitions without feedback are not stored; ``"zero"``: stored with reward 0.
     rewardless: str = "skip"
-    #: ``"one_hot"`` encodes a Discrete observation space; ``"none"`` requires a Box.
-    obs_encoding: str = "none"
+    #: ``"auto"``: one-hot for a Discrete observation space, flattened for a Box;
+    #: ``"one_hot"`` requires a Discrete space, ``"none"`` a Box.
+    obs_encoding: str = "auto"
     #: Default standard deviation of :meth:`perturb`'s noise on the weights.
     perturb_sigma: float = 0.02
     #: torch intra-op threads, set at build (two workers on two cores must not fight).

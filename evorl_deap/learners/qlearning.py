@@ -35,9 +35,35 @@ from evorl_deap.learners.base import (
 )
 from evorl_deap.learners.schedule import scheduled_value
 
-__all__ = ["QLearner", "TabularQAgent"]
+__all__ = ["MAX_TABLE_ENTRIES", "QLearner", "TabularQAgent", "check_table_size"]
 
 MERGES = ("mean", "visits")
+
+#: Default limit on a Q-table's entries (cells x actions): 2,000,000 entries are 32 MB with
+#: the visit counts, per individual. Raise ``QLearner(max_table_entries=...)`` deliberately.
+MAX_TABLE_ENTRIES = 2_000_000
+
+
+def check_table_size(binning: Binning, n_actions: int, limit: int = MAX_TABLE_ENTRIES) -> None:
+    """Refuse, before allocating it, a Q-table of more than ``limit`` entries.
+
+    :raises ValueError: naming the size, ``bins=`` and the network learners.
+    """
+    entries = binning.n_bins * int(n_actions)
+    if entries <= limit:
+        return
+    ndim = binning.ndim
+    fit = 2
+    while (fit + 1) ** ndim * n_actions <= limit:
+        fit += 1
+    hint = (f"bins={fit} gives {fit ** ndim:,} cells" if fit ** ndim * n_actions <= limit
+            else "no uniform bins= fits")
+    raise ValueError(
+        f"a Q-table over {binning.n_bins:,} cells (bins {list(binning.counts)}) x {n_actions} "
+        f"actions = {entries:,} entries ({entries * 16 / 1e9:.2f} GB with visit counts) exceeds "
+        f"max_table_entries={limit:,}; pass fewer bins= ({hint}), use a network learner "
+        f"(learner='dqn' or 'ppo', i.e. DQN / PPO), or raise QLearner(max_table_entries=...)"
+    )
 
 
 @dataclass(frozen=True)
@@ -72,9 +98,15 @@ class QLearner:
     ranges: tuple[tuple[float, float] | None, ...] | None = None
     #: Default standard deviation of :meth:`perturb`'s noise, in reward units.
     perturb_sigma: float = 1.0
+    #: Largest Q-table (cells x actions) :meth:`build` allocates; larger raises ValueError.
+    max_table_entries: int = MAX_TABLE_ENTRIES
 
     def __post_init__(self) -> None:
         check_common(self)
+        if isinstance(self.max_table_entries, bool) or not isinstance(
+                self.max_table_entries, int) or self.max_table_entries < 1:
+            raise ValueError(f"max_table_entries must be an int >= 1; got "
+                             f"{self.max_table_entries!r}")
         check_positive("learning_rate", self.learning_rate)
         if self.learning_rate > 1:
             raise ValueError(f"learning_rate must be in (0, 1]; got {self.learning_rate!r}")
@@ -112,6 +144,7 @@ class QLearner:
             if bins is None and binning is not None:
                 bins = binning.counts
             binning = make_binning(observation_space, bins=bins, ranges=ranges, env_id=env_id)
+        check_table_size(binning, n_actions, self.max_table_entries)
         return TabularQAgent(self, binning, n_actions, seed)
 
     def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:

@@ -70,11 +70,14 @@ def test_bad_input(cfg):
     with pytest.raises(TypeError, match="action_space must be gymnasium.spaces.Discrete"):
         cfg.build(BOX, spaces.Box(-1, 1, (1,)))
     with pytest.raises(ValueError, match="obs_encoding='one_hot'"):
-        cfg.build(spaces.Discrete(4), spaces.Discrete(2))
-    agent = type(cfg)(obs_encoding="one_hot", hidden=(8,)).build(spaces.Discrete(4),
-                                                                 spaces.Discrete(2))
-    assert agent.act_batch(np.array([0, 1, 2, 3])).shape == (4,)
-    assert agent.act(3) in (0, 1)
+        type(cfg)(obs_encoding="none").build(spaces.Discrete(4), spaces.Discrete(2))
+    with pytest.raises(ValueError, match=r"obs_encoding must be one of \['auto'"):
+        type(cfg)(obs_encoding="onehot")
+    for encoding in ("one_hot", "auto"):
+        agent = type(cfg)(obs_encoding=encoding, hidden=(8,)).build(spaces.Discrete(4),
+                                                                    spaces.Discrete(2))
+        assert agent.act_batch(np.array([0, 1, 2, 3])).shape == (4,)
+        assert agent.act(3) in (0, 1)
     with pytest.raises(ValueError, match="obs_encoding"):
         type(cfg)(obs_encoding="one_hot").build(BOX, spaces.Discrete(2))
     state = build(cfg).get_state()
