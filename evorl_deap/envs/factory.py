@@ -53,11 +53,14 @@ _CARTPOLE = ("CartPole-v0", "CartPole-v1")
 @contextlib.contextmanager
 def _quiet_if_paper(env_id: str) -> Iterator[None]:
     """Silence gymnasium's "out of date" warning for the paper's CartPole-v0, which is used
-    on purpose (its 200-step limit and 195 threshold are the paper's)."""
+    on purpose (its 200-step limit and 195 threshold are the paper's). Other ids leave the
+    warning filters alone: changing them resets Python's record of warnings already shown,
+    which would repeat the once-per-process bounds warning of every new environment."""
+    if env_id not in PAPER_ENV_IDS:
+        yield
+        return
     with warnings.catch_warnings():
-        if env_id in PAPER_ENV_IDS:
-            warnings.filterwarnings("ignore", message=".*is out of date",
-                                    category=DeprecationWarning)
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
         yield
 
 

@@ -78,7 +78,7 @@ class _BoundsWatch:
                 f"observation space's bounds; for binning (the rewardless "
                 f"mask, Q-table cells) it is clipped into the outermost bins, while learners "
                 f"and fitness see the true value. Pass ranges= to bin a wider range.",
-                ObservationBoundsWarning, stacklevel=3,
+                ObservationBoundsWarning, stacklevel=1,
             )
 
 

@@ -13,12 +13,14 @@ so ``resume=True`` continues exactly where the run stopped.
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 from pathlib import Path
 
 import numpy as np
 from deap import tools
 
-from evorl_deap.envs import make_env
+from evorl_deap.envs import gym_kwargs_for, make_env
 from evorl_deap.evolution.checkpoint import (
     fingerprint,
     load_checkpoint,
@@ -49,10 +51,20 @@ def ea_only(env_id: str, budget: int, seed: int | None = None, *, preset: str = 
             verbose: bool = False, **kwargs):
     """EA-only at a budget of ``budget`` evaluations (one "training episode" each).
 
+    :param kwargs: any keyword argument of :func:`~evorl_deap.make_toolbox` (including every
+        :class:`~evorl_deap.Preset` field, e.g. ``max_size=10``, and ``env_kwargs``) or of
+        :func:`~evorl_deap.evolve` and :func:`~evorl_deap.ea_evorl` (``checkpoint``, ...).
     :returns: ``(population, logbook, hall_of_fame)``.
+    :raises TypeError: naming the keyword arguments that none of those accept.
     """
+    toolbox_names, run_names = _keyword_names()
+    unknown = sorted(set(kwargs) - toolbox_names - run_names)
+    if unknown:
+        raise TypeError(f"ea_only got unknown keyword argument(s) {unknown}; allowed (from "
+                        f"make_toolbox, Preset, evolve and ea_evorl): "
+                        f"{sorted(toolbox_names | run_names)}")
     toolbox = make_toolbox(env_id, learner=None, seed=seed, preset=preset,
-                           **{k: kwargs.pop(k) for k in list(kwargs) if k in _TOOLBOX_KW})
+                           **{k: kwargs.pop(k) for k in list(kwargs) if k in toolbox_names})
     try:
         ngen = budget // toolbox.settings.params.population_size + 1
         return evolve(toolbox, ngen=ngen, budget=budget, verbose=verbose, **kwargs)
@@ -60,8 +72,24 @@ def ea_only(env_id: str, budget: int, seed: int | None = None, *, preset: str = 
         toolbox.close()
 
 
-_TOOLBOX_KW = {"workers", "ray_address", "bins", "ranges", "population_size", "eval_episodes",
-               "tournsize", "cxpb", "mutpb", "init_depth", "pset_kwargs"}
+# Arguments ea_only sets itself, so a caller cannot pass them through.
+_OWN_TOOLBOX = {"env_id", "learner", "seed", "preset", "overrides"}
+_OWN_RUN = {"population", "toolbox", "cxpb", "mutpb", "ngen", "budget", "verbose", "seed",
+            "kwargs"}
+
+
+def _keyword_names() -> tuple[set[str], set[str]]:
+    """Keyword names ``make_toolbox`` takes (with the Preset fields) and those ``evolve`` and
+    ``ea_evorl`` take, read from their signatures so no list is kept by hand."""
+    from evorl_deap.evolution.loop import ea_evorl
+    from evorl_deap.evolution.toolbox import Preset
+
+    def named(fn) -> set[str]:
+        return set(inspect.signature(fn).parameters)
+
+    toolbox = (named(make_toolbox) - _OWN_TOOLBOX) | {f.name for f in dataclasses.fields(Preset)}
+    run = (named(evolve) | named(ea_evorl)) - _OWN_RUN - toolbox
+    return toolbox, run
 
 
 def rl_only(
@@ -76,6 +104,8 @@ def rl_only(
     exploration: str | None = None,
     bins=None,
     ranges=None,
+    env_kwargs: dict | None = None,
+    learner_kwargs: dict | None = None,
     stop_when_solved: bool = False,
     verbose: bool = False,
     checkpoint=None,
@@ -84,6 +114,9 @@ def rl_only(
 ):
     """Train one learner alone for ``budget`` episodes on the rewardless environment.
 
+    :param env_kwargs: keyword arguments for ``gym.make`` (see :func:`~evorl_deap.make_env`).
+    :param learner_kwargs: fields of the learner config (see
+        :func:`~evorl_deap.evolution.toolbox.resolve_learner`).
     :param eval_every: training episodes between greedy evaluations on the true reward
         (default 300: one Evo-RL generation of the paper, so the curves share points).
     :param checkpoint: a file written atomically after every evaluation (``None``: none).
@@ -98,7 +131,8 @@ def rl_only(
         raise ValueError(f"budget must be an integer >= 1; got {budget!r}")
     if int(eval_every) != eval_every or eval_every < 1:
         raise ValueError(f"eval_every must be an integer >= 1; got {eval_every!r}")
-    config = resolve_learner(learner, exploration)
+    config = resolve_learner(learner, exploration, learner_kwargs)
+    env_kwargs = gym_kwargs_for(env_id, env_kwargs)
     if config is None:
         raise ValueError("rl_only needs a learner; got None (use ea_only for EA-only)")
     if resume and checkpoint is None:
@@ -107,7 +141,8 @@ def rl_only(
         raise TypeError(f"on_eval must be callable; got {on_eval!r}")
     base = 0 if seed is None else seed
     digest = fingerprint(("rl_only", env_id, config, int(budget), float(rewardless), base,
-                          int(eval_every), int(eval_episodes), bins, ranges))
+                          int(eval_every), int(eval_episodes), bins, ranges)
+                         + ((sorted(env_kwargs.items()),) if env_kwargs else ()))
     if resume and Path(checkpoint).exists():
         saved = load_checkpoint(checkpoint, digest)
         env, live, logbook = saved["env"], saved["learner"], saved["logbook"]
@@ -115,7 +150,7 @@ def rl_only(
         restore_random_states(saved["random"])
     else:
         env = make_env(env_id, rewardless, seed=derive_seed(base, 0), mask_seed=base,
-                       bins=bins, ranges=ranges)
+                       bins=bins, ranges=ranges, **env_kwargs)
         live = config.build(env.observation_space, env.action_space, seed=derive_seed(base, 1),
                             binning=env.binning, env_id=env_id)
         logbook = tools.Logbook()
@@ -134,7 +169,8 @@ def rl_only(
             episodes += chunk
             steps += sum(e.steps for e in stats)
             returns, es, _ = maturity(instinct, live, env_id, eval_episodes,
-                                      derive_seed(base, 3, point), bins=bins, ranges=ranges)
+                                      derive_seed(base, 3, point), bins=bins, ranges=ranges,
+                                      **env_kwargs)
             eval_steps += es
             mean = float(returns.mean())
             logbook.record(

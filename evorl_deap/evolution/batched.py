@@ -90,6 +90,7 @@ def evaluate_population(
     bins=None,
     ranges=None,
     default_action: int | None = None,
+    env_kwargs: dict | None = None,
 ) -> list[EvaluationResult]:
     """Evaluate many individuals at once, each as the per-individual path
     (:func:`~evorl_deap.evolution.evaluate.evaluate` with ``seed=seeds[i]`` and the same
@@ -112,6 +113,8 @@ def evaluate_population(
     :param bins: bins per dimension of the rewardless mask (and the Q-learner's cells).
     :param ranges: clipping ranges for unbounded dimensions.
     :param default_action: the EA-only action for silent ticks (default: the pset's).
+    :param env_kwargs: keyword arguments for ``gym.make``; given any, every individual runs
+        the per-individual path (the batched dynamics know only the registered settings).
     :returns: one :class:`~evorl_deap.evolution.evaluate.EvaluationResult` per newborn, in
         order. An exception raised for one individual carries its batch position as the
         attribute ``member``.
@@ -122,13 +125,14 @@ def evaluate_population(
     if default_action is None:
         default_action = pset.bt_spec.default_action
     mask_seed = 0 if mask_seed is None else mask_seed
-    if env_id not in PHYSICS:
+    if env_id not in PHYSICS or env_kwargs:
         out = []
         for i, (ind, seed) in enumerate(zip(newborns, seeds)):
             try:
                 out.append(_evaluate(ind, getattr(ind, "learned", None), pset, env_id, learner,
                                      rewardless, infancy_episodes, eval_episodes, seed,
-                                     mask_seed, bins, ranges, default_action))
+                                     mask_seed, bins, ranges, default_action,
+                                     env_kwargs=env_kwargs))
             except Exception as exc:
                 raise _tag(exc, i) from None
         return out

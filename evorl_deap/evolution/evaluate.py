@@ -154,7 +154,7 @@ def maturity(
 
 def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardless: float,
             infancy_seed: int | None, learner_seed: int | None, mask_seed, bins=None,
-            ranges=None):
+            ranges=None, env_kwargs=None):
     """Train a learner, fresh or from ``learned``, for ``episodes`` episodes on the rewardless
     env, acting where the instinct is silent. The env is seeded once, by the first reset, and
     its stream continues from episode to episode.
@@ -162,7 +162,7 @@ def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardles
     :returns: ``(live learner, list of EpisodeStats)``.
     """
     env = make_env(env_id, rewardless, seed=infancy_seed, mask_seed=mask_seed, bins=bins,
-                   ranges=ranges)
+                   ranges=ranges, **(env_kwargs or {}))
     binning = env.binning
     env = CheckedObservations(env)
     try:
@@ -194,6 +194,7 @@ def evaluate(
     bins=None,
     ranges=None,
     default_action: int | None = None,
+    env_kwargs: dict | None = None,
 ) -> tuple[float]:
     """Evo-RL fitness: infancy on the rewardless env, then greedy maturity on the true reward.
 
@@ -213,11 +214,14 @@ def evaluate(
     :param bins: bins per dimension of the rewardless mask (and the Q-learner's states).
     :param ranges: clipping ranges for unbounded dimensions.
     :param default_action: the EA-only action for silent ticks (default: the pset's).
+    :param env_kwargs: keyword arguments for ``gym.make`` (e.g. ``{"is_slippery": False}``,
+        ``{"max_episode_steps": 50}``), for the infancy and the maturity environments.
     :returns: ``(mean maturity return,)``; sets ``individual.learned`` and ``individual.stats``.
     """
     result = _evaluate(
         individual, getattr(individual, "learned", None), pset, env_id, learner, rewardless,
         infancy_episodes, eval_episodes, seed, mask_seed, bins, ranges, default_action,
+        env_kwargs=env_kwargs,
     )
     individual.learned = result.learned
     individual.stats = result.stats
@@ -226,7 +230,7 @@ def evaluate(
 
 def _evaluate(
     tree, learned, pset, env_id, learner, rewardless, infancy_episodes, eval_episodes, seed,
-    mask_seed, bins, ranges, default_action,
+    mask_seed, bins, ranges, default_action, *, env_kwargs=None,
 ) -> EvaluationResult:
     if infancy_episodes < 0 or int(infancy_episodes) != infancy_episodes:
         raise ValueError(f"infancy_episodes must be an integer >= 0; got {infancy_episodes!r}")
@@ -240,7 +244,7 @@ def _evaluate(
     mask_seed = 0 if mask_seed is None else mask_seed
     base = 0 if seed is None else seed
     infancy_seed, learner_seed, maturity_seed = (derive_seed(base, k) for k in range(3))
-    env_kwargs = {"bins": bins, "ranges": ranges}
+    make_kwargs = {"bins": bins, "ranges": ranges}
 
     live = None
     infancy_returns: list[float] = []
@@ -249,13 +253,15 @@ def _evaluate(
     if learner is not None:
         live, episodes = infancy(instinct, learned, learner, env_id, infancy_episodes,
                                  rewardless=rewardless, infancy_seed=infancy_seed,
-                                 learner_seed=learner_seed, mask_seed=mask_seed, **env_kwargs)
+                                 learner_seed=learner_seed, mask_seed=mask_seed,
+                                 env_kwargs=env_kwargs, **make_kwargs)
         infancy_returns = [e.true_return for e in episodes]
         train_steps = sum(e.steps for e in episodes)
         train_instinct_steps = sum(e.instinct_steps for e in episodes)
 
     returns, eval_steps, instinct_steps = maturity(
-        instinct, live, env_id, eval_episodes, maturity_seed, default_action, **env_kwargs
+        instinct, live, env_id, eval_episodes, maturity_seed, default_action,
+        **make_kwargs, **(env_kwargs or {}),
     )
     fitness = float(returns.mean())
     threshold = _reward_threshold(env_id)

@@ -20,7 +20,7 @@ from typing import Any
 from deap import base, creator, gp, tools
 
 from evorl_deap.bt import gen_bt, make_pset
-from evorl_deap.envs import make_env
+from evorl_deap.envs import gym_kwargs_for, make_binning, make_env
 from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.evaluate import evaluate
 from evorl_deap.evolution.loop import ea_evorl, same_agent
@@ -88,12 +88,29 @@ class Settings:
     workers: int | None = 1
     ray_address: str | None = None
     extra: dict = field(default_factory=dict)
+    #: Keyword arguments for ``gym.make`` (env constructor arguments, ``max_episode_steps``).
+    env_kwargs: dict = field(default_factory=dict)
 
 
-def resolve_learner(learner, exploration: str | None = None):
+def _tuples(value):
+    """JSON lists (from the CLI or a run folder) as the tuples the learner configs hold."""
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    return value
+
+
+def resolve_learner(learner, exploration: str | None = None,
+                    learner_kwargs: dict | None = None):
     """A learner config from ``"q" | "dqn" | "ppo" | None`` or a config object, with the
-    exploration schedule set where the config has one."""
+    exploration schedule set where the config has one, then ``learner_kwargs`` (config
+    fields, e.g. ``{"bins": 4}`` or ``{"obs_encoding": "one_hot"}``; lists become tuples).
+
+    :raises TypeError: naming any ``learner_kwargs`` key that is not a field of the config.
+    """
     if learner is None:
+        if learner_kwargs:
+            raise ValueError(f"learner_kwargs {sorted(learner_kwargs)} need a learner; got "
+                             f"learner=None (EA-only)")
         return None
     if isinstance(learner, str):
         if learner not in LEARNERS:
@@ -101,6 +118,16 @@ def resolve_learner(learner, exploration: str | None = None):
         learner = LEARNERS[learner]()
     if exploration is not None and hasattr(learner, "epsilon_schedule"):
         learner = dataclasses.replace(learner, epsilon_schedule=exploration)
+    if learner_kwargs:
+        if not isinstance(learner_kwargs, dict):
+            raise TypeError(f"learner_kwargs must be a dict; got {type(learner_kwargs).__name__}")
+        names = [f.name for f in dataclasses.fields(learner)]
+        unknown = sorted(set(learner_kwargs) - set(names))
+        if unknown:
+            raise TypeError(f"unknown {type(learner).__name__} field(s) {unknown} in "
+                            f"learner_kwargs; allowed: {names}")
+        learner = dataclasses.replace(
+            learner, **{k: _tuples(v) for k, v in learner_kwargs.items()})
     return learner
 
 
@@ -126,11 +153,15 @@ def make_toolbox(
     bins=None,
     ranges=None,
     pset_kwargs: dict | None = None,
+    env_kwargs: dict | None = None,
+    learner_kwargs: dict | None = None,
     **overrides,
 ) -> base.Toolbox:
     """A toolbox ready for :func:`~evorl_deap.ea_evorl` (or :func:`evolve`).
 
-    :param env_id: a gymnasium id (the paper's: CartPole-v0, Acrobot-v1, MountainCar-v0).
+    :param env_id: a gymnasium id (the paper's: CartPole-v0, Acrobot-v1, MountainCar-v0), any
+        other with a ``Discrete`` action space and a ``Box`` or ``Discrete`` observation
+        space, or ``"module:Id-v0"`` (the module is imported first, which registers the id).
     :param learner: ``"q"``, ``"dqn"``, ``"ppo"``, a learner config, or ``None`` (EA-only:
         trees without the ``learn`` node, silent ticks take the pset's default action).
     :param rewardless: share of rewardless state bins during infancy.
@@ -143,6 +174,15 @@ def make_toolbox(
         evaluation, :func:`~evorl_deap.evolution.batched.evaluate_population`), which
         ``ea_evorl`` then uses with one batch per worker; ``False`` keeps the per-individual
         ``evaluate`` path (the reference).
+    :param bins: bins per dimension of the rewardless mask (and the Q-table's cells).
+    :param ranges: ``(low, high)`` per observation dimension for binning and the instinct's
+        thresholds (needed for unbounded dimensions of environments without defaults).
+    :param pset_kwargs: passed to :func:`~evorl_deap.make_pset`.
+    :param env_kwargs: keyword arguments for ``gym.make``, e.g. ``{"is_slippery": False}`` or
+        ``{"max_episode_steps": 100}`` (an id registered without a time limit is capped at
+        :data:`~evorl_deap.envs.DEFAULT_MAX_EPISODE_STEPS`).
+    :param learner_kwargs: fields of the learner config, e.g. ``{"bins": 4}``; see
+        :func:`resolve_learner`.
     :param overrides: any :class:`Preset` field, e.g. ``population_size=10``,
         ``exploration="constant"``.
     :returns: a ``deap.base.Toolbox`` with ``pset``, ``expr``, ``individual``, ``population``,
@@ -160,15 +200,21 @@ def make_toolbox(
     if not 0.0 <= rewardless <= 1.0:
         raise ValueError(f"rewardless must be in [0, 1]; got {rewardless!r}")
     params = dataclasses.replace(PRESETS[preset], **overrides)
-    config = resolve_learner(learner, params.exploration)
+    config = resolve_learner(learner, params.exploration, learner_kwargs)
+    env_kwargs = gym_kwargs_for(env_id, env_kwargs)
     merge = params.merge if isinstance(config, QLearner) else "mean"
     if merge != params.merge:
         params = dataclasses.replace(params, merge=merge)
     method = "ea" if config is None else {QLearner: "eq", DQNLearner: "edqn",
                                           PPOLearner: "eppo"}.get(type(config), "custom")
 
-    probe = make_env(env_id)
+    probe = make_env(env_id, ranges=ranges, **env_kwargs)
     try:
+        if isinstance(config, QLearner):
+            # A Q-table too large for memory is refused here, before any evaluation.
+            config.build(probe.observation_space, probe.action_space, env_id=env_id,
+                         binning=make_binning(probe.observation_space, bins=bins,
+                                              ranges=ranges, env_id=env_id))
         pset_kwargs = dict(pset_kwargs or {})
         if ranges is not None:
             pset_kwargs.setdefault("ranges", ranges)
@@ -182,7 +228,7 @@ def make_toolbox(
     toolbox = base.Toolbox()
     toolbox.pset = pset
     toolbox.settings = Settings(env_id, method, config, rewardless, seed, preset, params,
-                                workers, ray_address)
+                                workers, ray_address, env_kwargs=env_kwargs)
     lo, hi = params.init_depth
     toolbox.register("expr", gen_bt, pset=pset, min_=lo, max_=hi)
     toolbox.register("individual", tools.initIterate, creator.Agent, toolbox.expr)
@@ -191,6 +237,7 @@ def make_toolbox(
         pset=pset, env_id=env_id, learner=config, rewardless=rewardless,
         infancy_episodes=params.infancy_episodes, eval_episodes=params.eval_episodes,
         mask_seed=0 if seed is None else seed, bins=bins, ranges=ranges,
+        env_kwargs=env_kwargs or None,
     )
     toolbox.register("evaluate", evaluate, **eval_settings)
     if batched:
@@ -252,4 +299,5 @@ def evolve(
 
 
 def _run_config(s: Settings) -> tuple:
-    return (s.env_id, s.method, repr(s.learner), s.rewardless, s.seed, repr(s.params))
+    base = (s.env_id, s.method, repr(s.learner), s.rewardless, s.seed, repr(s.params))
+    return base + ((("env_kwargs", sorted(s.env_kwargs.items())),) if s.env_kwargs else ())

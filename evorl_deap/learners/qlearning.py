@@ -61,8 +61,8 @@ def check_table_size(binning: Binning, n_actions: int, limit: int = MAX_TABLE_EN
     raise ValueError(
         f"a Q-table over {binning.n_bins:,} cells (bins {list(binning.counts)}) x {n_actions} "
         f"actions = {entries:,} entries ({entries * 16 / 1e9:.2f} GB with visit counts) exceeds "
-        f"max_table_entries={limit:,}; pass fewer bins= ({hint}), use a network learner "
-        f"(learner='dqn' or 'ppo', i.e. DQN / PPO), or raise QLearner(max_table_entries=...)"
+        f"max_table_entries={limit:,}; pass fewer bins= ({hint}), use DQN or PPO "
+        f"(learner='dqn' or 'ppo'), or raise QLearner(max_table_entries=...)"
     )
 
 
