@@ -11,6 +11,8 @@ on stderr and exit status 2; Ctrl-C leaves a run that ``--resume`` finishes (sta
 from __future__ import annotations
 
 import argparse
+import ast
+import json
 import os
 import sys
 from collections.abc import Sequence
@@ -64,6 +66,38 @@ def _scale(text: str) -> float:
     return value
 
 
+def _value(text: str):
+    """A command-line value: JSON (``false``, ``3``, ``[4, 4]``, ``"x"``), else a Python
+    literal (``False``, ``(4, 4)``), else the text itself (``8x8``). Never evaluated as code."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+        return text
+
+
+def _key_value(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE with an identifier KEY; got {text!r}")
+    return key, _value(value.strip())
+
+
+def _bins(text: str):
+    try:
+        counts = [int(part) for part in text.replace(" ", "").split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer or integers separated by commas; "
+                                         f"got {text!r}") from None
+    if any(c < 1 for c in counts):
+        raise argparse.ArgumentTypeError(f"bins must be >= 1; got {text!r}")
+    return counts[0] if len(counts) == 1 else tuple(counts)
+
+
 def _add_parallel(p: argparse.ArgumentParser, default_workers: int) -> None:
     g = p.add_argument_group("parallelism")
     g.add_argument("--workers", type=_positive, default=default_workers,
@@ -89,7 +123,25 @@ def build_parser() -> argparse.ArgumentParser:
                          "on CartPole-v0 with 30% rewardless states, "
                          f"{DEFAULT_BUDGET:,} training episodes, the paper's budget "
                          "(about 2 minutes on 2 cores).")
-    run.add_argument("--env", default="CartPole-v0", help="gymnasium id (default CartPole-v0)")
+    run.add_argument("--env", default="CartPole-v0",
+                     help="gymnasium id, or module:Id-v0 to import module first (which "
+                     "registers Id-v0); any env with Discrete actions and a Box or Discrete "
+                     "observation space (default CartPole-v0)")
+    run.add_argument("--env-kwargs", action="append", type=_key_value, default=[],
+                     metavar="KEY=VALUE",
+                     help="keyword argument for gym.make, repeatable; VALUE is JSON or a "
+                     "Python literal, else text (e.g. is_slippery=false, map_name=8x8, "
+                     "max_episode_steps=50)")
+    run.add_argument("--bins", type=_bins, default=None, metavar="N[,N...]",
+                     help="bins per observation dimension of the rewardless mask and the "
+                     "Q-table, one for all or one per dimension (default: by env)")
+    run.add_argument("--obs-encoding", default=None, choices=("auto", "none", "one_hot"),
+                     help="DQN/PPO input encoding (default auto: one_hot for a Discrete "
+                     "observation space)")
+    run.add_argument("--learner-kwargs", action="append", type=_key_value, default=[],
+                     metavar="KEY=VALUE",
+                     help="learner config field, repeatable (e.g. hidden=[32,32], "
+                     "learning_rate=0.1)")
     run.add_argument("--method", default="eq", choices=METHODS,
                      help="ea: EA-only; q/dqn/ppo: RL-only; eq/edqn/eppo: Evo-RL (default eq)")
     run.add_argument("--rewardless", type=_fraction, default=0.3, metavar="FRACTION",
@@ -157,10 +209,17 @@ def _cmd_run(args) -> int:
 
     if args.generations is not None and args.generations < 0:
         raise UsageError(f"--generations must be >= 0; got {args.generations}")
+    learner_kwargs = dict(args.learner_kwargs)
+    if args.obs_encoding is not None:
+        if args.method not in ("dqn", "edqn", "ppo", "eppo"):
+            raise UsageError(f"--obs-encoding applies to the DQN and PPO methods (dqn, edqn, "
+                             f"ppo, eppo); got --method {args.method}")
+        learner_kwargs["obs_encoding"] = args.obs_encoding
     config = RunConfig(
         env_id=args.env, method=args.method, rewardless=args.rewardless, seed=args.seed,
         budget=args.budget, population_size=args.population, infancy_episodes=args.infancy,
         eval_episodes=args.eval_episodes, preset=args.preset, generations=args.generations,
+        env_kwargs=dict(args.env_kwargs), bins=args.bins, learner_kwargs=learner_kwargs,
     )
     out = Path(args.out) if args.out else Path("runs") / config.name
     if not args.quiet:
@@ -257,6 +316,9 @@ def _cmd_show(args) -> int:
     summary = fs.read_summary(folder)
     print(f"run {folder}: {config.env_id}, method {config.method}, "
           f"{config.rewardless:.0%} rewardless, seed {config.seed}, preset {config.preset}")
+    settings = {k: v for k, v in config.toolbox_kwargs.items() if v}
+    if settings:
+        print("settings: " + ", ".join(f"{k} {json.dumps(v)}" for k, v in settings.items()))
     _print_summary(summary)
     render = folder / fs.TREE_RENDER
     if render.exists():

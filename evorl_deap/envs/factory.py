@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import importlib
 import warnings
 from collections.abc import Iterator, Sequence
 from typing import Any
@@ -71,11 +72,16 @@ def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
     """
     if not isinstance(env_id, str) or not env_id:
         raise ValueError(f"env_id must be a gymnasium id string; got {env_id!r}")
+    module, _, name = env_id.rpartition(":")
+    if module:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ValueError(f"env id {env_id!r}: cannot import module {module!r} ({exc})") \
+                from None
     try:
         with _quiet_if_paper(env_id):
-            return gym.spec(env_id)
-    except ModuleNotFoundError as exc:
-        raise ValueError(f"env id {env_id!r}: cannot import its module ({exc})") from None
+            return gym.spec(name)
     except gym.error.Error as exc:
         raise ValueError(f"unknown env id {env_id!r} (not registered in gymnasium): "
                          f"{exc}") from None

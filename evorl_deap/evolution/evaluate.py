@@ -21,7 +21,7 @@ import numpy as np
 from deap import gp
 
 from evorl_deap.bt import compile_bt
-from evorl_deap.envs import make_env, make_vec_env
+from evorl_deap.envs import env_spec, make_env, make_vec_env
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import train
 
@@ -176,7 +176,7 @@ def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardles
 
 
 def _reward_threshold(env_id: str) -> float | None:
-    threshold = gym.spec(env_id).reward_threshold
+    threshold = env_spec(env_id).reward_threshold
     return None if threshold is None else float(threshold)
 
 

@@ -37,9 +37,23 @@ PLOT_DIMS: dict[str, tuple[tuple[int, int], tuple[str, str]]] = {
 }
 
 
-def _dims(env_id: str) -> tuple[tuple[int, int], tuple[str, str]]:
-    family = env_id.split("/")[-1].split("-")[0]
-    return PLOT_DIMS.get(family, ((0, 1), ("x0", "x1")))
+def _dims(env_id: str, binning) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    """The plotted dimensions and their names: the family's, else the first two (one for a
+    1-D or ``Discrete`` observation space)."""
+    if binning.ndim == 1:
+        return (0,), ("state" if binning.discrete else "x0",)
+    family = env_id.split(":")[-1].split("/")[-1].split("-")[0]
+    dims, labels = PLOT_DIMS.get(family, ((0, 1), ("x0", "x1")))
+    if max(dims) >= binning.ndim:
+        return (0, 1), ("x0", "x1")
+    return dims, labels
+
+
+def _run_env(config, rewardless: float | None = None, seed: int | None = None):
+    """The rewardless env a run trained on (its env kwargs, bins and mask seed)."""
+    return make_env(config.env_id, config.rewardless if rewardless is None else rewardless,
+                    mask_seed=config.seed if seed is None else seed, bins=config.bins,
+                    **config.env_kwargs)
 
 
 def _figure(n_panels: int, width: float = 4.2, height: float = 3.2):
@@ -50,6 +64,11 @@ def _figure(n_panels: int, width: float = 4.2, height: float = 3.2):
     fig = Figure(figsize=(width * cols, height * rows), layout="constrained")
     axes = [fig.add_subplot(rows, cols, i + 1) for i in range(n_panels)]
     return fig, axes
+
+
+def _wrapped(title: str, axes) -> str:
+    """A figure title that fits: one panel is too narrow for it on one line."""
+    return title.replace(" (preset", "\n(preset") if len(axes) == 1 else title
 
 
 def _band(ax, cell: Cell, label: str, color=None) -> None:
@@ -86,7 +105,7 @@ def plot_convergence(cells: dict[tuple, Cell], preset: str, env_id: str, path: P
         ax.set_xlabel("training episodes")
         ax.set_ylabel("best return (true reward)")
         ax.legend(title="rewardless", fontsize=7, title_fontsize=7)
-    fig.suptitle(f"Convergence, mean ± SEM over trials (preset {preset})")
+    fig.suptitle(_wrapped(f"Convergence, mean ± SEM over trials (preset {preset})", axes))
     return _save(fig, path)
 
 
@@ -103,7 +122,7 @@ def plot_ea_only(cells: dict[tuple, Cell], preset: str, path: Path) -> Path | No
         ax.set_xlabel("evaluations (training episodes)")
         ax.set_ylabel("best return")
         ax.legend(fontsize=7)
-    fig.suptitle(f"EA-only, mean ± SEM over trials (preset {preset})")
+    fig.suptitle(_wrapped(f"EA-only, mean ± SEM over trials (preset {preset})", axes))
     return _save(fig, path)
 
 
@@ -130,15 +149,21 @@ def plot_instinct_ratio(cells: dict[tuple, Cell], preset: str, path: Path) -> Pa
         ax.set_ylabel("share of maturity steps by the instinct")
         ax.set_ylim(-0.02, 1.02)
         ax.legend(fontsize=7)
-    fig.suptitle(f"Instinct ratio vs rewardless share (preset {preset})")
+    fig.suptitle(_wrapped(f"Instinct ratio vs rewardless share (preset {preset})", axes))
     return _save(fig, path)
 
 
-def plot_mask(env_id: str, rewardless: float, seed: int, path: Path) -> Path:
-    """The rewardless mask a run trained on (``mask_seed`` = the run seed)."""
-    dims, labels = _dims(env_id)
-    env = make_env(env_id, rewardless, mask_seed=seed)
+def plot_mask(env_id: str, rewardless: float, seed: int, path: Path, *,
+              env_kwargs: dict | None = None, bins=None) -> Path:
+    """The rewardless mask a run trained on (``mask_seed`` = the run seed), over two
+    dimensions (one for a 1-D or ``Discrete`` observation space).
+
+    :param env_kwargs: the run's keyword arguments for ``gym.make``.
+    :param bins: the run's bins per dimension (``None``: the defaults).
+    """
+    env = make_env(env_id, rewardless, mask_seed=seed, bins=bins, **(env_kwargs or {}))
     try:
+        dims, labels = _dims(env_id, env.binning)
         fig = plot_rewardless_mask(env, dims=dims, labels=labels)
     finally:
         env.close()
@@ -158,13 +183,15 @@ def plot_coverage(policy, path: Path, resolution: int = 80) -> Path:
     from evorl_deap.experiments.policy import decision_grid
 
     config = policy.config
-    dims, labels = _dims(config.env_id)
-    env = make_env(config.env_id, config.rewardless, mask_seed=config.seed)
+    env = _run_env(config)
     try:
         fill, _ = env.reset(seed=0)
         binning, mask = env.binning, np.asarray(env.mask, dtype=bool)
     finally:
         env.close()
+    dims, labels = _dims(config.env_id, binning)
+    if binning.ndim == 1:
+        return _plot_coverage_1d(policy, binning, mask, labels[0], path, resolution)
     xe, ye = binning.cell_edges(dims[0]), binning.cell_edges(dims[1])
     xs, ys, decision = decision_grid(policy, dims, ((xe[0], xe[-1]), (ye[0], ye[-1])), fill,
                                      resolution)
@@ -208,6 +235,59 @@ def plot_coverage(policy, path: Path, resolution: int = 80) -> Path:
                  f"rewardless (seed {config.seed})\ninstinct claims {share_in:.0%} of "
                  f"rewardless and {share_out:.0%} of rewarded points in this slice",
                  fontsize=9)
+    return _save(fig, path)
+
+
+def _coverage_title(config, claimed: np.ndarray, rewardless: np.ndarray) -> str:
+    share_in = float(claimed[rewardless].mean()) if rewardless.any() else 0.0
+    share_out = float(claimed[~rewardless].mean()) if (~rewardless).any() else 0.0
+    return (f"{config.env_id} {METHOD_LABELS[config.method]}, {config.rewardless:.0%} "
+            f"rewardless (seed {config.seed})\ninstinct claims {share_in:.0%} of "
+            f"rewardless and {share_out:.0%} of rewarded points")
+
+
+def _plot_coverage_1d(policy, binning, mask: np.ndarray, label: str, path: Path,
+                      resolution: int) -> Path:
+    """:func:`plot_coverage` for a 1-D or ``Discrete`` observation space: one row of
+    states (every state of a ``Discrete`` space, ``resolution`` points of a 1-D ``Box``)."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch, Rectangle
+
+    edges = binning.cell_edges(0)
+    if binning.discrete:
+        xs = np.arange(int(binning.low[0]), int(binning.high[0]))
+        obs = xs.astype(np.int64)
+        x_edges = np.arange(len(xs) + 1) + xs[0] - 0.5
+    else:
+        x_edges = np.linspace(edges[0], edges[-1], resolution + 1)
+        xs = (x_edges[:-1] + x_edges[1:]) / 2
+        obs = xs.astype(np.float32)[:, None]
+    actions, claimed = policy.instinct.batch(obs)
+    decision = np.where(claimed, actions, -1)
+    rewardless = mask[binning.index_batch(obs)]
+    n_actions = int(policy.pset.bt_spec.n_actions) if policy.pset is not None else 0
+    palette = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2"]
+    colors = ["#ffffff"] + [palette[k % len(palette)] for k in range(n_actions)]
+    fig = Figure(figsize=(min(max(6.0, len(xs) * 0.25), 14.0), 2.8), layout="constrained")
+    ax = fig.add_subplot()
+    ax.pcolormesh(x_edges, [0.0, 1.0], (decision + 1)[None, :], cmap=ListedColormap(colors),
+                  vmin=-0.5, vmax=n_actions + 0.5, alpha=0.6)
+    cells = [Rectangle((x_edges[i], 0.0), x_edges[i + 1] - x_edges[i], 1.0)
+             for i in np.flatnonzero(rewardless)]
+    ax.add_collection(PatchCollection(cells, facecolor="none", edgecolor="black",
+                                      hatch="///", linewidth=0.4))
+    ax.set_xlim(x_edges[0], x_edges[-1])
+    ax.set_ylim(0.0, 1.0)
+    ax.set_yticks([])
+    ax.set_xlabel(label)
+    handles = [Patch(facecolor=colors[0], edgecolor="0.5", label="learner decides")]
+    handles += [Patch(facecolor=colors[k + 1], alpha=0.6, label=f"instinct: a{k}")
+                for k in range(n_actions)]
+    handles.append(Patch(facecolor="none", edgecolor="black", hatch="///", label="rewardless"))
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.set_title(_coverage_title(policy.config, decision >= 0, rewardless), fontsize=9)
     return _save(fig, path)
 
 

@@ -28,7 +28,11 @@ __all__ = ["Policy", "decision_grid", "load_policy", "run_pset"]
 def run_pset(config: RunConfig) -> gp.PrimitiveSetTyped:
     """The primitive set a run's trees were built from."""
     learner = None if config.family == "ea" else config.learner
-    toolbox = make_toolbox(config.env_id, learner=learner, preset=config.preset, workers=1)
+    kwargs = config.toolbox_kwargs
+    if learner is None:
+        kwargs.pop("learner_kwargs")
+    toolbox = make_toolbox(config.env_id, learner=learner, preset=config.preset, workers=1,
+                           **kwargs)
     toolbox.close()
     return toolbox.pset
 
@@ -56,8 +60,9 @@ class Policy:
             self.instinct = SilentInstinct()
         self.learner = None
         if config.learner is not None and learned is not None:
-            cfg = resolve_learner(config.learner, PRESETS[config.preset].exploration)
-            env = make_env(config.env_id)
+            cfg = resolve_learner(config.learner, PRESETS[config.preset].exploration,
+                                  config.learner_kwargs)
+            env = make_env(config.env_id, bins=config.bins, **config.env_kwargs)
             try:
                 self.learner = cfg.build(env.observation_space, env.action_space, seed=0,
                                          binning=env.binning, env_id=config.env_id)
@@ -91,7 +96,8 @@ class Policy:
             raise ValueError(f"render_mode must be None, 'human' or 'rgb_array'; got "
                              f"{render_mode!r}")
         kwargs = {} if render_mode is None else {"render_mode": render_mode}
-        env = make_env(self.config.env_id, **kwargs)
+        env = make_env(self.config.env_id, bins=self.config.bins, **self.config.env_kwargs,
+                       **kwargs)
         returns, frames = [], []
         steps = by_instinct = 0
         try:

@@ -9,6 +9,9 @@ scale (budget, trials, sizes) the numbers come from and links everything.
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +26,7 @@ __all__ = ["write_report"]
 
 
 def _safe(name: str) -> str:
-    return name.replace("/", "_")
+    return name.replace("/", "_").replace(":", "_")
 
 
 def _showcase(runs: list[Run], env_id: str) -> Run | None:
@@ -62,13 +65,28 @@ def write_report(paths: list[str | Path], out: str | Path,
                  grid: dict[str, Any] | None = None) -> dict[str, Path]:
     """Read every finished run at or below ``paths`` and write the report into ``out``.
 
+    Everything is written into a temporary folder beside ``out`` first and moved into ``out``
+    only when the whole report succeeded, so a failure leaves ``out`` as it was.
+
     :returns: ``{file name: path}`` of everything written.
     :raises FolderError: if no finished run is found.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     runs = load_runs(paths)
     cells = pool(runs)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    try:
+        written = _write(runs, cells, stage, grid)
+        out.mkdir(exist_ok=True)
+        for name, path in written.items():
+            os.replace(path, out / name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return {name: out / name for name in written}
+
+
+def _write(runs: list[Run], cells: dict, out: Path, grid: dict[str, Any] | None) -> dict:
     written = write_tables(cells, out, grid)
     presets = sorted({k[0] for k in cells})
     envs = sorted({k[1] for k in cells})
@@ -94,8 +112,10 @@ def write_report(paths: list[str | Path], out: str | Path,
         seed = show.config.seed if show is not None else 0
         if show is not None and show.config.family == "evo":
             share = show.config.rewardless
+        source = show or next(r for r in runs if r.config.env_id == env_id)
         add(f"Rewardless mask of {env_id} at {share:.0%}",
-            figures.plot_mask(env_id, share, seed, out / f"mask_{_safe(env_id)}.png"))
+            figures.plot_mask(env_id, share, seed, out / f"mask_{_safe(env_id)}.png",
+                              env_kwargs=source.config.env_kwargs, bins=source.config.bins))
         if show is None:
             continue
         policy = load_policy(show.folder)

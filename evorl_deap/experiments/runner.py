@@ -21,8 +21,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-
+from evorl_deap.envs import env_spec
 from evorl_deap.evolution import PRESETS, evolve, make_toolbox, rl_only
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
@@ -92,7 +91,7 @@ class Progress:
 
 
 def _threshold(env_id: str) -> float | None:
-    value = gym.spec(env_id).reward_threshold
+    value = env_spec(env_id).reward_threshold
     return None if value is None else float(value)
 
 
@@ -146,7 +145,7 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
             config.env_id, learner=config.learner, rewardless=config.rewardless,
             seed=config.seed, preset=config.preset, workers=workers, ray_address=ray_address,
             population_size=config.population_size, infancy_episodes=config.infancy_episodes,
-            eval_episodes=config.eval_episodes,
+            eval_episodes=config.eval_episodes, **config.toolbox_kwargs,
         )
     fs.write_json(folder / fs.CONFIG, _resolved(config, toolbox))
     pmap = getattr(toolbox.map, "func", None)
@@ -182,7 +181,7 @@ def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress):
         config.env_id, config.learner, config.budget, config.rewardless, config.seed,
         eval_every=eval_every, eval_episodes=config.eval_episodes,
         exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
-        resume=resume, on_eval=progress.on_eval,
+        resume=resume, on_eval=progress.on_eval, **config.toolbox_kwargs,
     )
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]

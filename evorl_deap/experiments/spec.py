@@ -9,16 +9,17 @@ module; :func:`expand_grid` turns it, scaled and filtered, into run configuratio
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-
+from evorl_deap.envs import env_spec, gym_kwargs_for
 from evorl_deap.evolution import PRESETS
+from evorl_deap.evolution.toolbox import resolve_learner
 
 __all__ = [
     "DEFAULT_BUDGET",
@@ -56,6 +57,34 @@ def _check_int(name: str, value: Any, low: int) -> int:
     return value
 
 
+def _json_kwargs(name: str, value: Any) -> dict[str, Any]:
+    """``value`` as a dict of JSON values (as a run folder stores it), or a ValueError."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} must be a dict of keyword arguments; got {value!r}")
+    bad = [k for k in value if not isinstance(k, str) or not k.isidentifier()]
+    if bad:
+        raise ValueError(f"{name} keys must be identifiers; got {bad}")
+    try:
+        return json.loads(json.dumps(value, sort_keys=True, allow_nan=False))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} values must be JSON values (numbers, strings, booleans, "
+                         f"null, lists, dicts) so a run folder can record them; {exc}") from None
+
+
+def _check_bins(value: Any) -> int | tuple[int, ...] | None:
+    if value is None:
+        return None
+    items = [value] if isinstance(value, int) else value
+    if isinstance(items, (str, bytes)) or not hasattr(items, "__iter__"):
+        raise ValueError(f"bins must be an integer >= 1 or a list of them; got {value!r}")
+    items = list(items)
+    if not items or any(isinstance(b, bool) or not isinstance(b, int) or b < 1 for b in items):
+        raise ValueError(f"bins must be an integer >= 1 or a list of them; got {value!r}")
+    return value if isinstance(value, int) else tuple(items)
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """One run: everything that decides its result (workers and output folders do not).
@@ -70,6 +99,15 @@ class RunConfig:
     :param eval_episodes: greedy episodes on the true reward that make a fitness.
     :param preset: ``"paper"`` or ``"default"`` (see :data:`evorl_deap.PRESETS`).
     :param generations: cap on generations after generation 0 (``None``: the budget decides).
+    :param env_kwargs: keyword arguments for ``gym.make`` (JSON values), e.g.
+        ``{"is_slippery": False, "max_episode_steps": 50}``.
+    :param bins: bins per observation dimension of the rewardless mask and the Q-table
+        (``None``: the defaults, see :func:`~evorl_deap.envs.make_binning`).
+    :param learner_kwargs: fields of the learner config (JSON values), e.g.
+        ``{"obs_encoding": "one_hot"}`` or ``{"hidden": [32, 32]}``.
+
+    ``env_id`` may be ``"module:Id-v0"``: the module is imported (registering the id) wherever
+    the run is recreated (``--resume``, ``show``, ``report``, worker processes).
     """
 
     env_id: str = "CartPole-v0"
@@ -82,12 +120,27 @@ class RunConfig:
     eval_episodes: int = 100
     preset: str = "default"
     generations: int | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    bins: int | tuple[int, ...] | None = None
+    learner_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")
-        if not isinstance(self.env_id, str) or self.env_id not in gym.registry:
-            raise ValueError(f"unknown env id {self.env_id!r} (not registered in gymnasium)")
+        env_spec(self.env_id)
+        object.__setattr__(self, "env_kwargs", _json_kwargs("env_kwargs", self.env_kwargs))
+        gym_kwargs_for(self.env_id, self.env_kwargs)
+        object.__setattr__(self, "bins", _check_bins(self.bins))
+        object.__setattr__(self, "learner_kwargs",
+                           _json_kwargs("learner_kwargs", self.learner_kwargs))
+        if self.learner_kwargs:
+            if self.method == "ea":
+                raise ValueError(f"learner_kwargs {sorted(self.learner_kwargs)} need a learner; "
+                                 f"method 'ea' has none")
+            try:
+                resolve_learner(self.learner, None, self.learner_kwargs)
+            except TypeError as exc:
+                raise ValueError(str(exc)) from None
         if isinstance(self.rewardless, bool) or not isinstance(self.rewardless, (int, float)) \
                 or not 0.0 <= self.rewardless <= 1.0:
             raise ValueError(f"rewardless fraction must be in [0, 1]; got {self.rewardless!r}")
@@ -132,9 +185,23 @@ class RunConfig:
 
     @property
     def name(self) -> str:
-        """A folder name that identifies the run within a grid."""
-        return (f"{self.env_id}-{self.method}-r{round(self.rewardless * 100):02d}-"
-                f"{self.preset}-s{self.seed}")
+        """A folder name that identifies the run within a grid; runs with ``env_kwargs``,
+        ``bins`` or ``learner_kwargs`` end in ``-k`` and a digest of them."""
+        env = self.env_id.replace("/", "_").replace(":", "_")
+        name = f"{env}-{self.method}-r{round(self.rewardless * 100):02d}-{self.preset}-s{self.seed}"
+        extra = {k: v for k, v in (("env_kwargs", self.env_kwargs), ("bins", self.bins),
+                                   ("learner_kwargs", self.learner_kwargs)) if v}
+        if extra:
+            text = json.dumps(extra, sort_keys=True)
+            name += "-k" + hashlib.sha256(text.encode()).hexdigest()[:6]
+        return name
+
+    @property
+    def toolbox_kwargs(self) -> dict[str, Any]:
+        """The environment and learner settings as :func:`~evorl_deap.make_toolbox` takes
+        them (``env_kwargs``, ``bins``, ``learner_kwargs``)."""
+        return {"env_kwargs": dict(self.env_kwargs) or None, "bins": self.bins,
+                "learner_kwargs": dict(self.learner_kwargs) or None}
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
