@@ -118,6 +118,11 @@ def rewardless_batch(binning: Binning, mask: np.ndarray, obs: np.ndarray) -> np.
     return mask[binning.index_batch(obs)]
 
 
+#: Largest rewardless mask (bins) the wrappers build: choosing a share of 10^8 bins would take
+#: gigabytes. A finer grid than this needs fewer ``bins=`` per dimension.
+MAX_MASK_BINS = 10_000_000
+
+
 def _binning_for(
     observation_space: spaces.Space,
     bins: int | Sequence[int] | None,
@@ -129,7 +134,13 @@ def _binning_for(
             f"observation_space must be a Box or Discrete space to be binned; got "
             f"{type(observation_space).__name__}"
         )
-    return make_binning(observation_space, bins=bins, ranges=ranges, env_id=env_id)
+    binning = make_binning(observation_space, bins=bins, ranges=ranges, env_id=env_id)
+    if binning.n_bins > MAX_MASK_BINS:
+        raise ValueError(
+            f"bins={bins!r} makes {binning.n_bins:,} bins over {binning.ndim} dimensions; the "
+            f"rewardless mask allows at most {MAX_MASK_BINS:,}: pass fewer bins= per dimension"
+        )
+    return binning
 
 
 class _MaskMixin:

@@ -58,3 +58,39 @@ def test_bad_input(kwargs, match):
 def test_unbinnable_space():
     with pytest.raises(ValueError, match="Box or Discrete"):
         make_binning(spaces.Tuple((spaces.Discrete(2), spaces.Discrete(3))))
+
+
+@pytest.mark.parametrize(
+    "env_id, ndim, expected",
+    [
+        ("CartPole-v0", 4, 10),       # documented defaults win
+        ("Acrobot-v1", 6, 6),
+        ("MountainCar-v0", 2, 16),
+        (None, 1, 10),                # others: 10, fewer past 100,000 cells
+        ("FrozenLake-v1", 1, 10),
+        (None, 5, 10),
+        (None, 6, 6),
+        ("LunarLander-v3", 8, 4),
+        (None, 17, 2),                # never fewer than 2
+    ],
+)
+def test_default_bins_table(env_id, ndim, expected):
+    from evorl_deap.envs import default_bins
+
+    assert default_bins(env_id, ndim) == expected
+
+
+@given(st.integers(1, 40))
+def test_default_bins_stay_under_the_cell_cap(ndim):
+    from evorl_deap.envs import MAX_DEFAULT_CELLS, default_bins
+
+    count = default_bins(None, ndim)
+    assert 2 <= count <= 10
+    assert count ** ndim <= MAX_DEFAULT_CELLS or count == 2
+    assert count == 10 or (count + 1) ** ndim > MAX_DEFAULT_CELLS
+
+
+def test_make_binning_uses_the_capped_default():
+    box = spaces.Box(-1.0, 1.0, shape=(8,))
+    assert make_binning(box).counts == (4,) * 8
+    assert make_binning(box, bins=10).n_bins == 10 ** 8

@@ -173,3 +173,74 @@ def test_stored_seed_is_used_by_the_first_reset_only():
     b, _ = plain.reset()
     np.testing.assert_array_equal(a, first)
     assert not np.array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "env_id, kwargs, limit",
+    [
+        ("CliffWalking-v1", {}, 1000),                          # none registered: the cap
+        ("CliffWalking-v1", {"max_episode_steps": 30}, 30),
+        ("FrozenLake-v1", {}, 100),                             # registered: kept
+        ("FrozenLake-v1", {"max_episode_steps": 7}, 7),
+        ("CartPole-v0", {"max_episode_steps": 40}, 40),
+        ("MountainCar-v0", {"max_episode_steps": 20}, 20),
+    ],
+)
+def test_episode_caps_of_make_env_and_make_vec_env(env_id, kwargs, limit):
+    from evorl_deap.envs import DEFAULT_MAX_EPISODE_STEPS
+
+    assert DEFAULT_MAX_EPISODE_STEPS == 1000
+    env = make_env(env_id, seed=0, **kwargs)
+    assert env.spec.max_episode_steps == limit
+    env.reset(seed=0)
+    steps, done = 0, False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(0)  # CliffWalking: up, into the wall
+        steps += 1
+        done = terminated or truncated
+    if env_id == "CliffWalking-v1":
+        assert steps == limit
+    venv = make_vec_env(env_id, 2, seed=0, **kwargs)
+    venv.reset(seed=0)
+    ended = np.zeros(2, dtype=bool)
+    for _ in range(limit):
+        _, _, terminated, truncated, _ = venv.step(np.zeros(2, dtype=np.int64))
+        ended |= terminated | truncated
+    assert ended.all()
+
+
+def test_env_kwargs_reach_every_vector_backend():
+    single = make_env("FrozenLake-v1", seed=0, is_slippery=False)
+    venv = make_vec_env("FrozenLake-v1", 2, seed=0, is_slippery=False)
+    venv.reset(seed=0)
+    env_obs = [single.reset(seed=0)[0]]
+    vec_obs = []
+    for action in (2, 2, 1, 1):  # right, right, down, down: deterministic without slip
+        env_obs.append(single.step(action)[0])
+        vec_obs.append(venv.step(np.array([action, action]))[0])
+    assert env_obs[1:] == [1, 2, 6, 10] and [int(o[0]) for o in vec_obs] == [1, 2, 6, 10]
+
+
+@pytest.mark.parametrize(
+    "env_id, kwargs, exc, match",
+    [
+        ("NoSuchEnv-v0", {}, ValueError, "unknown env id 'NoSuchEnv-v0'"),
+        ("no_such_module:X-v0", {}, ValueError, "cannot import module 'no_such_module'"),
+        ("CliffWalking-v1", {"max_episode_steps": 0}, ValueError,
+         "max_episode_steps must be an integer >= 1; got 0"),
+        ("CliffWalking-v1", {"max_episode_steps": 2.5}, ValueError, "got 2.5"),
+    ],
+)
+def test_bad_env_ids_and_caps(env_id, kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        make_env(env_id, **kwargs)
+
+
+def test_module_ids_import_their_module():
+    from evorl_deap.envs import env_spec
+    from tests.envs_beyond.gridworld import MODULE_ID
+
+    assert env_spec(MODULE_ID).id == "GridWorld-v0"
+    env = make_env(MODULE_ID, 0.25, seed=0, size=3)
+    assert env.spec.max_episode_steps == 1000 and env.spec.kwargs == {"size": 3}
+    assert make_vec_env(MODULE_ID, 2, seed=0, size=3).single_observation_space.shape == (2,)

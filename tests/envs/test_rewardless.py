@@ -193,3 +193,96 @@ def test_binning_matches_make_binning_defaults():
     w = make_env("Acrobot-v1", 0.1, seed=0)
     assert w.binning == make_binning(w.observation_space, env_id="Acrobot-v1")
     assert w.binning.n_bins == 6**6
+
+
+# --- gymnasium conventions -------------------------------------------------------------------
+
+# check_env's advice, not failures: it prefers the raw env, and CartPole declares infinite
+# velocity bounds.
+@pytest.mark.filterwarnings("ignore:.*(different from the unwrapped|This is probably too)")
+@pytest.mark.parametrize("env_id", ["CartPole-v0", "Acrobot-v1", "MountainCar-v0",
+                                    "FrozenLake-v1"])
+def test_gymnasium_check_env_passes_and_spec_recreates_the_same_mask(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    env = make_env(env_id, 0.3, seed=5)
+    check_env(env, skip_render_check=True)
+    recorded = env.spec.additional_wrappers[-1]
+    assert recorded.entry_point == "evorl_deap.envs.rewardless:RewardlessStates"
+    assert recorded.kwargs == {"fraction": 0.3, "bins": None, "ranges": None, "seed": 5,
+                               "reset_seed": 5}
+    again = gym.make(env.spec)
+    assert isinstance(again, RewardlessStates)
+    np.testing.assert_array_equal(again.mask, env.mask)
+    assert again.binning == env.binning and again.spec == env.spec
+    first, _ = make_env(env_id, 0.3, seed=5).reset()
+    np.testing.assert_array_equal(again.reset()[0], first)
+
+
+def test_spec_recreates_bins_ranges_and_env_kwargs():
+    env = make_env("FrozenLake-v1", 0.5, seed=2, mask_seed=9, bins=None, is_slippery=False,
+                   max_episode_steps=7)
+    again = gym.make(env.spec)
+    assert again.spec.kwargs["is_slippery"] is False and again.spec.max_episode_steps == 7
+    np.testing.assert_array_equal(again.mask, env.mask)
+    assert again.n_rewardless == 8
+
+
+class _Leaves(gym.Env):
+    """Declares x in [0, 1] but walks to 0.5 * steps, past its bound from step 3 on."""
+
+    observation_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
+    action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, dtype=np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.full(1, 0.5 * self.t, dtype=np.float32), 1.0, self.t >= 6, False, {}
+
+
+def test_out_of_bounds_observations_are_clipped_for_binning_with_one_warning():
+    import warnings
+
+    from evorl_deap.envs import ObservationBoundsWarning
+
+    seen = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        for _ in range(2):  # two envs, several episodes each: still one warning
+            env = RewardlessStates(_Leaves(), 0.0, bins=4)
+            for _ in range(3):
+                env.reset()
+                done = False
+                while not done:
+                    obs, reward, done, _, info = env.step(0)
+                    seen.append((float(obs[0]), info["bin"]))
+    bounds = [w for w in caught if issubclass(w.category, ObservationBoundsWarning)]
+    assert len(bounds) == 1
+    assert "clipped into the outermost bins" in str(bounds[0].message)
+    # The learner sees the true value; only the bin is clipped.
+    assert seen[:6] == [(0.5, 2), (1.0, 3), (1.5, 3), (2.0, 3), (2.5, 3), (3.0, 3)]
+
+
+def test_vector_wrapper_warns_once_too():
+    import warnings
+
+    from gymnasium.vector import SyncVectorEnv
+
+    from evorl_deap.envs import ObservationBoundsWarning, RewardlessVectorEnv
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        venv = RewardlessVectorEnv(SyncVectorEnv([_Leaves, _Leaves]), 0.0, bins=4)
+        venv.reset(seed=0)
+        for _ in range(8):
+            obs, *_ = venv.step(np.zeros(2, dtype=np.int64))
+    assert sum(issubclass(w.category, ObservationBoundsWarning) for w in caught) == 1
+
+
+def test_a_mask_too_large_for_memory_is_refused_naming_bins():
+    with pytest.raises(ValueError, match=r"bins=20 makes 64,000,000 bins.*fewer bins="):
+        RewardlessStates(gym.make("Acrobot-v1"), 0.3, bins=20)

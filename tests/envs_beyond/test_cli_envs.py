@@ -1,0 +1,71 @@
+"""Evo-RL from the command line beyond classic control: toy-text, box2d and a custom env
+registered by module path, for each Evo-RL method, two generations each, report included."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import gymnasium as gym
+import pytest
+
+from evorl_deap.cli import main
+from evorl_deap.experiments import folder as fs
+from tests.envs_beyond.gridworld import MODULE_ID
+
+TINY = ["--population", "4", "--infancy", "1", "--eval-episodes", "2", "--budget", "8",
+        "--generations", "1", "--workers", "1", "--quiet"]
+NO_BOX2D = importlib.util.find_spec("Box2D") is None
+
+ENVS = [
+    pytest.param("FrozenLake-v1", [], id="FrozenLake-v1"),
+    pytest.param("Taxi-v4" if "Taxi-v4" in gym.registry else "Taxi-v3", [], id="Taxi"),
+    # No registered time limit: the default episode cap ends CliffWalking's episodes.
+    pytest.param("CliffWalking-v1", [], id="CliffWalking-v1"),
+    pytest.param("LunarLander-v3", [], id="LunarLander-v3", marks=pytest.mark.skipif(
+        NO_BOX2D, reason="LunarLander-v3 needs Box2D: pip install 'evorl-deap[box2d]'")),
+    pytest.param(MODULE_ID, ["--env-kwargs", "size=3"], id="GridWorld-by-module"),
+]
+
+
+@pytest.mark.parametrize("method", ["eq", "edqn", "eppo"])
+@pytest.mark.parametrize("env_id, extra", ENVS)
+def test_two_generations_with_report(env_id, extra, method, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["run", "--env", env_id, "--method", method, *extra, *TINY, "--out", str(out)]
+    if method != "eq":
+        argv += ["--learner-kwargs", "hidden=[8]"]
+    code = main(argv)
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads((out / fs.SUMMARY).read_text())
+    assert (summary["env_id"], summary["method"], summary["generations"]) == (env_id, method, 2)
+    report = out / "report"
+    names = {p.name for p in report.iterdir()}
+    safe = env_id.replace(":", "_")
+    assert {"report.md", f"convergence_default_{safe}.png", f"mask_{safe}.png",
+            f"coverage_{safe}.png", f"tree_{safe}.txt"} <= names
+    assert not [p for p in tmp_path.rglob(".report-*")]
+    # The run folder recreates the same env: show rolls the agent out, report redraws.
+    config = fs.read_config(out)
+    assert config.env_kwargs == ({"size": 3} if extra else {})
+    assert main(["show", str(out), "--episodes", "1"]) == 0
+    assert "roll-out returns:" in capsys.readouterr().out
+    assert main(["report", str(out), "--out", str(tmp_path / "again")]) == 0
+    assert (tmp_path / "again" / "report.md").read_text() == (report / "report.md").read_text()
+
+
+def test_resume_recreates_the_custom_env(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["run", "--env", MODULE_ID, "--env-kwargs", "size=3", "--bins", "3", "--method",
+            "eq", *TINY, "--out", str(out), "--no-report"]
+    assert main(argv) == 0
+    first = (out / fs.SUMMARY).read_text()
+    assert main([*argv, "--resume"]) == 0
+    assert (out / fs.SUMMARY).read_text() == first
+    config = fs.read_config(out)
+    assert (config.env_id, config.env_kwargs, config.bins) == (MODULE_ID, {"size": 3}, 3)
+    # Other env kwargs are another run: the folder refuses it.
+    other = [a if a != "size=3" else "size=4" for a in argv]
+    capsys.readouterr()
+    assert main([*other, "--resume"]) == 2
+    assert "holds another run" in capsys.readouterr().err
