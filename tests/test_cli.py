@@ -172,3 +172,44 @@ def test_module_entry_point_help():
     assert done.returncode == 0
     for command in (b"run", b"reproduce", b"report", b"show"):
         assert command in done.stdout
+
+
+def test_env_and_learner_settings_are_parsed_safely_and_recorded(tmp_path, capsys):
+    out = tmp_path / "fl"
+    code, _, err = run_cli(
+        capsys, "run", "--env", "FrozenLake-v1", "--method", "edqn", *TINY, "--out", out,
+        "--env-kwargs", "is_slippery=false", "--env-kwargs", "map_name=4x4",
+        "--env-kwargs", "max_episode_steps=20", "--bins", "16", "--obs-encoding", "one_hot",
+        "--learner-kwargs", "hidden=(8,)", "--learner-kwargs", "learning_rate=1e-3",
+        "--no-report")
+    assert code == 0, err
+    config = fs.read_config(out)
+    assert config.env_kwargs == {"is_slippery": False, "map_name": "4x4",
+                                 "max_episode_steps": 20}
+    assert config.bins == 16
+    assert config.learner_kwargs == {"hidden": [8], "learning_rate": 0.001,
+                                     "obs_encoding": "one_hot"}
+    code, out_text, _ = run_cli(capsys, "show", out)
+    assert code == 0 and 'env_kwargs {"is_slippery": false' in out_text
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--env-kwargs", "is_slippery"], "expected KEY=VALUE"),
+    (["--env-kwargs", "x=__import__('os')"], "unexpected keyword argument 'x'"),  # text only
+    (["--bins", "4,x"], "expected an integer or integers"),
+    (["--obs-encoding", "one_hot"], "--obs-encoding applies to the DQN and PPO methods"),
+    (["--learner-kwargs", "hiddn=[8]"], r"unknown QLearner field(s) ['hiddn']"),
+    (["--env", "no_such_module:X-v0"], "cannot import module 'no_such_module'"),
+])
+def test_bad_env_and_learner_settings_are_one_line_errors(argv, words, tmp_path, capsys):
+    code, _, err = run_cli(capsys, "run", "--env", "FrozenLake-v1", *TINY, "--out",
+                           tmp_path / "x", *argv)
+    assert code == 2
+    assert words in err and len(err.strip().splitlines()) == 1
+
+
+def test_oversized_q_table_from_the_cli_names_bins(tmp_path, capsys):
+    pytest.importorskip("Box2D", reason="LunarLander-v3 needs Box2D (the box2d extra)")
+    code, _, err = run_cli(capsys, "run", "--env", "LunarLander-v3", "--bins", "6",
+                           *TINY, "--out", tmp_path / "ll")
+    assert code == 2 and "exceeds max_table_entries" in err and "bins=" in err

@@ -270,12 +270,15 @@ def _plot_coverage_1d(policy, binning, mask: np.ndarray, label: str, path: Path,
     n_actions = int(policy.pset.bt_spec.n_actions) if policy.pset is not None else 0
     palette = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2"]
     colors = ["#ffffff"] + [palette[k % len(palette)] for k in range(n_actions)]
-    fig = Figure(figsize=(min(max(6.0, len(xs) * 0.25), 14.0), 2.8), layout="constrained")
+    width = min(max(6.0, len(xs) * 0.25), 14.0) if binning.discrete else 8.0
+    fig = Figure(figsize=(width, 2.8), layout="constrained")
     ax = fig.add_subplot()
     ax.pcolormesh(x_edges, [0.0, 1.0], (decision + 1)[None, :], cmap=ListedColormap(colors),
                   vmin=-0.5, vmax=n_actions + 0.5, alpha=0.6)
-    cells = [Rectangle((x_edges[i], 0.0), x_edges[i + 1] - x_edges[i], 1.0)
-             for i in np.flatnonzero(rewardless)]
+    # One hatched rectangle per rewardless bin (for a Discrete space, per state).
+    cell_edges = x_edges if binning.discrete else edges
+    cells = [Rectangle((cell_edges[i], 0.0), cell_edges[i + 1] - cell_edges[i], 1.0)
+             for i in np.flatnonzero(mask)]
     ax.add_collection(PatchCollection(cells, facecolor="none", edgecolor="black",
                                       hatch="///", linewidth=0.4))
     ax.set_xlim(x_edges[0], x_edges[-1])

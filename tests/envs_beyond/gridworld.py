@@ -6,7 +6,8 @@ cap applies), so ``gym.make("tests.envs_beyond.gridworld:GridWorld-v0")`` and ``
 
 The agent walks on a ``size`` x ``size`` grid from the top-left corner to the bottom-right one;
 every step costs 1 and reaching the goal ends the episode with +10. The observation is the
-position scaled to [0, 1] per axis, a ``Box`` of shape (2,).
+position scaled to [0, 1] per axis, a ``Box`` of shape (2,); with ``one_dim=True`` it is the
+row-major cell number scaled to [0, 1], a ``Box`` of shape (1,).
 """
 
 from __future__ import annotations
@@ -26,15 +27,20 @@ class GridWorld(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, size: int = 4):
+    def __init__(self, size: int = 4, one_dim: bool = False):
         if isinstance(size, bool) or not isinstance(size, int) or size < 2:
             raise ValueError(f"size must be an integer >= 2; got {size!r}")
         self.size = size
-        self.observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
+        self.one_dim = bool(one_dim)
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(1 if one_dim else 2,),
+                                            dtype=np.float32)
         self.action_space = spaces.Discrete(4)
         self._pos = (0, 0)
 
     def _obs(self) -> np.ndarray:
+        if self.one_dim:
+            cell = self._pos[0] * self.size + self._pos[1]
+            return np.asarray([cell / (self.size * self.size - 1)], dtype=np.float32)
         return np.asarray(self._pos, dtype=np.float32) / (self.size - 1)
 
     def reset(self, *, seed=None, options=None):

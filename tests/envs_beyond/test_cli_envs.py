@@ -25,6 +25,8 @@ ENVS = [
     pytest.param("LunarLander-v3", [], id="LunarLander-v3", marks=pytest.mark.skipif(
         NO_BOX2D, reason="LunarLander-v3 needs Box2D: pip install 'evorl-deap[box2d]'")),
     pytest.param(MODULE_ID, ["--env-kwargs", "size=3"], id="GridWorld-by-module"),
+    pytest.param(MODULE_ID, ["--env-kwargs", "size=3", "--env-kwargs", "one_dim=true"],
+                 id="GridWorld-1-D-box"),
 ]
 
 
@@ -47,7 +49,8 @@ def test_two_generations_with_report(env_id, extra, method, tmp_path, capsys):
     assert not [p for p in tmp_path.rglob(".report-*")]
     # The run folder recreates the same env: show rolls the agent out, report redraws.
     config = fs.read_config(out)
-    assert config.env_kwargs == ({"size": 3} if extra else {})
+    expected = dict(a.split("=") for a in extra if "=" in a)
+    assert config.env_kwargs == {k: json.loads(v) for k, v in expected.items()}
     assert main(["show", str(out), "--episodes", "1"]) == 0
     assert "roll-out returns:" in capsys.readouterr().out
     assert main(["report", str(out), "--out", str(tmp_path / "again")]) == 0

@@ -88,3 +88,11 @@ def test_rl_only_resume_needs_a_checkpoint_and_a_callable_hook():
         rl_only("CartPole-v0", "q", budget=2, resume=True)
     with pytest.raises(TypeError, match="on_eval"):
         rl_only("CartPole-v0", "q", budget=2, on_eval=3)
+
+
+def test_ea_only_passes_toolbox_and_loop_keywords_through():
+    pop, logbook, hof = ea_only("CartPole-v0", 8, 0, max_size=10, population_size=4,
+                                eval_episodes=2, elitism=1)
+    assert len(logbook) == 2 and all(len(ind) <= 10 for ind in pop)
+    with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['max_sise'\]"):
+        ea_only("CartPole-v0", 8, 0, max_sise=10)

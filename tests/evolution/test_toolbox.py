@@ -120,3 +120,36 @@ def test_a_re_registered_evaluate_is_used_instead_of_the_batched_one():
         assert all(ind.fitness.values[0] == len(ind) for ind in pop)
     finally:
         toolbox.close()
+
+
+def test_env_kwargs_reach_every_evaluation():
+    toolbox = make_toolbox("FrozenLake-v1", "q", seed=0, population_size=4, infancy_episodes=1,
+                           eval_episodes=2, env_kwargs={"is_slippery": False,
+                                                        "max_episode_steps": 9})
+    assert toolbox.settings.env_kwargs == {"is_slippery": False, "max_episode_steps": 9}
+    assert toolbox.evaluate.keywords["env_kwargs"] == toolbox.settings.env_kwargs
+    pop, logbook, _ = evolve(toolbox, ngen=1, verbose=False)
+    # At most 9 steps per maturity episode, 2 episodes per individual.
+    assert all(ind.stats["eval_steps"] <= 18 for ind in pop)
+
+
+def test_an_env_without_time_limit_gets_the_default_cap():
+    toolbox = make_toolbox("CliffWalking-v1", "q", seed=0)
+    assert toolbox.settings.env_kwargs == {"max_episode_steps": 1000}
+
+
+def test_learner_kwargs_and_unknown_fields():
+    toolbox = make_toolbox("FrozenLake-v1", "dqn", learner_kwargs={"hidden": [8, 8]})
+    assert toolbox.settings.learner.hidden == (8, 8)
+    with pytest.raises(TypeError, match=r"unknown QLearner field\(s\) \['hidden'\]"):
+        make_toolbox("FrozenLake-v1", "q", learner_kwargs={"hidden": [8]})
+    with pytest.raises(ValueError, match="need a learner"):
+        make_toolbox("FrozenLake-v1", None, learner_kwargs={"gamma": 0.9})
+
+
+def test_oversized_q_table_is_refused_before_any_evaluation():
+    pytest.importorskip("Box2D", reason="LunarLander-v3 needs Box2D (the box2d extra)")
+    with pytest.raises(ValueError, match=r"100,000,000 cells.*bins=.*DQN or PPO"):
+        make_toolbox("LunarLander-v3", "q", bins=10)
+    toolbox = make_toolbox("LunarLander-v3", "q")
+    assert toolbox.evaluate.keywords["bins"] is None  # the capped default: 4 per dimension

@@ -116,3 +116,24 @@ def test_report_without_finished_runs_is_an_error(tmp_path):
     fs.write_json(tmp_path / fs.CONFIG, {"run": RunConfig().to_dict()})
     with pytest.raises(fs.FolderError, match="has finished"):
         write_report([tmp_path], tmp_path / "report")
+
+
+def test_a_failing_report_leaves_the_previous_one_untouched(two_cell_runs, tmp_path,
+                                                            monkeypatch):
+    from evorl_deap.experiments import figures
+
+    out = tmp_path / "rep"
+    write_report([two_cell_runs], out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("drawing failed")
+
+    monkeypatch.setattr(figures, "plot_coverage", broken)
+    with pytest.raises(RuntimeError, match="drawing failed"):
+        write_report([two_cell_runs], out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    with pytest.raises(RuntimeError):
+        write_report([two_cell_runs], tmp_path / "fresh")
+    assert not (tmp_path / "fresh").exists()

@@ -107,3 +107,52 @@ def test_load_grid_errors(tmp_path):
     partial.write_text('{"budget": 10}')
     with pytest.raises(ValueError, match="lacks the key 'trials'"):
         load_grid(partial)
+
+
+def test_env_and_learner_settings_round_trip_through_json():
+    import json
+
+    config = RunConfig(env_id="FrozenLake-v1", method="edqn",
+                       env_kwargs={"is_slippery": False, "map_name": "4x4"}, bins=[4],
+                       learner_kwargs={"hidden": (8, 8), "obs_encoding": "one_hot"})
+    assert config.bins == (4,) and config.learner_kwargs["hidden"] == [8, 8]
+    again = RunConfig.from_dict(json.loads(json.dumps(config.to_dict())))
+    assert again == config and again.name == config.name
+    assert config.toolbox_kwargs == {"env_kwargs": {"is_slippery": False, "map_name": "4x4"},
+                                     "bins": (4,), "learner_kwargs": {"hidden": [8, 8],
+                                                                      "obs_encoding": "one_hot"}}
+
+
+def test_older_run_folders_without_the_new_keys_still_load():
+    data = RunConfig().to_dict()
+    for key in ("env_kwargs", "bins", "learner_kwargs"):
+        data.pop(key)
+    assert RunConfig.from_dict(data) == RunConfig()
+    assert RunConfig().name == "CartPole-v0-eq-r30-default-s0"
+
+
+def test_settings_change_the_name_and_module_ids_make_folder_names():
+    base = RunConfig(env_id="FrozenLake-v1")
+    names = {base.name,
+             RunConfig(env_id="FrozenLake-v1", env_kwargs={"is_slippery": False}).name,
+             RunConfig(env_id="FrozenLake-v1", env_kwargs={"is_slippery": True}).name,
+             RunConfig(env_id="FrozenLake-v1", bins=3).name}
+    assert len(names) == 4 and all(n.startswith("FrozenLake-v1-eq-r30-default-s0") for n in names)
+    custom = RunConfig(env_id="tests.envs_beyond.gridworld:GridWorld-v0")
+    assert ":" not in custom.name and "/" not in custom.name
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"env_id": "no_such_module:X-v0"}, "cannot import module 'no_such_module'"),
+    ({"env_kwargs": {"max_episode_steps": 0}}, "max_episode_steps must be an integer >= 1"),
+    ({"env_kwargs": {"x": object()}}, "env_kwargs values must be JSON values"),
+    ({"env_kwargs": {"not an identifier": 1}}, "env_kwargs keys must be identifiers"),
+    ({"bins": 0}, "bins must be an integer >= 1"),
+    ({"bins": [4, "a"]}, "bins must be an integer >= 1"),
+    ({"method": "ea", "learner_kwargs": {"gamma": 0.9}}, "method 'ea' has none"),
+    ({"method": "eq", "learner_kwargs": {"obs_encoding": "auto"}},
+     r"unknown QLearner field\(s\) \['obs_encoding'\]"),
+])
+def test_bad_env_and_learner_settings_name_the_argument(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        RunConfig(**kwargs)

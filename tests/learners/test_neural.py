@@ -223,3 +223,33 @@ def test_dqn_weight_init_choices_are_seeded_and_bounded():
     np.testing.assert_allclose(wo.T @ wo, 2 * np.eye(4), atol=1e-5)
     with pytest.raises(ValueError, match="weight_init"):
         DQNLearner(weight_init="xavier")
+
+
+@pytest.mark.parametrize(
+    "space, encoding, expected",
+    [
+        (spaces.Discrete(5), "auto", "one_hot"),
+        (spaces.Discrete(5), "one_hot", "one_hot"),
+        (spaces.Box(-1.0, 1.0, (3,)), "auto", "none"),
+        (spaces.Box(-1.0, 1.0, (3,)), "none", "none"),
+        (spaces.Discrete(5), "none", ValueError),
+        (spaces.Box(-1.0, 1.0, (3,)), "one_hot", ValueError),
+        (spaces.MultiBinary(3), "auto", TypeError),
+        (spaces.Discrete(5), "bits", ValueError),
+    ],
+)
+def test_obs_encoding_choice(space, encoding, expected):
+    from evorl_deap.learners.base import resolve_obs_encoding
+
+    if isinstance(expected, str):
+        assert resolve_obs_encoding(space, encoding, "DQNLearner") == expected
+    else:
+        with pytest.raises(expected):
+            resolve_obs_encoding(space, encoding, "DQNLearner")
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_default_encoding_one_hots_a_discrete_space(cfg):
+    assert cfg.obs_encoding == "auto"
+    agent = type(cfg)(hidden=(8,)).build(spaces.Discrete(6, start=2), spaces.Discrete(3))
+    np.testing.assert_array_equal(agent.act_batch(np.arange(2, 8)).shape, (6,))

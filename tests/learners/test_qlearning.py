@@ -214,3 +214,36 @@ def test_chain_values_learn_discounted_returns():
     for _ in range(3):
         run_episode(env, agent)
     np.testing.assert_allclose(agent.get_state()["q"][:3, 0], [0.25, 0.5, 1.0])
+
+
+@pytest.mark.parametrize(
+    "bins, limit, ok",
+    [
+        (10, 10_000 * 2, True),       # exactly at the limit: built
+        (10, 10_000 * 2 - 1, False),  # one entry over: refused
+        (4, 1_000, True),
+    ],
+)
+def test_table_size_limit_is_exact(bins, limit, ok):
+    space = spaces.Box(-1.0, 1.0, shape=(4,) if bins == 10 else (3,))
+    cfg = QLearner(bins=bins, max_table_entries=limit)
+    if ok:
+        agent = cfg.build(space, spaces.Discrete(2))
+        assert agent.get_state()["q"].size <= limit
+    else:
+        with pytest.raises(ValueError, match=r"20,000 entries .* exceeds max_table_entries"):
+            cfg.build(space, spaces.Discrete(2))
+
+
+def test_oversized_table_error_names_bins_and_the_network_learners():
+    from evorl_deap.learners.qlearning import MAX_TABLE_ENTRIES
+
+    space = spaces.Box(-1.0, 1.0, shape=(8,))
+    with pytest.raises(ValueError) as info:
+        QLearner(bins=10).build(space, spaces.Discrete(4))
+    text = str(info.value)
+    assert "100,000,000 cells" in text and "400,000,000 entries (6.40 GB" in text
+    assert "bins=5 gives 390,625 cells" in text and "DQN or PPO" in text
+    assert f"max_table_entries={MAX_TABLE_ENTRIES:,}" in text
+    with pytest.raises(ValueError, match="max_table_entries must be an int >= 1"):
+        QLearner(max_table_entries=0)
