@@ -10,7 +10,7 @@ terminations and truncations are untouched, and the true reward is always in
 ``gymnasium.vector.VectorEnv`` with the same mask semantics row by row.
 
 Some environments legitimately leave their declared observation bounds (LunarLander's
-velocities). Binning clips such an observation into the outermost bin of each dimension; the
+height and angle). Binning clips such an observation into the outermost bin of each dimension; the
 wrappers say so once per environment with an :class:`ObservationBoundsWarning` and never
 change the observation itself, so learners and fitness see the true values.
 """
