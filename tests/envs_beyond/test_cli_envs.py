@@ -72,3 +72,19 @@ def test_resume_recreates_the_custom_env(tmp_path, capsys):
     capsys.readouterr()
     assert main([*other, "--resume"]) == 2
     assert "holds another run" in capsys.readouterr().err
+
+
+def test_spawned_workers_import_the_env_module_and_match_the_serial_run():
+    from evorl_deap import evolve, make_toolbox
+
+    def run(workers, start_method=None):
+        toolbox = make_toolbox(MODULE_ID, "q", 0.3, seed=3, population_size=4,
+                               infancy_episodes=1, eval_episodes=2, workers=workers,
+                               start_method=start_method, env_kwargs={"size": 3})
+        try:
+            pop, logbook, _ = evolve(toolbox, ngen=1, verbose=False)
+        finally:
+            toolbox.close()
+        return [ind.fitness.values for ind in pop], [ind.learned["q"].tolist() for ind in pop]
+
+    assert run(2, "spawn") == run(1)
