@@ -167,8 +167,11 @@ def plot_mask(env_id: str, rewardless: float, seed: int, path: Path, *,
         fig = plot_rewardless_mask(env, dims=dims, labels=labels)
     finally:
         env.close()
-    fig.suptitle(f"{env_id}: {rewardless:.0%} rewardless (seed {seed})")
-    return _save(fig, path)
+    # One title over the mask's own (a suptitle would be clipped for long module ids).
+    ax = fig.axes[0]
+    ax.set_title(f"{env_id}: {rewardless:.0%} rewardless (seed {seed})\n{ax.get_title()}")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    return path
 
 
 def plot_coverage(policy, path: Path, resolution: int = 80) -> Path:
