@@ -22,7 +22,7 @@ import numpy as np
 from deap import gp
 
 from evorl_deap.bt import compile_bt
-from evorl_deap.envs import make_env, make_vec_env
+from evorl_deap.envs import env_spec, make_env, make_vec_env
 from evorl_deap.evolution.carry import FitnessValues
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import train
@@ -60,23 +60,24 @@ class EvaluationResult:
 
 
 class ObservationCheck:
-    """Refuses NaN and out-of-space observations (a comparison with NaN is False, so one
-    bounds test catches both). Works on one observation or a batch."""
+    """Refuses NaN and infinite observations. Works on one observation or a batch.
+
+    Observations outside a finite observation space's bounds are allowed (LunarLander leaves
+    them legitimately): the rewardless wrappers warn once and clip them for binning only.
+    """
 
     def __init__(self, space: gym.Space):
         self.box = isinstance(space, gym.spaces.Box)
-        if self.box:
-            self.low = np.asarray(space.low, dtype=np.float64).reshape(-1)
-            self.high = np.asarray(space.high, dtype=np.float64).reshape(-1)
         self.space = space
 
     def __call__(self, obs, where: str) -> None:
         if not self.box:
             return
         arr = np.asarray(obs)
-        if not ((arr >= self.low) & (arr <= self.high)).all():
-            bad = arr if arr.ndim == 1 else arr[~((arr >= self.low) & (arr <= self.high)).all(1)][0]
-            kind = "a NaN" if np.isnan(bad).any() else "an out-of-space"
+        finite = np.isfinite(arr)
+        if not finite.all():
+            bad = arr if arr.ndim == 1 else arr[~finite.all(axis=1)][0]
+            kind = "a NaN" if np.isnan(bad).any() else "an infinite"
             raise ValueError(
                 f"the environment returned {kind} observation during {where}: {bad.tolist()} "
                 f"(observation space {self.space})"
@@ -86,7 +87,7 @@ class ObservationCheck:
 class CheckedObservations(gym.Wrapper):
     """Raises a clear ValueError on a NaN or infinite observation during infancy.
 
-    Per step only finiteness is checked (one sum, ~2 us); the full bounds check of
+    Per step only finiteness is checked (one sum, ~2 us); the full check of
     :class:`ObservationCheck` runs on the reset observation and in the batched maturity, where
     it costs little per observation.
     """
@@ -155,7 +156,7 @@ def maturity(
 
 def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardless: float,
             infancy_seed: int | None, learner_seed: int | None, mask_seed, bins=None,
-            ranges=None):
+            ranges=None, env_kwargs=None):
     """Train a learner, fresh or from ``learned``, for ``episodes`` episodes on the rewardless
     env, acting where the instinct is silent. The env is seeded once, by the first reset, and
     its stream continues from episode to episode.
@@ -163,7 +164,7 @@ def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardles
     :returns: ``(live learner, list of EpisodeStats)``.
     """
     env = make_env(env_id, rewardless, seed=infancy_seed, mask_seed=mask_seed, bins=bins,
-                   ranges=ranges)
+                   ranges=ranges, **(env_kwargs or {}))
     binning = env.binning
     env = CheckedObservations(env)
     try:
@@ -177,7 +178,7 @@ def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardles
 
 
 def _reward_threshold(env_id: str) -> float | None:
-    threshold = gym.spec(env_id).reward_threshold
+    threshold = env_spec(env_id).reward_threshold
     return None if threshold is None else float(threshold)
 
 
@@ -195,6 +196,7 @@ def evaluate(
     bins=None,
     ranges=None,
     default_action: int | None = None,
+    env_kwargs: dict | None = None,
 ) -> tuple[float]:
     """Evo-RL fitness: infancy on the rewardless env, then greedy maturity on the true reward.
 
@@ -216,6 +218,8 @@ def evaluate(
     :param bins: bins per dimension of the rewardless mask (and the Q-learner's states).
     :param ranges: clipping ranges for unbounded dimensions.
     :param default_action: the EA-only action for silent ticks (default: the pset's).
+    :param env_kwargs: keyword arguments for ``gym.make`` (e.g. ``{"is_slippery": False}``,
+        ``{"max_episode_steps": 50}``), for the infancy and the maturity environments.
     :returns: ``(mean maturity return,)``; sets ``individual.learned`` and ``individual.stats``.
         From a worker process, only a map that carries them back keeps the two
         (:mod:`~evorl_deap.evolution.carry`); any other warns once that they are lost.
@@ -225,6 +229,7 @@ def evaluate(
     result = _evaluate(
         individual, getattr(individual, "learned", None), pset, env_id, learner, rewardless,
         infancy_episodes, eval_episodes, seed, mask_seed, bins, ranges, default_action,
+        env_kwargs=env_kwargs,
     )
     individual.learned = result.learned
     individual.stats = result.stats
@@ -233,7 +238,7 @@ def evaluate(
 
 def _evaluate(
     tree, learned, pset, env_id, learner, rewardless, infancy_episodes, eval_episodes, seed,
-    mask_seed, bins, ranges, default_action,
+    mask_seed, bins, ranges, default_action, *, env_kwargs=None,
 ) -> EvaluationResult:
     if infancy_episodes < 0 or int(infancy_episodes) != infancy_episodes:
         raise ValueError(f"infancy_episodes must be an integer >= 0; got {infancy_episodes!r}")
@@ -247,7 +252,7 @@ def _evaluate(
     mask_seed = 0 if mask_seed is None else mask_seed
     base = 0 if seed is None else seed
     infancy_seed, learner_seed, maturity_seed = (derive_seed(base, k) for k in range(3))
-    env_kwargs = {"bins": bins, "ranges": ranges}
+    make_kwargs = {"bins": bins, "ranges": ranges}
 
     live = None
     infancy_returns: list[float] = []
@@ -256,13 +261,15 @@ def _evaluate(
     if learner is not None:
         live, episodes = infancy(instinct, learned, learner, env_id, infancy_episodes,
                                  rewardless=rewardless, infancy_seed=infancy_seed,
-                                 learner_seed=learner_seed, mask_seed=mask_seed, **env_kwargs)
+                                 learner_seed=learner_seed, mask_seed=mask_seed,
+                                 env_kwargs=env_kwargs, **make_kwargs)
         infancy_returns = [e.true_return for e in episodes]
         train_steps = sum(e.steps for e in episodes)
         train_instinct_steps = sum(e.instinct_steps for e in episodes)
 
     returns, eval_steps, instinct_steps = maturity(
-        instinct, live, env_id, eval_episodes, maturity_seed, default_action, **env_kwargs
+        instinct, live, env_id, eval_episodes, maturity_seed, default_action,
+        **make_kwargs, **(env_kwargs or {}),
     )
     fitness = float(returns.mean())
     threshold = _reward_threshold(env_id)

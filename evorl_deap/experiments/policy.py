@@ -28,7 +28,11 @@ __all__ = ["Policy", "decision_grid", "load_policy", "read_tree", "run_pset"]
 def run_pset(config: RunConfig) -> gp.PrimitiveSetTyped:
     """The primitive set a run's trees were built from."""
     learner = None if config.family == "ea" else config.learner
-    toolbox = make_toolbox(config.env_id, learner=learner, preset=config.preset, workers=1)
+    kwargs = config.toolbox_kwargs
+    if learner is None:
+        kwargs.pop("learner_kwargs")
+    toolbox = make_toolbox(config.env_id, learner=learner, preset=config.preset, workers=1,
+                           **kwargs)
     toolbox.close()
     return toolbox.pset
 
@@ -75,13 +79,13 @@ class Policy:
             self.pset = None
             self.instinct = SilentInstinct()
         self.learner = None
-        env = make_env(config.env_id)
+        env = make_env(config.env_id, bins=config.bins, **config.env_kwargs)
         try:
             self.observation_space = env.observation_space
             self.action_space = env.action_space
             if config.learner is not None and learned is not None:
                 cfg = learner if learner is not None else resolve_learner(
-                    config.learner, PRESETS[config.preset].exploration)
+                    config.learner, PRESETS[config.preset].exploration, config.learner_kwargs)
                 self.learner = cfg.build(env.observation_space, env.action_space, seed=0,
                                          binning=env.binning, env_id=config.env_id)
                 where = "learned state" if folder is None else f"learned-state file " \
@@ -150,7 +154,8 @@ class Policy:
             raise ValueError(f"render_mode must be None, 'human' or 'rgb_array'; got "
                              f"{render_mode!r}")
         kwargs = {} if render_mode is None else {"render_mode": render_mode}
-        env = make_env(self.config.env_id, **kwargs)
+        env = make_env(self.config.env_id, bins=self.config.bins, **self.config.env_kwargs,
+                       **kwargs)
         returns, frames = [], []
         steps = by_instinct = 0
         try:

@@ -11,6 +11,9 @@ everything.
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +37,7 @@ def _read(path: Path) -> str:
 
 
 def _safe(name: str) -> str:
-    return name.replace("/", "_")
+    return name.replace("/", "_").replace(":", "_")
 
 
 def _showcase(runs: list[Run], env_id: str) -> Run | None:
@@ -106,8 +109,9 @@ def write_report(paths: list[str | Path], out: str | Path,
                  grid: dict[str, Any] | None = None) -> dict[str, Path]:
     """Read every finished run at or below ``paths`` and write the report into ``out``.
 
-    Every input is read and checked (the runs, the showcased agents' files) before ``out`` is
-    created or anything is written.
+    Every input is read and checked (the runs, the showcased agents' files) before anything is
+    written. The report is then written into a temporary folder beside ``out`` and moved into
+    ``out`` only when it is whole, so a failure leaves ``out`` as it was.
 
     :returns: ``{file name: path}`` of everything written.
     :raises FolderError: if no finished run is found, a run's files are not valid, or ``out``
@@ -115,17 +119,35 @@ def write_report(paths: list[str | Path], out: str | Path,
     """
     runs = load_runs(paths)
     cells = pool(runs)
-    presets = sorted({k[0] for k in cells})
     envs = sorted({k[1] for k in cells})
     shows = {env_id: _showcase(runs, env_id) for env_id in envs}
     agents = {env_id: (load_policy(show.folder), _read(show.folder / fs.TREE_RENDER))
               for env_id, show in shows.items() if show is not None}
     out = fs.check_output(out, "--out")
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
     except OSError as exc:
         raise fs.FolderError(f"cannot create report folder {out}: "
                              f"{exc.strerror or exc}") from None
+    try:
+        written = _write(runs, cells, shows, agents, stage, grid)
+        try:
+            out.mkdir(exist_ok=True)
+        except OSError as exc:
+            raise fs.FolderError(f"cannot create report folder {out}: "
+                                 f"{exc.strerror or exc}") from None
+        for name, path in written.items():
+            os.replace(path, out / name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return {name: out / name for name in written}
+
+
+def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
+           grid: dict[str, Any] | None) -> dict[str, Path]:
+    presets = sorted({k[0] for k in cells})
+    envs = sorted({k[1] for k in cells})
     written = write_tables(cells, out, grid)
     figs: list[tuple[str, Path]] = []
 
@@ -149,8 +171,10 @@ def write_report(paths: list[str | Path], out: str | Path,
         seed = show.config.seed if show is not None else 0
         if show is not None and show.config.family == "evo":
             share = show.config.rewardless
+        source = show or next(r for r in runs if r.config.env_id == env_id)
         add(f"Rewardless mask of {env_id} at {share:.0%}",
-            figures.plot_mask(env_id, share, seed, out / f"mask_{_safe(env_id)}.png"))
+            figures.plot_mask(env_id, share, seed, out / f"mask_{_safe(env_id)}.png",
+                              env_kwargs=source.config.env_kwargs, bins=source.config.bins))
         if show is None:
             continue
         policy, render = agents[env_id]

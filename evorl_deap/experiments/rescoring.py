@@ -46,11 +46,12 @@ def rescore_seed(run_seed: int) -> int:
     return int((int(state[0]) << 31) ^ int(state[1]))
 
 
-def live_learner(config, env_id: str, state: dict[str, np.ndarray] | None):
-    """A live learner of ``config`` holding ``state`` (``None`` if either is ``None``)."""
+def live_learner(config, env_id: str, state: dict[str, np.ndarray] | None, **env_kwargs):
+    """A live learner of ``config`` holding ``state`` (``None`` if either is ``None``), built
+    on ``make_env(env_id, **env_kwargs)`` (the run's ``bins`` and gym keyword arguments)."""
     if config is None or state is None:
         return None
-    env = make_env(env_id)
+    env = make_env(env_id, **env_kwargs)
     try:
         live = config.build(env.observation_space, env.action_space, seed=0,
                             binning=env.binning, env_id=env_id)

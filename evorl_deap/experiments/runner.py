@@ -24,10 +24,8 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-
 from evorl_deap.bt import compile_bt, make_pset
-from evorl_deap.envs import make_env
+from evorl_deap.envs import env_spec, gym_kwargs_for, make_env
 from evorl_deap.evolution import (
     PRESETS,
     CheckpointError,
@@ -118,7 +116,7 @@ class Progress:
 
 
 def _threshold(env_id: str) -> float | None:
-    value = gym.spec(env_id).reward_threshold
+    value = env_spec(env_id).reward_threshold
     return None if value is None else float(value)
 
 
@@ -166,18 +164,25 @@ def _resolved(config: RunConfig, toolbox=None) -> dict[str, Any]:
     return data
 
 
+def _env_kwargs(config: RunConfig) -> dict[str, Any]:
+    """What ``make_env`` / ``maturity`` need to recreate the run's environment: its ``bins``
+    and gym keyword arguments, with the default episode cap where the env has none."""
+    return {"bins": config.bins, **gym_kwargs_for(config.env_id, dict(config.env_kwargs))}
+
+
 def _check_runnable(config: RunConfig) -> None:
     """Build what the run needs from its environment (the primitive set, the learner) and
     discard it, so a configuration that cannot run fails before its folder is touched.
 
     :raises ValueError: or ``TypeError``, e.g. a tabular learner on continuous actions.
     """
-    env = make_env(config.env_id)
+    env = make_env(config.env_id, **_env_kwargs(config))
     try:
         if config.family != "rl":
             make_pset(env)
         if config.learner is not None:
-            cfg = resolve_learner(config.learner, PRESETS[config.preset].exploration)
+            cfg = resolve_learner(config.learner, PRESETS[config.preset].exploration,
+                                  config.learner_kwargs)
             cfg.build(env.observation_space, env.action_space, seed=0, binning=env.binning,
                       env_id=config.env_id)
     finally:
@@ -196,7 +201,7 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
             config.env_id, learner=config.learner, rewardless=config.rewardless,
             seed=config.seed, preset=config.preset, workers=workers, ray_address=ray_address,
             population_size=config.population_size, infancy_episodes=config.infancy_episodes,
-            eval_episodes=config.eval_episodes,
+            eval_episodes=config.eval_episodes, **config.toolbox_kwargs,
         )
     fs.write_json(folder / fs.CONFIG, _resolved(config, toolbox))
     pmap = getattr(toolbox.map, "func", None)
@@ -218,10 +223,12 @@ def _evolve(config: RunConfig, folder: Path, resume: bool, progress: Progress, w
     if best.learned is not None:
         save_state(folder / fs.LEARNED, best.learned)
     stats = dict(best.stats or {})
+    env_kwargs = _env_kwargs(config)
     rescored = rescore(
         config.env_id, compile_bt(best, toolbox.pset),
-        live_learner(toolbox.settings.learner, config.env_id, best.learned),
+        live_learner(toolbox.settings.learner, config.env_id, best.learned, **env_kwargs),
         seed=rescore_seed(config.seed), default_action=toolbox.pset.bt_spec.default_action,
+        **env_kwargs,
     )
     return logbook, {
         "best_fitness": float(best.fitness.values[0]),
@@ -253,17 +260,19 @@ def _rl(config: RunConfig, folder: Path, resume: bool, progress: Progress, trust
             eval_every=config.eval_every, eval_episodes=config.eval_episodes,
             exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
             checkpoint_every=per_checkpoint, resume=resume, trust_checkpoint=trust,
-            on_eval=on_eval,
+            on_eval=on_eval, **config.toolbox_kwargs,
         )
     finally:
         if board is not None:
             board.close()
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
-    learner = resolve_learner(config.learner, PRESETS[config.preset].exploration)
+    learner = resolve_learner(config.learner, PRESETS[config.preset].exploration,
+                              config.learner_kwargs)
+    env_kwargs = _env_kwargs(config)
     rescored = rescore(config.env_id, SilentInstinct(),
-                       live_learner(learner, config.env_id, state),
-                       seed=rescore_seed(config.seed))
+                       live_learner(learner, config.env_id, state, **env_kwargs),
+                       seed=rescore_seed(config.seed), **env_kwargs)
     return logbook, {"best_fitness": float(last), "best_tree": None,
                      "best_instinct_ratio": 0.0, "best_size": 0, **rescored}
 

@@ -123,3 +123,11 @@ def test_rl_only_checkpoints_every_k_evaluations_and_resumes_from_the_last(tmp_p
 def test_rl_only_bad_checkpoint_every():
     with pytest.raises(ValueError, match="checkpoint_every must be an integer >= 1; got 0"):
         rl_only("CartPole-v0", "q", budget=3, checkpoint_every=0)
+
+
+def test_ea_only_passes_toolbox_and_loop_keywords_through():
+    pop, logbook, hof = ea_only("CartPole-v0", 8, 0, max_size=10, population_size=4,
+                                eval_episodes=2, elitism=1)
+    assert len(logbook) == 2 and all(len(ind) <= 10 for ind in pop)
+    with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['max_sise'\]"):
+        ea_only("CartPole-v0", 8, 0, max_sise=10)

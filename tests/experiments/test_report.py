@@ -206,3 +206,24 @@ def test_a_one_panel_figure_keeps_its_whole_title(two_cell_runs, tmp_path):
     title = ink[: pixels.shape[0] // 8]  # the title band above the panel
     assert title.any()
     assert not title[:, :3].any() and not title[:, -3:].any()  # no letter cut at an edge
+
+
+def test_a_failing_report_leaves_the_previous_one_untouched(two_cell_runs, tmp_path,
+                                                            monkeypatch):
+    from evorl_deap.experiments import figures
+
+    out = tmp_path / "rep"
+    write_report([two_cell_runs], out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("drawing failed")
+
+    monkeypatch.setattr(figures, "plot_coverage", broken)
+    with pytest.raises(RuntimeError, match="drawing failed"):
+        write_report([two_cell_runs], out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    with pytest.raises(RuntimeError):
+        write_report([two_cell_runs], tmp_path / "fresh")
+    assert not (tmp_path / "fresh").exists()
