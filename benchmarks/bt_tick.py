@@ -5,7 +5,7 @@ on the same float32 observations:
 
 * scalar ticks/s of ``Instinct.__call__(obs)``;
 * ticks/s of a DEAP ``gp.compile``d if-then-else tree of the same size, called as
-  ``f(*obs.tolist())`` (PERF-NOTES: the fastest way to feed it an env observation);
+  ``f(*obs.tolist())`` (the fastest way to feed it an env observation, docs/design.rst);
 * batched observations/s of ``Instinct.batch`` at n=100.
 
 Targets: scalar within 2x of the baseline (ratio >= 0.5); batched >= 10x scalar per obs.

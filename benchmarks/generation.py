@@ -5,7 +5,7 @@ stepped per step, the scalar instinct tick and the scalar learner, for the infan
 every maturity episode. Ours is ``ea_evorl``'s evaluation of the same population with the same
 seeds (infancy per step, maturity batched over the evaluation episodes), on 1 and 2 pool
 workers. The agents carry competent instincts, so episodes run near CartPole-v0's 200-step
-limit (the setting of PERF-NOTES.md).
+limit (the setting docs/design.rst's figures were measured in).
 
     python benchmarks/generation.py           # 30 individuals, 10 infancy + 100 maturity
     python benchmarks/generation.py --quick   # 10 individuals (under a minute)

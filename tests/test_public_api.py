@@ -1,14 +1,14 @@
 import evorl_deap
 
-DESIGN_NAMES = [
+PUBLIC_NAMES = [
     "make_pset", "gen_bt", "compile_bt", "render", "cx_bt", "mut_bt", "mate", "mutate",
     "RewardlessStates", "make_env", "make_vec_env", "QLearner", "DQNLearner", "PPOLearner",
     "evaluate", "ea_evorl", "make_toolbox",
 ]
 
 
-def test_design_names_are_public():
-    for name in DESIGN_NAMES:
+def test_the_documented_names_are_public():
+    for name in PUBLIC_NAMES:
         assert name in evorl_deap.__all__, name
         assert getattr(evorl_deap, name) is not None
 

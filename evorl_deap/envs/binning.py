@@ -34,7 +34,7 @@ DEFAULT_RANGES: dict[str, tuple[tuple[float, float], ...]] = {
     "CartPole": ((-2.4, 2.4), (-3.0, 3.0), (-0.2095, 0.2095), (-3.5, 3.5)),
 }
 
-#: Bins per dimension for the paper's environments: CartPole 10^4 cells (FINDINGS.md), Acrobot
+#: Bins per dimension for the paper's environments: CartPole 10^4 cells (docs/design.rst), Acrobot
 #: 6^6 = 46,656 cells (10^6 would make a Q-table per individual too large), MountainCar 16^2 =
 #: 256 cells (the paper's Figure 4).
 DEFAULT_BINS: dict[str, int] = {"CartPole": 10, "Acrobot": 6, "MountainCar": 16}

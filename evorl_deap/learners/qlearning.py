@@ -2,14 +2,14 @@
 
 The table has one row per cell of a :class:`~evorl_deap.envs.binning.Binning`; by default the
 cells are the environment's rewardless bins (same bins and ranges), the paper's setup and the
-only pairing that reproduces its RL-only deterioration (FINDINGS.md). The update is the
+only pairing that reproduced its RL-only deterioration (see docs/design.rst). The update is the
 semi-MDP one-step rule ``q[s, a] += lr * (r + discount * max(q[s']) - q[s, a])`` (no bootstrap
 after a termination), array-indexed so that many tables can later be stacked and updated with
 fancy indexing.
 
 Under ``rewardless="skip"`` (default) a transition without feedback changes nothing, so a
 move into a rewardless cell keeps ``q_init``: with CartPole's +1 rewards that is below a real
-failure's target (1.0), and the learner learns to avoid such holes (FINDINGS.md). The initial
+failure's target (1.0), and the learner learns to avoid such holes. The initial
 value therefore matters and is the config field ``q_init``.
 """
 
