@@ -196,6 +196,12 @@ def evaluate_population(
             "solved": bool(threshold is not None and fitness >= threshold),
             "size": len(ind),
         }
+        if hasattr(stacked, "grad_steps"):
+            stats["grad_steps"] = int(stacked.grad_steps[i])
+            stats["learner_transitions"] = int(stacked.steps[i])
+        elif agents is not None and hasattr(agents[i], "grad_steps"):
+            stats["grad_steps"] = int(agents[i].grad_steps)
+            stats["learner_transitions"] = int(agents[i].transitions)
         if stacked is not None:
             state = stacked.state(i)
         elif agents is not None:

@@ -270,6 +270,9 @@ def _evaluate(
         "solved": bool(threshold is not None and fitness >= threshold),
         "size": len(tree),
     }
+    if hasattr(live, "grad_steps"):
+        stats["grad_steps"] = int(live.grad_steps)
+        stats["learner_transitions"] = int(live.transitions)
     return EvaluationResult((fitness,), None if live is None else live.get_state(), stats)
 
 

@@ -38,6 +38,35 @@ def build_agents(config, kind: type, observation_space, action_space,
     return agents
 
 
+def adam_rows(agents: Sequence, params_of) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
+    """Each agent's Adam first and second moments as flat rows (parameters in the order of
+    ``params_of(agent)``, each flattened) and its step count; zeros for a fresh optimizer."""
+    rows_m, rows_v, steps = [], [], np.zeros(len(agents), dtype=np.int64)
+    for i, a in enumerate(agents):
+        params = list(params_of(a))
+        st = [a.optimizer.state.get(p, {}) for p in params]
+        if all("exp_avg" in x for x in st):
+            rows_m.append(torch.cat([x["exp_avg"].reshape(-1) for x in st]))
+            rows_v.append(torch.cat([x["exp_avg_sq"].reshape(-1) for x in st]))
+            steps[i] = int(st[0]["step"])
+        else:
+            size = sum(p.numel() for p in params)
+            rows_m.append(torch.zeros(size))
+            rows_v.append(torch.zeros(size))
+    return torch.stack(rows_m), torch.stack(rows_v), steps
+
+
+def row_state(layers: Sequence[tuple[torch.Tensor, torch.Tensor]], prefix: str
+              ) -> dict[str, np.ndarray]:
+    """``{prefix}.{2j}.weight`` / ``.bias`` copies of one row's layers (a ``Sequential`` of
+    Linear and activation modules names its Linear layers 0, 2, 4, ...)."""
+    out = {}
+    for j, (w, b) in enumerate(layers):
+        out[f"{prefix}.{2 * j}.weight"] = w[0].numpy().copy()
+        out[f"{prefix}.{2 * j}.bias"] = b[0].numpy().copy()
+    return out
+
+
 def layer_views(flat: torch.Tensor, shapes: Sequence[tuple[int, int]]
                 ) -> list[tuple[torch.Tensor, torch.Tensor]]:
     """``(weight (k, out, in), bias (k, out))`` views of each layer of the flat rows ``flat``,

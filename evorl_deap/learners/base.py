@@ -22,6 +22,7 @@ __all__ = [
     "RewardlessMode",
     "average_arrays",
     "check_state",
+    "merge_replays",
     "perturb_arrays",
 ]
 
@@ -96,6 +97,12 @@ def check_int(name: str, value: object, minimum: int) -> None:
     """Raise ValueError unless ``value`` is an int (not a bool) >= ``minimum``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}; got {value!r}")
+
+
+def check_bool(name: str, value: object) -> None:
+    """Raise TypeError unless ``value`` is ``True`` or ``False``."""
+    if not isinstance(value, bool):
+        raise TypeError(f"{name} must be True or False; got {value!r}")
 
 
 def check_unit(name: str, value: float) -> None:
@@ -183,15 +190,138 @@ def average_arrays(states: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.n
     return out
 
 
+def split_optional(
+    state: Mapping[str, np.ndarray],
+    expected: Mapping[str, tuple[int, ...]],
+    optional: Mapping[str, Mapping[str, tuple[int, ...]]],
+    skip: Sequence[str] = (),
+) -> dict[str, np.ndarray]:
+    """:func:`check_state` for a state whose ``optional`` groups of keys (``{group: {key:
+    shape}}``) may each be wholly absent; keys in ``skip`` are allowed and left out (the
+    caller checks them).
+
+    :raises ValueError: naming missing or unexpected keys, a partly present group, or a shape.
+    """
+    if not isinstance(state, Mapping):
+        raise TypeError(f"state must be a mapping of arrays; got {type(state).__name__}")
+    want = dict(expected)
+    for group, keys in optional.items():
+        present = [k for k in keys if k in state]
+        if present and len(present) != len(keys):
+            missing = [k for k in keys if k not in state]
+            raise ValueError(f"state keys do not match: the {group} arrays are partly present, "
+                             f"missing {missing}")
+        if present:
+            want.update(keys)
+    allowed = set(want) | {k for keys in optional.values() for k in keys} | set(skip)
+    extra = [k for k in state if k not in allowed]
+    if extra:
+        missing = [k for k in expected if k not in state]
+        raise ValueError(f"state keys do not match: missing {missing}, unexpected {extra}")
+    return check_state({k: state[k] for k in want if k in state}, want)
+
+
+def adam_state_arrays(optimizer, prefix: str, net) -> dict[str, np.ndarray]:
+    """Adam's moments of ``net``'s parameters as ``adam_m.<prefix>.<name>`` and
+    ``adam_v.<prefix>.<name>`` arrays (zeros before the first step) and its step count as the
+    0-d ``adam_step``."""
+    out: dict[str, np.ndarray] = {}
+    step = 0.0
+    for name, p in net.named_parameters():
+        st = optimizer.state.get(p, {})
+        if "exp_avg" in st:
+            m = st["exp_avg"].detach().numpy().copy()
+            v = st["exp_avg_sq"].detach().numpy().copy()
+            step = float(st["step"])
+        else:
+            m = np.zeros(tuple(p.shape), dtype=np.float32)
+            v = np.zeros(tuple(p.shape), dtype=np.float32)
+        out[f"adam_m.{prefix}.{name}"] = m
+        out[f"adam_v.{prefix}.{name}"] = v
+    out["adam_step"] = np.array(step, dtype=np.float64)
+    return out
+
+
+def adam_step_count(state: Mapping[str, np.ndarray]) -> int:
+    """The inherited Adam step count (an average of parents' counts, rounded).
+
+    :raises ValueError: if it is negative or not finite.
+    """
+    step = float(state["adam_step"])
+    if not np.isfinite(step) or step < 0:
+        raise ValueError(f"state['adam_step'] must be finite and >= 0; got {step!r}")
+    return int(round(step))
+
+
+def load_adam_state(optimizer, prefix: str, net, state: Mapping[str, np.ndarray]) -> None:
+    """Set ``optimizer``'s Adam state for ``net`` from :func:`adam_state_arrays`' arrays in
+    ``state``; nothing if ``state`` has no ``adam_step``. A step count that rounds to 0 gives
+    a fresh optimizer for these parameters.
+
+    :raises ValueError: if a second moment is negative or the step count is invalid.
+    """
+    import torch
+
+    if "adam_step" not in state:
+        return
+    step = adam_step_count(state)
+    for name, p in net.named_parameters():
+        optimizer.state.pop(p, None)
+        if step == 0:
+            continue
+        v = np.asarray(state[f"adam_v.{prefix}.{name}"], dtype=np.float32)
+        if (v < 0).any() or not np.isfinite(v).all():
+            raise ValueError(f"state['adam_v.{prefix}.{name}'] must be finite and >= 0")
+        optimizer.state[p] = {
+            "step": torch.tensor(float(step)),
+            "exp_avg": torch.tensor(np.asarray(state[f"adam_m.{prefix}.{name}"],
+                                               dtype=np.float32)),
+            "exp_avg_sq": torch.tensor(v),
+        }
+
+
+def merge_replays(states: Sequence[Mapping[str, np.ndarray]], bound: int
+                  ) -> dict[str, np.ndarray]:
+    """The parents' ``replay.*`` arrays (one row per transition, oldest first) merged: their
+    newest transitions taken in turn (the newest of ``states[0]``, the newest of ``states[1]``,
+    the next newest of ``states[0]``, ...) up to ``bound``, in chronological order.
+
+    :raises ValueError: if the states' replay keys differ.
+    """
+    keys = sorted(k for k in states[0] if k.startswith("replay."))
+    for i, s in enumerate(states):
+        if sorted(k for k in s if k.startswith("replay.")) != keys:
+            raise ValueError(f"states[{i}] has other replay keys than states[0] ({keys})")
+    if not keys:
+        return {}
+    sizes = [len(s[keys[0]]) for s in states]
+    rank = np.concatenate([np.arange(n)[::-1] for n in sizes])  # 0: a parent's newest
+    parent = np.concatenate([np.full(n, j) for j, n in enumerate(sizes)])
+    order = np.lexsort((parent, rank))[:max(int(bound), 0)]
+    order = order[np.lexsort((parent[order], -rank[order]))]
+    return {k: np.concatenate([np.asarray(s[k]) for s in states])[order] for k in keys}
+
+
 class NetStateMerging:
     """``average`` and ``perturb`` of the network learners' configs, whose states are weight
-    arrays plus the lineage ``"age"``. Mixed into ``DQNLearner`` and ``PPOLearner``, which
-    provide ``perturb_sigma``."""
+    arrays (keys starting with one of ``WEIGHT_PREFIXES``), the lineage ``"age"`` and what
+    else the config inherits (optimizer moments, a target network, ``replay.*`` rows). Mixed
+    into ``DQNLearner`` and ``PPOLearner``, which provide ``perturb_sigma`` and
+    ``inherited_replay``."""
+
+    WEIGHT_PREFIXES: tuple[str, ...] = ()
 
     def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
-        """Element-wise mean of every weight array and the age (the paper's mate)."""
+        """Element-wise mean of every array (weights, age, moments: the paper's mate), except
+        the replay rows, which :func:`merge_replays` merges up to ``inherited_replay``."""
         check_choice("merge", merge, ("mean",))
-        return average_arrays(states)
+        if isinstance(states, Mapping) or len(states) == 0:
+            raise ValueError("states must be a non-empty sequence of state dicts")
+        rows = merge_replays(states, self.inherited_replay)
+        out = average_arrays([{k: v for k, v in s.items() if not k.startswith("replay.")}
+                              for s in states])
+        out.update(rows)
+        return out
 
     def perturb(
         self,
@@ -200,8 +330,9 @@ class NetStateMerging:
         indpb: float,
         sigma: float | None = None,
     ) -> dict:
-        """A new state with N(0, sigma) noise on each weight w.p. ``indpb``; age unchanged."""
-        keys = [k for k in state if k != "age"]
+        """A new state with N(0, sigma) noise on each weight of the acting networks w.p.
+        ``indpb``; everything else (age, moments, target network, replay) unchanged."""
+        keys = [k for k in state if k.startswith(self.WEIGHT_PREFIXES)]
         return perturb_arrays(
             state, keys, rng, indpb, self.perturb_sigma if sigma is None else sigma
         )

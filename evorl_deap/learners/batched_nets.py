@@ -10,8 +10,11 @@ own loss. Gradient clipping and Adam then run per member on the stacked tensors.
 
 Per member it is the algorithm of :class:`~evorl_deap.learners.dqn.DQNAgent`: the same
 initial weights, the same counters (``learning_starts``, ``train_freq``, ``gradient_steps``,
-``target_update_interval`` counted in the member's own transitions), the same random draws in
-the same order (act: one uniform, two when exploring; train: one ``integers`` minibatch draw).
+``target_update_interval`` counted in the member's own transitions), the same minibatch size
+(``min(batch_size, stored)``; members with equal sizes step together), the same inherited
+state (replay rows, target network, Adam moments, as the config says), the same random draws
+in the same order (act: one uniform, two when exploring; train: one ``integers`` minibatch
+draw).
 The float results agree with the single agent to rounding (batched matrix products sum in
 another order), not bit for bit.
 """
@@ -24,8 +27,14 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
-from evorl_deap.learners._stacked import build_agents, clipped_adam_step, layer_views
-from evorl_deap.learners.dqn import DQNAgent, DQNLearner
+from evorl_deap.learners._stacked import (
+    adam_rows,
+    build_agents,
+    clipped_adam_step,
+    layer_views,
+    row_state,
+)
+from evorl_deap.learners.dqn import DQNAgent, DQNLearner, check_replay, replay_keys
 from evorl_deap.learners.schedule import linear_by_age, scheduled_value
 
 __all__ = ["StackedDQN"]
@@ -55,10 +64,14 @@ class StackedDQN:
             torch.cat([t.detach().reshape(-1) for lin in ls for t in (lin.weight, lin.bias)])
             for ls in linears
         ])
-        self.target = self.flat.clone()
-        self._m = torch.zeros_like(self.flat)
-        self._v = torch.zeros_like(self.flat)
-        self._adam_steps = np.zeros(n, dtype=np.int64)
+        self.target = torch.stack([
+            torch.cat([t.detach().reshape(-1) for lin in a.target_net
+                       if isinstance(lin, torch.nn.Linear) for t in (lin.weight, lin.bias)])
+            for a in agents
+        ])
+        self._m, self._v, self._adam_steps = adam_rows(agents, lambda a: a.q_net.parameters())
+        #: Gradient steps each member took since the stack was built.
+        self.grad_steps = np.zeros(n, dtype=np.int64)
         self.rngs = [a._rng for a in agents]
         self.age = np.array([a.age for a in agents], dtype=np.float64)
         self.steps = np.zeros(n, dtype=np.int64)
@@ -89,9 +102,31 @@ class StackedDQN:
 
         :raises ValueError: if a state does not fit the network (as ``set_state`` would).
         """
-        agents = build_agents(config, DQNLearner, observation_space, action_space, states, seeds,
+        rows = replay_keys()
+        bare = [None if s is None or not isinstance(s, Mapping)
+                else {k: v for k, v in s.items() if k not in rows or not config.inherited_replay}
+                for s in states]
+        agents = build_agents(config, DQNLearner, observation_space, action_space, bare, seeds,
                               prepare=_replace_buffer)
-        return cls(config, agents)
+        stack = cls(config, agents)
+        if config.inherited_replay:
+            for i, s in enumerate(states):
+                replay = None if s is None else check_replay(s, stack.encoder.dim,
+                                                             stack.n_actions)
+                if replay is not None:
+                    stack._load_replay(i, replay)
+        return stack
+
+    def _load_replay(self, member: int, replay: Mapping[str, np.ndarray]) -> None:
+        cap = self.config.buffer_size
+        n = min(len(replay["action"]), cap)
+        sl = slice(len(replay["action"]) - n, None)
+        for buf, key in ((self._obs, "obs"), (self._next, "next_obs"), (self._act, "action"),
+                         (self._rew, "reward"), (self._disc, "discount"),
+                         (self._term, "terminated")):
+            buf[member, :n] = replay[key][sl]
+        self.size[member] = n
+        self._pos[member] = n % cap
 
     # -- acting ------------------------------------------------------------------------------
     def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -153,18 +188,24 @@ class StackedDQN:
             self.size[ms] = np.minimum(self.size[ms] + 1, c.buffer_size)
         steps = self.steps[members]
         train = members[(steps > c.learning_starts) & (steps % c.train_freq == 0)
-                        & (self.size[members] >= c.batch_size)]
+                        & (self.size[members] > 0)]
         if train.size:
+            # Members step in ascending order of their index within a group of one batch
+            # size; each member's draws are its own, so the grouping changes no result.
+            sizes = np.minimum(self.size[train], c.batch_size)
+            groups = [train[sizes == b] for b in np.unique(sizes).tolist()]
             for _ in range(c.gradient_steps):
-                self._train_step(train)
+                for group in groups:
+                    self._train_step(group)
         sync = members[steps % c.target_update_interval == 0]
         if sync.size:
             idx = torch.from_numpy(sync)
             self.target.index_copy_(0, idx, self.flat.index_select(0, idx))
 
     def _train_step(self, members: np.ndarray) -> None:
+        """One gradient step for ``members``, whose minibatches are equally large."""
         c = self.config
-        bs = c.batch_size
+        bs = int(min(self.size[members[0]], c.batch_size))
         idx = np.stack([self.rngs[m].integers(0, self.size[m], size=bs)
                         for m in members.tolist()])
         rows = members[:, None]
@@ -192,6 +233,7 @@ class StackedDQN:
             self._m.index_copy_(0, t_idx, m_k)
             self._v.index_copy_(0, t_idx, v_k)
             self.flat.index_copy_(0, t_idx, params.detach() - update)
+        self.grad_steps[members] += 1
 
     def end_episode(self, members: np.ndarray) -> None:
         """One more episode of age for each member; the age schedule follows."""
@@ -209,17 +251,30 @@ class StackedDQN:
 
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state, as ``DQNAgent.get_state`` returns it."""
-        out = {}
-        for j, (w, b) in enumerate(self.layers(self.flat[member:member + 1])):
-            out[f"q_net.{2 * j}.weight"] = w[0].numpy().copy()
-            out[f"q_net.{2 * j}.bias"] = b[0].numpy().copy()
+        c = self.config
+        out = row_state(self.layers(self.flat[member:member + 1]), "q_net")
         out["age"] = np.array(self.age[member], dtype=np.float64)
+        if c.inherit_target:
+            out.update(row_state(self.layers(self.target[member:member + 1]), "target_net"))
+        if c.inherit_optimizer:
+            for mv, t in (("m", self._m), ("v", self._v)):
+                rows = row_state(self.layers(t[member:member + 1]), "q_net")
+                out.update({f"adam_{mv}.{k}": v for k, v in rows.items()})
+            out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
+        if c.inherited_replay:
+            k = int(min(self.size[member], c.inherited_replay))
+            idx = (self._pos[member] - k + np.arange(k)) % c.buffer_size
+            out.update({"replay.obs": self._obs[member, idx], "replay.next_obs":
+                        self._next[member, idx], "replay.action": self._act[member, idx],
+                        "replay.reward": self._rew[member, idx], "replay.discount":
+                        self._disc[member, idx], "replay.terminated": self._term[member, idx]})
         return out
 
 
 def _replace_buffer(config: DQNLearner) -> DQNLearner:
-    """The config with a one-slot buffer: for building agents whose buffers are not used."""
-    return dataclasses.replace(config, buffer_size=1)
+    """The config with a one-slot buffer and no inherited replay: for building agents whose
+    buffers are not used (the stack loads inherited replay rows itself)."""
+    return dataclasses.replace(config, buffer_size=1, inherit_buffer=0)
 
 
 def _forward(layers, x: torch.Tensor) -> torch.Tensor:

@@ -40,7 +40,13 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import torch
 
-from evorl_deap.learners._stacked import build_agents, clipped_adam_step, layer_views
+from evorl_deap.learners._stacked import (
+    adam_rows,
+    build_agents,
+    clipped_adam_step,
+    layer_views,
+    row_state,
+)
 from evorl_deap.learners.ppo import PPOAgent, PPOLearner
 from evorl_deap.learners.schedule import scheduled_value
 
@@ -73,15 +79,15 @@ class StackedPPO:
             torch.cat([t.detach().reshape(-1) for lin in ls for t in (lin.weight, lin.bias)])
             for ls in nets
         ])
-        self._m = torch.zeros_like(self.flat)
-        self._v = torch.zeros_like(self.flat)
-        self._adam_steps = np.zeros(n, dtype=np.int64)
+        self._m, self._v, self._adam_steps = adam_rows(agents, lambda a: a._params)
         self.rngs = [a._rng for a in agents]
         self.age = np.array([a.age for a in agents], dtype=np.float64)
         #: Transitions observed by each member (the annealing clock).
         self.steps = np.zeros(n, dtype=np.int64)
         #: Updates run by each member.
         self.updates = np.zeros(n, dtype=np.int64)
+        #: Gradient (minibatch) steps each member took since the stack was built.
+        self.grad_steps = np.zeros(n, dtype=np.int64)
         cap, dim = config.n_steps, self.encoder.dim
         self._obs = np.zeros((n, cap, dim), dtype=np.float32)
         self._next = np.zeros((n, cap, dim), dtype=np.float32)
@@ -329,6 +335,7 @@ class StackedPPO:
         self.flat.index_copy_(0, idx, self._flatten(params).detach())
         self._refresh(members)
         self.updates[members] += 1
+        self.grad_steps[members] += c.n_epochs * -(-n // bs)
 
     def _leaves(self, flat: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """Flat rows re-laid for an update: ``(rows, views)``, where ``rows`` (k, P) holds
@@ -364,13 +371,18 @@ class StackedPPO:
 
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state, as ``PPOAgent.get_state`` returns it."""
-        out = {}
-        layers = self.layers(self.flat[member:member + 1])
-        for net, part in (("actor", layers[:self.n_actor]), ("critic", layers[self.n_actor:])):
-            for j, (w, b) in enumerate(part):
-                out[f"{net}.{2 * j}.weight"] = w[0].numpy().copy()
-                out[f"{net}.{2 * j}.bias"] = b[0].numpy().copy()
+        out = self._row_state(self.flat, member, "")
         out["age"] = np.array(self.age[member], dtype=np.float64)
+        if self.config.inherit_optimizer:
+            out.update(self._row_state(self._m, member, "adam_m."))
+            out.update(self._row_state(self._v, member, "adam_v."))
+            out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
+        return out
+
+    def _row_state(self, flat: torch.Tensor, member: int, prefix: str) -> dict[str, np.ndarray]:
+        layers = self.layers(flat[member:member + 1])
+        out = row_state(layers[:self.n_actor], f"{prefix}actor")
+        out.update(row_state(layers[self.n_actor:], f"{prefix}critic"))
         return out
 
 

@@ -40,13 +40,16 @@ from evorl_deap.learners._torch import (
 from evorl_deap.learners.base import (
     SCHEDULES,
     NetStateMerging,
+    adam_state_arrays,
+    check_bool,
     check_choice,
     check_common,
     check_int,
     check_positive,
-    check_state,
     check_unit,
     discrete_actions,
+    load_adam_state,
+    split_optional,
 )
 from evorl_deap.learners.dqn import _check_hidden
 from evorl_deap.learners.schedule import scheduled_value
@@ -62,6 +65,10 @@ class PPOLearner(NetStateMerging):
     (8 envs x 32 steps = one rollout of 256); the zoo's linear decay of the learning rate and
     clip range over 1e5 steps is ``PPOLearner(anneal_steps=100_000)``.
     """
+
+    WEIGHT_PREFIXES = ("actor.", "critic.")
+    #: PPO learns on-policy: no transitions are inherited.
+    inherited_replay = 0
 
     #: Discount per environment step.
     gamma: float = 0.98
@@ -106,6 +113,8 @@ class PPOLearner(NetStateMerging):
     perturb_sigma: float = 0.02
     #: torch intra-op threads, set at build (two workers on two cores must not fight).
     num_threads: int = 1
+    #: Inherit Adam's first and second moments and step count (else a fresh optimizer).
+    inherit_optimizer: bool = False
 
     def __post_init__(self) -> None:
         check_common(self)
@@ -123,6 +132,7 @@ class PPOLearner(NetStateMerging):
             not isinstance(self.anneal_steps, int) or self.anneal_steps < 1
         ):
             raise ValueError(f"anneal_steps must be None or an int >= 1; got {self.anneal_steps!r}")
+        check_bool("inherit_optimizer", self.inherit_optimizer)
         _check_hidden(self.hidden)
 
     def build(
@@ -166,11 +176,18 @@ class PPOAgent(ActsThroughViews):
         self._steps = 0
         self._age = 0.0
         self.updates = 0
+        #: Gradient (minibatch) steps taken since this learner was built.
+        self.grad_steps = 0
 
     @property
     def age(self) -> float:
         """Lineage age: infancy episodes trained by this state's ancestors and itself."""
         return self._age
+
+    @property
+    def transitions(self) -> int:
+        """Transitions observed since this learner was built (skipped ones included)."""
+        return self._steps
 
     @property
     def ent_coef(self) -> float:
@@ -275,19 +292,31 @@ class PPOAgent(ActsThroughViews):
                 loss.backward()
                 nn.utils.clip_grad_norm_(self._params, c.max_grad_norm)
                 self.optimizer.step()
+                self.grad_steps += 1
         self.updates += 1
 
     def get_state(self) -> dict[str, np.ndarray]:
         state = net_state("actor", self.actor)
         state.update(net_state("critic", self.critic))
         state["age"] = np.array(self._age, dtype=np.float64)
+        if self.config.inherit_optimizer:
+            state.update(adam_state_arrays(self.optimizer, "actor", self.actor))
+            state.update(adam_state_arrays(self.optimizer, "critic", self.critic))
         return state
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Load a learned state. The weights and age are required; Adam's moments, if this
+        config inherits them, may be absent (a state of weights only: a fresh optimizer)."""
         expected = net_shapes("actor", self.actor)
         expected.update(net_shapes("critic", self.critic))
         expected["age"] = ()
-        checked = check_state(state, expected)
+        optional = {}
+        if self.config.inherit_optimizer:
+            optional["adam"] = {f"adam_{mv}.{k}": s for k, s in expected.items() if k != "age"
+                                for mv in ("m", "v")} | {"adam_step": ()}
+        checked = split_optional(state, expected, optional)
         load_net("actor", self.actor, checked)
         load_net("critic", self.critic, checked)
+        load_adam_state(self.optimizer, "actor", self.actor, checked)
+        load_adam_state(self.optimizer, "critic", self.critic, checked)
         self._age = float(checked["age"])

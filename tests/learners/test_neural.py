@@ -23,7 +23,9 @@ def test_state_is_plain_numpy_with_age(cfg):
     assert float(state["age"]) == 0.0 and state["age"].shape == ()
     assert all(isinstance(v, np.ndarray) for v in state.values())
     prefixes = {k.split(".")[0] for k in state if k != "age"}
-    assert prefixes == ({"q_net"} if isinstance(cfg, DQNLearner) else {"actor", "critic"})
+    # DQN's default also carries its replay buffer (the newest transitions, none yet).
+    assert prefixes == ({"q_net", "replay"} if isinstance(cfg, DQNLearner)
+                        else {"actor", "critic"})
 
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
