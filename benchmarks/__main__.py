@@ -15,7 +15,8 @@ against Stable-Baselines3 DQN with the same network and training settings; the s
 generation on 1 and 2 pool workers and on a local Ray instance with 2 CPUs; the paper's full
 eQ CartPole-v0 budget (200 generations of 30) extrapolated from the fastest of those measured
 generations (competent agents, so episodes run near the limit: an upper bound); the peak
-RSS of a 30-individual eDQN generation in a fresh process.
+RSS of a 30-individual eDQN generation in a fresh process; and ``benchmarks/deep_infancy.py``
+(eDQN and ePPO gradient steps per infancy, final best with and without inheritance).
 
 The last line is one JSON object with every figure, the targets and whether each was met.
 """
@@ -36,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 from deap import creator, gp
 
+from benchmarks.deep_infancy import measure as deep_infancy
 from benchmarks.generation import reference_generation
 from evorl_deap.bt import make_pset
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
@@ -337,6 +339,15 @@ def main(argv=None) -> None:
     figures.update(peak_rss(args.quick))
     print(f"peak RSS, eDQN generation ({figures['edqn_rss_generation']}): "
           f"{figures['edqn_peak_rss_mib']} MiB", flush=True)
+    deep = deep_infancy(quick=args.quick, verbose=False)
+    figures["deep_infancy"] = {"budget": deep["budget"], "summary": deep["summary"],
+                               "grad_min_acting_after_gen0": {
+                                   f"{r['learner']}/{r['rewardless']:g}/{r['inheritance']}/"
+                                   f"{r['seed']}": r["grad_min_acting_after_gen0"]
+                                   for r in deep["runs"]}}
+    for key, s in deep["summary"].items():
+        print(f"deep infancy {key:26s} mean final best {s['mean_final_best']:7.2f} "
+              f"({s['runs']} runs, {deep['budget']} episodes)", flush=True)
     eq = figures["generation"]["CartPole-v0/eq"]
     measured = {
         "eq_generation_vs_reference": eq["ratio_to_reference"],

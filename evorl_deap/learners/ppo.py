@@ -12,7 +12,16 @@ recomputed at the start of an update: the policy does not change while a rollout
 The lineage age can drive the entropy bonus (``entropy_schedule="age"``: from
 ``ent_coef_start`` to ``ent_coef_end`` over ``ent_decay_episodes``); by default the entropy
 coefficient is the constant ``ent_coef`` (the rl-zoo CartPole value 0.0) and the age is only
-carried along. The learned state is both networks' weights and the age.
+carried along.
+
+In Evo-RL an infancy is 10 episodes, about 100 to 2,000 learner transitions. A rollout of
+``n_steps`` fits several times into a long infancy, and a short one still trains: the final
+partial rollout is used by :meth:`PPOAgent.finish` (minibatches are at most the rollout), so
+every infancy with two or more stored transitions takes at least ``n_epochs`` gradient steps.
+The learned state is both networks' weights and the age, and with ``inherit_optimizer`` Adam's
+moments and step count (averaged by the mate like the weights; never perturbed). PPO is
+on-policy, so no transitions are inherited. ``docs/rl-settings.rst`` gives each setting's
+reason and measurements.
 """
 
 from __future__ import annotations
@@ -61,9 +70,12 @@ __all__ = ["PPOAgent", "PPOLearner"]
 class PPOLearner(NetStateMerging):
     """Configuration of a PPO learner (build a live one with :meth:`build`).
 
-    The defaults are the rl-zoo CartPole-v1 settings with a single stream of transitions
-    (8 envs x 32 steps = one rollout of 256); the zoo's linear decay of the learning rate and
-    clip range over 1e5 steps is ``PPOLearner(anneal_steps=100_000)``.
+    The defaults are the rl-zoo CartPole-v1 settings except the rollout: 128 transitions,
+    minibatches of 64 and 10 epochs (the zoo: 8 envs x 32 steps = 256, one minibatch, 20
+    epochs), so that an infancy holds several updates (see the module docstring). The zoo's
+    settings are ``PPOLearner(n_steps=256, batch_size=256, n_epochs=20)``, and its linear decay
+    of the learning rate and clip range over 1e5 steps ``anneal_steps=100_000``.
+    :attr:`PPOAgent.grad_steps` counts a live learner's gradient steps.
     """
 
     WEIGHT_PREFIXES = ("actor.", "critic.")
@@ -79,11 +91,11 @@ class PPOLearner(NetStateMerging):
     #: Hidden layer sizes of both actor and critic (tanh).
     hidden: tuple[int, ...] = (64, 64)
     #: Transitions per rollout (an update runs when this many are stored).
-    n_steps: int = 256
-    #: Minibatch size.
-    batch_size: int = 256
+    n_steps: int = 128
+    #: Minibatch size (at most the rollout).
+    batch_size: int = 64
     #: Passes over each rollout.
-    n_epochs: int = 20
+    n_epochs: int = 10
     #: PPO clip range (initial value if annealed).
     clip_range: float = 0.2
     #: Weight of the value loss.

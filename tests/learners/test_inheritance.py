@@ -122,7 +122,7 @@ def test_dqn_inherits_target_and_adam_moments_exactly():
 
 
 def test_without_inheritance_options_the_state_is_weights_and_age():
-    cfg = DQNLearner(hidden=(8,), inherit_buffer=0)
+    cfg = DQNLearner(hidden=(8,), inherit_buffer=0, inherit_optimizer=False)
     state = trained(cfg, 0).get_state()
     assert {k.split(".")[0] for k in state} == {"q_net", "age"}
     child = cfg.build(OBS, ACT, seed=1)
@@ -131,7 +131,7 @@ def test_without_inheritance_options_the_state_is_weights_and_age():
 
 
 def test_a_weights_only_state_loads_into_a_config_that_inherits_more():
-    bare = trained(DQNLearner(hidden=(8,), inherit_buffer=0), 0).get_state()
+    bare = trained(DQNLearner(hidden=(8,), inherit_optimizer=False), 0).get_state()
     agent = DQNLearner(**ALL_DQN).build(OBS, ACT, seed=1)
     agent.set_state(bare)
     assert agent.stored == 0
@@ -252,7 +252,7 @@ def test_dqn_counts_gradient_steps_from_the_first_stored_transition(learning_sta
 
 
 def test_an_inherited_buffer_trains_a_learner_whose_transitions_are_all_rewardless():
-    cfg = DQNLearner(hidden=(8,))
+    cfg = DQNLearner(hidden=(8,), inherit_buffer=100)
     fresh = cfg.build(OBS, ACT, seed=0)
     feed(fresh, np.random.default_rng(0), 5, feedback_share=0.0)
     assert fresh.grad_steps == 0 and fresh.stored == 0

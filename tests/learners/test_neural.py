@@ -23,8 +23,8 @@ def test_state_is_plain_numpy_with_age(cfg):
     assert float(state["age"]) == 0.0 and state["age"].shape == ()
     assert all(isinstance(v, np.ndarray) for v in state.values())
     prefixes = {k.split(".")[0] for k in state if k != "age"}
-    # DQN's default also carries its replay buffer (the newest transitions, none yet).
-    assert prefixes == ({"q_net", "replay"} if isinstance(cfg, DQNLearner)
+    # DQN's default also carries Adam's moments and step count (zeros and 0 before training).
+    assert prefixes == ({"q_net", "adam_m", "adam_v", "adam_step"} if isinstance(cfg, DQNLearner)
                         else {"actor", "critic"})
 
 
@@ -56,7 +56,7 @@ def test_perturb_changes_about_indpb_of_weights(cfg):
     big = type(cfg)(hidden=(64, 64))
     state = build(big).get_state()
     out = big.perturb(state, np.random.default_rng(0), 0.1)
-    weights = [k for k in state if k != "age"]
+    weights = [k for k in state if k.startswith(big.WEIGHT_PREFIXES)]
     changed = sum(np.sum(out[k] != state[k]) for k in weights)
     total = sum(state[k].size for k in weights)
     assert 0.09 < changed / total < 0.11
