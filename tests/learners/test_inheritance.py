@@ -8,6 +8,7 @@ from gymnasium import spaces
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from evorl_deap.evolution.operators import merge_learned
 from evorl_deap.learners import DQNLearner, PPOLearner, load_state, save_state
 from evorl_deap.learners.base import merge_replays
 from evorl_deap.learners.batched_nets import StackedDQN
@@ -147,6 +148,9 @@ def test_mate_averages_perturb_leaves_all_but_weights_and_files_round_trip(cfg, 
     a, b = trained(cfg, 0).get_state(), trained(cfg, 1, n=30).get_state()
     merged = cfg.average([a, b])
     assert set(merged) == set(a)
+    via_mate = merge_learned([a, None, b], cfg)  # what the mate gives both children
+    for k in merged:
+        np.testing.assert_array_equal(via_mate[k], merged[k], err_msg=k)
     for k in a:
         if k.startswith("replay."):
             continue
