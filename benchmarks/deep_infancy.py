@@ -33,9 +33,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from evorl_deap import evolve, make_toolbox  # noqa: E402
+from evorl_deap import DQNLearner, PPOLearner, evolve, make_toolbox  # noqa: E402
 
 ENV_ID = "CartPole-v0"
+LEARNERS = {"dqn": DQNLearner, "ppo": PPOLearner}
 QUICK = dict(population_size=6, eval_episodes=10)
 
 
@@ -54,9 +55,14 @@ def infancy_figures(population) -> dict:
 
 
 def one_run(learner: str, rewardless: float, seed: int, budget: int, inheritance: str,
-            stop_when_solved: bool, sizes: dict, env_id: str = ENV_ID) -> dict:
-    """One seeded Evo-RL run; per-generation infancy figures and best fitness."""
-    toolbox = make_toolbox(env_id, learner, rewardless, seed, preset="paper", **sizes)
+            stop_when_solved: bool, sizes: dict, env_id: str = ENV_ID,
+            options: dict | None = None) -> dict:
+    """One seeded Evo-RL run; per-generation infancy figures and best fitness.
+
+    :param options: learner settings other than the defaults, e.g. ``{"inherit_buffer": 2000}``.
+    """
+    config = LEARNERS[learner](**(options or {}))
+    toolbox = make_toolbox(env_id, config, rewardless, seed, preset="paper", **sizes)
     gens: list[dict] = []
     spent = [0]
 
@@ -78,7 +84,7 @@ def one_run(learner: str, rewardless: float, seed: int, budget: int, inheritance
     later = [g for g in gens if g["gen"] > 0]
     return {
         "learner": learner, "rewardless": rewardless, "seed": seed, "budget": budget,
-        "inheritance": inheritance, "env": env_id,
+        "inheritance": inheritance, "env": env_id, "options": options or {},
         "final_best": gens[-1]["best"],
         "solved_at": solved[0] if solved else None,
         "episodes": spent[0],
@@ -103,21 +109,23 @@ def summary(runs: list[dict]) -> dict:
 
 def measure(quick: bool = False, learners=("dqn", "ppo"), rewardless=None, seeds=None,
             budget=None, baseline: bool = True, stop_when_solved: bool = False,
-            env_id: str = ENV_ID, verbose: bool = True) -> dict:
+            env_id: str = ENV_ID, verbose: bool = True, options: dict | None = None,
+            only_baseline: bool = False) -> dict:
     """Every run of the benchmark and their summary (see the module docstring)."""
     warnings.filterwarnings("ignore")
     rewardless = rewardless or ((0.3,) if quick else (0.0, 0.3))
     seeds = seeds or ((0,) if quick else (0, 1, 2))
     budget = budget or (2 * QUICK["population_size"] * 10 if quick else 1200)
     sizes = QUICK if quick else {}
-    modes = ("lamarckian", "baldwinian") if baseline else ("lamarckian",)
+    modes = ("baldwinian",) if only_baseline else \
+        ("lamarckian", "baldwinian") if baseline else ("lamarckian",)
     runs = []
     for learner in learners:
         for frac in rewardless:
             for seed in seeds:
                 for mode in modes:
                     r = one_run(learner, frac, seed, budget, mode, stop_when_solved, sizes,
-                                env_id)
+                                env_id, options)
                     runs.append(r)
                     if verbose:
                         print(f"{learner:4s} {frac:4.0%} seed {seed} {mode:10s} final best "
@@ -128,7 +136,8 @@ def measure(quick: bool = False, learners=("dqn", "ppo"), rewardless=None, seeds
                               flush=True)
     return {"benchmark": "deep_infancy", "mode": "quick" if quick else "full", "env": env_id,
             "preset": "paper", "sizes": sizes or "paper", "budget": budget,
-            "stop_when_solved": stop_when_solved, "summary": summary(runs), "runs": runs}
+            "stop_when_solved": stop_when_solved, "options": options or {},
+            "summary": summary(runs), "runs": runs}
 
 
 def main(argv=None) -> None:
@@ -144,11 +153,25 @@ def main(argv=None) -> None:
                     help="end a run at its first solved generation (the paper's protocol)")
     ap.add_argument("--no-baseline", action="store_true",
                     help="skip the runs without inheritance")
+    ap.add_argument("--only-baseline", action="store_true",
+                    help="only the runs without inheritance")
+    ap.add_argument("--set", nargs="+", default=[], metavar="NAME=VALUE",
+                    help="learner settings, e.g. inherit_buffer=2000 (values read as JSON)")
     args = ap.parse_args(argv)
+    options = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--set takes NAME=VALUE; got {item!r}")
+        try:
+            options[name] = json.loads(value)
+        except json.JSONDecodeError:
+            ap.error(f"--set {name}: {value!r} is not a JSON value (true, 2000, 0.5, ...)")
     figures = measure(args.quick, tuple(args.learners),
                       tuple(args.rewardless) if args.rewardless else None,
                       tuple(args.seeds) if args.seeds else None, args.budget,
-                      not args.no_baseline, args.stop_when_solved, args.env)
+                      not args.no_baseline, args.stop_when_solved, args.env,
+                      options=options, only_baseline=args.only_baseline)
     for key, s in figures["summary"].items():
         print(f"{key:28s} mean final best {s['mean_final_best']:7.2f} over {s['runs']} runs")
     print(json.dumps(figures))
