@@ -11,8 +11,8 @@ transitions, fewer where rewardless transitions are skipped), and a lineage live
 infancies. So the defaults learn from the first stored transition (a minibatch is at most the
 transitions stored), take several gradient steps per transition, refresh the target network
 several times per infancy, and a child inherits more than its parents' online weights: their
-averaged Adam moments, and optionally the most recent part of their replay buffers (merged
-from both parents, bounded) and the target network. Everything inherited is part of the
+averaged Adam moments, the most recent part of their replay buffers (merged from both
+parents, bounded), and optionally the target network. Everything inherited is part of the
 learned state: a flat dict of arrays that the mate merges, the mutation perturbs (the online
 weights only), and ``save_state`` writes. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
@@ -70,12 +70,13 @@ class DQNLearner(NetStateMerging):
     The defaults fit an Evo-RL infancy (see the module docstring): gradient steps from the
     first stored transition on (minibatches of ``min(batch_size, stored)``), ``gradient_steps``
     per transition, a target copy every ``target_update_interval`` transitions, and a child
-    that inherits its parents' averaged Adam moments with their averaged weights (a replay
-    buffer and the target network can be inherited too: ``inherit_buffer``,
-    ``inherit_target``). The rl-zoo CartPole-v1 settings are ``DQNLearner(learning_rate=2.3e-3,
-    hidden=(256, 256), buffer_size=100_000, learning_starts=1000, target_update_interval=10,
-    train_freq=256, gradient_steps=128, epsilon_schedule="steps", epsilon_end=0.04,
-    epsilon_decay_steps=8000, inherit_optimizer=False)``.
+    that inherits its parents' averaged weights and Adam moments and the newest
+    ``inherit_buffer`` transitions of their replay buffers (the target network can be
+    inherited too: ``inherit_target``). The rl-zoo CartPole-v1 settings are
+    ``DQNLearner(learning_rate=2.3e-3, hidden=(256, 256), buffer_size=100_000,
+    learning_starts=1000, target_update_interval=10, train_freq=256, gradient_steps=128,
+    epsilon_schedule="steps", epsilon_end=0.04, epsilon_decay_steps=8000, inherit_buffer=0,
+    inherit_optimizer=False)``.
     """
 
     WEIGHT_PREFIXES = ("q_net.",)
@@ -131,7 +132,7 @@ class DQNLearner(NetStateMerging):
     #: The most recent stored transitions a child inherits (bounded by ``buffer_size``; the
     #: mate interleaves both parents' newest transitions up to this bound); 0: a fresh buffer
     #: every infancy.
-    inherit_buffer: int = 0
+    inherit_buffer: int = 2_000
     #: Inherit the target network's weights (else it starts as a copy of the online network).
     inherit_target: bool = False
     #: Inherit Adam's first and second moments and step count (else a fresh optimizer).

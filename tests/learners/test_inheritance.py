@@ -132,7 +132,8 @@ def test_without_inheritance_options_the_state_is_weights_and_age():
 
 
 def test_a_weights_only_state_loads_into_a_config_that_inherits_more():
-    bare = trained(DQNLearner(hidden=(8,), inherit_optimizer=False), 0).get_state()
+    bare = trained(DQNLearner(hidden=(8,), inherit_buffer=0, inherit_optimizer=False),
+                   0).get_state()
     agent = DQNLearner(**ALL_DQN).build(OBS, ACT, seed=1)
     agent.set_state(bare)
     assert agent.stored == 0

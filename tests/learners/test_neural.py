@@ -23,9 +23,10 @@ def test_state_is_plain_numpy_with_age(cfg):
     assert float(state["age"]) == 0.0 and state["age"].shape == ()
     assert all(isinstance(v, np.ndarray) for v in state.values())
     prefixes = {k.split(".")[0] for k in state if k != "age"}
-    # DQN's default also carries Adam's moments and step count (zeros and 0 before training).
-    assert prefixes == ({"q_net", "adam_m", "adam_v", "adam_step"} if isinstance(cfg, DQNLearner)
-                        else {"actor", "critic"})
+    # DQN's default also carries Adam's moments and step count (zeros and 0 before training)
+    # and its replay buffer's newest transitions (none yet).
+    dqn = {"q_net", "adam_m", "adam_v", "adam_step", "replay"}
+    assert prefixes == (dqn if isinstance(cfg, DQNLearner) else {"actor", "critic"})
 
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
