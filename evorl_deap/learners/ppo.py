@@ -12,7 +12,16 @@ recomputed at the start of an update: the policy does not change while a rollout
 The lineage age can drive the entropy bonus (``entropy_schedule="age"``: from
 ``ent_coef_start`` to ``ent_coef_end`` over ``ent_decay_episodes``); by default the entropy
 coefficient is the constant ``ent_coef`` (the rl-zoo CartPole value 0.0) and the age is only
-carried along. The learned state is both networks' weights and the age.
+carried along.
+
+In Evo-RL an infancy is 10 episodes, about 100 to 2,000 learner transitions. A rollout of
+``n_steps`` fits several times into a long infancy, and a short one still trains: the final
+partial rollout is used by :meth:`PPOAgent.finish` (minibatches are at most the rollout), so
+every infancy with two or more stored transitions takes at least ``n_epochs`` gradient steps.
+The learned state is both networks' weights and the age, and with ``inherit_optimizer`` Adam's
+moments and step count (averaged by the mate like the weights; never perturbed). PPO is
+on-policy, so no transitions are inherited. ``docs/rl-settings.rst`` gives each setting's
+reason and measurements.
 """
 
 from __future__ import annotations
@@ -40,13 +49,16 @@ from evorl_deap.learners._torch import (
 from evorl_deap.learners.base import (
     SCHEDULES,
     NetStateMerging,
+    adam_state_arrays,
+    check_bool,
     check_choice,
     check_common,
     check_int,
     check_positive,
-    check_state,
     check_unit,
     discrete_actions,
+    load_adam_state,
+    split_optional,
 )
 from evorl_deap.learners.dqn import _check_hidden
 from evorl_deap.learners.schedule import scheduled_value
@@ -58,10 +70,17 @@ __all__ = ["PPOAgent", "PPOLearner"]
 class PPOLearner(NetStateMerging):
     """Configuration of a PPO learner (build a live one with :meth:`build`).
 
-    The defaults are the rl-zoo CartPole-v1 settings with a single stream of transitions
-    (8 envs x 32 steps = one rollout of 256); the zoo's linear decay of the learning rate and
-    clip range over 1e5 steps is ``PPOLearner(anneal_steps=100_000)``.
+    The defaults are the rl-zoo CartPole-v1 settings except the rollout: 128 transitions,
+    minibatches of 64 and 10 epochs (the zoo: 8 envs x 32 steps = 256, one minibatch, 20
+    epochs), so that an infancy holds several updates (see the module docstring). The zoo's
+    settings are ``PPOLearner(n_steps=256, batch_size=256, n_epochs=20)``, and its linear decay
+    of the learning rate and clip range over 1e5 steps ``anneal_steps=100_000``.
+    :attr:`PPOAgent.grad_steps` counts a live learner's gradient steps.
     """
+
+    WEIGHT_PREFIXES = ("actor.", "critic.")
+    #: PPO learns on-policy: no transitions are inherited.
+    inherited_replay = 0
 
     #: Discount per environment step.
     gamma: float = 0.98
@@ -72,11 +91,11 @@ class PPOLearner(NetStateMerging):
     #: Hidden layer sizes of both actor and critic (tanh).
     hidden: tuple[int, ...] = (64, 64)
     #: Transitions per rollout (an update runs when this many are stored).
-    n_steps: int = 256
-    #: Minibatch size.
-    batch_size: int = 256
+    n_steps: int = 128
+    #: Minibatch size (at most the rollout).
+    batch_size: int = 64
     #: Passes over each rollout.
-    n_epochs: int = 20
+    n_epochs: int = 10
     #: PPO clip range (initial value if annealed).
     clip_range: float = 0.2
     #: Weight of the value loss.
@@ -107,6 +126,8 @@ class PPOLearner(NetStateMerging):
     perturb_sigma: float = 0.02
     #: torch intra-op threads, set at build (two workers on two cores must not fight).
     num_threads: int = 1
+    #: Inherit Adam's first and second moments and step count (else a fresh optimizer).
+    inherit_optimizer: bool = False
 
     def __post_init__(self) -> None:
         check_common(self)
@@ -124,6 +145,7 @@ class PPOLearner(NetStateMerging):
             not isinstance(self.anneal_steps, int) or self.anneal_steps < 1
         ):
             raise ValueError(f"anneal_steps must be None or an int >= 1; got {self.anneal_steps!r}")
+        check_bool("inherit_optimizer", self.inherit_optimizer)
         _check_hidden(self.hidden)
 
     def build(
@@ -167,11 +189,18 @@ class PPOAgent(ActsThroughViews):
         self._steps = 0
         self._age = 0.0
         self.updates = 0
+        #: Gradient (minibatch) steps taken since this learner was built.
+        self.grad_steps = 0
 
     @property
     def age(self) -> float:
         """Lineage age: infancy episodes trained by this state's ancestors and itself."""
         return self._age
+
+    @property
+    def transitions(self) -> int:
+        """Transitions observed since this learner was built (skipped ones included)."""
+        return self._steps
 
     @property
     def ent_coef(self) -> float:
@@ -276,19 +305,31 @@ class PPOAgent(ActsThroughViews):
                 loss.backward()
                 nn.utils.clip_grad_norm_(self._params, c.max_grad_norm)
                 self.optimizer.step()
+                self.grad_steps += 1
         self.updates += 1
 
     def get_state(self) -> dict[str, np.ndarray]:
         state = net_state("actor", self.actor)
         state.update(net_state("critic", self.critic))
         state["age"] = np.array(self._age, dtype=np.float64)
+        if self.config.inherit_optimizer:
+            state.update(adam_state_arrays(self.optimizer, "actor", self.actor))
+            state.update(adam_state_arrays(self.optimizer, "critic", self.critic))
         return state
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Load a learned state. The weights and age are required; Adam's moments, if this
+        config inherits them, may be absent (a state of weights only: a fresh optimizer)."""
         expected = net_shapes("actor", self.actor)
         expected.update(net_shapes("critic", self.critic))
         expected["age"] = ()
-        checked = check_state(state, expected)
+        optional = {}
+        if self.config.inherit_optimizer:
+            optional["adam"] = {f"adam_{mv}.{k}": s for k, s in expected.items() if k != "age"
+                                for mv in ("m", "v")} | {"adam_step": ()}
+        checked = split_optional(state, expected, optional)
         load_net("actor", self.actor, checked)
         load_net("critic", self.critic, checked)
+        load_adam_state(self.optimizer, "actor", self.actor, checked)
+        load_adam_state(self.optimizer, "critic", self.critic, checked)
         self._age = float(checked["age"])

@@ -121,9 +121,14 @@ def load_state(path: str | os.PathLike,
     return state
 
 
+#: Keys under this prefix hold one row per stored transition (an inherited replay buffer):
+#: their first dimension is the number of rows and may differ from the reference state's.
+ROWS_PREFIX = "replay."
+
+
 def _fits(headers: dict, like: Mapping[str, np.ndarray], where: str) -> None:
     """``headers`` (``{key: (shape, dtype)}``) has the keys, shapes and dtype kinds of
-    ``like``."""
+    ``like`` (row arrays, :data:`ROWS_PREFIX`, any number of rows)."""
     if set(headers) != set(like):
         missing, extra = sorted(set(like) - set(headers)), sorted(set(headers) - set(like))
         raise ValueError(f"{where} does not fit this learner: missing keys {missing}, "
@@ -131,7 +136,8 @@ def _fits(headers: dict, like: Mapping[str, np.ndarray], where: str) -> None:
     for key, ref in like.items():
         want = np.asarray(ref)
         shape, dtype = headers[key]
-        if shape != want.shape:
+        rows = key.startswith(ROWS_PREFIX) and len(shape) == want.ndim >= 1
+        if (shape[1:] != want.shape[1:]) if rows else (shape != want.shape):
             raise ValueError(f"{where}: {key!r} has shape {shape}; this learner needs "
                              f"{want.shape}")
         if not np.can_cast(dtype, want.dtype, "same_kind"):

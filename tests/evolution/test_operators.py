@@ -139,10 +139,10 @@ def test_mut_learned_perturbs_network_weights(pset):
     random.seed(5)
     mut_learned(ind, config, indpb=1.0)
     for key, value in state.items():
-        if key == "age":
-            assert float(ind.learned[key]) == float(value)
-        else:
+        if key.startswith("q_net."):  # the network's weights: every element perturbed
             assert np.all(ind.learned[key] != value), key
+        else:  # age, optimizer moments, replay rows: inherited as they are
+            np.testing.assert_array_equal(ind.learned[key], value, err_msg=key)
 
 
 def test_mut_learned_is_deterministic_under_random_seed(pset):

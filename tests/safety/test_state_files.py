@@ -61,6 +61,25 @@ def test_shapes_are_checked_from_the_headers_before_data_is_read(tmp_path, like)
         load_state(path, like=like)
 
 
+@pytest.mark.parametrize("rows", [0, 5, 2000])
+def test_replay_rows_may_number_any_but_keep_their_width(tmp_path, rows):
+    from evorl_deap.learners import DQNLearner
+
+    learner = DQNLearner(hidden=(4,)).build(BOX, spaces.Discrete(2), seed=0)
+    like = learner.get_state()
+    assert like["replay.obs"].shape == (0, 2)
+    state = {**like, "replay.obs": np.zeros((rows, 2), np.float32),
+             "replay.next_obs": np.zeros((rows, 2), np.float32)}
+    for key in ("action", "reward", "discount", "terminated"):
+        state[f"replay.{key}"] = np.zeros(rows, like[f"replay.{key}"].dtype)
+    save_state(tmp_path / "s.npz", state)
+    assert load_state(tmp_path / "s.npz", like=like)["replay.obs"].shape == (rows, 2)
+    wide = {**state, "replay.obs": np.zeros((rows, 3), np.float32)}
+    np.savez(tmp_path / "w.npz", **wide)
+    with pytest.raises(ValueError, match=r"'replay.obs' has shape \(\d+, 3\); this learner needs"):
+        load_state(tmp_path / "w.npz", like=like)
+
+
 def test_check_state_without_like():
     check_state({"a": np.arange(3)})
     with pytest.raises(ValueError, match="where: 'a' holds 1 non-finite"):
