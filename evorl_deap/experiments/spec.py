@@ -47,8 +47,8 @@ METHOD_LABELS: dict[str, str] = {
 
 
 #: Training episodes of the no-argument ``evorl-deap run``: the paper's 60,000 (200 generations
-#: of 30 agents with 10 infancy episodes) of eQ-learning on CartPole-v0, which took 1 min 56 s on
-#: 2 cores with the population-batched evaluation (measured 2026-12-12).
+#: of 30 agents with 10 infancy episodes) of eQ-learning on CartPole-v0 (its time is measured by
+#: ``python -m benchmarks``: "full eQ CartPole-v0 budget").
 DEFAULT_BUDGET = 60_000
 
 #: Training episodes between an RL-only run's greedy evaluations: the paper's RL-only ``@N``
