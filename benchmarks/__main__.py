@@ -43,9 +43,9 @@ from evorl_deap.bt import make_pset
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
 from evorl_deap.envs.cartpole import CartPoleVectorEnv
 from evorl_deap.envs.mountaincar import MountainCarVectorEnv
+from evorl_deap.evolution import evaluate_generation
 from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.evaluate import Newborn
-from evorl_deap.evolution.loop import _evaluate_all
 from evorl_deap.evolution.parallel import ProcessMap, RayMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import EvoRLIndividual
@@ -220,7 +220,7 @@ def edqn_vs_sb3(quick: bool) -> dict:
 
 
 class _Box:
-    """The toolbox entries ``_evaluate_all`` reads."""
+    """The toolbox entries ``evaluate_generation`` reads."""
 
     def __init__(self, evaluate_population_fn, map_fn):
         self.evaluate_population = evaluate_population_fn
@@ -239,7 +239,7 @@ def scaling(quick: bool) -> dict:
     def one(map_fn) -> float:
         pop = [EvoRLIndividual(nb) for nb in population(env_id, pset, n)]
         t0 = time.perf_counter()
-        _evaluate_all(pop, _Box(fn, map_fn), 0, SEED)
+        evaluate_generation(pop, _Box(fn, map_fn), 0, SEED)
         return time.perf_counter() - t0
 
     out = {"scaling_population": n, "one_worker_s": round(one(map), 3)}

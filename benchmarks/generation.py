@@ -30,9 +30,9 @@ from deap import gp
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from evorl_deap import PPOLearner, QLearner, RewardlessStates, compile_bt, make_pset  # noqa: E402
+from evorl_deap.evolution import evaluate_generation  # noqa: E402
 from evorl_deap.evolution.batched import evaluate_population  # noqa: E402
 from evorl_deap.evolution.evaluate import evaluate  # noqa: E402
-from evorl_deap.evolution.loop import _evaluate_all  # noqa: E402
 from evorl_deap.evolution.parallel import ProcessMap  # noqa: E402
 from evorl_deap.evolution.seeding import derive_seed  # noqa: E402
 from evorl_deap.evolution.toolbox import EvoRLIndividual  # noqa: E402
@@ -110,7 +110,7 @@ def reference_generation(population, pset, rewardless, infancy, maturity, seed,
 
 
 class _Toolbox:
-    """The toolbox entries ``_evaluate_all`` uses: ``evaluate``, ``map`` and, for the
+    """The toolbox entries ``evaluate_generation`` uses: ``evaluate``, ``map`` and, for the
     population-batched path, ``evaluate_population``."""
 
     def __init__(self, evaluate_fn, map_fn=map, population_fn=None):
@@ -130,7 +130,7 @@ def ours(population, evaluate_fn, seed, workers, population_fn=None):
     try:
         tb = _Toolbox(evaluate_fn, pmap if pmap is not None else map, population_fn)
         t0 = time.perf_counter()
-        _, train_steps, eval_steps = _evaluate_all(population, tb, 0, seed)
+        _, train_steps, eval_steps = evaluate_generation(population, tb, 0, seed)
         return time.perf_counter() - t0, train_steps + eval_steps
     finally:
         if pmap is not None:

@@ -5,7 +5,16 @@ from evorl_deap.evolution.batched import BATCHED_ENV_IDS, PopulationInstinct, ev
 from evorl_deap.evolution.carry import LearnedStateLost
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
-from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
+from evorl_deap.evolution.loop import (
+    INHERITANCE,
+    EvaluationPair,
+    default_stats,
+    ea_evorl,
+    evaluate_generation,
+    generation_batches,
+    map_workers,
+    same_agent,
+)
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, WorkerError, make_map
 from evorl_deap.evolution.seeding import derive_seed
@@ -27,6 +36,7 @@ __all__ = [
     "same_agent",
     "CheckpointError",
     "EvaluationError",
+    "EvaluationPair",
     "EvaluationResult",
     "EvoRLFitness",
     "EvoRLIndividual",
@@ -45,10 +55,13 @@ __all__ = [
     "ea_evorl",
     "ea_only",
     "evaluate",
+    "evaluate_generation",
     "evolve",
+    "generation_batches",
     "load_checkpoint",
     "make_map",
     "make_toolbox",
+    "map_workers",
     "mate",
     "maturity",
     "mut_learned",

@@ -26,7 +26,7 @@ from evorl_deap.bt import gen_bt, make_pset
 from evorl_deap.envs import gym_kwargs_for, make_binning, make_env
 from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.evaluate import evaluate
-from evorl_deap.evolution.loop import ea_evorl, same_agent
+from evorl_deap.evolution.loop import EvaluationPair, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import make_map
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
@@ -221,8 +221,10 @@ def make_toolbox(
     :returns: a ``deap.base.Toolbox`` with ``pset``, ``expr``, ``individual``, ``population``,
         ``evaluate`` (and ``evaluate_population`` if ``batched``), ``mate``, ``mutate`` (the
         tree only), ``mutate_learned`` (the learned state, with ``learned_indpb``; not for
-        EA-only), ``select``, ``map`` and ``close`` registered, and
-        the resolved :class:`Settings` as ``toolbox.settings``.
+        EA-only), ``select``, ``map`` and ``close`` registered, the resolved
+        :class:`Settings` as ``toolbox.settings`` and, if ``batched``, the two evaluations as
+        ``toolbox.evaluation_pair`` (an :class:`~evorl_deap.evolution.loop.EvaluationPair`:
+        registering another ``evaluate`` afterwards switches the batched one off).
     """
     if not isinstance(batched, bool):
         raise TypeError(f"batched must be True or False; got {batched!r}")
@@ -275,8 +277,7 @@ def make_toolbox(
     toolbox.register("evaluate", evaluate, **eval_settings)
     if batched:
         toolbox.register("evaluate_population", evaluate_population, **eval_settings)
-        # Used by ea_evorl only while toolbox.evaluate is still this one.
-        toolbox.evaluate_population.pairs_with = toolbox.evaluate
+        toolbox.evaluation_pair = EvaluationPair(toolbox.evaluate, toolbox.evaluate_population)
     limits = {"max_height": params.max_height, "max_size": params.max_size}
     toolbox.register("mate", mate, learner=config, merge=merge, **limits)
     toolbox.register("mutate", mutate, pset=pset, **limits)

@@ -20,7 +20,7 @@ from evorl_deap.evolution.evaluate import (
     evaluate,
     maturity,
 )
-from evorl_deap.evolution.loop import _chunks, _workers
+from evorl_deap.evolution.loop import generation_batches, map_workers
 from evorl_deap.evolution.parallel import ProcessMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
@@ -151,7 +151,7 @@ def test_results_do_not_depend_on_the_split():
                                                              seeds[2:5])
     parts += fn([Newborn(ts[5])], seeds[5:])
     with ProcessMap(2, "fork") as pmap:
-        chunks = _chunks([Newborn(t) for t in ts], seeds, 0, _workers(pmap))
+        chunks = generation_batches([Newborn(t) for t in ts], seeds, 0, map_workers(pmap))
         assert [len(c[2]) for c in chunks] == [3, 3] and [c[1] for c in chunks] == [0, 3]
         pooled = [r for ch in pmap(partial(evaluate_chunk, fn), chunks) for r in ch]
     for a, b, c in zip(whole, parts, pooled):
@@ -345,9 +345,9 @@ def test_registered_partial_pickles_and_workers_of_maps():
     assert back.keywords.keys() == tb.evaluate_population.keywords.keys()
     assert {k: v for k, v in back.keywords.items() if k != "pset"} == \
         {k: v for k, v in tb.evaluate_population.keywords.items() if k != "pset"}
-    assert _workers(tb.map) == 1
+    assert map_workers(tb.map) == 1
     assert not hasattr(make_toolbox("CartPole-v0", "q", batched=False), "evaluate_population")
     with pytest.raises(TypeError, match="batched"):
         make_toolbox("CartPole-v0", "q", batched="yes")
-    assert [len(c[2]) for c in _chunks(list(range(5)), list(range(5)), 0, 2)] == [2, 3]
-    assert [len(c[2]) for c in _chunks(list(range(2)), list(range(2)), 0, 8)] == [1, 1]
+    assert [len(c[2]) for c in generation_batches(list(range(5)), list(range(5)), 0, 2)] == [2, 3]
+    assert [len(c[2]) for c in generation_batches(list(range(2)), list(range(2)), 0, 8)] == [1, 1]
