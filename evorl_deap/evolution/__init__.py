@@ -4,17 +4,14 @@ from evorl_deap.evolution.baselines import SilentInstinct, ea_only, rl_only
 from evorl_deap.evolution.batched import BATCHED_ENV_IDS, PopulationInstinct, evaluate_population
 from evorl_deap.evolution.carry import LearnedStateLost
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
-from evorl_deap.evolution.loop import (
-    INHERITANCE,
+from evorl_deap.evolution.dispatch import (
     EvaluationPair,
-    default_stats,
-    ea_evorl,
     evaluate_generation,
     generation_batches,
     map_workers,
-    same_agent,
 )
+from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
+from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, WorkerError, make_map
 from evorl_deap.evolution.seeding import derive_seed

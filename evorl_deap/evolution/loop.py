@@ -11,16 +11,12 @@ from __future__ import annotations
 
 import os
 import random
-import warnings
-from collections.abc import Callable
-from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 from deap import tools
 
-from evorl_deap.evolution.batched import evaluate_chunk
 from evorl_deap.evolution.checkpoint import (
     fingerprint,
     load_checkpoint,
@@ -28,13 +24,11 @@ from evorl_deap.evolution.checkpoint import (
     restore_random_states,
     save_checkpoint,
 )
-from evorl_deap.evolution.evaluate import Newborn, evaluate_job
+from evorl_deap.evolution.dispatch import evaluate_generation
 from evorl_deap.evolution.parallel import WorkerError
-from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 
-__all__ = ["INHERITANCE", "EvaluationPair", "default_stats", "ea_evorl", "evaluate_generation",
-           "generation_batches", "map_workers", "mutate_learned_maybe", "run_generations",
+__all__ = ["INHERITANCE", "default_stats", "ea_evorl", "mutate_learned_maybe", "run_generations",
            "same_agent"]
 
 #: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
@@ -101,99 +95,6 @@ def _stable_repr(obj) -> str:
         return f"{getattr(obj, '__module__', '')}.{obj.__qualname__}"
     text = repr(obj)
     return type(obj).__qualname__ if " at 0x" in text else text
-
-
-@dataclass(frozen=True)
-class EvaluationPair:
-    """Two evaluations of one toolbox that give the same results: the contract between
-    :func:`~evorl_deap.make_toolbox` and :func:`evaluate_generation`.
-
-    ``make_toolbox`` records the ``evaluate`` and ``evaluate_population`` it registered as
-    ``toolbox.evaluation_pair``. :func:`evaluate_generation` uses ``evaluate_population``
-    while ``toolbox.evaluate`` is still the pair's ``evaluate``; a user who registers their own
-    ``evaluate`` later gets it used for every individual, with a warning (their own
-    ``evaluate_population``, registered after ``make_toolbox``, is used as it is). A toolbox
-    without ``evaluation_pair`` uses its ``evaluate_population`` whenever it has one.
-
-    :param evaluate: the per-individual evaluation, ``evaluate(ind, learned=..., seed=...)``.
-    :param evaluate_population: the batched one, ``evaluate_population(newborns, seeds)``,
-        with the results ``evaluate`` gives each newborn with its seed.
-    """
-
-    evaluate: Callable
-    evaluate_population: Callable
-
-    def batch_for(self, toolbox) -> Callable | None:
-        """The batched evaluation to use for ``toolbox``, or ``None``: evaluate one by one."""
-        batch_fn = getattr(toolbox, "evaluate_population", None)
-        if batch_fn is not self.evaluate_population:
-            return batch_fn  # the user's own (or none at all)
-        if getattr(toolbox, "evaluate", None) is self.evaluate:
-            return batch_fn
-        warnings.warn(
-            "toolbox.evaluate was registered again after make_toolbox: evaluating each "
-            "individual with it, not with toolbox.evaluate_population (unregister "
-            "evaluate_population to silence this)", stacklevel=4,
-        )
-        return None
-
-
-def map_workers(map_fn) -> int:
-    """How many batches :func:`evaluate_generation` cuts a generation into: the map's
-    ``workers`` attribute (1 if it has none or it is not a positive integer)."""
-    workers = getattr(map_fn, "workers", 1)
-    return max(int(workers), 1) if isinstance(workers, (int, np.integer)) else 1
-
-
-def generation_batches(newborns, seeds, gen: int, workers: int) -> list[tuple]:
-    """``(gen, start, newborns, seeds)`` jobs: the population cut into ``workers`` contiguous
-    batches of near-equal size, none empty (the results do not depend on the cut)."""
-    n = len(newborns)
-    k = min(workers, n)
-    bounds = [round(j * n / k) for j in range(k + 1)]
-    return [(gen, a, newborns[a:b], seeds[a:b]) for a, b in zip(bounds, bounds[1:]) if b > a]
-
-
-def evaluate_generation(population, toolbox, gen: int, seed: int | None) -> tuple[int, int, int]:
-    """Give every individual of ``population`` a whole life through ``toolbox.map``, and write
-    its ``fitness.values``, ``learned`` state and ``stats`` back onto it.
-
-    With a batched evaluation (``toolbox.evaluate_population``, see :class:`EvaluationPair`
-    for when it is used) the population is cut into one batch per worker of the map
-    (:func:`map_workers`, :func:`generation_batches`), each evaluated at once; else each
-    individual is evaluated on its own with ``toolbox.evaluate``. Both give the same results.
-
-    :param population: individuals with a ``fitness`` and, for inheritance, ``learned``.
-    :param toolbox: a toolbox with ``evaluate`` and ``map`` (``make_toolbox``'s, or your own).
-    :param gen: the generation number, part of each individual's evaluation seed.
-    :param seed: the run seed: individual ``i`` is evaluated with
-        ``derive_seed(seed, gen, i)``; ``None`` draws each from Python's ``random``.
-    :returns: ``(training episodes, training steps, evaluation steps)`` of the generation.
-    """
-    seeds = [
-        derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
-        for i in range(len(population))
-    ]
-    newborns = [Newborn(ind, getattr(ind, "learned", None)) for ind in population]
-    pair = getattr(toolbox, "evaluation_pair", None)
-    batch_fn = (pair.batch_for(toolbox) if isinstance(pair, EvaluationPair)
-                else getattr(toolbox, "evaluate_population", None))
-    if batch_fn is not None:
-        batches = generation_batches(newborns, seeds, gen, map_workers(toolbox.map))
-        results = [res for chunk in toolbox.map(partial(evaluate_chunk, batch_fn), batches)
-                   for res in chunk]
-    else:
-        jobs = [(gen, i, nb, s) for i, (nb, s) in enumerate(zip(newborns, seeds))]
-        results = list(toolbox.map(partial(evaluate_job, toolbox.evaluate), jobs))
-    episodes = steps = eval_steps = 0
-    for ind, res in zip(population, results):
-        ind.fitness.values = res.fitness
-        ind.learned = res.learned
-        ind.stats = res.stats
-        episodes += int(res.stats.get("train_episodes", 0))
-        steps += int(res.stats.get("train_steps", 0))
-        eval_steps += int(res.stats.get("eval_steps", 0))
-    return episodes, steps, eval_steps
 
 
 def _vary(population, toolbox, cxpb: float, mutpb: float, learned_mutpb: float = 0.0):

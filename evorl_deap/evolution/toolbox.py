@@ -25,8 +25,9 @@ from deap import base, gp, tools
 from evorl_deap.bt import gen_bt, make_pset
 from evorl_deap.envs import gym_kwargs_for, make_binning, make_env
 from evorl_deap.evolution.batched import evaluate_population
+from evorl_deap.evolution.dispatch import EvaluationPair
 from evorl_deap.evolution.evaluate import evaluate
-from evorl_deap.evolution.loop import EvaluationPair, ea_evorl, same_agent
+from evorl_deap.evolution.loop import ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import make_map
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
@@ -223,7 +224,7 @@ def make_toolbox(
         tree only), ``mutate_learned`` (the learned state, with ``learned_indpb``; not for
         EA-only), ``select``, ``map`` and ``close`` registered, the resolved
         :class:`Settings` as ``toolbox.settings`` and, if ``batched``, the two evaluations as
-        ``toolbox.evaluation_pair`` (an :class:`~evorl_deap.evolution.loop.EvaluationPair`:
+        ``toolbox.evaluation_pair`` (an :class:`~evorl_deap.evolution.dispatch.EvaluationPair`:
         registering another ``evaluate`` afterwards switches the batched one off).
     """
     if not isinstance(batched, bool):

@@ -13,6 +13,7 @@ from evorl_deap.bt import compile_bt, gen_bt, make_pset
 from evorl_deap.envs import make_env
 from evorl_deap.evolution.batched import evaluate_chunk, evaluate_population
 from evorl_deap.evolution.batched_physics import BATCHED_ENV_IDS
+from evorl_deap.evolution.dispatch import generation_batches, map_workers
 from evorl_deap.evolution.evaluate import (
     CheckedObservations,
     EvaluationError,
@@ -20,7 +21,6 @@ from evorl_deap.evolution.evaluate import (
     evaluate,
     maturity,
 )
-from evorl_deap.evolution.loop import generation_batches, map_workers
 from evorl_deap.evolution.parallel import ProcessMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
