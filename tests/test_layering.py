@@ -45,7 +45,6 @@ LONG_FUNCTION_DEBT = {
     "evorl_deap/evolution/batched_rollouts.py:infancy_loop",
     "evorl_deap/evolution/batched_rollouts.py:_cartpole_q_row",
     "evorl_deap/evolution/loop.py:ea_evorl",
-    "evorl_deap/evolution/loop.py:run_generations",
     "evorl_deap/evolution/toolbox.py:make_toolbox",
     "evorl_deap/experiments/runner.py:run_one",
     "evorl_deap/experiments/runner.py:run_grid",

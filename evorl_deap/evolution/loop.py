@@ -329,107 +329,125 @@ def run_generations(
     :returns: ``(population, logbook)`` as :func:`ea_evorl`.
     """
     _check_args(population, 0.0, 0.0, ngen, inheritance, 0, budget, checkpoint_every)
-    if stats is None:
-        stats = default_stats()
     _check_sendable(toolbox)
-    digest = fingerprint(tuple(identity) + (
-        _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
-    ))
-    logbook = tools.Logbook()
-    _set_headers(logbook, stats)
-    start_gen = 0
-    episodes = steps = eval_steps = 0
-    resumed = False
-    if resume and checkpoint is not None and Path(checkpoint).exists():
-        state = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)
-        population[:] = state["population"]
-        if halloffame is not None and state["halloffame"] is not None:
-            halloffame.clear()
-            halloffame.update(state["halloffame"])
-        logbook = state["logbook"]
-        start_gen = state["gen"]
-        episodes, steps, eval_steps = state["episodes"], state["steps"], state["eval_steps"]
-        restore_random_states(state["random"])
-        resumed = True
-        if verbose:
-            print(f"resumed from {checkpoint} at generation {start_gen}")
+    run = _Run(population, toolbox, stats, halloffame, verbose, checkpoint,
+               _digest(identity, config, toolbox), seed)
+    resumed = resume and checkpoint is not None and Path(checkpoint).exists()
+    if resumed:
+        run.resume(trust_checkpoint)
     elif seed is not None:
         random.seed(seed)
-
-    def snapshot(gen):
-        return {
-            "gen": gen,
-            "population": population,
-            "halloffame": list(halloffame) if halloffame is not None else None,
-            "logbook": logbook,
-            "episodes": episodes,
-            "steps": steps,
-            "eval_steps": eval_steps,
-            "random": random_states(),
-        }
-
-    def record(gen, nevals):
-        row = stats.compile(population) if stats else {}
-        logbook.record(gen=gen, nevals=nevals, episodes=episodes, steps=steps,
-                       eval_steps=eval_steps, **row)
-        if verbose:
-            print(logbook.stream, flush=True)
-
-    def solved() -> bool:
-        return any((getattr(ind, "stats", None) or {}).get("solved", False)
-                   for ind in population)
-
     board = None if tensorboard is None else TensorBoardLog(tensorboard)
-    if board is not None:
-        on_generation = _chain(board, on_generation)
-    last = None
+    run.on_generation = on_generation if board is None else _chain(board, on_generation)
     try:
         if not resumed:
-            e, s, es = evaluate_generation(population, toolbox, 0, seed)
-            episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
-            if halloffame is not None:
-                halloffame.update(population)
-            record(0, len(population))
-            last = snapshot(0)
-            if checkpoint is not None:
-                save_checkpoint(checkpoint, last, digest)
-            if on_generation is not None:
-                on_generation(0, population, logbook)
-        else:
-            last = snapshot(start_gen)
-        for gen in range(start_gen + 1, ngen + 1):
-            if stop_when_solved and solved():
+            run.live(0, population)
+            run.close_generation(0, population, save=True)
+        for gen in range(run.gen + 1, ngen + 1):
+            if stop_when_solved and run.solved():
                 break
-            if budget is not None and episodes + _price(logbook, n_offspring) > budget:
+            if budget is not None and run.episodes + _price(run.logbook, n_offspring) > budget:
                 break
             offspring = breed(population)
             if inheritance == "baldwinian":
                 for ind in offspring:
                     ind.learned = None
-            e, s, es = evaluate_generation(offspring, toolbox, gen, seed)
+            run.live(gen, offspring)
             population[:] = offspring if survive is None else survive(population, offspring)
-            episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
-            if halloffame is not None:
-                halloffame.update(offspring)
-            record(gen, len(offspring))
-            last = snapshot(gen)
-            if checkpoint is not None and gen % checkpoint_every == 0:
-                save_checkpoint(checkpoint, last, digest)
-            if on_generation is not None:
-                on_generation(gen, population, logbook)
+            run.close_generation(gen, offspring, save=gen % checkpoint_every == 0)
     except KeyboardInterrupt:
-        if checkpoint is not None and last is not None:
-            save_checkpoint(checkpoint, last, digest)
-            if verbose:
-                print(f"interrupted: checkpoint of generation {last['gen']} in {checkpoint}")
+        if run.save_last() and verbose:
+            print(f"interrupted: checkpoint of generation {run.last['gen']} in {checkpoint}")
         raise
     except WorkerError as exc:
-        if checkpoint is not None and last is not None:
-            save_checkpoint(checkpoint, last, digest)
-        raise _worker_died(exc, last, checkpoint) from None
+        run.save_last()
+        raise _worker_died(exc, run.last, checkpoint) from None
     finally:
         if board is not None:
             board.close()
-    if checkpoint is not None and last is not None:
-        save_checkpoint(checkpoint, last, digest)
-    return population, logbook
+    run.save_last()
+    return population, run.logbook
+
+
+def _digest(identity: tuple, config, toolbox) -> str:
+    """What a checkpoint must match: the caller's settings and ``config`` (default: the
+    toolbox's ``evaluate``)."""
+    return fingerprint(tuple(identity) + (
+        _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
+    ))
+
+
+class _Run:
+    """The state of one run of :func:`run_generations`: the population, the logbook, the
+    cumulative counters and the last snapshot, which is what a checkpoint holds."""
+
+    def __init__(self, population, toolbox, stats, halloffame, verbose, checkpoint, digest,
+                 seed):
+        self.population, self.toolbox, self.halloffame = population, toolbox, halloffame
+        self.stats = default_stats() if stats is None else stats
+        self.verbose, self.checkpoint, self.digest, self.seed = verbose, checkpoint, digest, seed
+        self.logbook = tools.Logbook()
+        _set_headers(self.logbook, self.stats)
+        self.gen = self.episodes = self.steps = self.eval_steps = 0
+        self.last = None
+        self.on_generation = None
+
+    def resume(self, trust: bool) -> None:
+        state = load_checkpoint(self.checkpoint, self.digest, trust=trust)
+        self.population[:] = state["population"]
+        if self.halloffame is not None and state["halloffame"] is not None:
+            self.halloffame.clear()
+            self.halloffame.update(state["halloffame"])
+        self.logbook = state["logbook"]
+        self.gen = state["gen"]
+        self.episodes, self.steps = state["episodes"], state["steps"]
+        self.eval_steps = state["eval_steps"]
+        restore_random_states(state["random"])
+        self.last = self.snapshot(self.gen)
+        if self.verbose:
+            print(f"resumed from {self.checkpoint} at generation {self.gen}")
+
+    def live(self, gen: int, individuals) -> None:
+        """Evaluate ``individuals`` as generation ``gen`` and add their cost to the counters."""
+        e, s, es = evaluate_generation(individuals, self.toolbox, gen, self.seed)
+        self.episodes, self.steps, self.eval_steps = (
+            self.episodes + e, self.steps + s, self.eval_steps + es)
+
+    def close_generation(self, gen: int, evaluated, save: bool) -> None:
+        """The hall of fame, the logbook's row, the snapshot (saved if ``save``), the hook."""
+        if self.halloffame is not None:
+            self.halloffame.update(evaluated)
+        row = self.stats.compile(self.population) if self.stats else {}
+        self.logbook.record(gen=gen, nevals=len(evaluated), episodes=self.episodes,
+                            steps=self.steps, eval_steps=self.eval_steps, **row)
+        if self.verbose:
+            print(self.logbook.stream, flush=True)
+        self.gen = gen
+        self.last = self.snapshot(gen)
+        if save and self.checkpoint is not None:
+            save_checkpoint(self.checkpoint, self.last, self.digest)
+        if self.on_generation is not None:
+            self.on_generation(gen, self.population, self.logbook)
+
+    def snapshot(self, gen: int) -> dict:
+        return {
+            "gen": gen,
+            "population": self.population,
+            "halloffame": list(self.halloffame) if self.halloffame is not None else None,
+            "logbook": self.logbook,
+            "episodes": self.episodes,
+            "steps": self.steps,
+            "eval_steps": self.eval_steps,
+            "random": random_states(),
+        }
+
+    def save_last(self) -> bool:
+        """Write the last snapshot to the checkpoint, if there are both; whether it did."""
+        if self.checkpoint is None or self.last is None:
+            return False
+        save_checkpoint(self.checkpoint, self.last, self.digest)
+        return True
+
+    def solved(self) -> bool:
+        return any((getattr(ind, "stats", None) or {}).get("solved", False)
+                   for ind in self.population)
