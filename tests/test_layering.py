@@ -30,7 +30,6 @@ PRIVATE_IMPORT_DEBT = {
 LONG_MODULE_DEBT = {
     "evorl_deap/cli.py",
     "evorl_deap/evolution/batched_rollouts.py",
-    "evorl_deap/evolution/loop.py",
     "evorl_deap/experiments/folder.py",
     "evorl_deap/experiments/runner.py",
     "evorl_deap/learners/dqn.py",

@@ -11,54 +11,20 @@ from __future__ import annotations
 
 import os
 import random
-from functools import partial
-from pathlib import Path
 
 import numpy as np
 from deap import tools
 
-from evorl_deap.evolution.checkpoint import (
-    fingerprint,
-    load_checkpoint,
-    random_states,
-    restore_random_states,
-    save_checkpoint,
+from evorl_deap.evolution.generations import (
+    INHERITANCE,
+    _check_args,
+    default_stats,
+    run_generations,
 )
-from evorl_deap.evolution.dispatch import evaluate_generation
-from evorl_deap.evolution.parallel import WorkerError
-from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 
+# INHERITANCE, default_stats and run_generations stay importable from here, where they began.
 __all__ = ["INHERITANCE", "default_stats", "ea_evorl", "mutate_learned_maybe", "run_generations",
            "same_agent"]
-
-#: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
-#: ``"baldwinian"``: every infancy starts fresh, only the instinct is inherited.
-INHERITANCE = ("lamarckian", "baldwinian")
-
-
-def _fitness(ind) -> float:
-    return ind.fitness.values[0]
-
-
-def _instinct_ratio(ind) -> float:
-    return float((getattr(ind, "stats", None) or {}).get("instinct_ratio", 0.0))
-
-
-def default_stats() -> tools.MultiStatistics:
-    """Fitness, instinct-ratio and tree-size statistics: the logbook's default chapters."""
-    fitness = tools.Statistics(_fitness)
-    fitness.register("avg", np.mean)
-    fitness.register("std", np.std)
-    fitness.register("min", np.min)
-    fitness.register("max", np.max)
-    instinct = tools.Statistics(_instinct_ratio)
-    instinct.register("avg", np.mean)
-    instinct.register("min", np.min)
-    instinct.register("max", np.max)
-    size = tools.Statistics(len)
-    size.register("avg", np.mean)
-    size.register("max", np.max)
-    return tools.MultiStatistics(fitness=fitness, instinct=instinct, size=size)
 
 
 def same_agent(a, b) -> bool:
@@ -73,28 +39,6 @@ def same_agent(a, b) -> bool:
     if la is None or lb is None:
         return la is lb
     return la.keys() == lb.keys() and all(np.array_equal(la[k], lb[k]) for k in la)
-
-
-def _set_headers(logbook: tools.Logbook, stats) -> None:
-    """Columns for the printed stream: the counters, then each chapter's own statistics."""
-    logbook.header = ["gen", "nevals", "episodes", "steps"] + (stats.fields if stats else [])
-    if isinstance(stats, tools.MultiStatistics):
-        for name, chapter in stats.items():
-            logbook.chapters[name].header = chapter.fields
-
-
-def _stable_repr(obj) -> str:
-    """A repr without memory addresses, so a resumed process computes the same fingerprint."""
-    if isinstance(obj, partial):
-        args = ", ".join(_stable_repr(a) for a in obj.args)
-        kws = ", ".join(f"{k}={_stable_repr(v)}" for k, v in sorted(obj.keywords.items()))
-        return f"partial({_stable_repr(obj.func)}, {args}, {kws})"
-    if hasattr(obj, "bt_spec"):
-        return repr(obj.bt_spec)
-    if callable(obj) and hasattr(obj, "__qualname__"):
-        return f"{getattr(obj, '__module__', '')}.{obj.__qualname__}"
-    text = repr(obj)
-    return type(obj).__qualname__ if " at 0x" in text else text
 
 
 def _vary(population, toolbox, cxpb: float, mutpb: float, learned_mutpb: float = 0.0):
@@ -126,71 +70,6 @@ def mutate_learned_maybe(ind, toolbox, learned_mutpb: float):
     if mutate_learned is not None and random.random() < learned_mutpb:
         (ind,) = mutate_learned(ind)
     return ind
-
-
-def _check_sendable(toolbox) -> None:
-    """Before generation 0: a map whose workers must unpickle the evaluation (a
-    :class:`~evorl_deap.evolution.ProcessMap`) checks that they can, so an evaluation defined
-    where the workers cannot find it fails now with one line instead of in a worker."""
-    check = getattr(getattr(toolbox.map, "func", toolbox.map), "check", None)
-    if check is None:
-        return
-    for name in ("evaluate", "evaluate_population"):
-        fn = getattr(toolbox, name, None)
-        if fn is not None:
-            check(fn, f"toolbox.{name}")
-
-
-def _worker_died(exc: WorkerError, last, checkpoint) -> WorkerError:
-    """The one-line error of a run whose pool broke: the generation, and what is kept."""
-    gen = 0 if last is None else last["gen"] + 1
-    if checkpoint is None:
-        kept = "the run kept no checkpoint (checkpoint=None)"
-    elif last is None:
-        kept = "no generation was checkpointed yet; start the run again"
-    else:
-        kept = (f"the checkpoint of generation {last['gen']} in {checkpoint} is intact; "
-                f"resume the run (--resume, or resume=True)")
-    return WorkerError(f"generation {gen} stopped: {exc}; {kept}")
-
-
-def _price(logbook: tools.Logbook, n_offspring: int) -> int:
-    """Training episodes the next generation will cost: the last generation's cost per
-    evaluation times ``n_offspring`` (read from the logbook, so a resumed run prices alike)."""
-    last = logbook[-1]
-    spent = last["episodes"] - (logbook[-2]["episodes"] if len(logbook) > 1 else 0)
-    return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
-
-
-def _chain(first, then):
-    """One ``on_generation`` hook that calls ``first`` and then ``then`` (if any)."""
-    if then is None:
-        return first
-
-    def both(gen, population, logbook):
-        first(gen, population, logbook)
-        then(gen, population, logbook)
-
-    return both
-
-
-def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
-                learned_mutpb=0.0):
-    if not population:
-        raise ValueError("population must hold at least one individual; got an empty one")
-    for name, p in (("cxpb", cxpb), ("mutpb", mutpb), ("learned_mutpb", learned_mutpb)):
-        if not 0.0 <= p <= 1.0:
-            raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
-    if int(ngen) != ngen or ngen < 0:
-        raise ValueError(f"ngen must be an integer >= 0; got {ngen!r}")
-    if inheritance not in INHERITANCE:
-        raise ValueError(f"inheritance must be one of {INHERITANCE}; got {inheritance!r}")
-    if int(elitism) != elitism or not 0 <= elitism <= len(population):
-        raise ValueError(f"elitism must be an integer in [0, {len(population)}]; got {elitism!r}")
-    if budget is not None and budget < 1:
-        raise ValueError(f"budget must be >= 1 training episode or None; got {budget!r}")
-    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
-        raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
 
 
 def ea_evorl(
@@ -285,169 +164,3 @@ def ea_evorl(
         checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume,
         trust_checkpoint=trust_checkpoint, on_generation=on_generation, tensorboard=tensorboard,
     )
-
-
-def run_generations(
-    population,
-    toolbox,
-    ngen: int,
-    breed,
-    n_offspring: int,
-    *,
-    identity: tuple = (),
-    config=None,
-    stats=None,
-    halloffame=None,
-    verbose: bool = False,
-    seed: int | None = None,
-    inheritance: str = "lamarckian",
-    budget: int | None = None,
-    stop_when_solved: bool = False,
-    checkpoint: str | os.PathLike | None = None,
-    checkpoint_every: int = 1,
-    resume: bool = False,
-    trust_checkpoint: bool = False,
-    on_generation=None,
-    tensorboard: str | os.PathLike | None = None,
-    survive=None,
-):
-    """The generation loop that :func:`ea_evorl` and :mod:`evorl_deap.algorithms` share.
-
-    Everything but the breeding is here: generation 0, evaluation through ``toolbox.map``
-    with the learned state carried back, the budget, the hall of fame, the logbook,
-    checkpoints and resuming. The callers check their own breeding arguments.
-
-    :param breed: ``breed(population) -> offspring``, a list of ``n_offspring`` new
-        individuals; every one of them is evaluated (each is newborn).
-    :param n_offspring: how many individuals ``breed`` returns (prices a generation for the
-        budget before it is bred).
-    :param identity: the caller's settings that a checkpoint must match (with ``config``,
-        or ``toolbox.evaluate`` when ``config`` is ``None``).
-    :param tensorboard: a folder for TensorBoard event files of every generation's row.
-    :param survive: ``survive(population, offspring) -> next population`` (default: the
-        offspring replace the population).
-    :returns: ``(population, logbook)`` as :func:`ea_evorl`.
-    """
-    _check_args(population, 0.0, 0.0, ngen, inheritance, 0, budget, checkpoint_every)
-    _check_sendable(toolbox)
-    run = _Run(population, toolbox, stats, halloffame, verbose, checkpoint,
-               _digest(identity, config, toolbox), seed)
-    resumed = resume and checkpoint is not None and Path(checkpoint).exists()
-    if resumed:
-        run.resume(trust_checkpoint)
-    elif seed is not None:
-        random.seed(seed)
-    board = None if tensorboard is None else TensorBoardLog(tensorboard)
-    run.on_generation = on_generation if board is None else _chain(board, on_generation)
-    try:
-        if not resumed:
-            run.live(0, population)
-            run.close_generation(0, population, save=True)
-        for gen in range(run.gen + 1, ngen + 1):
-            if stop_when_solved and run.solved():
-                break
-            if budget is not None and run.episodes + _price(run.logbook, n_offspring) > budget:
-                break
-            offspring = breed(population)
-            if inheritance == "baldwinian":
-                for ind in offspring:
-                    ind.learned = None
-            run.live(gen, offspring)
-            population[:] = offspring if survive is None else survive(population, offspring)
-            run.close_generation(gen, offspring, save=gen % checkpoint_every == 0)
-    except KeyboardInterrupt:
-        if run.save_last() and verbose:
-            print(f"interrupted: checkpoint of generation {run.last['gen']} in {checkpoint}")
-        raise
-    except WorkerError as exc:
-        run.save_last()
-        raise _worker_died(exc, run.last, checkpoint) from None
-    finally:
-        if board is not None:
-            board.close()
-    run.save_last()
-    return population, run.logbook
-
-
-def _digest(identity: tuple, config, toolbox) -> str:
-    """What a checkpoint must match: the caller's settings and ``config`` (default: the
-    toolbox's ``evaluate``)."""
-    return fingerprint(tuple(identity) + (
-        _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
-    ))
-
-
-class _Run:
-    """The state of one run of :func:`run_generations`: the population, the logbook, the
-    cumulative counters and the last snapshot, which is what a checkpoint holds."""
-
-    def __init__(self, population, toolbox, stats, halloffame, verbose, checkpoint, digest,
-                 seed):
-        self.population, self.toolbox, self.halloffame = population, toolbox, halloffame
-        self.stats = default_stats() if stats is None else stats
-        self.verbose, self.checkpoint, self.digest, self.seed = verbose, checkpoint, digest, seed
-        self.logbook = tools.Logbook()
-        _set_headers(self.logbook, self.stats)
-        self.gen = self.episodes = self.steps = self.eval_steps = 0
-        self.last = None
-        self.on_generation = None
-
-    def resume(self, trust: bool) -> None:
-        state = load_checkpoint(self.checkpoint, self.digest, trust=trust)
-        self.population[:] = state["population"]
-        if self.halloffame is not None and state["halloffame"] is not None:
-            self.halloffame.clear()
-            self.halloffame.update(state["halloffame"])
-        self.logbook = state["logbook"]
-        self.gen = state["gen"]
-        self.episodes, self.steps = state["episodes"], state["steps"]
-        self.eval_steps = state["eval_steps"]
-        restore_random_states(state["random"])
-        self.last = self.snapshot(self.gen)
-        if self.verbose:
-            print(f"resumed from {self.checkpoint} at generation {self.gen}")
-
-    def live(self, gen: int, individuals) -> None:
-        """Evaluate ``individuals`` as generation ``gen`` and add their cost to the counters."""
-        e, s, es = evaluate_generation(individuals, self.toolbox, gen, self.seed)
-        self.episodes, self.steps, self.eval_steps = (
-            self.episodes + e, self.steps + s, self.eval_steps + es)
-
-    def close_generation(self, gen: int, evaluated, save: bool) -> None:
-        """The hall of fame, the logbook's row, the snapshot (saved if ``save``), the hook."""
-        if self.halloffame is not None:
-            self.halloffame.update(evaluated)
-        row = self.stats.compile(self.population) if self.stats else {}
-        self.logbook.record(gen=gen, nevals=len(evaluated), episodes=self.episodes,
-                            steps=self.steps, eval_steps=self.eval_steps, **row)
-        if self.verbose:
-            print(self.logbook.stream, flush=True)
-        self.gen = gen
-        self.last = self.snapshot(gen)
-        if save and self.checkpoint is not None:
-            save_checkpoint(self.checkpoint, self.last, self.digest)
-        if self.on_generation is not None:
-            self.on_generation(gen, self.population, self.logbook)
-
-    def snapshot(self, gen: int) -> dict:
-        return {
-            "gen": gen,
-            "population": self.population,
-            "halloffame": list(self.halloffame) if self.halloffame is not None else None,
-            "logbook": self.logbook,
-            "episodes": self.episodes,
-            "steps": self.steps,
-            "eval_steps": self.eval_steps,
-            "random": random_states(),
-        }
-
-    def save_last(self) -> bool:
-        """Write the last snapshot to the checkpoint, if there are both; whether it did."""
-        if self.checkpoint is None or self.last is None:
-            return False
-        save_checkpoint(self.checkpoint, self.last, self.digest)
-        return True
-
-    def solved(self) -> bool:
-        return any((getattr(ind, "stats", None) or {}).get("solved", False)
-                   for ind in self.population)
