@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import random
+from functools import partial
 
 import numpy as np
 from deap import tools
@@ -72,6 +73,16 @@ def mutate_learned_maybe(ind, toolbox, learned_mutpb: float):
     return ind
 
 
+def _breed(toolbox, cxpb: float, mutpb: float, learned_mutpb: float, elitism: int,
+           population):
+    """eaSimple's breeding: select, vary, and (with ``elitism``) copies of the best first."""
+    offspring = toolbox.select(population, len(population))
+    offspring = _vary(offspring, toolbox, cxpb, mutpb, learned_mutpb)
+    if elitism:
+        offspring[:elitism] = [toolbox.clone(ind) for ind in tools.selBest(population, elitism)]
+    return offspring
+
+
 def ea_evorl(
     population,
     toolbox,
@@ -108,9 +119,9 @@ def ea_evorl(
     :param toolbox: provides ``evaluate`` (called as ``evaluate(ind, seed=...)``, returning
         the fitness tuple and setting ``ind.learned`` and ``ind.stats``), ``mate``,
         ``mutate``, ``select``, ``clone`` and ``map``; optionally ``mutate_learned`` (see
-        ``learned_mutpb``) and ``evaluate_population``
-        (called as ``evaluate_population(newborns, seeds)``, returning one
-        ``EvaluationResult`` each), which then evaluates one batch per worker of the map.
+        ``learned_mutpb``) and ``evaluate_population``: each generation goes through
+        :func:`~evorl_deap.evolution.evaluate_generation` (which of the two evaluations it
+        uses: :class:`~evorl_deap.evolution.EvaluationPair`).
     :param stats: a DEAP ``Statistics``; default :func:`default_stats` (fitness, instinct
         ratio, tree size).
     :param halloffame: a DEAP ``HallOfFame``; its copies keep their learned state. Pass
@@ -147,14 +158,7 @@ def ea_evorl(
     _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
                 learned_mutpb)
 
-    def breed(population):
-        offspring = toolbox.select(population, len(population))
-        offspring = _vary(offspring, toolbox, cxpb, mutpb, learned_mutpb)
-        if elitism:
-            offspring[:elitism] = [toolbox.clone(ind)
-                                   for ind in tools.selBest(population, elitism)]
-        return offspring
-
+    breed = partial(_breed, toolbox, cxpb, mutpb, learned_mutpb, elitism)
     return run_generations(
         population, toolbox, ngen, breed, len(population),
         identity=(len(population), cxpb, mutpb, learned_mutpb, seed, inheritance, elitism),
