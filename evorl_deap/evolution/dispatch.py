@@ -37,7 +37,8 @@ class EvaluationPair:
     ``evaluate_population``, registered after ``make_toolbox``, is used as it is). A toolbox
     without ``evaluation_pair`` uses its ``evaluate_population`` whenever it has one.
 
-    :param evaluate: the per-individual evaluation, ``evaluate(ind, learned=..., seed=...)``.
+    :param evaluate: the per-individual evaluation, ``evaluate(ind, seed=...)`` (it sets
+        ``ind.learned`` and ``ind.stats`` and returns the fitness).
     :param evaluate_population: the batched one, ``evaluate_population(newborns, seeds)``,
         with the results ``evaluate`` gives each newborn with its seed.
     """
