@@ -4,6 +4,12 @@ from evorl_deap.evolution.baselines import SilentInstinct, ea_only, rl_only
 from evorl_deap.evolution.batched import BATCHED_ENV_IDS, PopulationInstinct, evaluate_population
 from evorl_deap.evolution.carry import LearnedStateLost
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from evorl_deap.evolution.dispatch import (
+    EvaluationPair,
+    evaluate_generation,
+    generation_batches,
+    map_workers,
+)
 from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
@@ -27,6 +33,7 @@ __all__ = [
     "same_agent",
     "CheckpointError",
     "EvaluationError",
+    "EvaluationPair",
     "EvaluationResult",
     "EvoRLFitness",
     "EvoRLIndividual",
@@ -45,10 +52,13 @@ __all__ = [
     "ea_evorl",
     "ea_only",
     "evaluate",
+    "evaluate_generation",
     "evolve",
+    "generation_batches",
     "load_checkpoint",
     "make_map",
     "make_toolbox",
+    "map_workers",
     "mate",
     "maturity",
     "mut_learned",

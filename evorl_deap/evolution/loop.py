@@ -11,57 +11,21 @@ from __future__ import annotations
 
 import os
 import random
-import warnings
 from functools import partial
-from pathlib import Path
 
 import numpy as np
 from deap import tools
 
-from evorl_deap.evolution.batched import evaluate_chunk
-from evorl_deap.evolution.checkpoint import (
-    fingerprint,
-    load_checkpoint,
-    random_states,
-    restore_random_states,
-    save_checkpoint,
+from evorl_deap.evolution.generations import (
+    INHERITANCE,
+    _check_args,
+    default_stats,
+    run_generations,
 )
-from evorl_deap.evolution.evaluate import Newborn, evaluate_job
-from evorl_deap.evolution.parallel import WorkerError
-from evorl_deap.evolution.seeding import derive_seed
-from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 
+# INHERITANCE, default_stats and run_generations stay importable from here, where they began.
 __all__ = ["INHERITANCE", "default_stats", "ea_evorl", "mutate_learned_maybe", "run_generations",
            "same_agent"]
-
-#: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
-#: ``"baldwinian"``: every infancy starts fresh, only the instinct is inherited.
-INHERITANCE = ("lamarckian", "baldwinian")
-
-
-def _fitness(ind) -> float:
-    return ind.fitness.values[0]
-
-
-def _instinct_ratio(ind) -> float:
-    return float((getattr(ind, "stats", None) or {}).get("instinct_ratio", 0.0))
-
-
-def default_stats() -> tools.MultiStatistics:
-    """Fitness, instinct-ratio and tree-size statistics: the logbook's default chapters."""
-    fitness = tools.Statistics(_fitness)
-    fitness.register("avg", np.mean)
-    fitness.register("std", np.std)
-    fitness.register("min", np.min)
-    fitness.register("max", np.max)
-    instinct = tools.Statistics(_instinct_ratio)
-    instinct.register("avg", np.mean)
-    instinct.register("min", np.min)
-    instinct.register("max", np.max)
-    size = tools.Statistics(len)
-    size.register("avg", np.mean)
-    size.register("max", np.max)
-    return tools.MultiStatistics(fitness=fitness, instinct=instinct, size=size)
 
 
 def same_agent(a, b) -> bool:
@@ -76,87 +40,6 @@ def same_agent(a, b) -> bool:
     if la is None or lb is None:
         return la is lb
     return la.keys() == lb.keys() and all(np.array_equal(la[k], lb[k]) for k in la)
-
-
-def _set_headers(logbook: tools.Logbook, stats) -> None:
-    """Columns for the printed stream: the counters, then each chapter's own statistics."""
-    logbook.header = ["gen", "nevals", "episodes", "steps"] + (stats.fields if stats else [])
-    if isinstance(stats, tools.MultiStatistics):
-        for name, chapter in stats.items():
-            logbook.chapters[name].header = chapter.fields
-
-
-def _stable_repr(obj) -> str:
-    """A repr without memory addresses, so a resumed process computes the same fingerprint."""
-    if isinstance(obj, partial):
-        args = ", ".join(_stable_repr(a) for a in obj.args)
-        kws = ", ".join(f"{k}={_stable_repr(v)}" for k, v in sorted(obj.keywords.items()))
-        return f"partial({_stable_repr(obj.func)}, {args}, {kws})"
-    if hasattr(obj, "bt_spec"):
-        return repr(obj.bt_spec)
-    if callable(obj) and hasattr(obj, "__qualname__"):
-        return f"{getattr(obj, '__module__', '')}.{obj.__qualname__}"
-    text = repr(obj)
-    return type(obj).__qualname__ if " at 0x" in text else text
-
-
-def _workers(map_fn) -> int:
-    """How many batches to cut a generation into: the map's ``workers`` (1 if it has none)."""
-    workers = getattr(map_fn, "workers", 1)
-    return max(int(workers), 1) if isinstance(workers, (int, np.integer)) else 1
-
-
-def _chunks(newborns, seeds, gen: int, workers: int) -> list[tuple]:
-    """``(gen, start, newborns, seeds)`` jobs: the population cut into ``workers`` contiguous
-    batches of near-equal size (the results do not depend on the cut)."""
-    n = len(newborns)
-    k = min(workers, n)
-    bounds = [round(j * n / k) for j in range(k + 1)]
-    return [(gen, a, newborns[a:b], seeds[a:b]) for a, b in zip(bounds, bounds[1:]) if b > a]
-
-
-def _evaluate_all(population, toolbox, gen: int, seed: int | None) -> tuple[int, int, int]:
-    """Evaluate every individual through ``toolbox.map`` and write the results back.
-
-    With a ``toolbox.evaluate_population`` entry the population is cut into one batch per
-    worker of the map (:func:`_chunks`), each evaluated at once; else each individual is
-    evaluated on its own with ``toolbox.evaluate``. An ``evaluate_population`` that
-    :func:`~evorl_deap.make_toolbox` paired with its ``evaluate`` is not used once
-    ``evaluate`` was registered again: the user's own evaluation wins.
-    """
-    seeds = [
-        derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
-        for i in range(len(population))
-    ]
-    newborns = [Newborn(ind, getattr(ind, "learned", None)) for ind in population]
-    batch_fn = getattr(toolbox, "evaluate_population", None)
-    paired = getattr(batch_fn, "pairs_with", None)
-    if paired is not None and paired is not getattr(toolbox, "evaluate", None):
-        warnings.warn(
-            "toolbox.evaluate was registered again after make_toolbox: evaluating each "
-            "individual with it, not with toolbox.evaluate_population (unregister "
-            "evaluate_population to silence this)", stacklevel=3,
-        )
-        batch_fn = None
-    if batch_fn is not None:
-        results = [
-            res
-            for chunk in toolbox.map(partial(evaluate_chunk, batch_fn),
-                                     _chunks(newborns, seeds, gen, _workers(toolbox.map)))
-            for res in chunk
-        ]
-    else:
-        jobs = [(gen, i, nb, s) for i, (nb, s) in enumerate(zip(newborns, seeds))]
-        results = list(toolbox.map(partial(evaluate_job, toolbox.evaluate), jobs))
-    episodes = steps = eval_steps = 0
-    for ind, res in zip(population, results):
-        ind.fitness.values = res.fitness
-        ind.learned = res.learned
-        ind.stats = res.stats
-        episodes += int(res.stats.get("train_episodes", 0))
-        steps += int(res.stats.get("train_steps", 0))
-        eval_steps += int(res.stats.get("eval_steps", 0))
-    return episodes, steps, eval_steps
 
 
 def _vary(population, toolbox, cxpb: float, mutpb: float, learned_mutpb: float = 0.0):
@@ -190,69 +73,14 @@ def mutate_learned_maybe(ind, toolbox, learned_mutpb: float):
     return ind
 
 
-def _check_sendable(toolbox) -> None:
-    """Before generation 0: a map whose workers must unpickle the evaluation (a
-    :class:`~evorl_deap.evolution.ProcessMap`) checks that they can, so an evaluation defined
-    where the workers cannot find it fails now with one line instead of in a worker."""
-    check = getattr(getattr(toolbox.map, "func", toolbox.map), "check", None)
-    if check is None:
-        return
-    for name in ("evaluate", "evaluate_population"):
-        fn = getattr(toolbox, name, None)
-        if fn is not None:
-            check(fn, f"toolbox.{name}")
-
-
-def _worker_died(exc: WorkerError, last, checkpoint) -> WorkerError:
-    """The one-line error of a run whose pool broke: the generation, and what is kept."""
-    gen = 0 if last is None else last["gen"] + 1
-    if checkpoint is None:
-        kept = "the run kept no checkpoint (checkpoint=None)"
-    elif last is None:
-        kept = "no generation was checkpointed yet; start the run again"
-    else:
-        kept = (f"the checkpoint of generation {last['gen']} in {checkpoint} is intact; "
-                f"resume the run (--resume, or resume=True)")
-    return WorkerError(f"generation {gen} stopped: {exc}; {kept}")
-
-
-def _price(logbook: tools.Logbook, n_offspring: int) -> int:
-    """Training episodes the next generation will cost: the last generation's cost per
-    evaluation times ``n_offspring`` (read from the logbook, so a resumed run prices alike)."""
-    last = logbook[-1]
-    spent = last["episodes"] - (logbook[-2]["episodes"] if len(logbook) > 1 else 0)
-    return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
-
-
-def _chain(first, then):
-    """One ``on_generation`` hook that calls ``first`` and then ``then`` (if any)."""
-    if then is None:
-        return first
-
-    def both(gen, population, logbook):
-        first(gen, population, logbook)
-        then(gen, population, logbook)
-
-    return both
-
-
-def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
-                learned_mutpb=0.0):
-    if not population:
-        raise ValueError("population must hold at least one individual; got an empty one")
-    for name, p in (("cxpb", cxpb), ("mutpb", mutpb), ("learned_mutpb", learned_mutpb)):
-        if not 0.0 <= p <= 1.0:
-            raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
-    if int(ngen) != ngen or ngen < 0:
-        raise ValueError(f"ngen must be an integer >= 0; got {ngen!r}")
-    if inheritance not in INHERITANCE:
-        raise ValueError(f"inheritance must be one of {INHERITANCE}; got {inheritance!r}")
-    if int(elitism) != elitism or not 0 <= elitism <= len(population):
-        raise ValueError(f"elitism must be an integer in [0, {len(population)}]; got {elitism!r}")
-    if budget is not None and budget < 1:
-        raise ValueError(f"budget must be >= 1 training episode or None; got {budget!r}")
-    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
-        raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
+def _breed(toolbox, cxpb: float, mutpb: float, learned_mutpb: float, elitism: int,
+           population):
+    """eaSimple's breeding: select, vary, and (with ``elitism``) copies of the best first."""
+    offspring = toolbox.select(population, len(population))
+    offspring = _vary(offspring, toolbox, cxpb, mutpb, learned_mutpb)
+    if elitism:
+        offspring[:elitism] = [toolbox.clone(ind) for ind in tools.selBest(population, elitism)]
+    return offspring
 
 
 def ea_evorl(
@@ -291,9 +119,9 @@ def ea_evorl(
     :param toolbox: provides ``evaluate`` (called as ``evaluate(ind, seed=...)``, returning
         the fitness tuple and setting ``ind.learned`` and ``ind.stats``), ``mate``,
         ``mutate``, ``select``, ``clone`` and ``map``; optionally ``mutate_learned`` (see
-        ``learned_mutpb``) and ``evaluate_population``
-        (called as ``evaluate_population(newborns, seeds)``, returning one
-        ``EvaluationResult`` each), which then evaluates one batch per worker of the map.
+        ``learned_mutpb``) and ``evaluate_population``: each generation goes through
+        :func:`~evorl_deap.evolution.evaluate_generation` (which of the two evaluations it
+        uses: :class:`~evorl_deap.evolution.EvaluationPair`).
     :param stats: a DEAP ``Statistics``; default :func:`default_stats` (fitness, instinct
         ratio, tree size).
     :param halloffame: a DEAP ``HallOfFame``; its copies keep their learned state. Pass
@@ -330,14 +158,7 @@ def ea_evorl(
     _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
                 learned_mutpb)
 
-    def breed(population):
-        offspring = toolbox.select(population, len(population))
-        offspring = _vary(offspring, toolbox, cxpb, mutpb, learned_mutpb)
-        if elitism:
-            offspring[:elitism] = [toolbox.clone(ind)
-                                   for ind in tools.selBest(population, elitism)]
-        return offspring
-
+    breed = partial(_breed, toolbox, cxpb, mutpb, learned_mutpb, elitism)
     return run_generations(
         population, toolbox, ngen, breed, len(population),
         identity=(len(population), cxpb, mutpb, learned_mutpb, seed, inheritance, elitism),
@@ -347,151 +168,3 @@ def ea_evorl(
         checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume,
         trust_checkpoint=trust_checkpoint, on_generation=on_generation, tensorboard=tensorboard,
     )
-
-
-def run_generations(
-    population,
-    toolbox,
-    ngen: int,
-    breed,
-    n_offspring: int,
-    *,
-    identity: tuple = (),
-    config=None,
-    stats=None,
-    halloffame=None,
-    verbose: bool = False,
-    seed: int | None = None,
-    inheritance: str = "lamarckian",
-    budget: int | None = None,
-    stop_when_solved: bool = False,
-    checkpoint: str | os.PathLike | None = None,
-    checkpoint_every: int = 1,
-    resume: bool = False,
-    trust_checkpoint: bool = False,
-    on_generation=None,
-    tensorboard: str | os.PathLike | None = None,
-    survive=None,
-):
-    """The generation loop that :func:`ea_evorl` and :mod:`evorl_deap.algorithms` share.
-
-    Everything but the breeding is here: generation 0, evaluation through ``toolbox.map``
-    with the learned state carried back, the budget, the hall of fame, the logbook,
-    checkpoints and resuming. The callers check their own breeding arguments.
-
-    :param breed: ``breed(population) -> offspring``, a list of ``n_offspring`` new
-        individuals; every one of them is evaluated (each is newborn).
-    :param n_offspring: how many individuals ``breed`` returns (prices a generation for the
-        budget before it is bred).
-    :param identity: the caller's settings that a checkpoint must match (with ``config``,
-        or ``toolbox.evaluate`` when ``config`` is ``None``).
-    :param tensorboard: a folder for TensorBoard event files of every generation's row.
-    :param survive: ``survive(population, offspring) -> next population`` (default: the
-        offspring replace the population).
-    :returns: ``(population, logbook)`` as :func:`ea_evorl`.
-    """
-    _check_args(population, 0.0, 0.0, ngen, inheritance, 0, budget, checkpoint_every)
-    if stats is None:
-        stats = default_stats()
-    _check_sendable(toolbox)
-    digest = fingerprint(tuple(identity) + (
-        _stable_repr(getattr(toolbox, "evaluate", None)) if config is None else config,
-    ))
-    logbook = tools.Logbook()
-    _set_headers(logbook, stats)
-    start_gen = 0
-    episodes = steps = eval_steps = 0
-    resumed = False
-    if resume and checkpoint is not None and Path(checkpoint).exists():
-        state = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)
-        population[:] = state["population"]
-        if halloffame is not None and state["halloffame"] is not None:
-            halloffame.clear()
-            halloffame.update(state["halloffame"])
-        logbook = state["logbook"]
-        start_gen = state["gen"]
-        episodes, steps, eval_steps = state["episodes"], state["steps"], state["eval_steps"]
-        restore_random_states(state["random"])
-        resumed = True
-        if verbose:
-            print(f"resumed from {checkpoint} at generation {start_gen}")
-    elif seed is not None:
-        random.seed(seed)
-
-    def snapshot(gen):
-        return {
-            "gen": gen,
-            "population": population,
-            "halloffame": list(halloffame) if halloffame is not None else None,
-            "logbook": logbook,
-            "episodes": episodes,
-            "steps": steps,
-            "eval_steps": eval_steps,
-            "random": random_states(),
-        }
-
-    def record(gen, nevals):
-        row = stats.compile(population) if stats else {}
-        logbook.record(gen=gen, nevals=nevals, episodes=episodes, steps=steps,
-                       eval_steps=eval_steps, **row)
-        if verbose:
-            print(logbook.stream, flush=True)
-
-    def solved() -> bool:
-        return any((getattr(ind, "stats", None) or {}).get("solved", False)
-                   for ind in population)
-
-    board = None if tensorboard is None else TensorBoardLog(tensorboard)
-    if board is not None:
-        on_generation = _chain(board, on_generation)
-    last = None
-    try:
-        if not resumed:
-            e, s, es = _evaluate_all(population, toolbox, 0, seed)
-            episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
-            if halloffame is not None:
-                halloffame.update(population)
-            record(0, len(population))
-            last = snapshot(0)
-            if checkpoint is not None:
-                save_checkpoint(checkpoint, last, digest)
-            if on_generation is not None:
-                on_generation(0, population, logbook)
-        else:
-            last = snapshot(start_gen)
-        for gen in range(start_gen + 1, ngen + 1):
-            if stop_when_solved and solved():
-                break
-            if budget is not None and episodes + _price(logbook, n_offspring) > budget:
-                break
-            offspring = breed(population)
-            if inheritance == "baldwinian":
-                for ind in offspring:
-                    ind.learned = None
-            e, s, es = _evaluate_all(offspring, toolbox, gen, seed)
-            population[:] = offspring if survive is None else survive(population, offspring)
-            episodes, steps, eval_steps = episodes + e, steps + s, eval_steps + es
-            if halloffame is not None:
-                halloffame.update(offspring)
-            record(gen, len(offspring))
-            last = snapshot(gen)
-            if checkpoint is not None and gen % checkpoint_every == 0:
-                save_checkpoint(checkpoint, last, digest)
-            if on_generation is not None:
-                on_generation(gen, population, logbook)
-    except KeyboardInterrupt:
-        if checkpoint is not None and last is not None:
-            save_checkpoint(checkpoint, last, digest)
-            if verbose:
-                print(f"interrupted: checkpoint of generation {last['gen']} in {checkpoint}")
-        raise
-    except WorkerError as exc:
-        if checkpoint is not None and last is not None:
-            save_checkpoint(checkpoint, last, digest)
-        raise _worker_died(exc, last, checkpoint) from None
-    finally:
-        if board is not None:
-            board.close()
-    if checkpoint is not None and last is not None:
-        save_checkpoint(checkpoint, last, digest)
-    return population, logbook

@@ -7,8 +7,9 @@ from deap import tools
 
 from evorl_deap.evolution import ea_evorl
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint
+from evorl_deap.evolution.dispatch import map_workers
 from evorl_deap.evolution.evaluate import EvaluationError
-from evorl_deap.evolution.loop import _workers, same_agent
+from evorl_deap.evolution.loop import same_agent
 from evorl_deap.evolution.parallel import ProcessMap
 
 
@@ -61,7 +62,7 @@ def test_process_pool_gives_the_serial_result(tiny_toolbox, start_method, batche
     tb = tiny_toolbox(batched=batched)
     with ProcessMap(2, start_method) as pmap:
         tb.register("map", pmap)
-        assert _workers(tb.map) == 2  # DEAP's register keeps the map's attributes
+        assert map_workers(tb.map) == 2  # DEAP's register keeps the map's attributes
         p_pop, p_log = run(tb)
     assert p_log == s_log
     same_populations(s_pop, p_pop)
@@ -234,7 +235,6 @@ def parents_and_newborns(tb, **kwargs):
     parents, seen = [], []
     inner = tb.evaluate_population
     tb.register("evaluate_population", partial(recording_trees, inner, seen))
-    tb.evaluate_population.pairs_with = inner.pairs_with
 
     def keep_parents(gen, population, logbook):
         if gen == 0:
