@@ -2,7 +2,8 @@
 
 The physics are pure module-level functions over arrays (:func:`step_batch`,
 :func:`reset_batch`, :func:`obs_batch`), so a population-batched evaluator can step many
-environments at once without a ``VectorEnv``; :class:`AcrobotVectorEnv` wraps them as one.
+environments at once without a ``VectorEnv``; :class:`AcrobotPhysics` is them as a
+:class:`~evorl_deap.envs.rows.RowPhysics` and :class:`AcrobotVectorEnv` wraps that as one.
 
 The one idea: every expression keeps the reference's operation order (constant
 sub-expressions are folded exactly as Python folds them left to right), because the acrobot
@@ -21,10 +22,12 @@ from math import pi
 import numpy as np
 from gymnasium import spaces
 
+from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
 
 __all__ = [
     "AVAIL_TORQUE",
+    "AcrobotPhysics",
     "AcrobotVectorEnv",
     "DT",
     "MAX_VEL_1",
@@ -252,6 +255,36 @@ def reset_batch(
     return np.array(rows, dtype=np.float32).reshape(len(rows), 4)
 
 
+class AcrobotPhysics(RowPhysics):
+    """Acrobot-v1's :class:`~evorl_deap.envs.rows.RowPhysics`.
+
+    :param book_or_nips: the reference's dynamics switch.
+    """
+
+    n_actions = 3
+    default_bounds = (_DEFAULT_LOW, _DEFAULT_HIGH)
+
+    def __init__(self, book_or_nips: str = "book") -> None:
+        self._book = _check_book_or_nips(book_or_nips)
+        self.book_or_nips = book_or_nips
+        high = np.array([1.0, 1.0, 1.0, 1.0, MAX_VEL_1, MAX_VEL_2], dtype=np.float32)
+        self.observation_space = spaces.Box(low=-high, high=high, dtype=np.float32)
+
+    def reset_rows(self, rngs, low=None, high=None):
+        return reset_batch(rngs, None, *self.bounds(low, high))
+
+    def step_cols(self, cols, actions):
+        cols = _step_cols(cols, actions, self._book)
+        cos, sin = _trig_cols(cols)
+        return cols, _terminal_from_cos(cos), _obs_from_trig(cols, cos, sin)
+
+    def observe_rows(self, rows):
+        return obs_batch(rows)
+
+    def reward(self, terminated):
+        return np.where(terminated, 0.0, -1.0)
+
+
 class AcrobotVectorEnv(BatchedVectorEnv):
     """``num_envs`` Acrobot-v1 environments stepped as one numpy batch.
 
@@ -267,32 +300,9 @@ class AcrobotVectorEnv(BatchedVectorEnv):
     def __init__(
         self, num_envs: int = 1, max_episode_steps: int = 500, book_or_nips: str = "book"
     ) -> None:
-        self._book = _check_book_or_nips(book_or_nips)
-        self._book_or_nips = book_or_nips
-        high = np.array([1.0, 1.0, 1.0, 1.0, MAX_VEL_1, MAX_VEL_2], dtype=np.float32)
-        super().__init__(
-            num_envs,
-            max_episode_steps,
-            spaces.Box(low=-high, high=high, dtype=np.float32),
-            n_actions=3,
-            default_bounds=(_DEFAULT_LOW, _DEFAULT_HIGH),
-        )
+        super().__init__(num_envs, max_episode_steps, AcrobotPhysics(book_or_nips))
 
     @property
     def book_or_nips(self) -> str:
         """The dynamics variant, ``"book"`` or ``"nips"``."""
-        return self._book_or_nips
-
-    def _reset_rows(self, rngs, low, high):
-        return reset_batch(rngs, low=low, high=high)
-
-    def _step_cols(self, cols, actions):
-        cols = _step_cols(cols, actions, self._book)
-        cos, sin = _trig_cols(cols)
-        return cols, _terminal_from_cos(cos), _obs_from_trig(cols, cos, sin)
-
-    def _observe_rows(self, rows):
-        return obs_batch(rows)
-
-    def _reward(self, terminated):
-        return np.where(terminated, 0.0, -1.0)
+        return self.physics.book_or_nips

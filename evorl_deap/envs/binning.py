@@ -155,6 +155,14 @@ class Binning:
             raise ValueError(
                 f"obs must have {len(self._scalar)} values; got shape {np.shape(obs)}"
             )
+        return self.index_values(values)
+
+    def index_values(self, values) -> int:
+        """:meth:`index` of one ``Box`` observation given as plain floats, unchecked: the
+        face for plain-float loops (numpy scalars cost ten times as much per element).
+
+        :param values: ``ndim`` Python floats (a tuple or list).
+        """
         flat = 0
         for x, (lo, scale, top, stride) in zip(values, self._scalar):
             i = int((x - lo) * scale) if x > lo else 0
@@ -162,7 +170,9 @@ class Binning:
         return flat
 
     def index_batch(self, obs) -> np.ndarray:
-        """Flat cell indices of a batch of observations, shape ``(n,)``."""
+        """Flat cell indices of a batch of observations, shape ``(n,)``: per element the
+        arithmetic of :meth:`index` (shift, scale, floor, clip; NaN to cell 0), so the cells
+        are the same."""
         obs = np.asarray(obs)
         if self.discrete:
             return obs.reshape(-1).astype(np.int64) - int(self.low[0])

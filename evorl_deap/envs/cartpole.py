@@ -4,32 +4,41 @@ gymnasium ships a numpy ``CartPoleVectorEnv``, but it draws every row's resets f
 generator, so a row's trajectory depends on how many rows there are and when the others end.
 A population-batched evaluator needs each row to follow its own seed, so this module gives the
 same physics as pure functions over arrays (:func:`step_batch`, :func:`reset_batch`,
-:func:`obs_batch`) and :class:`CartPoleVectorEnv`, a ``VectorEnv`` whose rows each own a
-generator (see :class:`~evorl_deap.envs.vector.BatchedVectorEnv`).
+:func:`obs_batch`), as :class:`CartPolePhysics` (the :class:`~evorl_deap.envs.rows.RowPhysics`
+of CartPole) and :class:`CartPoleVectorEnv`, a ``VectorEnv`` whose rows each own a generator
+(see :class:`~evorl_deap.envs.vector.BatchedVectorEnv`).
 
 The arithmetic is the reference's, operation for operation (Euler integration, the default),
 so states agree bit for bit with ``gym.make("CartPole-v1").unwrapped`` stepped on the same
-actions. A state row is ``(x, x_dot, theta, theta_dot)`` in float64.
+actions. It is written once, in :func:`step_row`, with operators that mean the same on floats
+and on numpy arrays: the batched step is :func:`step_row` applied to the state's columns, and
+a plain-float loop calls it on one row. A state row is ``(x, x_dot, theta, theta_dot)`` in
+float64.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
 from gymnasium import spaces
 
+from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
 
 __all__ = [
+    "CartPolePhysics",
     "CartPoleVectorEnv",
     "FORCE_MAG",
     "THETA_THRESHOLD",
     "X_THRESHOLD",
     "obs_batch",
+    "observe_row",
     "reset_batch",
     "step_batch",
+    "step_row",
 ]
 
 GRAVITY = 9.8
@@ -48,27 +57,44 @@ _DEFAULT_LOW, _DEFAULT_HIGH = -0.05, 0.05
 
 
 _FORCE = np.array([-FORCE_MAG, FORCE_MAG])
-_BOUNDS = np.array([[X_THRESHOLD], [THETA_THRESHOLD]])
+_F32 = struct.Struct("4f")
+
+
+def step_row(x, x_dot, theta, theta_dot, force, cos=math.cos, sin=math.sin):
+    """The reference's Euler step: ``(x, x_dot, theta, theta_dot, terminated)`` after it.
+
+    Every argument is a float (one row; ``force`` is ``+-FORCE_MAG``) or every one an array of
+    the rows (pass ``np.cos`` and ``np.sin``); the operations, and so the results, are the same.
+
+    :param force: the pushing force, ``FORCE_MAG`` for action 1, ``-FORCE_MAG`` for action 0.
+    :param cos: the cosine to use (``math.cos`` for floats, ``np.cos`` for arrays).
+    :param sin: the sine to use.
+    """
+    costheta = cos(theta)
+    sintheta = sin(theta)
+    temp = (force + POLEMASS_LENGTH * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS
+    thetaacc = (GRAVITY * sintheta - costheta * temp) / (
+        LENGTH * (4.0 / 3.0 - MASSPOLE * (costheta * costheta) / TOTAL_MASS)
+    )
+    xacc = temp - POLEMASS_LENGTH * thetaacc * costheta / TOTAL_MASS
+    x = x + TAU * x_dot
+    x_dot = x_dot + TAU * xacc
+    theta = theta + TAU * theta_dot
+    theta_dot = theta_dot + TAU * thetaacc
+    # |v| > bound is (v < -bound) | (v > bound), NaN included (both False).
+    terminated = (abs(x) > X_THRESHOLD) | (abs(theta) > THETA_THRESHOLD)
+    return x, x_dot, theta, theta_dot, terminated
+
+
+def observe_row(x, x_dot, theta, theta_dot) -> tuple[float, float, float, float]:
+    """One row's observation as the env returns it (each value rounded to float32)."""
+    return _F32.unpack(_F32.pack(x, x_dot, theta, theta_dot))
 
 
 def _step_cols(cols: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The reference's Euler step on states stored as columns, shape ``(4, n)``."""
-    x_dot, theta, theta_dot = cols[1], cols[2], cols[3]
-    force = _FORCE[action]
-    costheta = np.cos(theta)
-    sintheta = np.sin(theta)
-    temp = (force + POLEMASS_LENGTH * np.square(theta_dot) * sintheta) / TOTAL_MASS
-    thetaacc = (GRAVITY * sintheta - costheta * temp) / (
-        LENGTH * (4.0 / 3.0 - MASSPOLE * np.square(costheta) / TOTAL_MASS)
-    )
-    xacc = temp - POLEMASS_LENGTH * thetaacc * costheta / TOTAL_MASS
-    # x + tau * x_dot, ... for the four variables at once (elementwise the same operations).
-    rates = np.stack((x_dot, xacc, theta_dot, thetaacc))
-    rates *= TAU
-    rates += cols
-    # |v| > bound is (v < -bound) | (v > bound), NaN included (both False).
-    terminated = (np.abs(rates[0::2]) > _BOUNDS).any(axis=0)
-    return rates, terminated
+    """:func:`step_row` on states stored as columns, shape ``(4, n)``."""
+    *state, terminated = step_row(*cols, _FORCE[action], np.cos, np.sin)
+    return np.stack(state), terminated
 
 
 def _cols(state: np.ndarray) -> np.ndarray:
@@ -121,6 +147,47 @@ def reset_batch(
     return np.array(rows, dtype=np.float64).reshape(len(rows), 4)
 
 
+class CartPolePhysics(RowPhysics):
+    """CartPole's :class:`~evorl_deap.envs.rows.RowPhysics`.
+
+    :param sutton_barto_reward: the reference's alternative reward (0 per step, -1 on
+        termination) instead of 1 per step.
+    """
+
+    n_actions = 2
+    default_bounds = (_DEFAULT_LOW, _DEFAULT_HIGH)
+
+    def __init__(self, sutton_barto_reward: bool = False) -> None:
+        if not isinstance(sutton_barto_reward, bool):
+            raise TypeError(f"sutton_barto_reward must be a bool; got {sutton_barto_reward!r}")
+        self.sutton_barto_reward = sutton_barto_reward
+        high = np.array(
+            [X_THRESHOLD * 2, np.inf, THETA_THRESHOLD * 2, np.inf], dtype=np.float32
+        )
+        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
+
+    def reset_rows(self, rngs, low=None, high=None):
+        return reset_batch(rngs, None, *self.bounds(low, high))
+
+    def vector_reset(self, seed, n):
+        """gymnasium's ``CartPoleVectorEnv`` (what ``make_vec_env`` builds for CartPole) draws
+        all ``n`` rows from one generator, as one ``(4, n)`` block."""
+        rows = reset_batch(np.random.default_rng(seed), n, *self.default_bounds)
+        return np.array(rows.T, dtype=np.float64, order="C"), obs_batch(rows)
+
+    def step_cols(self, cols, actions):
+        cols, terminated = _step_cols(cols, actions)
+        return cols, terminated, cols.T.astype(np.float32)
+
+    def observe_rows(self, rows):
+        return obs_batch(rows)
+
+    def reward(self, terminated):
+        if self.sutton_barto_reward:
+            return np.where(terminated, -1.0, 0.0)
+        return np.ones(terminated.shape)
+
+
 class CartPoleVectorEnv(BatchedVectorEnv):
     """``num_envs`` CartPole environments stepped as one numpy batch, one generator per row.
 
@@ -137,31 +204,9 @@ class CartPoleVectorEnv(BatchedVectorEnv):
     def __init__(
         self, num_envs: int = 1, max_episode_steps: int = 500, sutton_barto_reward: bool = False
     ) -> None:
-        if not isinstance(sutton_barto_reward, bool):
-            raise TypeError(f"sutton_barto_reward must be a bool; got {sutton_barto_reward!r}")
-        self.sutton_barto_reward = sutton_barto_reward
-        high = np.array(
-            [X_THRESHOLD * 2, np.inf, THETA_THRESHOLD * 2, np.inf], dtype=np.float32
-        )
-        super().__init__(
-            num_envs,
-            max_episode_steps,
-            spaces.Box(-high, high, dtype=np.float32),
-            n_actions=2,
-            default_bounds=(_DEFAULT_LOW, _DEFAULT_HIGH),
-        )
+        super().__init__(num_envs, max_episode_steps, CartPolePhysics(sutton_barto_reward))
 
-    def _reset_rows(self, rngs, low, high):
-        return reset_batch(rngs, low=low, high=high)
-
-    def _step_cols(self, cols, actions):
-        cols, terminated = _step_cols(cols, actions)
-        return cols, terminated, cols.T.astype(np.float32)
-
-    def _observe_rows(self, rows):
-        return obs_batch(rows)
-
-    def _reward(self, terminated):
-        if self.sutton_barto_reward:
-            return np.where(terminated, -1.0, 0.0)
-        return np.ones(terminated.shape)
+    @property
+    def sutton_barto_reward(self) -> bool:
+        """Whether the reference's alternative reward is used."""
+        return self.physics.sutton_barto_reward

@@ -23,18 +23,22 @@ from typing import Any
 
 import gymnasium as gym
 
-from evorl_deap.envs.acrobot import AcrobotVectorEnv
-from evorl_deap.envs.mountaincar import MountainCarVectorEnv
+from evorl_deap.envs.acrobot import AcrobotPhysics, AcrobotVectorEnv
+from evorl_deap.envs.cartpole import CartPolePhysics
+from evorl_deap.envs.mountaincar import MountainCarPhysics, MountainCarVectorEnv
 from evorl_deap.envs.rewardless import RewardlessStates, RewardlessVectorEnv, check_fraction
+from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import _check_count
 
 __all__ = [
+    "BATCHED_ENV_IDS",
     "DEFAULT_MAX_EPISODE_STEPS",
     "PAPER_ENV_IDS",
     "env_spec",
     "gym_kwargs_for",
     "make_env",
     "make_vec_env",
+    "row_physics",
 ]
 
 #: The environments of the paper's experiments.
@@ -47,6 +51,14 @@ DEFAULT_MAX_EPISODE_STEPS = 1000
 
 # Ids with our numpy batched dynamics.
 _BATCHED = {"Acrobot-v1": AcrobotVectorEnv, "MountainCar-v0": MountainCarVectorEnv}
+_ROW_PHYSICS = {
+    "CartPole-v0": CartPolePhysics,
+    "CartPole-v1": CartPolePhysics,
+    "Acrobot-v1": AcrobotPhysics,
+    "MountainCar-v0": MountainCarPhysics,
+}
+#: Environment ids with a :class:`~evorl_deap.envs.rows.RowPhysics` (see :func:`row_physics`).
+BATCHED_ENV_IDS: tuple[str, ...] = tuple(_ROW_PHYSICS)
 # Ids whose registered vector entry point is gymnasium's numpy CartPoleVectorEnv.
 _CARTPOLE = ("CartPole-v0", "CartPole-v1")
 
@@ -85,6 +97,18 @@ def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
     except gym.error.Error as exc:
         raise ValueError(f"unknown env id {env_id!r} (not registered in gymnasium): "
                          f"{exc}") from None
+
+
+def row_physics(env_id: str) -> RowPhysics:
+    """The row physics of a registered id, with the registration's constructor arguments.
+
+    :param env_id: one of :data:`BATCHED_ENV_IDS`.
+    :raises ValueError: naming the id and the allowed ones.
+    """
+    if env_id not in _ROW_PHYSICS:
+        raise ValueError(f"env_id must be one of {BATCHED_ENV_IDS} (ids with row physics); "
+                         f"got {env_id!r}")
+    return _ROW_PHYSICS[env_id](**env_spec(env_id).kwargs)
 
 
 def gym_kwargs_for(env_id: str, gym_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:

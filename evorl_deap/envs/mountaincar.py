@@ -1,8 +1,9 @@
 """MountainCar-v0 dynamics over a batch of states, step for step equal to gymnasium's env.
 
 Pure module-level functions over arrays (:func:`step_batch`, :func:`reset_batch`,
-:func:`obs_batch`) for population-batched evaluators, and :class:`MountainCarVectorEnv`, a
-gymnasium ``VectorEnv`` over them. The update, the clipping of speed and position, the
+:func:`obs_batch`) for population-batched evaluators, :class:`MountainCarPhysics` (them as a
+:class:`~evorl_deap.envs.rows.RowPhysics`) and :class:`MountainCarVectorEnv`, a gymnasium
+``VectorEnv`` over that. The update, the clipping of speed and position, the
 inelastic left wall and the goal test are the reference's, in the reference's order.
 
 A state row is ``(position, velocity)`` in float64, as in ``MountainCarEnv.state``.
@@ -15,9 +16,11 @@ from collections.abc import Sequence
 import numpy as np
 from gymnasium import spaces
 
+from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
 
 __all__ = [
+    "MountainCarPhysics",
     "FORCE",
     "GOAL_POSITION",
     "GRAVITY",
@@ -106,6 +109,35 @@ def reset_batch(
     return state
 
 
+class MountainCarPhysics(RowPhysics):
+    """MountainCar-v0's :class:`~evorl_deap.envs.rows.RowPhysics`.
+
+    :param goal_velocity: minimum velocity at the goal (the reference's ``goal_velocity``).
+    """
+
+    n_actions = 3
+    default_bounds = (_DEFAULT_LOW, _DEFAULT_HIGH)
+
+    def __init__(self, goal_velocity: float = 0.0) -> None:
+        self.goal_velocity = float(goal_velocity)
+        low = np.array([MIN_POSITION, -MAX_SPEED], dtype=np.float32)
+        high = np.array([MAX_POSITION, MAX_SPEED], dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+
+    def reset_rows(self, rngs, low=None, high=None):
+        return reset_batch(rngs, None, *self.bounds(low, high))
+
+    def step_cols(self, cols, actions):
+        cols, terminated = _step_cols(cols, actions, self.goal_velocity)
+        return cols, terminated, cols.T.astype(np.float32)
+
+    def observe_rows(self, rows):
+        return obs_batch(rows)
+
+    def reward(self, terminated):
+        return np.full(terminated.shape, -1.0)
+
+
 class MountainCarVectorEnv(BatchedVectorEnv):
     """``num_envs`` MountainCar-v0 environments stepped as one numpy batch.
 
@@ -121,26 +153,9 @@ class MountainCarVectorEnv(BatchedVectorEnv):
     def __init__(
         self, num_envs: int = 1, max_episode_steps: int = 200, goal_velocity: float = 0.0
     ) -> None:
-        self.goal_velocity = float(goal_velocity)
-        low = np.array([MIN_POSITION, -MAX_SPEED], dtype=np.float32)
-        high = np.array([MAX_POSITION, MAX_SPEED], dtype=np.float32)
-        super().__init__(
-            num_envs,
-            max_episode_steps,
-            spaces.Box(low, high, dtype=np.float32),
-            n_actions=3,
-            default_bounds=(_DEFAULT_LOW, _DEFAULT_HIGH),
-        )
+        super().__init__(num_envs, max_episode_steps, MountainCarPhysics(goal_velocity))
 
-    def _reset_rows(self, rngs, low, high):
-        return reset_batch(rngs, low=low, high=high)
-
-    def _step_cols(self, cols, actions):
-        cols, terminated = _step_cols(cols, actions, self.goal_velocity)
-        return cols, terminated, cols.T.astype(np.float32)
-
-    def _observe_rows(self, rows):
-        return obs_batch(rows)
-
-    def _reward(self, terminated):
-        return np.full(terminated.shape, -1.0)
+    @property
+    def goal_velocity(self) -> float:
+        """Minimum velocity at the goal."""
+        return self.physics.goal_velocity

@@ -1,10 +1,11 @@
 """The shared ``VectorEnv`` shell of our batched classic-control environments.
 
-Subclasses supply pure batched physics (reset rows, step states, observe, reward); this class
-adds what gymnasium's ``CartPoleVectorEnv`` adds around its physics: step counters, truncation
-at ``max_episode_steps`` and ``NEXT_STEP`` autoreset. Unlike ``CartPoleVectorEnv`` every row
-owns its own ``np.random.Generator`` (for its first reset and all its autoresets), so a row's
-trajectory does not depend on how many rows there are, and seeding follows ``SyncVectorEnv``.
+It composes a :class:`~evorl_deap.envs.rows.RowPhysics` (reset rows, step states, observe,
+reward) and adds what gymnasium's ``CartPoleVectorEnv`` adds around its physics: step
+counters, truncation at ``max_episode_steps`` and ``NEXT_STEP`` autoreset. Unlike
+``CartPoleVectorEnv`` every row owns its own ``np.random.Generator`` (for its first reset and
+all its autoresets), so a row's trajectory does not depend on how many rows there are, and
+seeding follows ``SyncVectorEnv``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from gymnasium import spaces
 from gymnasium.envs.classic_control import utils
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+
+from evorl_deap.envs.rows import RowPhysics
 
 __all__ = ["BatchedVectorEnv"]
 
@@ -47,9 +50,7 @@ class BatchedVectorEnv(VectorEnv):
 
     :param num_envs: number of rows (>= 1).
     :param max_episode_steps: truncation limit (>= 1).
-    :param single_observation_space: the reference env's observation space.
-    :param n_actions: size of the ``Discrete`` action space.
-    :param default_bounds: default ``(low, high)`` of the initial-state draw.
+    :param physics: the rows' dynamics (its spaces and default bounds are the env's).
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -58,40 +59,23 @@ class BatchedVectorEnv(VectorEnv):
         self,
         num_envs: int,
         max_episode_steps: int,
-        single_observation_space: spaces.Box,
-        n_actions: int,
-        default_bounds: tuple[float, float],
+        physics: RowPhysics,
     ) -> None:
         self.num_envs = _check_count("num_envs", num_envs)
         self.max_episode_steps = _check_count("max_episode_steps", max_episode_steps)
-        self.single_observation_space = single_observation_space
-        self.observation_space = batch_space(single_observation_space, self.num_envs)
-        self.single_action_space = spaces.Discrete(n_actions)
+        #: The rows' dynamics.
+        self.physics = physics
+        self.single_observation_space = physics.observation_space
+        self.observation_space = batch_space(physics.observation_space, self.num_envs)
+        self.single_action_space = spaces.Discrete(physics.n_actions)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
-        self._n_actions = n_actions
-        self._default_bounds = default_bounds
-        self._bounds = default_bounds
+        self._n_actions = physics.n_actions
+        self._bounds = physics.default_bounds
         self._rngs: list[np.random.Generator] | None = None
         self._cols: np.ndarray | None = None
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
         self.prev_done = np.zeros(self.num_envs, dtype=np.bool_)
-
-    # -- physics hooks (states are stored as columns, shape (state_dim, num_envs)) --------
-    def _reset_rows(self, rngs: list[np.random.Generator], low: float, high: float):
-        """Initial states of ``len(rngs)`` rows, shape ``(len(rngs), state_dim)``."""
-        raise NotImplementedError
-
-    def _step_cols(self, cols: np.ndarray, actions: np.ndarray):
-        """``(new_cols, terminated, obs)`` of one step."""
-        raise NotImplementedError
-
-    def _observe_rows(self, rows: np.ndarray) -> np.ndarray:
-        """Observations of freshly reset rows, as returned by :meth:`_reset_rows`."""
-        raise NotImplementedError
-
-    def _reward(self, terminated: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
 
     @property
     def state(self) -> np.ndarray | None:
@@ -149,12 +133,12 @@ class BatchedVectorEnv(VectorEnv):
         :param options: ``{"low": ..., "high": ...}`` initial-state bounds.
         """
         self._seed_rows(seed)
-        self._bounds = utils.maybe_parse_reset_bounds(options, *self._default_bounds)
-        rows = self._reset_rows(self._rngs, *self._bounds)
+        self._bounds = utils.maybe_parse_reset_bounds(options, *self.physics.default_bounds)
+        rows = self.physics.reset_rows(self._rngs, *self._bounds)
         self._cols = np.array(rows.T, dtype=np.float64, order="C")
         self.steps[:] = 0
         self.prev_done[:] = False
-        return self._observe_rows(rows), {}
+        return self.physics.observe_rows(rows), {}
 
     def _check_actions(self, actions) -> np.ndarray:
         a = np.asarray(actions)
@@ -180,15 +164,14 @@ class BatchedVectorEnv(VectorEnv):
         if self._cols is None:
             raise RuntimeError("call reset() before step()")
         a = self._check_actions(actions)
-        cols, terminated, obs = self._step_cols(self._cols, a)
+        cols, terminated, obs, reward = self.physics.step(self._cols, a)
         self.steps += 1
         truncated = self.steps >= self.max_episode_steps
-        reward = self._reward(terminated)
         if self.prev_done.any():
             done = np.flatnonzero(self.prev_done)
-            rows = self._reset_rows([self._rngs[i] for i in done], *self._bounds)
+            rows = self.physics.reset_rows([self._rngs[i] for i in done], *self._bounds)
             cols[:, done] = rows.T
-            obs[done] = self._observe_rows(rows)
+            obs[done] = self.physics.observe_rows(rows)
             self.steps[done] = 0
             reward[done] = 0.0
             terminated[done] = False

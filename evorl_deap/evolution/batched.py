@@ -2,8 +2,8 @@
 
 :func:`evaluate_population` gives the results of :func:`~evorl_deap.evolution.evaluate.evaluate`
 for many individuals at once, and :func:`evaluate_chunk` runs one batch of the loop's
-population, naming the individual that failed. Env ids without batched physics
-(:data:`BATCHED_ENV_IDS`) fall back to the per-individual path.
+population, naming the individual that failed. Env ids without row physics
+(:data:`~evorl_deap.envs.BATCHED_ENV_IDS`) fall back to the per-individual path.
 
 The one idea: every row draws its randomness from its own individual's seed, through the same
 generators the per-individual path uses (the infancy env's resets, the learner's epsilon
@@ -14,7 +14,8 @@ library's ``train`` on ``make_env`` followed by ``maturity``, with the infancy e
 and its stream continuing from episode to episode. DQN and PPO agree with it to float rounding.
 
 The pieces: :mod:`~evorl_deap.bt.population` (the instincts ticked on their own
-rows), :mod:`~evorl_deap.evolution.batched_physics` (the batched envs and cell keys) and
+rows), :func:`~evorl_deap.envs.row_physics` (the env's
+:class:`~evorl_deap.envs.rows.RowPhysics`, each row reset from its own generator) and
 :mod:`~evorl_deap.evolution.batched_rollouts` (the lockstep infancy and maturity loops).
 """
 
@@ -27,14 +28,7 @@ from typing import Any
 import numpy as np
 
 from evorl_deap.bt import PopulationInstinct, compile_bt
-from evorl_deap.envs import make_env
-from evorl_deap.evolution.batched_physics import (
-    BATCHED_ENV_IDS,
-    PHYSICS,
-    Cells,
-    Physics,
-    observation,
-)
+from evorl_deap.envs import BATCHED_ENV_IDS, env_spec, make_env, row_physics
 from evorl_deap.evolution.batched_rollouts import (
     InfancyStats,
     infancy_loop,
@@ -127,7 +121,7 @@ def evaluate_population(
     if default_action is None:
         default_action = pset.bt_spec.default_action
     mask_seed = 0 if mask_seed is None else mask_seed
-    if env_id not in PHYSICS or env_kwargs:
+    if env_id not in BATCHED_ENV_IDS or env_kwargs:
         out = []
         for i, (ind, seed) in enumerate(zip(newborns, seeds)):
             try:
@@ -150,7 +144,8 @@ def evaluate_population(
     infancy_seeds = [c[0] for c in coords]
     learner_seeds = [c[1] for c in coords]
     maturity_seeds = [c[2] for c in coords]
-    physics = Physics(env_id)
+    physics = row_physics(env_id)
+    max_steps = int(env_spec(env_id).max_episode_steps)
     pinst = PopulationInstinct(instincts)
     learned = [getattr(ind, "learned", None) for ind in newborns]
 
@@ -160,11 +155,10 @@ def evaluate_population(
         env = make_env(env_id, rewardless, mask_seed=mask_seed, bins=bins, ranges=ranges)
         try:
             stacked = _stack(learner, env, learned, learner_seeds, env_id)
-            key_of = (Cells(stacked.binning, env.binning) if isinstance(stacked, StackedQ)
-                      else observation)
             if infancy_episodes:
-                infancy_loop(physics, pinst, stacked, key_of, env.binning, env.mask,
-                             infancy_seeds, int(infancy_episodes), infancy)
+                infancy_loop(physics, max_steps, pinst, stacked, _state_key(stacked, env),
+                             env.binning, env.mask, infancy_seeds, int(infancy_episodes),
+                             infancy)
         finally:
             env.close()
     elif learner is not None:
@@ -180,7 +174,8 @@ def evaluate_population(
                 raise _tag(exc, i) from None
 
     returns, eval_steps, instinct_steps = maturity_loop(
-        physics, pinst, stacked, agents, maturity_seeds, int(eval_episodes), default_action
+        physics, max_steps, pinst, stacked, agents, maturity_seeds, int(eval_episodes),
+        default_action,
     )
     threshold = _reward_threshold(env_id)
     out = []
@@ -216,6 +211,20 @@ def evaluate_population(
             state = None
         out.append(EvaluationResult((fitness,), state, stats))
     return out
+
+
+def _state_key(stacked, env):
+    """``key_of(obs, env_cells)``: what the stacked learner's ``act`` and ``observe`` take.
+
+    A table's cell (the env's cells when the table uses the env's binning), else the
+    observation itself.
+    """
+    if not isinstance(stacked, StackedQ):
+        return lambda obs, env_cells: obs
+    if stacked.binning == env.binning:
+        return lambda obs, env_cells: env_cells
+    index = stacked.binning.index_batch
+    return lambda obs, env_cells: index(obs)
 
 
 def _stack(learner, env, learned, seeds, env_id: str):

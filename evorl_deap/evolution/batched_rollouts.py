@@ -21,14 +21,13 @@ measured on this project's 2-core machine that is 2-3x faster than the lockstep 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from evorl_deap.bt import PopulationInstinct
-from evorl_deap.envs import cartpole
-from evorl_deap.evolution.batched_physics import F32, CellIndex, Physics, scalar_cells
+from evorl_deap.envs import CartPolePhysics, RowPhysics
+from evorl_deap.envs.cartpole import FORCE_MAG, observe_row, step_row
 from evorl_deap.evolution.evaluate import infancy
 from evorl_deap.learners.batched_q import StackedQ
 
@@ -61,10 +60,11 @@ def single_infancy(instinct, learned, learner, env_id, rewardless, mask_seed, bi
     return live
 
 
-def infancy_loop(physics: Physics, pinst: PopulationInstinct, stacked, key_of, env_binning,
-                 mask: np.ndarray, seeds: Sequence[int], episodes: int,
+def infancy_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, stacked,
+                 key_of, env_binning, mask: np.ndarray, seeds: Sequence[int], episodes: int,
                  stats: InfancyStats) -> None:
-    """All infancies at once (the runner's semi-MDP, row by row).
+    """All infancies at once (the runner's semi-MDP, row by row), episodes truncated at
+    ``max_steps``.
 
     ``stacked`` is a :class:`~evorl_deap.learners.batched_q.StackedQ`,
     :class:`~evorl_deap.learners.batched_nets.StackedDQN` or
@@ -83,7 +83,7 @@ def infancy_loop(physics: Physics, pinst: PopulationInstinct, stacked, key_of, e
     if total.size:
         own = np.repeat(total, episodes)
         cols, obs = physics.reset([rngs[m] for m in own.tolist()])
-        returns, steps, inst = _rollout(physics, pinst, own, cols, obs, None)
+        returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, None)
         for m, ret, st, it in zip(total.tolist(), returns.reshape(-1, episodes),
                                   steps.reshape(-1, episodes), inst.reshape(-1, episodes)):
             stats.returns[m] = ret.tolist()
@@ -95,15 +95,16 @@ def infancy_loop(physics: Physics, pinst: PopulationInstinct, stacked, key_of, e
     own = np.flatnonzero(~pinst.total)
     if own.size == 0:
         return
-    if isinstance(stacked, StackedQ) and physics.scalar_cartpole:
+    if (isinstance(stacked, StackedQ) and isinstance(physics, CartPolePhysics)
+            and not physics.sutton_barto_reward):
         for m in own.tolist():
-            _cartpole_q_row(physics, pinst.instincts[m], stacked, m, env_binning, mask,
-                            rngs[m], episodes, stats)
+            _cartpole_q_row(physics, max_steps, pinst.instincts[m], stacked, m, env_binning,
+                            mask, rngs[m], episodes, stats)
         return
     n = own.size
     cols, obs = physics.reset([rngs[m] for m in own.tolist()])
     ticker = pinst.ticker(own, obs.shape[1])
-    env_index = CellIndex(env_binning)
+    env_index = env_binning.index_batch
     cells = key_of(obs, env_index(obs))
     ep_t = np.zeros(n, dtype=np.int64)
     ep_ret = np.zeros(n)
@@ -117,7 +118,6 @@ def infancy_loop(physics: Physics, pinst: PopulationInstinct, stacked, key_of, e
     tainted = np.zeros(n, dtype=bool)  # the pending transition crossed a rewardless state
     done_eps = np.zeros(len(seeds), dtype=np.int64)
     gamma = stacked.gamma
-    max_steps = physics.max_steps
     not_terminal = np.zeros(n, dtype=bool)
     while own.size:
         actions = ticker.decide(obs)
@@ -184,117 +184,112 @@ def infancy_loop(physics: Physics, pinst: PopulationInstinct, stacked, key_of, e
             ticker = ticker.select(keep)
 
 
-def _cartpole_q_row(physics: Physics, instinct, stacked: StackedQ, m: int, env_binning,
-                    mask: np.ndarray, rng: np.random.Generator, episodes: int,
-                    stats: InfancyStats) -> None:
+class _ScalarQ:
+    """One member's slice of a :class:`StackedQ` as plain floats, with the same update rule."""
+
+    def __init__(self, stacked: StackedQ, m: int, env_binning) -> None:
+        self.q = stacked.q[m].reshape(-1).tolist()
+        self.visits = stacked.visits[m].reshape(-1).tolist()
+        self.uniform = stacked.stream(m)
+        self.n_actions = stacked.n_actions
+        self.gamma = stacked.gamma
+        self.lr = float(stacked.config.learning_rate)
+        self.skip = stacked.config.rewardless == "skip"
+        #: Cells of the table (``None``: the env's cells).
+        self.index = None if stacked.binning == env_binning else stacked.binning.index_values
+
+    def update(self, slot: int, target: float) -> None:
+        q = self.q
+        q[slot] += self.lr * (target - q[slot])
+        self.visits[slot] += 1.0
+
+    def write(self, stacked: StackedQ, m: int) -> None:
+        shape = stacked.q[m].shape
+        stacked.q[m] = np.array(self.q).reshape(shape)
+        stacked.visits[m] = np.array(self.visits).reshape(shape)
+
+
+def _cartpole_q_row(physics: CartPolePhysics, max_steps: int, instinct, stacked: StackedQ,
+                    m: int, env_binning, mask: np.ndarray, rng: np.random.Generator,
+                    episodes: int, stats: InfancyStats) -> None:
     """One tabular CartPole infancy as a plain Python loop over floats.
 
     The lockstep costs a fixed number of numpy calls per step whatever the number of rows,
     and an infancy's episodes follow each other, so a narrow batch pays that cost for every
     step of the longest infancy; one row in plain floats costs a few microseconds per step.
-    The arithmetic is :func:`~evorl_deap.envs.cartpole.step_batch`'s (and the reference
-    env's) operation for operation, observations are rounded to float32 as the env returns
-    them, cells are ``Binning.index``'s, the instinct runs its scalar face, and the member's
-    table, counts, age, epsilon and random numbers are those of ``stacked``.
+    The physics are :func:`~evorl_deap.envs.cartpole.step_row` (which the batched step also
+    is), observations are rounded to float32 as the env returns them, cells are
+    ``Binning.index``'s, the instinct runs its scalar face, and the member's table, counts,
+    age, epsilon and random numbers are those of ``stacked``.
     """
-    fn = instinct.scalar_tick
-    n_actions = stacked.n_actions
-    q = stacked.q[m].reshape(-1).tolist()
-    visits = stacked.visits[m].reshape(-1).tolist()
-    uniform = stacked.stream(m)
-    eps = float(stacked.epsilon[m])
-    gamma, lr, skip = stacked.gamma, stacked._lr, stacked._skip
-    env_dims = scalar_cells(env_binning)
-    q_dims = env_dims if stacked.binning == env_binning else scalar_cells(stacked.binning)
+    table = _ScalarQ(stacked, m, env_binning)
     rewardless = mask.tolist()
-    low, high, max_steps = physics.low, physics.high, physics.max_steps
-    pml, total_mass, gravity, length, masspole, tau = (
-        cartpole.POLEMASS_LENGTH, cartpole.TOTAL_MASS, cartpole.GRAVITY, cartpole.LENGTH,
-        cartpole.MASSPOLE, cartpole.TAU)
-    x_thr, th_thr, force_mag = cartpole.X_THRESHOLD, cartpole.THETA_THRESHOLD, cartpole.FORCE_MAG
-    cos, sin = math.cos, math.sin
-    pack, unpack = F32.pack, F32.unpack
-    same = q_dims is env_dims
     steps = inst_steps = 0
     for _ in range(episodes):
-        x, x_dot, theta, theta_dot = rng.uniform(low=low, high=high, size=(4,)).tolist()
-        obs = unpack(pack(x, x_dot, theta, theta_dot))
-        base = 0
-        for v, (lo, sc, top, st) in zip(obs, q_dims):
-            i = int((v - lo) * sc) if v > lo else 0
-            base += (top if i > top else i) * st
-        base *= n_actions
-        pending = feedback = False
-        p_slot = 0
-        acc = disc = 0.0
-        t = 0
-        while True:
-            decision = fn(*obs)
-            if decision < 0:
-                row = q[base:base + n_actions]
-                if pending and (feedback or not skip):
-                    target = acc + disc * max(row)
-                    q[p_slot] += lr * (target - q[p_slot])
-                    visits[p_slot] += 1.0
-                    row = q[base:base + n_actions]
-                if uniform() < eps:
-                    action = int(uniform() * n_actions)
-                else:
-                    action = row.index(max(row))
-                pending = feedback = True
-                p_slot, acc, disc = base + action, 0.0, 1.0
-            else:
-                action = decision
-                inst_steps += 1
-            force = force_mag if action == 1 else -force_mag
-            costheta = cos(theta)
-            sintheta = sin(theta)
-            temp = (force + pml * (theta_dot * theta_dot) * sintheta) / total_mass
-            thetaacc = (gravity * sintheta - costheta * temp) / (
-                length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass))
-            xacc = temp - pml * thetaacc * costheta / total_mass
-            x, x_dot = x + tau * x_dot, x_dot + tau * xacc
-            theta, theta_dot = theta + tau * theta_dot, theta_dot + tau * thetaacc
-            t += 1
-            terminated = x < -x_thr or x > x_thr or theta < -th_thr or theta > th_thr
-            obs = unpack(pack(x, x_dot, theta, theta_dot))
-            ecell = 0
-            for v, (lo, sc, top, st) in zip(obs, env_dims):
-                i = int((v - lo) * sc) if v > lo else 0
-                ecell += (top if i > top else i) * st
-            if pending:
-                if rewardless[ecell]:
-                    feedback = False
-                else:
-                    acc += disc * 1.0
-                disc *= gamma
-            if same:
-                base = ecell * n_actions
-            else:
-                base = 0
-                for v, (lo, sc, top, st) in zip(obs, q_dims):
-                    i = int((v - lo) * sc) if v > lo else 0
-                    base += (top if i > top else i) * st
-                base *= n_actions
-            if terminated or t >= max_steps:
-                break
-        if pending and (feedback or not skip):
-            target = acc if terminated else acc + disc * max(q[base:base + n_actions])
-            q[p_slot] += lr * (target - q[p_slot])
-            visits[p_slot] += 1.0
+        state = physics.reset_rows([rng])[0].tolist()
+        t, claimed = _cartpole_q_episode(instinct.scalar_tick, table, float(stacked.epsilon[m]),
+                                         state, env_binning.index_values, rewardless,
+                                         max_steps)
         stacked.end_episode(np.array([m]))
-        eps = float(stacked.epsilon[m])
         stats.returns[m].append(float(t))  # CartPole's reward is 1 per step
         steps += t
-    shape = stacked.q[m].shape
-    stacked.q[m] = np.array(q).reshape(shape)
-    stacked.visits[m] = np.array(visits).reshape(shape)
+        inst_steps += claimed
+    table.write(stacked, m)
     stats.steps[m] = steps
     stats.instinct_steps[m] = inst_steps
 
 
-def _rollout(physics: Physics, pinst: PopulationInstinct, own: np.ndarray, cols: np.ndarray,
-             obs: np.ndarray, greedy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _cartpole_q_episode(tick, table: _ScalarQ, eps: float, state, env_index, rewardless,
+                        max_steps: int) -> tuple[int, int]:
+    """One episode of :func:`_cartpole_q_row`: ``(steps, instinct-decided steps)``."""
+    q, n_actions, uniform, gamma, skip = (table.q, table.n_actions, table.uniform,
+                                          table.gamma, table.skip)
+    cell_of = env_index if table.index is None else table.index
+    x, x_dot, theta, theta_dot = state
+    obs = observe_row(x, x_dot, theta, theta_dot)
+    base = cell_of(obs) * n_actions
+    pending = feedback = False
+    p_slot = 0
+    acc = disc = 0.0
+    t = inst_steps = 0
+    while True:
+        decision = tick(*obs)
+        if decision < 0:
+            row = q[base:base + n_actions]
+            if pending and (feedback or not skip):
+                table.update(p_slot, acc + disc * max(row))
+                row = q[base:base + n_actions]
+            if uniform() < eps:
+                action = int(uniform() * n_actions)
+            else:
+                action = row.index(max(row))
+            pending = feedback = True
+            p_slot, acc, disc = base + action, 0.0, 1.0
+        else:
+            action = decision
+            inst_steps += 1
+        x, x_dot, theta, theta_dot, terminated = step_row(
+            x, x_dot, theta, theta_dot, FORCE_MAG if action == 1 else -FORCE_MAG)
+        t += 1
+        obs = observe_row(x, x_dot, theta, theta_dot)
+        ecell = env_index(obs)
+        if pending:
+            if rewardless[ecell]:
+                feedback = False
+            else:
+                acc += disc * 1.0
+            disc *= gamma
+        base = (ecell if table.index is None else table.index(obs)) * n_actions
+        if terminated or t >= max_steps:
+            break
+    if pending and (feedback or not skip):
+        table.update(p_slot, acc if terminated else acc + disc * max(q[base:base + n_actions]))
+    return t, inst_steps
+
+
+def _rollout(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, own: np.ndarray,
+             cols: np.ndarray, obs: np.ndarray,
+             greedy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One episode per row, row ``r`` acted by member ``own[r]``: its instinct where it claims
     the step, else ``greedy(members, obs)``. No learning.
 
@@ -325,7 +320,7 @@ def _rollout(physics: Physics, pinst: PopulationInstinct, own: np.ndarray, cols:
         cols, terminated, obs, reward = physics.step(cols, actions)
         ret += reward * alive
         t += 1
-        if t >= physics.max_steps:
+        if t >= max_steps:
             break
         alive &= ~terminated
         live = int(np.count_nonzero(alive))
@@ -346,16 +341,19 @@ def _rollout(physics: Physics, pinst: PopulationInstinct, own: np.ndarray, cols:
     return out_ret, out_steps, out_inst
 
 
-def maturity_loop(physics: Physics, pinst: PopulationInstinct, stacked: StackedQ | None, agents,
-                  seeds: Sequence[int], episodes: int, default_action: int):
-    """Greedy episodes of every individual side by side (``len(seeds) x episodes`` rows).
+def maturity_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
+                  stacked: StackedQ | None, agents, seeds: Sequence[int], episodes: int,
+                  default_action: int):
+    """Greedy episodes of every individual side by side (``len(seeds) x episodes`` rows),
+    each row's initial state as ``make_vec_env(env_id, episodes).reset(seed=seeds[i])``
+    draws it.
 
     :returns: ``(returns, steps, instinct_steps)``: ``(n, episodes)`` true returns and the
         per-individual counts of live steps and instinct-decided live steps.
     """
     n = len(seeds)
     own = np.repeat(np.arange(n), episodes)
-    parts = [physics.maturity_reset(s, episodes) for s in seeds]
+    parts = [physics.vector_reset(s, episodes) for s in seeds]
     cols = np.concatenate([p[0] for p in parts], axis=1)
     obs = np.concatenate([p[1] for p in parts])
     if isinstance(stacked, StackedQ):
@@ -366,7 +364,7 @@ def maturity_loop(physics: Physics, pinst: PopulationInstinct, stacked: StackedQ
         greedy = _AgentsGreedy(agents)
     else:
         greedy = _DefaultAction(default_action)
-    returns, steps, inst = _rollout(physics, pinst, own, cols, obs, greedy)
+    returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, greedy)
     return (returns.reshape(n, episodes), steps.reshape(n, episodes).sum(axis=1),
             inst.reshape(n, episodes).sum(axis=1))
 
@@ -375,7 +373,7 @@ class _TableGreedy:
     """Greedy actions of frozen Q-tables: one argmax per cell, computed once."""
 
     def __init__(self, stacked: StackedQ) -> None:
-        self.index = CellIndex(stacked.binning)
+        self.index = stacked.binning.index_batch
         self.best = stacked.q.argmax(axis=2)
 
     def __call__(self, members: np.ndarray, obs: np.ndarray) -> np.ndarray:

@@ -10,9 +10,8 @@ import pytest
 from deap import gp
 
 from evorl_deap.bt import compile_bt, gen_bt, make_pset
-from evorl_deap.envs import make_env
+from evorl_deap.envs import BATCHED_ENV_IDS, make_env
 from evorl_deap.evolution.batched import evaluate_chunk, evaluate_population
-from evorl_deap.evolution.batched_physics import BATCHED_ENV_IDS
 from evorl_deap.evolution.evaluate import (
     CheckedObservations,
     EvaluationError,
