@@ -185,7 +185,7 @@ def infancy_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
 
 
 class _ScalarQ:
-    """One member's slice of a :class:`StackedQ` as plain floats, with the same update rule."""
+    """One member's slice of a :class:`StackedQ` as plain floats."""
 
     def __init__(self, stacked: StackedQ, m: int, env_binning) -> None:
         self.q = stacked.q[m].reshape(-1).tolist()
@@ -197,11 +197,6 @@ class _ScalarQ:
         self.skip = stacked.config.rewardless == "skip"
         #: Cells of the table (``None``: the env's cells).
         self.index = None if stacked.binning == env_binning else stacked.binning.index_values
-
-    def update(self, slot: int, target: float) -> None:
-        q = self.q
-        q[slot] += self.lr * (target - q[slot])
-        self.visits[slot] += 1.0
 
     def write(self, stacked: StackedQ, m: int) -> None:
         shape = stacked.q[m].shape
@@ -242,12 +237,11 @@ def _cartpole_q_row(physics: CartPolePhysics, max_steps: int, instinct, stacked:
 def _cartpole_q_episode(tick, table: _ScalarQ, eps: float, state, env_index, rewardless,
                         max_steps: int) -> tuple[int, int]:
     """One episode of :func:`_cartpole_q_row`: ``(steps, instinct-decided steps)``."""
-    q, n_actions, uniform, gamma, skip = (table.q, table.n_actions, table.uniform,
-                                          table.gamma, table.skip)
-    cell_of = env_index if table.index is None else table.index
+    q, visits, n_actions, uniform = table.q, table.visits, table.n_actions, table.uniform
+    gamma, lr, skip, q_index = table.gamma, table.lr, table.skip, table.index
     x, x_dot, theta, theta_dot = state
     obs = observe_row(x, x_dot, theta, theta_dot)
-    base = cell_of(obs) * n_actions
+    base = (env_index(obs) if q_index is None else q_index(obs)) * n_actions
     pending = feedback = False
     p_slot = 0
     acc = disc = 0.0
@@ -257,7 +251,8 @@ def _cartpole_q_episode(tick, table: _ScalarQ, eps: float, state, env_index, rew
         if decision < 0:
             row = q[base:base + n_actions]
             if pending and (feedback or not skip):
-                table.update(p_slot, acc + disc * max(row))
+                q[p_slot] += lr * (acc + disc * max(row) - q[p_slot])
+                visits[p_slot] += 1.0
                 row = q[base:base + n_actions]
             if uniform() < eps:
                 action = int(uniform() * n_actions)
@@ -279,11 +274,13 @@ def _cartpole_q_episode(tick, table: _ScalarQ, eps: float, state, env_index, rew
             else:
                 acc += disc * 1.0
             disc *= gamma
-        base = (ecell if table.index is None else table.index(obs)) * n_actions
+        base = (ecell if q_index is None else q_index(obs)) * n_actions
         if terminated or t >= max_steps:
             break
     if pending and (feedback or not skip):
-        table.update(p_slot, acc if terminated else acc + disc * max(q[base:base + n_actions]))
+        target = acc if terminated else acc + disc * max(q[base:base + n_actions])
+        q[p_slot] += lr * (target - q[p_slot])
+        visits[p_slot] += 1.0
     return t, inst_steps
 
 
