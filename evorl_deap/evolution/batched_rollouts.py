@@ -15,8 +15,8 @@ per-individual infancy for learners that have no stacked form.
 A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
 number of steps is that of the longest infancy, so narrow batches (a population split over
 workers) gain little from it. Tabular CartPole infancies therefore run as plain-float loops,
-one member after another, on the member's slice of the stack (same arithmetic, same draws);
-measured on this project's 2-core machine that is 2-3x faster than the lockstep at 10-30 rows.
+one member after another, on the member's slice of the stack (same arithmetic, same draws;
+:mod:`~evorl_deap.evolution.cartpole_q`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import numpy as np
 
 from evorl_deap.bt import PopulationInstinct
 from evorl_deap.envs import CartPolePhysics, RowPhysics
-from evorl_deap.envs.cartpole import FORCE_MAG, observe_row, step_row
+from evorl_deap.evolution.cartpole_q import cartpole_q_infancy
 from evorl_deap.evolution.evaluate import infancy
 from evorl_deap.learners.batched_q import StackedQ
 
@@ -81,207 +81,145 @@ def infancy_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
     rngs = [np.random.default_rng(s) for s in seeds]
     total = np.flatnonzero(pinst.total)
     if total.size:
-        own = np.repeat(total, episodes)
-        cols, obs = physics.reset([rngs[m] for m in own.tolist()])
-        returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, None)
-        for m, ret, st, it in zip(total.tolist(), returns.reshape(-1, episodes),
-                                  steps.reshape(-1, episodes), inst.reshape(-1, episodes)):
-            stats.returns[m] = ret.tolist()
-            stats.steps[m] = int(st.sum())
-            stats.instinct_steps[m] = int(it.sum())
-        for _ in range(episodes):
-            stacked.end_episode(total)
-        stacked.finish(total)
+        _claimed_infancies(physics, max_steps, pinst, stacked, total, rngs, episodes, stats)
     own = np.flatnonzero(~pinst.total)
     if own.size == 0:
         return
     if (isinstance(stacked, StackedQ) and isinstance(physics, CartPolePhysics)
             and not physics.sutton_barto_reward):
         for m in own.tolist():
-            _cartpole_q_row(physics, max_steps, pinst.instincts[m], stacked, m, env_binning,
-                            mask, rngs[m], episodes, stats)
+            stats.returns[m], stats.steps[m], stats.instinct_steps[m] = cartpole_q_infancy(
+                physics, max_steps, pinst.instincts[m], stacked, m, env_binning, mask,
+                rngs[m], episodes)
         return
-    n = own.size
+    _Lockstep(physics, max_steps, pinst, stacked, key_of, env_binning.index_batch, mask,
+              own, rngs, episodes, stats).run()
+
+
+def _claimed_infancies(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
+                       stacked, total: np.ndarray, rngs, episodes: int,
+                       stats: InfancyStats) -> None:
+    """The infancies of members whose tree claims every step: all episodes side by side."""
+    own = np.repeat(total, episodes)
     cols, obs = physics.reset([rngs[m] for m in own.tolist()])
-    ticker = pinst.ticker(own, obs.shape[1])
-    env_index = env_binning.index_batch
-    cells = key_of(obs, env_index(obs))
-    ep_t = np.zeros(n, dtype=np.int64)
-    ep_ret = np.zeros(n)
-    pending = np.zeros(n, dtype=bool)
-    p_cell = np.zeros_like(cells)
-    p_act = np.zeros(n, dtype=np.int64)
-    # Discounted reward sum and discount of each row's pending transition; a row without
-    # one keeps discount 0, so the update below leaves its sum at 0 without a mask.
-    acc = np.zeros(n)
-    disc = np.zeros(n)
-    tainted = np.zeros(n, dtype=bool)  # the pending transition crossed a rewardless state
-    done_eps = np.zeros(len(seeds), dtype=np.int64)
-    gamma = stacked.gamma
-    not_terminal = np.zeros(n, dtype=bool)
-    while own.size:
-        actions = ticker.decide(obs)
-        claimed = actions >= 0
-        silent = np.flatnonzero(~claimed)
-        if silent.size:
-            ps = silent[pending[silent]]
-            if ps.size:
-                stacked.observe(own[ps], p_cell[ps], p_act[ps], acc[ps], cells[ps], disc[ps],
-                                not_terminal[:ps.size], ~tainted[ps])
-            cs = cells[silent]
-            a = stacked.act(own[silent], cs, explore=True)
-            actions[silent] = a
-            pending[silent] = True
-            p_cell[silent] = cs
-            p_act[silent] = a
-            acc[silent] = 0.0
-            disc[silent] = 1.0
-            tainted[silent] = False
-        stats.instinct_steps[own] += claimed
-        cols, terminated, obs, reward = physics.step(cols, actions)
-        ep_t += 1
-        ecells = env_index(obs)
-        rewardless = mask[ecells]
-        ep_ret += reward
-        acc += disc * np.where(rewardless, 0.0, reward)
-        disc *= gamma
-        tainted |= rewardless
-        cells = key_of(obs, ecells)
-        done = terminated | (ep_t >= max_steps)
-        if not done.any():
-            continue
-        d = np.flatnonzero(done)
-        pd = d[pending[d]]
+    returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, None)
+    for m, ret, st, it in zip(total.tolist(), returns.reshape(-1, episodes),
+                              steps.reshape(-1, episodes), inst.reshape(-1, episodes)):
+        stats.returns[m] = ret.tolist()
+        stats.steps[m] = int(st.sum())
+        stats.instinct_steps[m] = int(it.sum())
+    for _ in range(episodes):
+        stacked.end_episode(total)
+    stacked.finish(total)
+
+
+class _Lockstep:
+    """The lockstep infancy: one row per member, each playing its episodes back to back.
+
+    Per row: the member (``own``), its state and observation, its learner key (``cells``),
+    the episode's step count and true return, and its pending semi-MDP transition (``p_cell``,
+    ``p_act``, the discounted reward sum ``acc``, the discount ``disc``, and ``tainted``: the
+    transition crossed a rewardless state). A row without a pending transition keeps
+    ``disc`` 0, so the accumulation leaves its sum at 0 without a mask.
+    """
+
+    _ROW_FIELDS = ("own", "obs", "cells", "ep_t", "ep_ret", "pending", "p_cell", "p_act",
+                   "acc", "disc", "tainted")
+
+    def __init__(self, physics, max_steps, pinst, stacked, key_of, env_index, mask, own,
+                 rngs, episodes, stats) -> None:
+        self.physics, self.max_steps, self.stacked = physics, max_steps, stacked
+        self.key_of, self.env_index, self.mask = key_of, env_index, mask
+        self.rngs, self.episodes, self.stats = rngs, episodes, stats
+        n = own.size
+        self.own = own
+        self.cols, self.obs = physics.reset([rngs[m] for m in own.tolist()])
+        self.ticker = pinst.ticker(own, self.obs.shape[1])
+        self.cells = key_of(self.obs, env_index(self.obs))
+        self.ep_t = np.zeros(n, dtype=np.int64)
+        self.ep_ret = np.zeros(n)
+        self.pending = np.zeros(n, dtype=bool)
+        self.p_cell = np.zeros_like(self.cells)
+        self.p_act = np.zeros(n, dtype=np.int64)
+        self.acc = np.zeros(n)
+        self.disc = np.zeros(n)
+        self.tainted = np.zeros(n, dtype=bool)
+        self.done_eps = np.zeros(len(rngs), dtype=np.int64)
+        self.not_terminal = np.zeros(n, dtype=bool)
+
+    def run(self) -> None:
+        gamma, max_steps = self.stacked.gamma, self.max_steps
+        while self.own.size:
+            actions = self.ticker.decide(self.obs)
+            claimed = actions >= 0
+            silent = np.flatnonzero(~claimed)
+            if silent.size:
+                self._learner_acts(silent, actions)
+            self.stats.instinct_steps[self.own] += claimed
+            self.cols, terminated, self.obs, reward = self.physics.step(self.cols, actions)
+            self.ep_t += 1
+            ecells = self.env_index(self.obs)
+            rewardless = self.mask[ecells]
+            self.ep_ret += reward
+            self.acc += self.disc * np.where(rewardless, 0.0, reward)
+            self.disc *= gamma
+            self.tainted |= rewardless
+            self.cells = self.key_of(self.obs, ecells)
+            done = terminated | (self.ep_t >= max_steps)
+            if done.any():
+                self._end_episodes(np.flatnonzero(done), terminated)
+
+    def _learner_acts(self, silent: np.ndarray, actions: np.ndarray) -> None:
+        """Rows the instinct leaves silent: close their pending transition, ask the learner."""
+        ps = silent[self.pending[silent]]
+        if ps.size:
+            self.stacked.observe(self.own[ps], self.p_cell[ps], self.p_act[ps], self.acc[ps],
+                                 self.cells[ps], self.disc[ps], self.not_terminal[:ps.size],
+                                 ~self.tainted[ps])
+        cs = self.cells[silent]
+        a = self.stacked.act(self.own[silent], cs, explore=True)
+        actions[silent] = a
+        self.pending[silent] = True
+        self.p_cell[silent] = cs
+        self.p_act[silent] = a
+        self.acc[silent] = 0.0
+        self.disc[silent] = 1.0
+        self.tainted[silent] = False
+
+    def _end_episodes(self, d: np.ndarray, terminated: np.ndarray) -> None:
+        """Rows ``d`` ended an episode: close their transition, restart or drop them."""
+        stacked, stats = self.stacked, self.stats
+        pd = d[self.pending[d]]
         if pd.size:
-            stacked.observe(own[pd], p_cell[pd], p_act[pd], acc[pd], cells[pd], disc[pd],
-                            terminated[pd], ~tainted[pd])
-        members = own[d]
+            stacked.observe(self.own[pd], self.p_cell[pd], self.p_act[pd], self.acc[pd],
+                            self.cells[pd], self.disc[pd], terminated[pd], ~self.tainted[pd])
+        members = self.own[d]
         stacked.end_episode(members)
         for row, m in zip(d.tolist(), members.tolist()):
-            stats.returns[m].append(float(ep_ret[row]))
-        stats.steps[members] += ep_t[d]
-        done_eps[members] += 1
-        finished = done_eps[members] >= episodes
+            stats.returns[m].append(float(self.ep_ret[row]))
+        stats.steps[members] += self.ep_t[d]
+        self.done_eps[members] += 1
+        finished = self.done_eps[members] >= self.episodes
         if finished.any():
             stacked.finish(members[finished])
         again = d[~finished]
         if again.size:
-            new_cols, new_obs = physics.reset([rngs[m] for m in own[again].tolist()])
-            cols[:, again] = new_cols
-            obs[again] = new_obs
-            cells[again] = key_of(new_obs, env_index(new_obs))
-            ep_t[again] = 0
-            ep_ret[again] = 0.0
-            pending[again] = False
-            disc[again] = 0.0
+            new_cols, new_obs = self.physics.reset([self.rngs[m]
+                                                    for m in self.own[again].tolist()])
+            self.cols[:, again] = new_cols
+            self.obs[again] = new_obs
+            self.cells[again] = self.key_of(new_obs, self.env_index(new_obs))
+            self.ep_t[again] = 0
+            self.ep_ret[again] = 0.0
+            self.pending[again] = False
+            self.disc[again] = 0.0
         if finished.any():
-            keep = np.ones(own.size, dtype=bool)
+            keep = np.ones(self.own.size, dtype=bool)
             keep[d[finished]] = False
-            own, cols, obs, cells = own[keep], cols[:, keep], obs[keep], cells[keep]
-            ep_t, ep_ret, pending = ep_t[keep], ep_ret[keep], pending[keep]
-            p_cell, p_act, acc, disc = p_cell[keep], p_act[keep], acc[keep], disc[keep]
-            tainted = tainted[keep]
-            ticker = ticker.select(keep)
-
-
-class _ScalarQ:
-    """One member's slice of a :class:`StackedQ` as plain floats."""
-
-    def __init__(self, stacked: StackedQ, m: int, env_binning) -> None:
-        self.q = stacked.q[m].reshape(-1).tolist()
-        self.visits = stacked.visits[m].reshape(-1).tolist()
-        self.uniform = stacked.stream(m)
-        self.n_actions = stacked.n_actions
-        self.gamma = stacked.gamma
-        self.lr = float(stacked.config.learning_rate)
-        self.skip = stacked.config.rewardless == "skip"
-        #: Cells of the table (``None``: the env's cells).
-        self.index = None if stacked.binning == env_binning else stacked.binning.index_values
-
-    def write(self, stacked: StackedQ, m: int) -> None:
-        shape = stacked.q[m].shape
-        stacked.q[m] = np.array(self.q).reshape(shape)
-        stacked.visits[m] = np.array(self.visits).reshape(shape)
-
-
-def _cartpole_q_row(physics: CartPolePhysics, max_steps: int, instinct, stacked: StackedQ,
-                    m: int, env_binning, mask: np.ndarray, rng: np.random.Generator,
-                    episodes: int, stats: InfancyStats) -> None:
-    """One tabular CartPole infancy as a plain Python loop over floats.
-
-    The lockstep costs a fixed number of numpy calls per step whatever the number of rows,
-    and an infancy's episodes follow each other, so a narrow batch pays that cost for every
-    step of the longest infancy; one row in plain floats costs a few microseconds per step.
-    The physics are :func:`~evorl_deap.envs.cartpole.step_row` (which the batched step also
-    is), observations are rounded to float32 as the env returns them, cells are
-    ``Binning.index``'s, the instinct runs its scalar face, and the member's table, counts,
-    age, epsilon and random numbers are those of ``stacked``.
-    """
-    table = _ScalarQ(stacked, m, env_binning)
-    rewardless = mask.tolist()
-    steps = inst_steps = 0
-    for _ in range(episodes):
-        state = physics.reset_rows([rng])[0].tolist()
-        t, claimed = _cartpole_q_episode(instinct.scalar_tick, table, float(stacked.epsilon[m]),
-                                         state, env_binning.index_values, rewardless,
-                                         max_steps)
-        stacked.end_episode(np.array([m]))
-        stats.returns[m].append(float(t))  # CartPole's reward is 1 per step
-        steps += t
-        inst_steps += claimed
-    table.write(stacked, m)
-    stats.steps[m] = steps
-    stats.instinct_steps[m] = inst_steps
-
-
-def _cartpole_q_episode(tick, table: _ScalarQ, eps: float, state, env_index, rewardless,
-                        max_steps: int) -> tuple[int, int]:
-    """One episode of :func:`_cartpole_q_row`: ``(steps, instinct-decided steps)``."""
-    q, visits, n_actions, uniform = table.q, table.visits, table.n_actions, table.uniform
-    gamma, lr, skip, q_index = table.gamma, table.lr, table.skip, table.index
-    x, x_dot, theta, theta_dot = state
-    obs = observe_row(x, x_dot, theta, theta_dot)
-    base = (env_index(obs) if q_index is None else q_index(obs)) * n_actions
-    pending = feedback = False
-    p_slot = 0
-    acc = disc = 0.0
-    t = inst_steps = 0
-    while True:
-        decision = tick(*obs)
-        if decision < 0:
-            row = q[base:base + n_actions]
-            if pending and (feedback or not skip):
-                q[p_slot] += lr * (acc + disc * max(row) - q[p_slot])
-                visits[p_slot] += 1.0
-                row = q[base:base + n_actions]
-            if uniform() < eps:
-                action = int(uniform() * n_actions)
-            else:
-                action = row.index(max(row))
-            pending = feedback = True
-            p_slot, acc, disc = base + action, 0.0, 1.0
-        else:
-            action = decision
-            inst_steps += 1
-        x, x_dot, theta, theta_dot, terminated = step_row(
-            x, x_dot, theta, theta_dot, FORCE_MAG if action == 1 else -FORCE_MAG)
-        t += 1
-        obs = observe_row(x, x_dot, theta, theta_dot)
-        ecell = env_index(obs)
-        if pending:
-            if rewardless[ecell]:
-                feedback = False
-            else:
-                acc += disc * 1.0
-            disc *= gamma
-        base = (ecell if q_index is None else q_index(obs)) * n_actions
-        if terminated or t >= max_steps:
-            break
-    if pending and (feedback or not skip):
-        target = acc if terminated else acc + disc * max(q[base:base + n_actions])
-        q[p_slot] += lr * (target - q[p_slot])
-        visits[p_slot] += 1.0
-    return t, inst_steps
+            for name in self._ROW_FIELDS:
+                setattr(self, name, getattr(self, name)[keep])
+            self.cols = self.cols[:, keep]
+            self.ticker = self.ticker.select(keep)
 
 
 def _rollout(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, own: np.ndarray,
