@@ -121,35 +121,48 @@ def evaluate_population(
     if default_action is None:
         default_action = pset.bt_spec.default_action
     mask_seed = 0 if mask_seed is None else mask_seed
+    settings = (learner, rewardless, infancy_episodes, eval_episodes, mask_seed, bins, ranges,
+                default_action)
     if env_id not in BATCHED_ENV_IDS or env_kwargs:
-        out = []
-        for i, (ind, seed) in enumerate(zip(newborns, seeds)):
-            try:
-                out.append(_evaluate(ind, getattr(ind, "learned", None), pset, env_id, learner,
-                                     rewardless, infancy_episodes, eval_episodes, seed,
-                                     mask_seed, bins, ranges, default_action,
-                                     env_kwargs=env_kwargs))
-            except Exception as exc:
-                raise _tag(exc, i) from None
-        return out
+        return _per_individual(newborns, seeds, pset, env_id, settings, env_kwargs)
+    return _batched(newborns, seeds, pset, env_id, settings)
 
+
+def _per_individual(newborns, seeds, pset, env_id, settings, env_kwargs):
+    """:func:`evaluate_population` one individual at a time (ids without row physics)."""
+    learner, rewardless, infancy_episodes, eval_episodes, mask_seed, bins, ranges, \
+        default_action = settings
+    out = []
+    for i, (ind, seed) in enumerate(zip(newborns, seeds)):
+        try:
+            out.append(_evaluate(ind, getattr(ind, "learned", None), pset, env_id, learner,
+                                 rewardless, infancy_episodes, eval_episodes, seed,
+                                 mask_seed, bins, ranges, default_action,
+                                 env_kwargs=env_kwargs))
+        except Exception as exc:
+            raise _tag(exc, i) from None
+    return out
+
+
+def _batched(newborns, seeds, pset, env_id, settings):
+    """:func:`evaluate_population` on the env's row physics: infancies, then one maturity."""
+    learner, rewardless, infancy_episodes, eval_episodes, mask_seed, bins, ranges, \
+        default_action = settings
+    infancy_episodes, eval_episodes = int(infancy_episodes), int(eval_episodes)
     instincts = []
     for i, ind in enumerate(newborns):
         try:
             instincts.append(compile_bt(ind, pset))
         except Exception as exc:
             raise _tag(exc, i) from None
-    n = len(newborns)
     coords = [[derive_seed(s, k) for k in range(3)] for s in seeds]
-    infancy_seeds = [c[0] for c in coords]
-    learner_seeds = [c[1] for c in coords]
-    maturity_seeds = [c[2] for c in coords]
+    infancy_seeds, learner_seeds, maturity_seeds = ([c[k] for c in coords] for k in range(3))
     physics = row_physics(env_id)
     max_steps = int(env_spec(env_id).max_episode_steps)
     pinst = PopulationInstinct(instincts)
     learned = [getattr(ind, "learned", None) for ind in newborns]
 
-    infancy = InfancyStats(n)
+    infancy = InfancyStats(len(newborns))
     stacked = agents = None
     if isinstance(learner, (QLearner, DQNLearner, PPOLearner)):
         env = make_env(env_id, rewardless, mask_seed=mask_seed, bins=bins, ranges=ranges)
@@ -157,24 +170,22 @@ def evaluate_population(
             stacked = _stack(learner, env, learned, learner_seeds, env_id)
             if infancy_episodes:
                 infancy_loop(physics, max_steps, pinst, stacked, _state_key(stacked, env),
-                             env.binning, env.mask, infancy_seeds, int(infancy_episodes),
-                             infancy)
+                             env.binning, env.mask, infancy_seeds, infancy_episodes, infancy)
         finally:
             env.close()
     elif learner is not None:
         agents = []
-        for i in range(n):
+        for i in range(len(newborns)):
             try:
                 agents.append(single_infancy(
                     instincts[i], learned[i], learner, env_id, rewardless, mask_seed, bins,
-                    ranges, infancy_seeds[i], learner_seeds[i], int(infancy_episodes),
-                    infancy, i,
+                    ranges, infancy_seeds[i], learner_seeds[i], infancy_episodes, infancy, i,
                 ))
             except Exception as exc:
                 raise _tag(exc, i) from None
 
     returns, eval_steps, instinct_steps = maturity_loop(
-        physics, max_steps, pinst, stacked, agents, maturity_seeds, int(eval_episodes),
+        physics, max_steps, pinst, stacked, agents, maturity_seeds, eval_episodes,
         default_action,
     )
     threshold = _reward_threshold(env_id)
@@ -186,31 +197,35 @@ def evaluate_population(
         stats = {
             "fitness": fitness,
             "instinct_ratio": int(instinct_steps[i]) / steps_i if steps_i else 0.0,
-            "train_episodes": int(infancy_episodes) if learner is not None else 1,
+            "train_episodes": infancy_episodes if learner is not None else 1,
             "train_steps": t_steps,
             "train_instinct_ratio": (int(infancy.instinct_steps[i]) / t_steps
                                      if t_steps else 0.0),
             "infancy_return": (float(np.mean(infancy.returns[i])) if infancy.returns[i]
                                else float("nan")),
-            "eval_episodes": int(eval_episodes),
+            "eval_episodes": eval_episodes,
             "eval_steps": steps_i,
             "solved": bool(threshold is not None and fitness >= threshold),
             "size": len(ind),
         }
-        if hasattr(stacked, "grad_steps"):
-            stats["grad_steps"] = int(stacked.grad_steps[i])
-            stats["learner_transitions"] = int(stacked.steps[i])
-        elif agents is not None and hasattr(agents[i], "grad_steps"):
-            stats["grad_steps"] = int(agents[i].grad_steps)
-            stats["learner_transitions"] = int(agents[i].transitions)
-        if stacked is not None:
-            state = stacked.state(i)
-        elif agents is not None:
-            state = agents[i].get_state()
-        else:
-            state = None
-        out.append(EvaluationResult((fitness,), state, stats))
+        out.append(EvaluationResult((fitness,), _learner_facts(stacked, agents, i, stats),
+                                    stats))
     return out
+
+
+def _learner_facts(stacked, agents, i: int, stats: dict):
+    """Member ``i``'s learned state; its gradient-step counts go into ``stats``."""
+    if hasattr(stacked, "grad_steps"):
+        stats["grad_steps"] = int(stacked.grad_steps[i])
+        stats["learner_transitions"] = int(stacked.steps[i])
+    elif agents is not None and hasattr(agents[i], "grad_steps"):
+        stats["grad_steps"] = int(agents[i].grad_steps)
+        stats["learner_transitions"] = int(agents[i].transitions)
+    if stacked is not None:
+        return stacked.state(i)
+    if agents is not None:
+        return agents[i].get_state()
+    return None
 
 
 def _state_key(stacked, env):
