@@ -83,6 +83,7 @@ def _episode(tick, table: _ScalarQ, eps: float, state, env_index, rewardless,
     """One episode of :func:`cartpole_q_infancy`: ``(steps, instinct-decided steps)``."""
     q, visits, n_actions, uniform = table.q, table.visits, table.n_actions, table.uniform
     gamma, lr, skip, q_index = table.gamma, table.lr, table.skip, table.index
+    forces = (-FORCE_MAG, FORCE_MAG)
     x, x_dot, theta, theta_dot = state
     obs = observe_row(x, x_dot, theta, theta_dot)
     base = (env_index(obs) if q_index is None else q_index(obs)) * n_actions
@@ -107,8 +108,8 @@ def _episode(tick, table: _ScalarQ, eps: float, state, env_index, rewardless,
         else:
             action = decision
             inst_steps += 1
-        x, x_dot, theta, theta_dot, terminated = step_row(
-            x, x_dot, theta, theta_dot, FORCE_MAG if action == 1 else -FORCE_MAG)
+        x, x_dot, theta, theta_dot, terminated = step_row(x, x_dot, theta, theta_dot,
+                                                          forces[action])
         t += 1
         obs = observe_row(x, x_dot, theta, theta_dot)
         ecell = env_index(obs)
@@ -116,7 +117,7 @@ def _episode(tick, table: _ScalarQ, eps: float, state, env_index, rewardless,
             if rewardless[ecell]:
                 feedback = False
             else:
-                acc += disc * 1.0
+                acc += disc  # reward 1 per step (disc * 1.0 is disc)
             disc *= gamma
         base = (ecell if q_index is None else q_index(obs)) * n_actions
         if terminated or t >= max_steps:
