@@ -133,8 +133,7 @@ def plot_rewardless_mask(
         ye = np.array([0.0, 1.0])
     else:
         ye = binning.cell_edges(dims[1])
-    projected = binning.ndim > 2
-    if projected:
+    if binning.ndim > 2:  # a projection: grey levels give the share behind each cell
         mesh = ax.pcolormesh(xe, ye, share.T, cmap="Greys", vmin=0.0, vmax=1.0, alpha=0.6)
         fig.colorbar(mesh, ax=ax, label="share of rewardless bins")
     full = np.argwhere(share >= 1.0)
