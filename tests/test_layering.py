@@ -29,7 +29,6 @@ PRIVATE_IMPORT_DEBT = {
 #: Modules of ``evorl_deap/`` over :data:`MAX_MODULE_LINES` lines (issue 13).
 LONG_MODULE_DEBT = {
     "evorl_deap/cli.py",
-    "evorl_deap/evolution/batched_rollouts.py",
     "evorl_deap/experiments/folder.py",
     "evorl_deap/experiments/runner.py",
     "evorl_deap/learners/dqn.py",
@@ -38,11 +37,7 @@ LONG_MODULE_DEBT = {
 #: Functions of ``evorl_deap/`` over :data:`MAX_FUNCTION_LINES` lines, as ``file:qualname``.
 LONG_FUNCTION_DEBT = {
     "evorl_deap/cli.py:build_parser",
-    "evorl_deap/envs/plot.py:plot_rewardless_mask",
     "evorl_deap/evolution/baselines.py:rl_only",
-    "evorl_deap/evolution/batched.py:evaluate_population",
-    "evorl_deap/evolution/batched_rollouts.py:infancy_loop",
-    "evorl_deap/evolution/batched_rollouts.py:_cartpole_q_row",
     "evorl_deap/evolution/loop.py:ea_evorl",
     "evorl_deap/evolution/toolbox.py:make_toolbox",
     "evorl_deap/experiments/runner.py:run_one",

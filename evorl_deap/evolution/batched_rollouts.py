@@ -15,20 +15,19 @@ per-individual infancy for learners that have no stacked form.
 A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
 number of steps is that of the longest infancy, so narrow batches (a population split over
 workers) gain little from it. Tabular CartPole infancies therefore run as plain-float loops,
-one member after another, on the member's slice of the stack (same arithmetic, same draws);
-measured on this project's 2-core machine that is 2-3x faster than the lockstep at 10-30 rows.
+one member after another, on the member's slice of the stack (same arithmetic, same draws;
+:mod:`~evorl_deap.evolution.cartpole_q`).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from evorl_deap.bt import PopulationInstinct
-from evorl_deap.envs import cartpole
-from evorl_deap.evolution.batched_physics import F32, CellIndex, Physics, scalar_cells
+from evorl_deap.envs import CartPolePhysics, RowPhysics
+from evorl_deap.evolution.cartpole_q import cartpole_q_infancy
 from evorl_deap.evolution.evaluate import infancy
 from evorl_deap.learners.batched_q import StackedQ
 
@@ -61,10 +60,11 @@ def single_infancy(instinct, learned, learner, env_id, rewardless, mask_seed, bi
     return live
 
 
-def infancy_loop(physics: Physics, pinst: PopulationInstinct, stacked, key_of, env_binning,
-                 mask: np.ndarray, seeds: Sequence[int], episodes: int,
+def infancy_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, stacked,
+                 key_of, env_binning, mask: np.ndarray, seeds: Sequence[int], episodes: int,
                  stats: InfancyStats) -> None:
-    """All infancies at once (the runner's semi-MDP, row by row).
+    """All infancies at once (the runner's semi-MDP, row by row), episodes truncated at
+    ``max_steps``.
 
     ``stacked`` is a :class:`~evorl_deap.learners.batched_q.StackedQ`,
     :class:`~evorl_deap.learners.batched_nets.StackedDQN` or
@@ -81,220 +81,150 @@ def infancy_loop(physics: Physics, pinst: PopulationInstinct, stacked, key_of, e
     rngs = [np.random.default_rng(s) for s in seeds]
     total = np.flatnonzero(pinst.total)
     if total.size:
-        own = np.repeat(total, episodes)
-        cols, obs = physics.reset([rngs[m] for m in own.tolist()])
-        returns, steps, inst = _rollout(physics, pinst, own, cols, obs, None)
-        for m, ret, st, it in zip(total.tolist(), returns.reshape(-1, episodes),
-                                  steps.reshape(-1, episodes), inst.reshape(-1, episodes)):
-            stats.returns[m] = ret.tolist()
-            stats.steps[m] = int(st.sum())
-            stats.instinct_steps[m] = int(it.sum())
-        for _ in range(episodes):
-            stacked.end_episode(total)
-        stacked.finish(total)
+        _claimed_infancies(physics, max_steps, pinst, stacked, total, rngs, episodes, stats)
     own = np.flatnonzero(~pinst.total)
     if own.size == 0:
         return
-    if isinstance(stacked, StackedQ) and physics.scalar_cartpole:
+    if (isinstance(stacked, StackedQ) and isinstance(physics, CartPolePhysics)
+            and not physics.sutton_barto_reward):
         for m in own.tolist():
-            _cartpole_q_row(physics, pinst.instincts[m], stacked, m, env_binning, mask,
-                            rngs[m], episodes, stats)
+            stats.returns[m], stats.steps[m], stats.instinct_steps[m] = cartpole_q_infancy(
+                physics, max_steps, pinst.instincts[m], stacked, m, env_binning, mask,
+                rngs[m], episodes)
         return
-    n = own.size
+    _Lockstep(physics, max_steps, pinst, stacked, key_of, env_binning.index_batch, mask,
+              own, rngs, episodes, stats).run()
+
+
+def _claimed_infancies(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
+                       stacked, total: np.ndarray, rngs, episodes: int,
+                       stats: InfancyStats) -> None:
+    """The infancies of members whose tree claims every step: all episodes side by side."""
+    own = np.repeat(total, episodes)
     cols, obs = physics.reset([rngs[m] for m in own.tolist()])
-    ticker = pinst.ticker(own, obs.shape[1])
-    env_index = CellIndex(env_binning)
-    cells = key_of(obs, env_index(obs))
-    ep_t = np.zeros(n, dtype=np.int64)
-    ep_ret = np.zeros(n)
-    pending = np.zeros(n, dtype=bool)
-    p_cell = np.zeros_like(cells)
-    p_act = np.zeros(n, dtype=np.int64)
-    # Discounted reward sum and discount of each row's pending transition; a row without
-    # one keeps discount 0, so the update below leaves its sum at 0 without a mask.
-    acc = np.zeros(n)
-    disc = np.zeros(n)
-    tainted = np.zeros(n, dtype=bool)  # the pending transition crossed a rewardless state
-    done_eps = np.zeros(len(seeds), dtype=np.int64)
-    gamma = stacked.gamma
-    max_steps = physics.max_steps
-    not_terminal = np.zeros(n, dtype=bool)
-    while own.size:
-        actions = ticker.decide(obs)
-        claimed = actions >= 0
-        silent = np.flatnonzero(~claimed)
-        if silent.size:
-            ps = silent[pending[silent]]
-            if ps.size:
-                stacked.observe(own[ps], p_cell[ps], p_act[ps], acc[ps], cells[ps], disc[ps],
-                                not_terminal[:ps.size], ~tainted[ps])
-            cs = cells[silent]
-            a = stacked.act(own[silent], cs, explore=True)
-            actions[silent] = a
-            pending[silent] = True
-            p_cell[silent] = cs
-            p_act[silent] = a
-            acc[silent] = 0.0
-            disc[silent] = 1.0
-            tainted[silent] = False
-        stats.instinct_steps[own] += claimed
-        cols, terminated, obs, reward = physics.step(cols, actions)
-        ep_t += 1
-        ecells = env_index(obs)
-        rewardless = mask[ecells]
-        ep_ret += reward
-        acc += disc * np.where(rewardless, 0.0, reward)
-        disc *= gamma
-        tainted |= rewardless
-        cells = key_of(obs, ecells)
-        done = terminated | (ep_t >= max_steps)
-        if not done.any():
-            continue
-        d = np.flatnonzero(done)
-        pd = d[pending[d]]
+    returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, None)
+    for m, ret, st, it in zip(total.tolist(), returns.reshape(-1, episodes),
+                              steps.reshape(-1, episodes), inst.reshape(-1, episodes)):
+        stats.returns[m] = ret.tolist()
+        stats.steps[m] = int(st.sum())
+        stats.instinct_steps[m] = int(it.sum())
+    for _ in range(episodes):
+        stacked.end_episode(total)
+    stacked.finish(total)
+
+
+class _Lockstep:
+    """The lockstep infancy: one row per member, each playing its episodes back to back.
+
+    Per row: the member (``own``), its state and observation, its learner key (``cells``),
+    the episode's step count and true return, and its pending semi-MDP transition (``p_cell``,
+    ``p_act``, the discounted reward sum ``acc``, the discount ``disc``, and ``tainted``: the
+    transition crossed a rewardless state). A row without a pending transition keeps
+    ``disc`` 0, so the accumulation leaves its sum at 0 without a mask.
+    """
+
+    _ROW_FIELDS = ("own", "obs", "cells", "ep_t", "ep_ret", "pending", "p_cell", "p_act",
+                   "acc", "disc", "tainted")
+
+    def __init__(self, physics, max_steps, pinst, stacked, key_of, env_index, mask, own,
+                 rngs, episodes, stats) -> None:
+        self.physics, self.max_steps, self.stacked = physics, max_steps, stacked
+        self.key_of, self.env_index, self.mask = key_of, env_index, mask
+        self.rngs, self.episodes, self.stats = rngs, episodes, stats
+        n = own.size
+        self.own = own
+        self.cols, self.obs = physics.reset([rngs[m] for m in own.tolist()])
+        self.ticker = pinst.ticker(own, self.obs.shape[1])
+        self.cells = key_of(self.obs, env_index(self.obs))
+        self.ep_t = np.zeros(n, dtype=np.int64)
+        self.ep_ret = np.zeros(n)
+        self.pending = np.zeros(n, dtype=bool)
+        self.p_cell = np.zeros_like(self.cells)
+        self.p_act = np.zeros(n, dtype=np.int64)
+        self.acc = np.zeros(n)
+        self.disc = np.zeros(n)
+        self.tainted = np.zeros(n, dtype=bool)
+        self.done_eps = np.zeros(len(rngs), dtype=np.int64)
+        self.not_terminal = np.zeros(n, dtype=bool)
+
+    def run(self) -> None:
+        gamma, max_steps = self.stacked.gamma, self.max_steps
+        while self.own.size:
+            actions = self.ticker.decide(self.obs)
+            claimed = actions >= 0
+            silent = np.flatnonzero(~claimed)
+            if silent.size:
+                self._learner_acts(silent, actions)
+            self.stats.instinct_steps[self.own] += claimed
+            self.cols, terminated, self.obs, reward = self.physics.step(self.cols, actions)
+            self.ep_t += 1
+            ecells = self.env_index(self.obs)
+            rewardless = self.mask[ecells]
+            self.ep_ret += reward
+            self.acc += self.disc * np.where(rewardless, 0.0, reward)
+            self.disc *= gamma
+            self.tainted |= rewardless
+            self.cells = self.key_of(self.obs, ecells)
+            done = terminated | (self.ep_t >= max_steps)
+            if done.any():
+                self._end_episodes(np.flatnonzero(done), terminated)
+
+    def _learner_acts(self, silent: np.ndarray, actions: np.ndarray) -> None:
+        """Rows the instinct leaves silent: close their pending transition, ask the learner."""
+        ps = silent[self.pending[silent]]
+        if ps.size:
+            self.stacked.observe(self.own[ps], self.p_cell[ps], self.p_act[ps], self.acc[ps],
+                                 self.cells[ps], self.disc[ps], self.not_terminal[:ps.size],
+                                 ~self.tainted[ps])
+        cs = self.cells[silent]
+        a = self.stacked.act(self.own[silent], cs, explore=True)
+        actions[silent] = a
+        self.pending[silent] = True
+        self.p_cell[silent] = cs
+        self.p_act[silent] = a
+        self.acc[silent] = 0.0
+        self.disc[silent] = 1.0
+        self.tainted[silent] = False
+
+    def _end_episodes(self, d: np.ndarray, terminated: np.ndarray) -> None:
+        """Rows ``d`` ended an episode: close their transition, restart or drop them."""
+        stacked, stats = self.stacked, self.stats
+        pd = d[self.pending[d]]
         if pd.size:
-            stacked.observe(own[pd], p_cell[pd], p_act[pd], acc[pd], cells[pd], disc[pd],
-                            terminated[pd], ~tainted[pd])
-        members = own[d]
+            stacked.observe(self.own[pd], self.p_cell[pd], self.p_act[pd], self.acc[pd],
+                            self.cells[pd], self.disc[pd], terminated[pd], ~self.tainted[pd])
+        members = self.own[d]
         stacked.end_episode(members)
         for row, m in zip(d.tolist(), members.tolist()):
-            stats.returns[m].append(float(ep_ret[row]))
-        stats.steps[members] += ep_t[d]
-        done_eps[members] += 1
-        finished = done_eps[members] >= episodes
+            stats.returns[m].append(float(self.ep_ret[row]))
+        stats.steps[members] += self.ep_t[d]
+        self.done_eps[members] += 1
+        finished = self.done_eps[members] >= self.episodes
         if finished.any():
             stacked.finish(members[finished])
         again = d[~finished]
         if again.size:
-            new_cols, new_obs = physics.reset([rngs[m] for m in own[again].tolist()])
-            cols[:, again] = new_cols
-            obs[again] = new_obs
-            cells[again] = key_of(new_obs, env_index(new_obs))
-            ep_t[again] = 0
-            ep_ret[again] = 0.0
-            pending[again] = False
-            disc[again] = 0.0
+            new_cols, new_obs = self.physics.reset([self.rngs[m]
+                                                    for m in self.own[again].tolist()])
+            self.cols[:, again] = new_cols
+            self.obs[again] = new_obs
+            self.cells[again] = self.key_of(new_obs, self.env_index(new_obs))
+            self.ep_t[again] = 0
+            self.ep_ret[again] = 0.0
+            self.pending[again] = False
+            self.disc[again] = 0.0
         if finished.any():
-            keep = np.ones(own.size, dtype=bool)
+            keep = np.ones(self.own.size, dtype=bool)
             keep[d[finished]] = False
-            own, cols, obs, cells = own[keep], cols[:, keep], obs[keep], cells[keep]
-            ep_t, ep_ret, pending = ep_t[keep], ep_ret[keep], pending[keep]
-            p_cell, p_act, acc, disc = p_cell[keep], p_act[keep], acc[keep], disc[keep]
-            tainted = tainted[keep]
-            ticker = ticker.select(keep)
+            for name in self._ROW_FIELDS:
+                setattr(self, name, getattr(self, name)[keep])
+            self.cols = self.cols[:, keep]
+            self.ticker = self.ticker.select(keep)
 
 
-def _cartpole_q_row(physics: Physics, instinct, stacked: StackedQ, m: int, env_binning,
-                    mask: np.ndarray, rng: np.random.Generator, episodes: int,
-                    stats: InfancyStats) -> None:
-    """One tabular CartPole infancy as a plain Python loop over floats.
-
-    The lockstep costs a fixed number of numpy calls per step whatever the number of rows,
-    and an infancy's episodes follow each other, so a narrow batch pays that cost for every
-    step of the longest infancy; one row in plain floats costs a few microseconds per step.
-    The arithmetic is :func:`~evorl_deap.envs.cartpole.step_batch`'s (and the reference
-    env's) operation for operation, observations are rounded to float32 as the env returns
-    them, cells are ``Binning.index``'s, the instinct runs its scalar face, and the member's
-    table, counts, age, epsilon and random numbers are those of ``stacked``.
-    """
-    fn = instinct.scalar_tick
-    n_actions = stacked.n_actions
-    q = stacked.q[m].reshape(-1).tolist()
-    visits = stacked.visits[m].reshape(-1).tolist()
-    uniform = stacked.stream(m)
-    eps = float(stacked.epsilon[m])
-    gamma, lr, skip = stacked.gamma, stacked._lr, stacked._skip
-    env_dims = scalar_cells(env_binning)
-    q_dims = env_dims if stacked.binning == env_binning else scalar_cells(stacked.binning)
-    rewardless = mask.tolist()
-    low, high, max_steps = physics.low, physics.high, physics.max_steps
-    pml, total_mass, gravity, length, masspole, tau = (
-        cartpole.POLEMASS_LENGTH, cartpole.TOTAL_MASS, cartpole.GRAVITY, cartpole.LENGTH,
-        cartpole.MASSPOLE, cartpole.TAU)
-    x_thr, th_thr, force_mag = cartpole.X_THRESHOLD, cartpole.THETA_THRESHOLD, cartpole.FORCE_MAG
-    cos, sin = math.cos, math.sin
-    pack, unpack = F32.pack, F32.unpack
-    same = q_dims is env_dims
-    steps = inst_steps = 0
-    for _ in range(episodes):
-        x, x_dot, theta, theta_dot = rng.uniform(low=low, high=high, size=(4,)).tolist()
-        obs = unpack(pack(x, x_dot, theta, theta_dot))
-        base = 0
-        for v, (lo, sc, top, st) in zip(obs, q_dims):
-            i = int((v - lo) * sc) if v > lo else 0
-            base += (top if i > top else i) * st
-        base *= n_actions
-        pending = feedback = False
-        p_slot = 0
-        acc = disc = 0.0
-        t = 0
-        while True:
-            decision = fn(*obs)
-            if decision < 0:
-                row = q[base:base + n_actions]
-                if pending and (feedback or not skip):
-                    target = acc + disc * max(row)
-                    q[p_slot] += lr * (target - q[p_slot])
-                    visits[p_slot] += 1.0
-                    row = q[base:base + n_actions]
-                if uniform() < eps:
-                    action = int(uniform() * n_actions)
-                else:
-                    action = row.index(max(row))
-                pending = feedback = True
-                p_slot, acc, disc = base + action, 0.0, 1.0
-            else:
-                action = decision
-                inst_steps += 1
-            force = force_mag if action == 1 else -force_mag
-            costheta = cos(theta)
-            sintheta = sin(theta)
-            temp = (force + pml * (theta_dot * theta_dot) * sintheta) / total_mass
-            thetaacc = (gravity * sintheta - costheta * temp) / (
-                length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass))
-            xacc = temp - pml * thetaacc * costheta / total_mass
-            x, x_dot = x + tau * x_dot, x_dot + tau * xacc
-            theta, theta_dot = theta + tau * theta_dot, theta_dot + tau * thetaacc
-            t += 1
-            terminated = x < -x_thr or x > x_thr or theta < -th_thr or theta > th_thr
-            obs = unpack(pack(x, x_dot, theta, theta_dot))
-            ecell = 0
-            for v, (lo, sc, top, st) in zip(obs, env_dims):
-                i = int((v - lo) * sc) if v > lo else 0
-                ecell += (top if i > top else i) * st
-            if pending:
-                if rewardless[ecell]:
-                    feedback = False
-                else:
-                    acc += disc * 1.0
-                disc *= gamma
-            if same:
-                base = ecell * n_actions
-            else:
-                base = 0
-                for v, (lo, sc, top, st) in zip(obs, q_dims):
-                    i = int((v - lo) * sc) if v > lo else 0
-                    base += (top if i > top else i) * st
-                base *= n_actions
-            if terminated or t >= max_steps:
-                break
-        if pending and (feedback or not skip):
-            target = acc if terminated else acc + disc * max(q[base:base + n_actions])
-            q[p_slot] += lr * (target - q[p_slot])
-            visits[p_slot] += 1.0
-        stacked.end_episode(np.array([m]))
-        eps = float(stacked.epsilon[m])
-        stats.returns[m].append(float(t))  # CartPole's reward is 1 per step
-        steps += t
-    shape = stacked.q[m].shape
-    stacked.q[m] = np.array(q).reshape(shape)
-    stacked.visits[m] = np.array(visits).reshape(shape)
-    stats.steps[m] = steps
-    stats.instinct_steps[m] = inst_steps
-
-
-def _rollout(physics: Physics, pinst: PopulationInstinct, own: np.ndarray, cols: np.ndarray,
-             obs: np.ndarray, greedy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _rollout(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, own: np.ndarray,
+             cols: np.ndarray, obs: np.ndarray,
+             greedy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One episode per row, row ``r`` acted by member ``own[r]``: its instinct where it claims
     the step, else ``greedy(members, obs)``. No learning.
 
@@ -325,7 +255,7 @@ def _rollout(physics: Physics, pinst: PopulationInstinct, own: np.ndarray, cols:
         cols, terminated, obs, reward = physics.step(cols, actions)
         ret += reward * alive
         t += 1
-        if t >= physics.max_steps:
+        if t >= max_steps:
             break
         alive &= ~terminated
         live = int(np.count_nonzero(alive))
@@ -346,16 +276,19 @@ def _rollout(physics: Physics, pinst: PopulationInstinct, own: np.ndarray, cols:
     return out_ret, out_steps, out_inst
 
 
-def maturity_loop(physics: Physics, pinst: PopulationInstinct, stacked: StackedQ | None, agents,
-                  seeds: Sequence[int], episodes: int, default_action: int):
-    """Greedy episodes of every individual side by side (``len(seeds) x episodes`` rows).
+def maturity_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
+                  stacked: StackedQ | None, agents, seeds: Sequence[int], episodes: int,
+                  default_action: int):
+    """Greedy episodes of every individual side by side (``len(seeds) x episodes`` rows),
+    each row's initial state as ``make_vec_env(env_id, episodes).reset(seed=seeds[i])``
+    draws it.
 
     :returns: ``(returns, steps, instinct_steps)``: ``(n, episodes)`` true returns and the
         per-individual counts of live steps and instinct-decided live steps.
     """
     n = len(seeds)
     own = np.repeat(np.arange(n), episodes)
-    parts = [physics.maturity_reset(s, episodes) for s in seeds]
+    parts = [physics.vector_reset(s, episodes) for s in seeds]
     cols = np.concatenate([p[0] for p in parts], axis=1)
     obs = np.concatenate([p[1] for p in parts])
     if isinstance(stacked, StackedQ):
@@ -366,7 +299,7 @@ def maturity_loop(physics: Physics, pinst: PopulationInstinct, stacked: StackedQ
         greedy = _AgentsGreedy(agents)
     else:
         greedy = _DefaultAction(default_action)
-    returns, steps, inst = _rollout(physics, pinst, own, cols, obs, greedy)
+    returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, greedy)
     return (returns.reshape(n, episodes), steps.reshape(n, episodes).sum(axis=1),
             inst.reshape(n, episodes).sum(axis=1))
 
@@ -375,7 +308,7 @@ class _TableGreedy:
     """Greedy actions of frozen Q-tables: one argmax per cell, computed once."""
 
     def __init__(self, stacked: StackedQ) -> None:
-        self.index = CellIndex(stacked.binning)
+        self.index = stacked.binning.index_batch
         self.best = stacked.q.argmax(axis=2)
 
     def __call__(self, members: np.ndarray, obs: np.ndarray) -> np.ndarray:
