@@ -197,7 +197,11 @@ class GridStatus:
         done = sum(c.state == "finished" for c in cells)
         out.append(f"{len(self.runs)} runs in {len(cells)} cells: {done} cells finished; runs "
                    + ", ".join(f"{self.count(s)} {s}" for s in STATES))
-        if self.count("finished") < len(self.runs):
+        left = len(self.runs) - self.count("finished")
+        if left and self.unestimated == left:
+            out.append(f"estimated time left: unknown until a run of each kind has finished or "
+                       f"is running ({self.unestimated} runs have no estimate yet)")
+        elif left:
             eta = format_seconds(self.eta(workers))
             more = (f" (at least: {self.unestimated} runs have no estimate yet)"
                     if self.unestimated else "")

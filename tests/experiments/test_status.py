@@ -145,6 +145,14 @@ def test_resumed_run_paces_by_its_last_session(grid):
     assert status.runs[1].episodes_at_start == 8
 
 
+def test_a_grid_with_nothing_to_go_by_says_unknown(tmp_path):
+    configs = [tiny(seed=s) for s in range(3)]
+    text = "\n".join(grid_status(configs, tmp_path).lines())
+    assert "3 runs in 1 cells: 0 cells finished" in text
+    assert "estimated time left: unknown until a run of each kind" in text
+    assert "0s" not in text
+
+
 @pytest.mark.parametrize("seconds, text", [(9.4, "9s"), (760, "12m 40s"), (11100, "3h 05m")])
 def test_format_seconds(seconds, text):
     assert format_seconds(seconds) == text
