@@ -1,8 +1,6 @@
 """``python -m evorl_deap``: the ``evorl-deap`` command."""
 
-import sys
-
-from evorl_deap.cli import main
+from evorl_deap.cli import entry
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

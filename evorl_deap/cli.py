@@ -21,7 +21,7 @@ from pathlib import Path
 
 from evorl_deap.experiments.spec import DEFAULT_BUDGET
 
-__all__ = ["DEFAULT_BUDGET", "build_parser", "main"]
+__all__ = ["DEFAULT_BUDGET", "EXIT_GRACE_SECONDS", "build_parser", "entry", "main"]
 
 _PROG = "evorl-deap"
 
@@ -466,5 +466,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+#: Seconds the interpreter may take to shut down after the command ends before the process
+#: exits anyway (see :func:`entry`).
+EXIT_GRACE_SECONDS = 10.0
+
+
+def _force_exit(code: int) -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def entry() -> None:
+    """The console entry point (``evorl-deap``, ``python -m evorl_deap``): :func:`main`, then
+    exit with its status. After a worker process was killed, the standard library's process
+    pool can leave a thread that blocks the interpreter's shutdown; a daemon timer ends the
+    process with the same status if shutdown takes longer than :data:`EXIT_GRACE_SECONDS`, so
+    the command never hangs after it has said what happened."""
+    import threading
+
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    watchdog = threading.Timer(EXIT_GRACE_SECONDS, _force_exit, (code,))
+    watchdog.daemon = True
+    watchdog.start()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

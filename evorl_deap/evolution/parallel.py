@@ -98,8 +98,16 @@ class ProcessMap:
         self._pool.shutdown(wait=True)
 
     def terminate(self) -> None:
-        """Stop at once: pending tasks are cancelled and the workers killed."""
+        """Stop at once: pending tasks are cancelled and the workers killed.
+
+        The executor's call queue is told not to join its feeder thread at exit: after a worker
+        died, that thread can be blocked writing a large batch into a pipe nobody reads any
+        more, and joining it would keep the process from exiting.
+        """
         procs = list((getattr(self._pool, "_processes", None) or {}).values())
+        queue = getattr(self._pool, "_call_queue", None)
+        if queue is not None:
+            queue.cancel_join_thread()
         self._pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             if proc.is_alive():

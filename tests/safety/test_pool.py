@@ -189,3 +189,15 @@ def test_grid_worker_death_is_one_error(tmp_path, deadline):
             run_grid(configs, tmp_path / "grid", workers=2)
     finally:
         gym.registry.pop("SafetyDiesInWorkers-v0", None)
+
+
+def test_the_command_exits_even_when_shutdown_blocks():
+    """``entry()`` ends the process with main's status when the interpreter's shutdown
+    blocks (here an exit handler that would sleep for an hour)."""
+    code = ("import atexit, sys, time; atexit.register(time.sleep, 3600); "
+            "from evorl_deap import cli; cli.EXIT_GRACE_SECONDS = 1.0; "
+            "sys.argv = ['evorl-deap', '--version']; cli.entry()")
+    start = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
+    assert done.returncode == 0 and b"evorl-deap" in done.stdout
+    assert time.monotonic() - start < 30
