@@ -156,26 +156,13 @@ class Policy:
         kwargs = {} if render_mode is None else {"render_mode": render_mode}
         env = make_env(self.config.env_id, bins=self.config.bins, **self.config.env_kwargs,
                        **kwargs)
-        returns, frames = [], []
-        steps = by_instinct = 0
+        frames: list = []
         try:
-            for ep in range(int(episodes)):
-                obs, _ = env.reset(seed=None if seed is None else seed + ep)
-                total, done = 0.0, False
-                while not done:
-                    action, claimed = self.decide(obs)
-                    obs, reward, terminated, truncated, _ = env.step(action)
-                    total += float(reward)
-                    steps += 1
-                    by_instinct += claimed
-                    done = terminated or truncated
-                    if render_mode == "rgb_array" and len(frames) < max_frames:
-                        frames.append(env.render())
-                returns.append(total)
+            result = self._play(env, int(episodes), seed,
+                                frames if render_mode == "rgb_array" else None, max_frames)
         finally:
             env.close()
-        return {"returns": returns, "instinct_ratio": by_instinct / max(steps, 1),
-                "frames": frames}
+        return {**result, "frames": frames}
 
     def record_video(self, path: str | Path, episodes: int = 1, seed: int | None = 0) -> dict:
         """Film ``episodes`` episodes of the true-reward environment into ``path``.
@@ -228,7 +215,10 @@ class Policy:
                         part.close()
         return {**result, "path": str(path)}
 
-    def _play(self, env, episodes: int, seed: int | None) -> dict:
+    def _play(self, env, episodes: int, seed: int | None, frames: list | None = None,
+              max_frames: int = 0) -> dict:
+        """Play ``episodes`` episodes of ``env`` (episode ``k`` reset with ``seed + k``);
+        append up to ``max_frames`` rendered frames to ``frames`` if it is given."""
         returns = []
         steps = by_instinct = 0
         for ep in range(episodes):
@@ -241,6 +231,8 @@ class Policy:
                 steps += 1
                 by_instinct += claimed
                 done = terminated or truncated
+                if frames is not None and len(frames) < max_frames:
+                    frames.append(env.render())
             returns.append(total)
         return {"returns": returns, "instinct_ratio": by_instinct / max(steps, 1)}
 
