@@ -3,6 +3,7 @@
 * :class:`RunConfig` / :func:`expand_grid`: one run, and the paper's Tables 1-2 grid
   (``grid.json``, shipped with the package);
 * :func:`run_one` / :func:`run_grid`: run into run folders (resumable, skips finished runs);
+* :func:`export_runs`: the compact files of finished runs (what a repository keeps);
 * :func:`write_report`: tables (Markdown + CSV, significance tests) and figures;
 * :func:`rescore` / :func:`rescore_seed`: a run's final agent on fresh episodes;
 * :func:`load_policy`: a run's best agent as a callable policy that can roll out, film and
@@ -11,6 +12,7 @@
 """
 
 from evorl_deap.experiments.agent import Agent
+from evorl_deap.experiments.export import export_runs
 from evorl_deap.experiments.folder import FolderError, find_runs, read_logbook, read_summary
 from evorl_deap.experiments.policy import Policy, load_policy
 from evorl_deap.experiments.report import write_report
@@ -32,6 +34,7 @@ __all__ = [
     "Policy",
     "RunConfig",
     "expand_grid",
+    "export_runs",
     "find_runs",
     "load_grid",
     "load_policy",

@@ -1,0 +1,156 @@
+"""What the paper's full protocol costs on this machine: per cell, per table, and the whole grid.
+
+The grid is ``experiments/grid.json`` (3 envs, every rewardless share, 7 methods, 10 trials,
+60,000 training episodes a run; EA-only runs once per env, at share 0, since it never sees the
+masked reward). For every env and method this script times one short seeded run at the paper's
+preset (``run_one`` into a temporary folder, 30% rewardless where the grid has it) and
+extrapolates its seconds per training episode to the full budget. Where ``--runs`` names
+folders of finished full-budget runs (``reproduce --out``), their measured ``wall_seconds``
+replace the extrapolation for those cells: an early generation is not a typical one (CartPole
+agents that have learned to balance play 200-step episodes, Acrobot agents that have learned
+to swing up play short ones), so the measured runs are the better evidence.
+
+Reported per env and method: seconds per run (and where it came from), core-hours of the
+method's cells; per table: core-hours and the wall time on ``--workers`` worker processes (the
+runs are independent, so the grid divides over workers up to the last, longest run).
+
+    python benchmarks/protocol.py                    # every env and method, short runs
+    python benchmarks/protocol.py --runs /path/to/reproduce/out
+    python benchmarks/protocol.py --quick            # CartPole-v0 only, tiny runs (< 1 min)
+
+The last line printed is one JSON object with every figure and the issue's targets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from evorl_deap.experiments import (  # noqa: E402
+    FolderError,
+    RunConfig,
+    find_runs,
+    load_grid,
+    read_summary,
+    run_one,
+)
+
+SEED = 1
+SHARE = 0.3
+#: Training episodes of the timed run per method family (full mode, quick mode).
+BUDGETS = {"ea": (600, 60), "evo": (1_500, 300), "rl": (300, 60)}
+FAMILY = {"ea": "ea", "q": "rl", "dqn": "rl", "ppo": "rl", "eq": "evo", "edqn": "evo",
+          "eppo": "evo"}
+TARGET_HOURS = {"table1": 2.0, "table2": 6.0}
+
+
+def timed_run(env_id: str, method: str, budget: int, share: float, quick: bool) -> dict:
+    """One short seeded run at the paper's preset: seconds per training episode."""
+    sizes = {"population_size": 6, "eval_episodes": 10} if quick else {}
+    config = RunConfig(env_id=env_id, method=method, rewardless=0.0 if method == "ea" else share,
+                       seed=SEED, budget=budget, preset="paper", **sizes)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        summary = run_one(config, Path(tmp) / config.name, progress=False)
+        wall = time.perf_counter() - t0
+    episodes = int(summary["episodes"])
+    return {"episodes": episodes, "seconds": round(wall, 2),
+            "s_per_episode": wall / max(episodes, 1)}
+
+
+def finished_costs(paths: list[str], budget: int) -> dict[tuple[str, str], list[float]]:
+    """``wall_seconds`` of the finished full-budget runs under ``paths``, per (env, method)."""
+    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for folder in find_runs(paths):
+        try:
+            summary = read_summary(folder)
+        except FolderError:
+            continue
+        if summary.get("budget") == budget and summary.get("preset") == "paper":
+            out[(summary["env_id"], summary["method"])].append(float(summary["wall_seconds"]))
+    return out
+
+
+def cells_of(grid: dict, method: str, env_id: str) -> int:
+    """Runs of ``method`` on ``env_id`` in the grid: shares x trials (EA-only: share 0 only)."""
+    shares = 1 if method == "ea" else len(grid["envs"][env_id])
+    return shares * int(grid["trials"])
+
+
+def project(grid: dict, per_run: dict[tuple[str, str], float], workers: int) -> dict:
+    """Core-hours and wall hours per table, from seconds per run of each (env, method)."""
+    tables = {}
+    for table in grid["tables"]:
+        core = longest = 0.0
+        for env_id in grid["envs"]:
+            for method in table["methods"]:
+                seconds = per_run.get((env_id, method))
+                if seconds is None:
+                    continue
+                core += seconds * cells_of(grid, method, env_id)
+                longest = max(longest, seconds)
+        wall = max(core / workers, longest)
+        tables[table["name"]] = {"core_hours": round(core / 3600, 2),
+                                 "wall_hours": round(wall / 3600, 2)}
+    return tables
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="CartPole-v0 only, tiny runs")
+    parser.add_argument("--runs", nargs="*", default=[],
+                        help="folders of finished full-budget runs whose wall times to use")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--envs", nargs="*", default=None)
+    parser.add_argument("--methods", nargs="*", default=None)
+    args = parser.parse_args(argv)
+    grid = load_grid()
+    budget = int(grid["budget"])
+    envs = args.envs or (["CartPole-v0"] if args.quick else list(grid["envs"]))
+    methods = args.methods or list(grid["methods"])
+    measured = finished_costs(args.runs, budget) if args.runs else {}
+    per_run, rows = {}, []
+    for env_id in envs:
+        for method in methods:
+            full, quick = BUDGETS[FAMILY[method]]
+            run = timed_run(env_id, method, quick if args.quick else full, SHARE, args.quick)
+            extrapolated = run["s_per_episode"] * budget
+            done = measured.get((env_id, method), [])
+            seconds = sum(done) / len(done) if done else extrapolated
+            per_run[(env_id, method)] = seconds
+            row = {"env": env_id, "method": method, "timed_episodes": run["episodes"],
+                   "timed_seconds": run["seconds"],
+                   "extrapolated_run_s": round(extrapolated, 1),
+                   "finished_runs": len(done),
+                   "run_s": round(seconds, 1),
+                   "source": "finished runs" if done else "extrapolated",
+                   "core_hours": round(seconds * cells_of(grid, method, env_id) / 3600, 2)}
+            rows.append(row)
+            print(f"{env_id:15s} {method:5s} {row['timed_episodes']:6d} episodes in "
+                  f"{row['timed_seconds']:7.1f} s -> {row['run_s']:9.1f} s a run "
+                  f"({row['source']}), {row['core_hours']:7.2f} core-h for its cells",
+                  flush=True)
+    tables = project(grid, per_run, args.workers)
+    for name, t in tables.items():
+        print(f"{name}: {t['core_hours']} core-hours, {t['wall_hours']} h on {args.workers} "
+              f"workers (target {TARGET_HOURS[name]} h)")
+    result = {
+        "benchmark": "protocol", "quick": args.quick, "workers": args.workers,
+        "budget": budget, "trials": grid["trials"], "cells": rows, "tables": tables,
+        "targets_hours": TARGET_HOURS,
+        "met": {name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
+    }
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

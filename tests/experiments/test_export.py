@@ -1,0 +1,54 @@
+"""Compact exports of finished runs (evorl_deap/experiments/export.py)."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.export import COMPACT_FILES, export_runs
+from evorl_deap.experiments.report import write_report
+from evorl_deap.experiments.runner import run_one
+
+from .conftest import tiny
+
+
+def test_export_keeps_what_a_report_needs_and_no_checkpoint_or_learned_state(
+        two_cell_runs, tmp_path):
+    dest = tmp_path / "compact"
+    written = export_runs([two_cell_runs], dest)
+    finished = [f for f in fs.find_runs([two_cell_runs]) if fs.is_finished(f)]
+    assert sorted(p.name for p in written) == sorted(f.name for f in finished)
+    for run in written:
+        names = {p.name for p in run.iterdir()}
+        assert names <= set(COMPACT_FILES)
+        assert {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_JSONL} <= names
+        assert fs.CHECKPOINT not in names and fs.LEARNED not in names
+    full = write_report([two_cell_runs], tmp_path / "full")
+    compact = write_report([dest], tmp_path / "from_compact")
+    assert set(compact) == set(full)
+    for name in ("table1.csv", "significance.csv", "tree_CartPole-v0.txt"):
+        assert compact[name].read_text() == full[name].read_text()
+
+
+def test_export_again_writes_nothing_and_leaves_unfinished_runs_out(two_cell_runs, tmp_path):
+    src = tmp_path / "runs"
+    shutil.copytree(two_cell_runs, src)
+    unfinished = src / "CartPole-v0-eq-r00-default-s0"
+    (unfinished / fs.SUMMARY).unlink()
+    dest = tmp_path / "compact"
+    first = export_runs([src], dest)
+    assert unfinished.name not in {p.name for p in first}
+    assert export_runs([src], dest) == []
+    (src / first[0].name / fs.LOGBOOK_CSV).write_text("gen\n0\n")
+    assert export_runs([src], dest) == [dest / first[0].name]
+    assert (dest / first[0].name / fs.LOGBOOK_CSV).read_text() == "gen\n0\n"
+
+
+def test_two_finished_runs_of_one_name_are_refused(tmp_path):
+    config = tiny(method="ea", seed=0)
+    for root in ("a", "b"):
+        run_one(config, tmp_path / root / config.name, progress=False)
+    with pytest.raises(fs.FolderError, match="both named"):
+        export_runs([tmp_path / "a", tmp_path / "b"], tmp_path / "compact")
