@@ -34,6 +34,8 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from evorl_deap.evolution.baselines import rl_only  # noqa: E402
+from evorl_deap.evolution.rl_lockstep import rl_only_lockstep  # noqa: E402
 from evorl_deap.experiments import (  # noqa: E402
     FolderError,
     RunConfig,
@@ -103,6 +105,34 @@ def project(grid: dict, per_run: dict[tuple[str, str], float], workers: int) -> 
     return tables
 
 
+def lockstep_throughput(env_id: str, learner: str, members: int, budget: int, alone: int,
+                        eval_episodes: int = 100) -> dict:
+    """RL-only env steps/s of ``members`` runs in lockstep against runs one at a time.
+
+    The group is a cell's runs (seeds ``0..members-1``, the grid's shares in turn); ``alone``
+    of them also run one after another with ``rl_only`` in the same process. The speed-up is
+    the group's env steps per second (summed over its runs) over the runs' own rate alone:
+    how many times sooner a cell's runs finish in lockstep than one after another.
+    """
+    shares = load_grid()["envs"][env_id]
+    runs = [(shares[i % len(shares)], i) for i in range(members)]
+    t0 = time.perf_counter()
+    group = rl_only_lockstep(env_id, learner, runs, budget, eval_episodes=eval_episodes)
+    t_group = time.perf_counter() - t0
+    group_steps = sum(int(log[-1]["steps"]) for _, log in group)
+    t_alone = alone_steps = 0
+    for share, seed in runs[:alone]:
+        t0 = time.perf_counter()
+        _, log = rl_only(env_id, learner, budget, share, seed, eval_episodes=eval_episodes)
+        t_alone += time.perf_counter() - t0
+        alone_steps += int(log[-1]["steps"])
+    lock_rate, alone_rate = group_steps / t_group, alone_steps / t_alone
+    return {"env": env_id, "learner": learner, "members": members, "budget": budget,
+            "lockstep_steps_per_s": round(lock_rate, 1),
+            "alone_steps_per_s": round(alone_rate, 1),
+            "speedup": round(lock_rate / alone_rate, 2)}
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="CartPole-v0 only, tiny runs")
@@ -139,14 +169,27 @@ def main(argv=None) -> dict:
                   f"({row['source']}), {row['core_hours']:7.2f} core-h for its cells",
                   flush=True)
     tables = project(grid, per_run, args.workers)
+    lock = []
+    for learner in ("q", "dqn", "ppo"):
+        members = 6 if args.quick else 60
+        budget = 20 if args.quick else (40 if learner == "dqn" else 200)
+        row = lockstep_throughput("CartPole-v0", learner, members, budget, alone=2,
+                                  eval_episodes=10 if args.quick else 100)
+        lock.append(row)
+        print(f"RL-only {learner} on CartPole-v0: {members} runs in lockstep "
+              f"{row['lockstep_steps_per_s']:.0f} env steps/s against "
+              f"{row['alone_steps_per_s']:.0f} one at a time: {row['speedup']}x", flush=True)
     for name, t in tables.items():
         print(f"{name}: {t['core_hours']} core-hours, {t['wall_hours']} h on {args.workers} "
               f"workers (target {TARGET_HOURS[name]} h)")
     result = {
         "benchmark": "protocol", "quick": args.quick, "workers": args.workers,
         "budget": budget, "trials": grid["trials"], "cells": rows, "tables": tables,
+        "rl_only_lockstep": lock,
         "targets_hours": TARGET_HOURS,
-        "met": {name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
+        "met": {**{name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
+                "dqn_lockstep_10x": next(r["speedup"] for r in lock
+                                         if r["learner"] == "dqn") >= 10.0},
     }
     print(json.dumps(result))
     return result

@@ -50,6 +50,7 @@ from evorl_deap.evolution import (  # noqa: E402
     mut_learned,
     mutate,
     rl_only,
+    rl_only_lockstep,
     same_agent,
 )
 from evorl_deap.learners import (  # noqa: E402
@@ -104,6 +105,7 @@ __all__ = [
     "plot_rewardless_mask",
     "render",
     "rl_only",
+    "rl_only_lockstep",
     "run_episode",
     "save_state",
     "train",

@@ -14,6 +14,7 @@ from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, eva
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, WorkerError, make_map
+from evorl_deap.evolution.rl_lockstep import rl_only_lockstep
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 from evorl_deap.evolution.toolbox import (
@@ -64,5 +65,6 @@ __all__ = [
     "mut_learned",
     "mutate",
     "rl_only",
+    "rl_only_lockstep",
     "save_checkpoint",
 ]

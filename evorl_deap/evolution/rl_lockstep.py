@@ -1,0 +1,295 @@
+"""RL-only runs in lockstep: many trials and rewardless shares of one env and learner at once.
+
+:func:`~evorl_deap.evolution.baselines.rl_only` trains one learner on one environment. The
+paper's grid runs it 10 trials x every rewardless share per env and learner, and each run
+steps one environment at a time. :func:`rl_only_lockstep` runs such a group as one stacked
+learner (a member per run) on the env's row physics (a row per run), and scores every member
+at each evaluation point in one batched maturity (``members x eval_episodes`` rows).
+
+The one idea: each run keeps its own random streams, the ones ``rl_only`` uses with the same
+seed: its environment stream (the row's generator, seeded as ``rl_only``'s first reset and
+continued from episode to episode), its learner's exploration draws (the stacked member
+seeded as ``rl_only``'s learner), its rewardless mask (``mask_seed`` = the run's seed) and its
+evaluation seeds. So a run's logbook and learned state do not depend on the other members:
+for tabular Q they are *identical* to ``rl_only``'s, for DQN and PPO equal to float rounding
+(the stacked networks compute the same arithmetic in other groupings).
+
+Every step of RL-only is the learner's (there is no instinct), so each transition spans one
+env step: the state where the learner acted, its action, the reward (0 in a rewardless
+state, and then without feedback), the next state and ``gamma``. A run trains in blocks of
+``eval_every`` episodes; the rows of members whose block is done leave the lockstep until
+every member's block is done, then all are evaluated together.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from deap import tools
+
+from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset, parse_bt
+from evorl_deap.envs import BATCHED_ENV_IDS, env_spec, gym_kwargs_for, make_env, row_physics
+from evorl_deap.evolution.batched_rollouts import maturity_loop
+from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from evorl_deap.evolution.seeding import derive_seed
+from evorl_deap.evolution.toolbox import resolve_learner
+from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
+from evorl_deap.learners.batched_nets import StackedDQN
+from evorl_deap.learners.batched_ppo import StackedPPO
+from evorl_deap.learners.batched_q import StackedQ
+
+__all__ = ["LOCKSTEP_LEARNERS", "rl_only_lockstep"]
+
+#: The learner configs that run in lockstep (those with a stacked form).
+LOCKSTEP_LEARNERS = (QLearner, DQNLearner, PPOLearner)
+LOGBOOK_HEADER = ["gen", "nevals", "episodes", "steps", "eval_steps", "fitness", "instinct",
+                  "size"]
+
+
+def _check(runs, budget, eval_every, checkpoint_every) -> list[tuple[float, int]]:
+    if int(budget) != budget or budget < 1:
+        raise ValueError(f"budget must be an integer >= 1; got {budget!r}")
+    if int(eval_every) != eval_every or eval_every < 1:
+        raise ValueError(f"eval_every must be an integer >= 1; got {eval_every!r}")
+    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
+    out = []
+    for run in runs:
+        try:
+            share, seed = run
+        except (TypeError, ValueError):
+            raise ValueError(f"runs must be (rewardless, seed) pairs; got {run!r}") from None
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"rewardless must be in [0, 1]; got {share!r} in {run!r}")
+        if isinstance(seed, bool) or int(seed) != seed:
+            raise ValueError(f"seed must be an integer; got {seed!r} in {run!r}")
+        out.append((float(share), int(seed)))
+    if not out:
+        raise ValueError("runs must hold at least one (rewardless, seed) pair")
+    if len(set(out)) != len(out):
+        raise ValueError(f"runs must be distinct; got {runs!r}")
+    return out
+
+
+class _Group:
+    """The live state of a group: stacked learner, row streams, masks, logbooks, counters."""
+
+    def __init__(self, env_id, config, runs, bins, ranges, env_kwargs) -> None:
+        envs = [make_env(env_id, share, seed=derive_seed(seed, 0), mask_seed=seed, bins=bins,
+                         ranges=ranges, **env_kwargs) for share, seed in runs]
+        try:
+            first = envs[0]
+            self.binning = first.binning
+            self.masks = np.stack([np.asarray(e.mask, dtype=bool) for e in envs])
+            seeds = [derive_seed(seed, 1) for _, seed in runs]
+            states = [None] * len(runs)
+            if isinstance(config, QLearner):
+                self.stacked = StackedQ.build(config, first.observation_space,
+                                              first.action_space, states, seeds,
+                                              binning=first.binning, env_id=env_id)
+            elif isinstance(config, PPOLearner):
+                self.stacked = StackedPPO.build(config, first.observation_space,
+                                                first.action_space, states, seeds)
+            else:
+                self.stacked = StackedDQN.build(config, first.observation_space,
+                                                first.action_space, states, seeds)
+        finally:
+            for e in envs:
+                e.close()
+        self.rngs = [np.random.default_rng(derive_seed(seed, 2)) for _, seed in runs]
+        self.logbooks = []
+        for _ in runs:
+            logbook = tools.Logbook()
+            logbook.header = list(LOGBOOK_HEADER)
+            self.logbooks.append(logbook)
+        n = len(runs)
+        self.episodes = np.zeros(n, dtype=np.int64)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.eval_steps = np.zeros(n, dtype=np.int64)
+        self.point = 0
+        self.active = np.ones(n, dtype=bool)
+
+    def keys(self, obs: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """What the stacked learner's ``act`` and ``observe`` take: cells or observations."""
+        if not isinstance(self.stacked, StackedQ):
+            return obs
+        if self.stacked.binning == self.binning:
+            return cells
+        return self.stacked.binning.index_batch(obs)
+
+
+def _train_block(group: _Group, physics, max_steps: int, members: np.ndarray,
+                 episodes: np.ndarray) -> None:
+    """``episodes[i]`` training episodes of ``members[i]``, one row per member, in lockstep."""
+    stacked, gamma = group.stacked, group.stacked.gamma
+    index = group.binning.index_batch
+    own = members.copy()
+    left = episodes.copy()
+    cols, obs = physics.reset([group.rngs[m] for m in own.tolist()])
+    keys = group.keys(obs, index(obs))
+    ep_t = np.zeros(own.size, dtype=np.int64)
+    pending = np.zeros(own.size, dtype=bool)
+    p_key, p_act = np.zeros_like(keys), np.zeros(own.size, dtype=np.int64)
+    reward_in, feedback = np.zeros(own.size), np.ones(own.size, dtype=bool)
+    not_terminal = np.zeros(own.size, dtype=bool)
+    discount = np.full(own.size, gamma)
+    while own.size:
+        ps = np.flatnonzero(pending)
+        if ps.size:
+            stacked.observe(own[ps], p_key[ps], p_act[ps], reward_in[ps], keys[ps],
+                            discount[ps], not_terminal[ps], feedback[ps])
+        actions = stacked.act(own, keys, explore=True)
+        pending[:] = True
+        p_key, p_act = keys, actions
+        cols, terminated, obs, reward = physics.step(cols, actions)
+        ep_t += 1
+        cells = index(obs)
+        rewardless = group.masks[own, cells]
+        reward_in = np.where(rewardless, 0.0, reward)
+        feedback = ~rewardless
+        keys = group.keys(obs, cells)
+        group.steps[own] += 1
+        done = np.flatnonzero(terminated | (ep_t >= max_steps))
+        if done.size == 0:
+            continue
+        stacked.observe(own[done], p_key[done], p_act[done], reward_in[done], keys[done],
+                        discount[done], terminated[done], feedback[done])
+        stacked.end_episode(own[done])
+        group.episodes[own[done]] += 1
+        pending[done] = False
+        left[done] -= 1
+        again = done[left[done] > 0]
+        if again.size:
+            new_cols, new_obs = physics.reset([group.rngs[m] for m in own[again].tolist()])
+            cols[:, again] = new_cols
+            obs[again] = new_obs
+            keys[again] = group.keys(new_obs, index(new_obs))
+            ep_t[again] = 0
+        keep = left > 0
+        if not keep.all():
+            own, left, cols, obs, keys = own[keep], left[keep], cols[:, keep], obs[keep], keys[keep]
+            ep_t, pending = ep_t[keep], pending[keep]
+            p_key, p_act, reward_in = p_key[keep], p_act[keep], reward_in[keep]
+            feedback, not_terminal, discount = feedback[keep], not_terminal[keep], discount[keep]
+
+
+def _evaluate(group: _Group, physics, max_steps: int, silent, runs, members: np.ndarray,
+              eval_episodes: int) -> None:
+    """Every member in ``members`` greedily on the true reward; one logbook row each."""
+    pinst = PopulationInstinct([silent] * members.size)
+    everyone = members.size == len(runs)
+    stacked = group.stacked if everyone else _Subset(group.stacked, members)
+    seeds = [derive_seed(runs[m][1], 3, group.point) for m in members.tolist()]
+    returns, steps, _ = maturity_loop(physics, max_steps, pinst, stacked, None, seeds,
+                                      eval_episodes, 0)
+    for i, m in enumerate(members.tolist()):
+        group.eval_steps[m] += int(steps[i])
+        mean = float(returns[i].mean())
+        group.logbooks[m].record(
+            gen=group.point, nevals=1, episodes=int(group.episodes[m]),
+            steps=int(group.steps[m]), eval_steps=int(group.eval_steps[m]),
+            fitness={"avg": mean, "std": 0.0, "min": mean, "max": mean},
+            instinct={"avg": 0.0, "min": 0.0, "max": 0.0},
+            size={"avg": 0.0, "max": 0.0},
+        )
+
+
+class _Subset:
+    """Greedy actions of some of a stack's members: maturity row group ``i`` is member
+    ``members[i]``."""
+
+    def __init__(self, stacked, members: np.ndarray) -> None:
+        self.stacked, self.members = stacked, members
+        self.index = stacked.binning.index_batch if isinstance(stacked, StackedQ) else None
+
+    def act(self, rows: np.ndarray, obs: np.ndarray, explore: bool = False) -> np.ndarray:
+        keys = obs if self.index is None else self.index(obs)
+        return self.stacked.act(self.members[rows], keys, explore=False)
+
+
+def _silent_instinct(env_id: str, env_kwargs: dict):
+    """The compiled tree ``learn``: silent everywhere, so the learner decides every step."""
+    env = make_env(env_id, 0.0, **env_kwargs)
+    try:
+        pset = make_pset(env, env_id=env_id)
+    finally:
+        env.close()
+    return compile_bt(parse_bt("learn", pset), pset)
+
+
+def rl_only_lockstep(
+    env_id: str,
+    learner="q",
+    runs: Sequence[tuple[float, int]] = ((0.0, 0),),
+    budget: int = 60_000,
+    *,
+    eval_every: int = 10,
+    eval_episodes: int = 100,
+    exploration: str | None = None,
+    bins=None,
+    ranges=None,
+    learner_kwargs: dict | None = None,
+    stop_when_solved: bool = False,
+    checkpoint=None,
+    checkpoint_every: int = 1,
+    resume: bool = False,
+    trust_checkpoint: bool = False,
+    on_eval: Callable | None = None,
+) -> list[tuple[dict, tools.Logbook]]:
+    """Train one learner per ``(rewardless, seed)`` of ``runs`` for ``budget`` episodes, all at
+    once; each as :func:`~evorl_deap.evolution.baselines.rl_only` with the same arguments
+    would (see the module docstring).
+
+    :param runs: ``(rewardless share, seed)`` pairs, distinct.
+    :param checkpoint: one file for the whole group, written atomically after every
+        ``checkpoint_every``-th evaluation point and at the end (``None``: none).
+    :param resume: continue from ``checkpoint`` if it exists (same settings required).
+    :param on_eval: called as ``on_eval(index, point, logbook)`` for each member evaluated.
+    :returns: one ``(learned_state, logbook)`` per run, in order.
+    :raises ValueError: for an env without row physics, a learner without a stacked form, or
+        bad arguments.
+    """
+    runs = _check(runs, budget, eval_every, checkpoint_every)
+    if env_id not in BATCHED_ENV_IDS:
+        raise ValueError(f"env_id must be one of {BATCHED_ENV_IDS} to run in lockstep; got "
+                         f"{env_id!r} (run rl_only once per seed)")
+    config = resolve_learner(learner, exploration, learner_kwargs)
+    if not isinstance(config, LOCKSTEP_LEARNERS):
+        raise ValueError(f"learner must be one of {[c.__name__ for c in LOCKSTEP_LEARNERS]} to "
+                         f"run in lockstep; got {type(config).__name__}")
+    if resume and checkpoint is None:
+        raise ValueError("resume=True needs a checkpoint path")
+    env_kwargs = gym_kwargs_for(env_id, None)
+    digest = fingerprint(("rl_only_lockstep", env_id, config, int(budget), tuple(runs),
+                          int(eval_every), int(eval_episodes), bins, ranges, stop_when_solved))
+    if resume and Path(checkpoint).exists():
+        group = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)["group"]
+    else:
+        group = _Group(env_id, config, runs, bins, ranges, env_kwargs)
+    physics = row_physics(env_id)
+    silent = _silent_instinct(env_id, env_kwargs)
+    max_steps = int(env_spec(env_id).max_episode_steps)
+    threshold = env_spec(env_id).reward_threshold
+    while group.active.any():
+        members = np.flatnonzero(group.active)
+        left = budget - group.episodes[members]
+        _train_block(group, physics, max_steps, members, np.minimum(eval_every, left))
+        ended = members[group.episodes[members] >= budget]
+        if ended.size:
+            group.stacked.finish(ended)
+        _evaluate(group, physics, max_steps, silent, runs, members, eval_episodes)
+        for m in members.tolist():
+            best = group.logbooks[m].chapters["fitness"][-1]["max"]
+            if group.episodes[m] >= budget or (stop_when_solved and threshold is not None
+                                               and best >= threshold):
+                group.active[m] = False
+        group.point += 1
+        if checkpoint is not None and (group.point % checkpoint_every == 0
+                                       or not group.active.any()):
+            save_checkpoint(checkpoint, {"group": group}, digest)
+        if on_eval is not None:
+            for m in members.tolist():
+                on_eval(m, group.point - 1, group.logbooks[m])
+    return [(group.stacked.state(m), group.logbooks[m]) for m in range(len(runs))]
