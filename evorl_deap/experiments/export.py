@@ -12,6 +12,7 @@ goes, and ``evorl-deap report`` regenerates the pages from the copies.
 from __future__ import annotations
 
 import filecmp
+import gzip
 import shutil
 from pathlib import Path
 
@@ -19,14 +20,14 @@ from evorl_deap.experiments import folder as fs
 
 __all__ = ["COMPACT_FILES", "export_runs"]
 
-#: The files of a run folder that an export keeps (those that exist).
-COMPACT_FILES = (fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_JSONL, fs.LOGBOOK_CSV, fs.TREE,
-                 fs.TREE_RENDER)
+#: The files of a run folder that an export copies as they are (those that exist); the
+#: logbook is kept as ``logbook.jsonl.gz`` (``logbook.csv`` holds the same rows).
+COMPACT_FILES = (fs.CONFIG, fs.SUMMARY, fs.TREE, fs.TREE_RENDER)
 
 
 def export_runs(paths: list[str | Path], dest: str | Path) -> list[Path]:
-    """Copy the compact files (:data:`COMPACT_FILES`) of every finished run at or below
-    ``paths`` into ``dest/<run folder name>/``.
+    """Copy the compact files (:data:`COMPACT_FILES` and the gzip-packed logbook) of every
+    finished run at or below ``paths`` into ``dest/<run folder name>/``.
 
     Unfinished runs are left out; a run already exported with the same files is left as it
     is; never a checkpoint or a learned state.
@@ -46,20 +47,33 @@ def export_runs(paths: list[str | Path], dest: str | Path) -> list[Path]:
     written = []
     for name, src in sorted(names.items()):
         target = dest / name
-        changed = False
-        for file in COMPACT_FILES:
-            if not (src / file).exists():
-                continue
-            if (target / file).exists() and filecmp.cmp(src / file, target / file,
-                                                        shallow=False):
-                continue
-            try:
-                target.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(src / file, target / file)
-            except OSError as exc:
-                raise fs.FolderError(f"cannot write {target / file}: "
-                                     f"{exc.strerror or exc}") from None
-            changed = True
+        try:
+            changed = _copy_compact(src, target)
+        except OSError as exc:
+            raise fs.FolderError(f"cannot write {target}: {exc.strerror or exc}") from None
         if changed:
             written.append(target)
     return written
+
+
+def _copy_compact(src: Path, target: Path) -> bool:
+    """Copy one run's compact files; True if anything was written."""
+    changed = False
+    for file in COMPACT_FILES:
+        if not (src / file).exists():
+            continue
+        if (target / file).exists() and filecmp.cmp(src / file, target / file, shallow=False):
+            continue
+        target.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src / file, target / file)
+        changed = True
+    logbook = (src / fs.LOGBOOK_JSONL).read_bytes() if (src / fs.LOGBOOK_JSONL).exists() \
+        else None
+    packed = target / fs.LOGBOOK_JSONL_GZ
+    if logbook is not None and (not packed.exists()
+                                or gzip.decompress(packed.read_bytes()) != logbook):
+        target.mkdir(parents=True, exist_ok=True)
+        # mtime 0: the same logbook packs to the same bytes, so a re-export changes nothing.
+        packed.write_bytes(gzip.compress(logbook, compresslevel=9, mtime=0))
+        changed = True
+    return changed

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import gzip
 import io
 import json
 import math
 import os
 import tempfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +38,7 @@ __all__ = [
     "FolderError",
     "LOGBOOK_CSV",
     "LOGBOOK_JSONL",
+    "LOGBOOK_JSONL_GZ",
     "MANIFEST",
     "SUMMARY",
     "check_output",
@@ -56,6 +59,10 @@ CONFIG = "config.json"
 SUMMARY = "summary.json"
 LOGBOOK_CSV = "logbook.csv"
 LOGBOOK_JSONL = "logbook.jsonl"
+#: The gzip-packed logbook of a compact export (read where ``logbook.jsonl`` is absent).
+LOGBOOK_JSONL_GZ = "logbook.jsonl.gz"
+#: The most a packed logbook may unpack to (a 60,000-episode RL-only run is a few MB).
+MAX_LOGBOOK_BYTES = 256 * 2**20
 CHECKPOINT = "checkpoint.pkl"
 TREE = "best_tree.txt"
 TREE_RENDER = "best_tree_render.txt"
@@ -152,15 +159,32 @@ def write_logbook(folder: str | os.PathLike, logbook) -> None:
                   "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
 
 
-def read_logbook(folder: str | os.PathLike) -> list[dict[str, Any]]:
-    """The rows of ``logbook.jsonl``."""
-    path = Path(folder) / LOGBOOK_JSONL
-    if not path.exists():
-        return []
+def _logbook_text(path: Path) -> str:
+    """The text of ``logbook.jsonl`` or, where only that exists, of ``logbook.jsonl.gz`` (as
+    compact exports keep it), read to at most :data:`MAX_LOGBOOK_BYTES`."""
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FolderError(f"cannot read {path}: {exc}") from None
+        if path.exists():
+            return path.read_text(encoding="utf-8")
+        packed = path.with_name(LOGBOOK_JSONL_GZ)
+        with gzip.open(packed, "rb") as f:
+            data = f.read(MAX_LOGBOOK_BYTES + 1)
+    except (OSError, UnicodeDecodeError, EOFError, zlib.error) as exc:
+        raise FolderError(f"cannot read the logbook of {path.parent}: {exc}") from None
+    if len(data) > MAX_LOGBOOK_BYTES:
+        raise FolderError(f"{packed} unpacks to more than {MAX_LOGBOOK_BYTES} bytes; not a "
+                          f"logbook this library wrote")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FolderError(f"cannot read {packed}: {exc}") from None
+
+
+def read_logbook(folder: str | os.PathLike) -> list[dict[str, Any]]:
+    """The rows of ``logbook.jsonl`` (or of its compact copy ``logbook.jsonl.gz``)."""
+    path = Path(folder) / LOGBOOK_JSONL
+    if not path.exists() and not path.with_name(LOGBOOK_JSONL_GZ).exists():
+        return []
+    lines = _logbook_text(path).splitlines()
     rows = []
     for n, line in enumerate(lines, 1):
         if not line.strip():

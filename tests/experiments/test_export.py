@@ -22,8 +22,9 @@ def test_export_keeps_what_a_report_needs_and_no_checkpoint_or_learned_state(
     assert sorted(p.name for p in written) == sorted(f.name for f in finished)
     for run in written:
         names = {p.name for p in run.iterdir()}
-        assert names <= set(COMPACT_FILES)
-        assert {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_JSONL} <= names
+        assert names <= {*COMPACT_FILES, fs.LOGBOOK_JSONL_GZ}
+        assert {fs.CONFIG, fs.SUMMARY, fs.LOGBOOK_JSONL_GZ} <= names
+        assert fs.read_logbook(run) == fs.read_logbook(two_cell_runs / run.name)
         assert fs.CHECKPOINT not in names and fs.LEARNED not in names
     full = write_report([two_cell_runs], tmp_path / "full")
     compact = write_report([dest], tmp_path / "from_compact")
@@ -41,9 +42,9 @@ def test_export_again_writes_nothing_and_leaves_unfinished_runs_out(two_cell_run
     first = export_runs([src], dest)
     assert unfinished.name not in {p.name for p in first}
     assert export_runs([src], dest) == []
-    (src / first[0].name / fs.LOGBOOK_CSV).write_text("gen\n0\n")
+    (src / first[0].name / fs.TREE).write_text("a0\n")
     assert export_runs([src], dest) == [dest / first[0].name]
-    assert (dest / first[0].name / fs.LOGBOOK_CSV).read_text() == "gen\n0\n"
+    assert (dest / first[0].name / fs.TREE).read_text() == "a0\n"
 
 
 def test_two_finished_runs_of_one_name_are_refused(tmp_path):
@@ -52,3 +53,16 @@ def test_two_finished_runs_of_one_name_are_refused(tmp_path):
         run_one(config, tmp_path / root / config.name, progress=False)
     with pytest.raises(fs.FolderError, match="both named"):
         export_runs([tmp_path / "a", tmp_path / "b"], tmp_path / "compact")
+
+
+def test_a_packed_logbook_that_unpacks_too_far_is_refused(two_cell_runs, tmp_path,
+                                                            monkeypatch):
+    dest = tmp_path / "compact"
+    run = export_runs([two_cell_runs], dest)[0]
+    monkeypatch.setattr(fs, "MAX_LOGBOOK_BYTES", 100)
+    with pytest.raises(fs.FolderError, match="unpacks to more than 100 bytes"):
+        fs.read_logbook(run)
+    (run / fs.LOGBOOK_JSONL_GZ).write_bytes(b"not gzip at all")
+    monkeypatch.setattr(fs, "MAX_LOGBOOK_BYTES", 2**20)
+    with pytest.raises(fs.FolderError, match="cannot read the logbook"):
+        fs.read_logbook(run)
