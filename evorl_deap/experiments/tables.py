@@ -10,14 +10,25 @@ so its runs (share 0) fill every row. The paper claims significance without a te
 Evo-RL cell is compared with its RL-only and its EA-only cell by a two-sided Mann-Whitney U
 test over the trials' re-scored values (``scipy.stats.mannwhitneyu``; no normality assumed):
 the best of 30 noisy scores is biased upward against RL-only's single policy, a re-scored
-agent is not.
+agent is not. The effect size beside each p-value is the rank-biserial correlation
+``r = 2 U / (n_a n_b) - 1`` (from -1: every trial of B above every trial of A, to +1: the
+reverse; 0: no tendency), which says how large a difference is where ``p`` only says how
+surprising.
+
+Beside each cell stands the paper's (``paper_tables.json``, transcribed from its Tables 1-2:
+mean ± SEM over its 10 trials, ``@ N`` and solved or not), ``n/a`` where the paper has no
+such cell (its Table 1 has no MountainCar-v0 rows, its EA-only no 40-50% rows), and each cell
+says over how many trials it pools (``n = 3``), so a cell of an unfinished grid reads as one.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import math
+from functools import cache
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +37,8 @@ from scipy import stats
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
 
-__all__ = ["LEGEND", "format_cell", "format_rescored", "row_keys", "significance",
-           "table_rows", "write_tables"]
+__all__ = ["LEGEND", "format_cell", "format_paper", "format_rescored", "paper_cell",
+           "rank_biserial", "row_keys", "significance", "table_rows", "write_tables"]
 
 #: The line under every table that says what its numbers are.
 LEGEND = (
@@ -38,6 +49,38 @@ LEGEND = (
     "`re-scored n/a`: run folders from before re-scoring; `*`: some trials lack it and their "
     "last-generation value stands in."
 )
+
+@cache
+def _paper_tables() -> dict[str, Any]:
+    text = resources.files("evorl_deap.experiments").joinpath("paper_tables.json").read_text()
+    return json.loads(text)
+
+
+def paper_cell(env_id: str, method: str, rewardless: float) -> dict[str, Any] | None:
+    """The paper's cell (``mean``, ``sem``, ``solved``, ``solved_at``), or ``None`` where the
+    paper has none."""
+    for table in _paper_tables().values():
+        cells = table.get(env_id, {}).get(method)
+        if cells is not None:
+            return cells.get(f"{rewardless:.1f}")
+    return None
+
+
+def format_paper(cell: dict[str, Any] | None) -> str:
+    """The paper's cell in :func:`format_cell`'s words, or ``n/a``."""
+    if cell is None:
+        return "n/a"
+    if cell["solved"]:
+        at = cell["solved_at"]
+        where = f" @ {at:,}" if at is not None else ""
+        return f"**{cell['mean']:.1f}** ± {cell['sem']:.1f}{where} ✓"
+    return f"{cell['mean']:.1f} ± {cell['sem']:.1f} ✗"
+
+
+def rank_biserial(u: float, n_a: int, n_b: int) -> float:
+    """The rank-biserial correlation of a Mann-Whitney ``U`` (sample A's statistic)."""
+    return 2.0 * u / (n_a * n_b) - 1.0
+
 
 #: Evo-RL method -> its RL-only counterpart.
 COUNTERPART = {evo: learner for evo, learner in EVO_METHODS.items()}
@@ -111,6 +154,7 @@ def table_rows(cells: dict[tuple, Cell], methods: list[str]) -> list[dict[str, A
                 "rescored_missing": cell.rescored_missing if cell else None,
                 "cell": format_cell(cell),
                 "rescored_cell": format_rescored(cell),
+                "paper_cell": format_paper(paper_cell(env_id, method, share)),
             })
     return rows
 
@@ -120,11 +164,12 @@ def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
         return None
     out: dict[str, Any] = {"values": _values_label(a, b), "mean_a": round(a.rescored_mean, 4),
                            "mean_b": round(b.rescored_mean, 4), "n_a": a.n, "n_b": b.n,
-                           "u": None, "p": None, "significant": None}
+                           "u": None, "p": None, "effect_r": None, "significant": None}
     if a.n >= 2 and b.n >= 2:
         res = stats.mannwhitneyu(a.rescored, b.rescored, alternative="two-sided")
         p = float(res.pvalue)
-        out.update(u=float(res.statistic), p=None if math.isnan(p) else round(p, 6))
+        out.update(u=float(res.statistic), p=None if math.isnan(p) else round(p, 6),
+                   effect_r=round(rank_biserial(float(res.statistic), a.n, b.n), 4))
         out["significant"] = out["p"] is not None and out["p"] < 0.05
     return out
 
@@ -155,12 +200,17 @@ def _csv(rows: list[dict[str, Any]]) -> str:
 
 def _display(rows: list[dict[str, Any]], methods: list[str]) -> list[list[str]]:
     """The table as people read it: a header, then one line per (preset, env, share)."""
-    grid = [["Preset", "Environment", "Rewardless"] + [METHOD_LABELS[m] for m in methods]]
+    heads = [h for m in methods for h in (METHOD_LABELS[m], f"{METHOD_LABELS[m]} (paper)")]
+    grid = [["Preset", "Environment", "Rewardless"] + heads]
     for i in range(0, len(rows), len(methods)):
         group = rows[i:i + len(methods)]
         first = group[0]
-        grid.append([first["preset"], first["env_id"], f"{first['rewardless']:.0%}"]
-                    + [f"{r['cell']} (re-scored {r['rescored_cell']})" for r in group])
+        cells = []
+        for r in group:
+            ours = "not run" if r["n"] == 0 else \
+                f"{r['cell']} (re-scored {r['rescored_cell']}; n = {r['n']})"
+            cells += [ours, r["paper_cell"]]
+        grid.append([first["preset"], first["env_id"], f"{first['rewardless']:.0%}"] + cells)
     return grid
 
 
@@ -213,12 +263,14 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
             written[name] = out / name
     sig = significance(cells)
     display = [["Preset", "Environment", "Rewardless", "Comparison", "Values", "Mean A",
-                "Mean B", "p"]]
+                "Mean B", "n A / n B", "p", "Effect r"]]
     for r in sig:
         a, b = r["comparison"].split(" vs ")
+        effect = "n/a" if r["effect_r"] is None else f"{r['effect_r']:+.2f}"
         display.append([r["preset"], r["env_id"], f"{r['rewardless']:.0%}",
                         f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}", r["values"],
-                        f"{r['mean_a']:.1f}", f"{r['mean_b']:.1f}", _p_text(r)])
+                        f"{r['mean_a']:.1f}", f"{r['mean_b']:.1f}", f"{r['n_a']} / {r['n_b']}",
+                        _p_text(r), effect])
     title = "Significance (two-sided Mann-Whitney U over trials' re-scored final values)"
     files = {"significance.md": _markdown(title, display), "significance.csv": _csv(sig),
              "significance_display.csv": _display_csv(display)}

@@ -15,7 +15,13 @@ from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.report import write_report
 from evorl_deap.experiments.results import load_runs, pool, sem
 from evorl_deap.experiments.runner import run_one
-from evorl_deap.experiments.tables import format_cell, format_rescored
+from evorl_deap.experiments.tables import (
+    format_cell,
+    format_paper,
+    format_rescored,
+    paper_cell,
+    rank_biserial,
+)
 
 from .conftest import tiny
 
@@ -71,14 +77,19 @@ def test_table_cells_hold_mean_sem_and_solved(report, two_cell_runs):
         assert row["rescored_cell"] == (f"{np.mean(rescored):.1f} ± "
                                         f"{np.std(rescored, ddof=1) / math.sqrt(2):.1f}")
     md = (out / "table1.md").read_text()
-    assert "| EA-only | Q-learning | eQ-learning |" in md
+    assert "| EA-only | EA-only (paper) | Q-learning | Q-learning (paper) | eQ-learning | " \
+        "eQ-learning (paper) |" in md
     assert md.count("| default | CartPole-v0 |") == 2
     with open(out / "table1_display.csv") as f:
         display = list(csv.reader(f))
-    assert display[0] == ["Preset", "Environment", "Rewardless", "EA-only", "Q-learning",
-                          "eQ-learning"]
+    assert display[0] == ["Preset", "Environment", "Rewardless", "EA-only", "EA-only (paper)",
+                          "Q-learning", "Q-learning (paper)", "eQ-learning",
+                          "eQ-learning (paper)"]
     assert display[2][:3] == ["default", "CartPole-v0", "30%"]
-    assert display[2][3:] == [f"{r['cell']} (re-scored {r['rescored_cell']})" for r in rows[3:]]
+    assert display[2][3::2] == [f"{r['cell']} (re-scored {r['rescored_cell']}; n = 2)"
+                                for r in rows[3:]]
+    # The paper's CartPole-v0 30% cells: EA-only 155.1 ± 17.0, Q 63.9 ± 21.0, eQ 196.2 ± 0.4.
+    assert display[2][4::2] == ["155.1 ± 17.0 ✗", "63.9 ± 21.0 ✗", "**196.2** ± 0.4 @ 31,200 ✓"]
     assert "in brackets the re-scored value" in md
     for line in display[1:]:
         assert "| " + " | ".join(line) + " |" in md
@@ -97,7 +108,26 @@ def test_significance_is_mann_whitney(report, two_cell_runs):
     assert math.isclose(float(row["p"]), expected, abs_tol=1e-6)
     assert row["values"] == "re-scored"
     assert math.isclose(float(row["mean_a"]), np.mean(a), abs_tol=1e-4)
+    u = stats.mannwhitneyu(a, b, alternative="two-sided").statistic
+    assert math.isclose(float(row["effect_r"]), 2 * u / (len(a) * len(b)) - 1, abs_tol=1e-4)
     assert "re-scored final values" in (out / "significance.md").read_text()
+
+
+def test_rank_biserial_spans_minus_one_to_one():
+    a, b = [1.0, 2.0, 3.0], [4.0, 5.0]
+    lo = stats.mannwhitneyu(a, b, alternative="two-sided").statistic
+    hi = stats.mannwhitneyu(b, a, alternative="two-sided").statistic
+    assert rank_biserial(lo, 3, 2) == -1.0 and rank_biserial(hi, 2, 3) == 1.0
+    assert rank_biserial(3.0, 2, 3) == 0.0
+
+
+def test_paper_cells_are_the_papers_tables():
+    assert format_paper(paper_cell("CartPole-v0", "q", 0.0)) == "**195.3** ± 0.1 @ 910 ✓"
+    assert format_paper(paper_cell("Acrobot-v1", "eq", 0.5)) == "**-99.6** ± 2.4 @ 56,700 ✓"
+    assert format_paper(paper_cell("MountainCar-v0", "edqn", 0.3)) == "-110.0 ± 1.6 ✗"
+    assert paper_cell("CartPole-v0", "ea", 0.5) is None  # the paper's N.A.
+    assert paper_cell("MountainCar-v0", "eq", 0.0) is None  # Table 1 has no MountainCar
+    assert format_paper(None) == "n/a"
 
 
 def test_solved_cell_format(two_cell_runs):
@@ -153,7 +183,7 @@ def test_old_run_folders_report_with_the_last_generation_labelled(two_cell_runs,
     assert math.isclose(float(row["p"]),
                         stats.mannwhitneyu(a, b, alternative="two-sided").pvalue, abs_tol=1e-6)
     md = (tmp_path / "report" / "table1.md").read_text()
-    assert md.count("(re-scored n/a)") == 6
+    assert md.count("(re-scored n/a; n = 2)") == 6
     text = (tmp_path / "report" / "report.md").read_text()
     assert "10 of 10 runs predate re-scoring" in text
 
