@@ -6,6 +6,11 @@ node lists; every refactoring of :mod:`evorl_deap.bt` must leave these outcomes 
 trees from ``gen_bt`` for seeds 0-19, both faces' decisions on a fixed batch of observations,
 a chain of ``mut_bt`` calls and one ``cx_bt`` per seed.
 
+The ``runs`` are tiny seeded evolutions through the whole evaluation (both the batched and the
+per-individual face): eQ and EA-only on the paper's three envs and FrozenLake, pinned exactly,
+and DQN and PPO on CartPole, pinned to a relative tolerance of ``NET_RTOL`` (their gradient
+steps may differ in float rounding between batched and per-sample network code).
+
 Regenerate (only for a change that is meant to alter results) with
 ``python -m tests.bt.test_pinned`` from the repository root, and say why in the commit.
 """
@@ -27,6 +32,9 @@ from evorl_deap.evolution import evolve, make_toolbox
 
 PINNED = Path(__file__).with_name("pinned_nodes.json")
 ENV_IDS = ("CartPole-v0", "Acrobot-v1", "FrozenLake-v1")
+RUN_ENV_IDS = ("CartPole-v0", "Acrobot-v1", "MountainCar-v0", "FrozenLake-v1")
+#: Relative tolerance of the pinned DQN and PPO runs (eQ and EA-only runs are exact).
+NET_RTOL = 1e-6
 SEEDS = range(20)
 HEIGHTS = ((1, 4), (2, 7))
 N_OBS = 24
@@ -102,8 +110,10 @@ def plain(value):
     return value
 
 
-RUNS = [(env_id, learner, batched) for env_id in ENV_IDS for learner in (None, "q")
+RUNS = [(env_id, learner, batched) for env_id in RUN_ENV_IDS for learner in (None, "q")
         for batched in (True, False)]
+NET_RUNS = [("CartPole-v0", learner, batched) for learner in ("dqn", "ppo")
+            for batched in (True, False)]
 
 
 def record_run(env_id: str, learner: str | None, batched: bool) -> dict:
@@ -127,7 +137,7 @@ def run_name(env_id: str, learner: str | None, batched: bool) -> str:
 
 def record() -> dict:
     out = {name: record_case(pset) for name, pset in cases().items()}
-    out["runs"] = {run_name(*run): record_run(*run) for run in RUNS}
+    out["runs"] = {run_name(*run): record_run(*run) for run in RUNS + NET_RUNS}
     return out
 
 
@@ -165,6 +175,27 @@ def test_outcomes_equal_the_pinned_ones(pinned, name):
 @pytest.mark.parametrize("run", RUNS, ids=[run_name(*r) for r in RUNS])
 def test_runs_equal_the_pinned_ones(pinned, run):
     assert record_run(*run) == pinned["runs"][run_name(*run)]
+
+
+def close(got, want, rtol: float, where: str = "") -> None:
+    """``got == want`` with floats compared to relative tolerance ``rtol``."""
+    if isinstance(want, dict):
+        assert sorted(got) == sorted(want), where
+        for k in want:
+            close(got[k], want[k], rtol, f"{where}.{k}")
+    elif isinstance(want, list):
+        assert len(got) == len(want), where
+        for k, (g, w) in enumerate(zip(got, want)):
+            close(g, w, rtol, f"{where}[{k}]")
+    elif isinstance(want, float) and not isinstance(want, bool):
+        assert got == pytest.approx(want, rel=rtol, nan_ok=True), where
+    else:
+        assert got == want, where
+
+
+@pytest.mark.parametrize("run", NET_RUNS, ids=[run_name(*r) for r in NET_RUNS])
+def test_network_runs_equal_the_pinned_ones_to_a_tolerance(pinned, run):
+    close(record_run(*run), pinned["runs"][run_name(*run)], NET_RTOL, run_name(*run))
 
 
 def test_pinned_cases_cover_every_node_type(pinned):
