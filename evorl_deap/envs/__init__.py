@@ -1,4 +1,5 @@
-"""Environments with rewardless states, binning, and batched classic-control dynamics."""
+"""Environments with rewardless states, binning, batched classic-control dynamics, and rows
+(:class:`RowPhysics`, :class:`GymRows`) that the evaluation's lockstep loops step."""
 
 from evorl_deap.envs.acrobot import AcrobotPhysics, AcrobotVectorEnv
 from evorl_deap.envs.binning import (
@@ -21,6 +22,7 @@ from evorl_deap.envs.factory import (
     make_vec_env,
     row_physics,
 )
+from evorl_deap.envs.gym_rows import GymRows, gym_rows
 from evorl_deap.envs.mountaincar import MountainCarPhysics, MountainCarVectorEnv
 from evorl_deap.envs.plot import plot_rewardless_mask
 from evorl_deap.envs.rewardless import (
@@ -44,6 +46,7 @@ __all__ = [
     "DEFAULT_BINS",
     "DEFAULT_MAX_EPISODE_STEPS",
     "DEFAULT_RANGES",
+    "GymRows",
     "MAX_DEFAULT_CELLS",
     "MountainCarPhysics",
     "MountainCarVectorEnv",
@@ -56,6 +59,7 @@ __all__ = [
     "default_ranges",
     "env_spec",
     "gym_kwargs_for",
+    "gym_rows",
     "make_binning",
     "make_env",
     "make_mask",

@@ -1,9 +1,11 @@
-"""One individual's life: infancy (learning where the instinct is silent), then maturity.
+"""The fitness function of Evo-RL: one individual's life, as a population of one.
 
-``evaluate`` is the fitness function of Evo-RL. It compiles the individual's behaviour tree into
-an instinct, builds its learner from the inherited state (or fresh), trains the learner for
-``infancy_episodes`` on the rewardless environment, then scores the greedy agent on the true
-reward over ``eval_episodes`` episodes run side by side in one batched environment.
+``evaluate`` compiles the individual's behaviour tree into an instinct, builds its learner
+from the inherited state (or fresh), trains the learner for ``infancy_episodes`` on the
+rewardless environment, then scores the greedy agent on the true reward over
+``eval_episodes`` episodes run side by side. It is :func:`~evorl_deap.evolution.life.lives`
+of a batch of one: the same loop, and the same numbers, as the population-batched
+evaluation (:func:`~evorl_deap.evolution.batched.evaluate_population`).
 
 DEAP's ``toolbox.map`` returns only what the evaluation returns, so the learned state and the
 statistics are also part of an :class:`EvaluationResult` that the loop carries back
@@ -12,24 +14,15 @@ statistics are also part of an :class:`EvaluationResult` that the loop carries b
 
 from __future__ import annotations
 
-import math
 import random
-from dataclasses import dataclass
-from typing import Any
 
-import gymnasium as gym
-import numpy as np
 from deap import gp
 
-from evorl_deap.bt import compile_bt
-from evorl_deap.envs import env_spec, make_env, make_vec_env
 from evorl_deap.evolution.carry import FitnessValues
-from evorl_deap.evolution.seeding import derive_seed
-from evorl_deap.learners import train
+from evorl_deap.evolution.life import EvaluationResult, LifeSettings, lives, maturity
 
 __all__ = [
-    "EvaluationError", "EvaluationResult", "Newborn", "evaluate", "evaluate_job", "infancy",
-    "maturity",
+    "EvaluationError", "EvaluationResult", "Newborn", "evaluate", "evaluate_job", "maturity",
 ]
 
 
@@ -48,138 +41,6 @@ class Newborn(gp.PrimitiveTree):
 
 class EvaluationError(RuntimeError):
     """An evaluation failed; the message names the generation, the index and the tree."""
-
-
-@dataclass(frozen=True)
-class EvaluationResult:
-    """What one evaluation sends back across a process boundary."""
-
-    fitness: tuple[float, ...]
-    learned: dict[str, np.ndarray] | None
-    stats: dict[str, Any]
-
-
-class ObservationCheck:
-    """Refuses NaN and infinite observations. Works on one observation or a batch.
-
-    Observations outside a finite observation space's bounds are allowed (LunarLander leaves
-    them legitimately): the rewardless wrappers warn once and clip them for binning only.
-    """
-
-    def __init__(self, space: gym.Space):
-        self.box = isinstance(space, gym.spaces.Box)
-        self.space = space
-
-    def __call__(self, obs, where: str) -> None:
-        if not self.box:
-            return
-        arr = np.asarray(obs)
-        finite = np.isfinite(arr)
-        if not finite.all():
-            bad = arr if arr.ndim == 1 else arr[~finite.all(axis=1)][0]
-            kind = "a NaN" if np.isnan(bad).any() else "an infinite"
-            raise ValueError(
-                f"the environment returned {kind} observation during {where}: {bad.tolist()} "
-                f"(observation space {self.space})"
-            )
-
-
-class CheckedObservations(gym.Wrapper):
-    """Raises a clear ValueError on a NaN or infinite observation during infancy.
-
-    Per step only finiteness is checked (one sum, ~2 us); the full check of
-    :class:`ObservationCheck` runs on the reset observation and in the batched maturity, where
-    it costs little per observation.
-    """
-
-    def __init__(self, env: gym.Env):
-        super().__init__(env)
-        self._check = ObservationCheck(env.observation_space)
-
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self._check(obs, "infancy")
-        return obs, info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if self._check.box and not math.isfinite(float(np.sum(obs))):
-            self._check(obs, "infancy")
-        return obs, reward, terminated, truncated, info
-
-
-def maturity(
-    instinct,
-    learner,
-    env_id: str,
-    episodes: int,
-    seed: int | None,
-    default_action: int = 0,
-    **env_kwargs,
-) -> tuple[np.ndarray, int, int]:
-    """Greedy rollouts of ``episodes`` episodes side by side, on the true reward.
-
-    The instinct decides where it claims the state; the (greedy) learner, or
-    ``default_action`` when there is none, decides elsewhere. Steps after an episode's end
-    (the vector env's autoreset step) are not counted.
-
-    :returns: ``(returns, steps, instinct_steps)``: the per-episode true returns, the env steps
-        taken by live episodes, and how many of those the instinct decided.
-    """
-    venv = make_vec_env(env_id, episodes, rewardless=0.0, seed=seed, **env_kwargs)
-    try:
-        check = ObservationCheck(venv.single_observation_space)
-        obs, _ = venv.reset(seed=seed)
-        alive = np.ones(episodes, dtype=bool)
-        returns = np.zeros(episodes, dtype=np.float64)
-        steps = instinct_steps = 0
-        while alive.any():
-            check(obs[alive], "maturity")
-            actions, claimed = instinct.batch(obs)
-            silent = ~claimed & alive
-            if silent.any():
-                if learner is None:
-                    actions[silent] = default_action
-                else:
-                    actions[silent] = learner.act_batch(obs[silent])
-            actions[~alive] = default_action
-            steps += int(alive.sum())
-            instinct_steps += int((claimed & alive).sum())
-            obs, reward, terminated, truncated, info = venv.step(actions)
-            true_reward = info.get("true_reward", reward) if isinstance(info, dict) else reward
-            returns += np.where(alive, true_reward, 0.0)
-            alive &= ~(np.asarray(terminated) | np.asarray(truncated))
-        return returns, steps, instinct_steps
-    finally:
-        venv.close()
-
-
-def infancy(instinct, learned, learner, env_id: str, episodes: int, *, rewardless: float,
-            infancy_seed: int | None, learner_seed: int | None, mask_seed, bins=None,
-            ranges=None, env_kwargs=None):
-    """Train a learner, fresh or from ``learned``, for ``episodes`` episodes on the rewardless
-    env, acting where the instinct is silent. The env is seeded once, by the first reset, and
-    its stream continues from episode to episode.
-
-    :returns: ``(live learner, list of EpisodeStats)``.
-    """
-    env = make_env(env_id, rewardless, seed=infancy_seed, mask_seed=mask_seed, bins=bins,
-                   ranges=ranges, **(env_kwargs or {}))
-    binning = env.binning
-    env = CheckedObservations(env)
-    try:
-        live = learner.build(env.observation_space, env.action_space, seed=learner_seed,
-                             binning=binning, env_id=env_id)
-        if learned is not None:
-            live.set_state(learned)
-        return live, train(env, live, episodes, instinct, seed=infancy_seed)
-    finally:
-        env.close()
-
-
-def _reward_threshold(env_id: str) -> float | None:
-    threshold = env_spec(env_id).reward_threshold
-    return None if threshold is None else float(threshold)
 
 
 def evaluate(
@@ -224,71 +85,14 @@ def evaluate(
         From a worker process, only a map that carries them back keeps the two
         (:mod:`~evorl_deap.evolution.carry`); any other warns once that they are lost.
     """
+    settings = LifeSettings(learner, rewardless, infancy_episodes, eval_episodes, mask_seed,
+                            bins, ranges, default_action, env_kwargs)
     if seed is None:
         seed = random.getrandbits(63)
-    result = _evaluate(
-        individual, getattr(individual, "learned", None), pset, env_id, learner, rewardless,
-        infancy_episodes, eval_episodes, seed, mask_seed, bins, ranges, default_action,
-        env_kwargs=env_kwargs,
-    )
+    result = lives([individual], [seed], pset=pset, env_id=env_id, settings=settings)[0]
     individual.learned = result.learned
     individual.stats = result.stats
     return FitnessValues(result.fitness)
-
-
-def _evaluate(
-    tree, learned, pset, env_id, learner, rewardless, infancy_episodes, eval_episodes, seed,
-    mask_seed, bins, ranges, default_action, *, env_kwargs=None,
-) -> EvaluationResult:
-    if infancy_episodes < 0 or int(infancy_episodes) != infancy_episodes:
-        raise ValueError(f"infancy_episodes must be an integer >= 0; got {infancy_episodes!r}")
-    if eval_episodes < 1 or int(eval_episodes) != eval_episodes:
-        raise ValueError(f"eval_episodes must be an integer >= 1; got {eval_episodes!r}")
-    if not 0.0 <= rewardless <= 1.0:
-        raise ValueError(f"rewardless must be in [0, 1]; got {rewardless!r}")
-    instinct = compile_bt(tree, pset)
-    if default_action is None:
-        default_action = pset.bt_spec.default_action
-    mask_seed = 0 if mask_seed is None else mask_seed
-    base = 0 if seed is None else seed
-    infancy_seed, learner_seed, maturity_seed = (derive_seed(base, k) for k in range(3))
-    make_kwargs = {"bins": bins, "ranges": ranges}
-
-    live = None
-    infancy_returns: list[float] = []
-    train_steps = 0
-    train_instinct_steps = 0
-    if learner is not None:
-        live, episodes = infancy(instinct, learned, learner, env_id, infancy_episodes,
-                                 rewardless=rewardless, infancy_seed=infancy_seed,
-                                 learner_seed=learner_seed, mask_seed=mask_seed,
-                                 env_kwargs=env_kwargs, **make_kwargs)
-        infancy_returns = [e.true_return for e in episodes]
-        train_steps = sum(e.steps for e in episodes)
-        train_instinct_steps = sum(e.instinct_steps for e in episodes)
-
-    returns, eval_steps, instinct_steps = maturity(
-        instinct, live, env_id, eval_episodes, maturity_seed, default_action,
-        **make_kwargs, **(env_kwargs or {}),
-    )
-    fitness = float(returns.mean())
-    threshold = _reward_threshold(env_id)
-    stats = {
-        "fitness": fitness,
-        "instinct_ratio": instinct_steps / eval_steps if eval_steps else 0.0,
-        "train_episodes": int(infancy_episodes) if learner is not None else 1,
-        "train_steps": int(train_steps),
-        "train_instinct_ratio": train_instinct_steps / train_steps if train_steps else 0.0,
-        "infancy_return": float(np.mean(infancy_returns)) if infancy_returns else float("nan"),
-        "eval_episodes": int(eval_episodes),
-        "eval_steps": int(eval_steps),
-        "solved": bool(threshold is not None and fitness >= threshold),
-        "size": len(tree),
-    }
-    if hasattr(live, "grad_steps"):
-        stats["grad_steps"] = int(live.grad_steps)
-        stats["learner_transitions"] = int(live.transitions)
-    return EvaluationResult((fitness,), None if live is None else live.get_state(), stats)
 
 
 def evaluate_job(evaluate_fn, job) -> EvaluationResult:

@@ -1,37 +1,64 @@
-"""The lockstep loops of the population-batched evaluation: infancy and maturity.
+"""The lockstep loops of an individual's life: every infancy at once, then one maturity.
 
-:func:`infancy_loop` trains every individual of a batch at once: one environment row per
-individual, each row playing its own episodes back to back, its instinct ticked on it, and the
-learners stacked (:class:`~evorl_deap.learners.batched_q.StackedQ` updated with array indexing;
-:class:`~evorl_deap.learners.batched_nets.StackedDQN`: one batched gradient step for every
-member that trains on a lockstep; :class:`~evorl_deap.learners.batched_ppo.StackedPPO`: one
-batched forward for all acting rows, and the members whose rollouts fill on the same lockstep
-update together). Each member's ``finish`` runs when its own infancy ends (PPO trains on what
-remains). An individual whose tree claims every step never asks its learner, so its episodes
-run side by side as rows of their own. :func:`maturity_loop` then runs
-``population x eval_episodes`` greedy rows in one batch. :func:`single_infancy` is the
-per-individual infancy for learners that have no stacked form.
+Both run on a :class:`World`: rows of an environment (a
+:class:`~evorl_deap.envs.RowPhysics` for the envs with numpy dynamics, a
+:class:`~evorl_deap.envs.GymRows` of gymnasium instances for any other), reset from per-row
+random streams and stepped one action per row. A population of one is the per-individual
+evaluation; there is no second loop.
+
+:func:`infancy_loop` trains every individual of a batch at once: one row per individual, each row
+playing its own episodes back to back, its instinct ticked on it, and the learners stacked
+(:class:`~evorl_deap.learners.StackedQ` updated with array indexing;
+:class:`~evorl_deap.learners.StackedDQN`: one batched gradient step for every member that trains on
+a lockstep; :class:`~evorl_deap.learners.StackedPPO`: one batched forward for all acting rows;
+:class:`~evorl_deap.evolution.life.LiveLearners`: a user's own learners, one call per row). The
+semi-MDP transition of :func:`~evorl_deap.learners.run_episode` is accumulated here, once, for every
+row: a pending transition opens where the learner acts, sums ``gamma**k``-discounted rewards (0 in
+rewardless states, which also take its feedback away) and closes at the row's next learner decision
+or at its episode's end. Each member's ``finish`` runs when its own infancy ends (PPO trains on what
+remains). An individual whose tree claims every step never asks its learner, so on row physics
+(whose steps draw no randomness) its episodes run side by side as rows of their own.
+:func:`maturity_loop` then runs ``population x eval_episodes`` greedy rows in one batch.
 
 A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
 number of steps is that of the longest infancy, so narrow batches (a population split over
-workers) gain little from it. Tabular CartPole infancies therefore run as plain-float loops,
-one member after another, on the member's slice of the stack (same arithmetic, same draws;
-:mod:`~evorl_deap.evolution.cartpole_q`).
+workers, a population of one) gain little from it. Tabular CartPole infancies therefore run
+as plain-float loops, one member after another, on the member's slice of the stack (same
+arithmetic, same draws; :mod:`~evorl_deap.evolution.cartpole_q`): the loop's narrow-width
+strategy, not a second life.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from evorl_deap.bt import PopulationInstinct
-from evorl_deap.envs import CartPolePhysics, RowPhysics
+from evorl_deap.envs import Binning, CartPolePhysics, RowPhysics
 from evorl_deap.evolution.cartpole_q import cartpole_q_infancy
-from evorl_deap.evolution.evaluate import infancy
-from evorl_deap.learners.batched_q import StackedQ
+from evorl_deap.learners import StackedQ
 
-__all__ = ["InfancyStats", "infancy_loop", "maturity_loop", "single_infancy"]
+__all__ = ["DefaultAction", "InfancyStats", "StackedGreedy", "TableGreedy", "World",
+           "infancy_loop", "maturity_loop"]
+
+
+@dataclass(frozen=True)
+class World:
+    """An environment as the loops see it."""
+
+    #: The rows: :class:`~evorl_deap.envs.RowPhysics` or :class:`~evorl_deap.envs.GymRows`.
+    rows: Any
+    #: Episodes are truncated after this many steps.
+    max_steps: int
+    #: The env's cells (those of ``mask``); ``None`` when no infancy runs.
+    binning: Binning | None = None
+    #: The rewardless flag of every cell of ``binning``.
+    mask: np.ndarray | None = None
+    #: ``check(obs, where)`` raises on a NaN or infinite observation; ``None``: no check.
+    check: Callable[[np.ndarray, str], None] | None = None
 
 
 class InfancyStats:
@@ -43,66 +70,45 @@ class InfancyStats:
         self.instinct_steps = np.zeros(n, dtype=np.int64)
 
 
-def single_infancy(instinct, learned, learner, env_id, rewardless, mask_seed, bins, ranges,
-                   infancy_seed, learner_seed, episodes, stats: InfancyStats, i: int):
-    """One individual's infancy on its own env; returns the live learner.
+def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
+                 seeds: Sequence[int], episodes: int, stats: InfancyStats) -> None:
+    """All infancies at once, episodes truncated at ``world.max_steps``.
 
-    As in the batched tabular infancy, the env is seeded once (by ``train``'s first reset) and
-    its stream continues across the episodes.
+    ``stacked`` is a :class:`~evorl_deap.learners.StackedQ`,
+    :class:`~evorl_deap.learners.StackedDQN`, :class:`~evorl_deap.learners.StackedPPO` or
+    :class:`~evorl_deap.evolution.life.LiveLearners`; ``key_of(obs, env_cells)`` turns observations
+    into what its ``act`` and ``observe`` take (cells or observations). Member ``i``'s stream is
+    ``default_rng(seeds[i])``. A member's ``finish`` is called after its last episode's
+    ``end_episode``, as ``train`` does (at once for ``episodes == 0``).
     """
-    live, episodes_run = infancy(instinct, learned, learner, env_id, episodes,
-                                 rewardless=rewardless, infancy_seed=infancy_seed,
-                                 learner_seed=learner_seed, mask_seed=mask_seed, bins=bins,
-                                 ranges=ranges)
-    stats.returns[i] = [e.true_return for e in episodes_run]
-    stats.steps[i] = sum(e.steps for e in episodes_run)
-    stats.instinct_steps[i] = sum(e.instinct_steps for e in episodes_run)
-    return live
-
-
-def infancy_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, stacked,
-                 key_of, env_binning, mask: np.ndarray, seeds: Sequence[int], episodes: int,
-                 stats: InfancyStats) -> None:
-    """All infancies at once (the runner's semi-MDP, row by row), episodes truncated at
-    ``max_steps``.
-
-    ``stacked`` is a :class:`~evorl_deap.learners.batched_q.StackedQ`,
-    :class:`~evorl_deap.learners.batched_nets.StackedDQN` or
-    :class:`~evorl_deap.learners.batched_ppo.StackedPPO`; ``key_of(obs, env_cells)`` turns
-    observations into what its ``act`` and ``observe`` take (cells or observations). A
-    member's ``finish`` is called after its last episode's ``end_episode``, as ``train``
-    does.
-
-    A member whose tree claims every step never asks its learner, so its episodes do not
-    depend on each other: they run side by side, their initial states drawn in order from
-    the member's stream. The other members run one row each, in lockstep, each row playing
-    its member's episodes back to back.
-    """
+    if episodes == 0:
+        stacked.finish(np.arange(len(seeds)))
+        return
     rngs = [np.random.default_rng(s) for s in seeds]
-    total = np.flatnonzero(pinst.total)
+    rows = world.rows
+    total = np.flatnonzero(pinst.total) if isinstance(rows, RowPhysics) else np.zeros(0, int)
     if total.size:
-        _claimed_infancies(physics, max_steps, pinst, stacked, total, rngs, episodes, stats)
-    own = np.flatnonzero(~pinst.total)
+        _claimed_infancies(world, pinst, stacked, total, rngs, episodes, stats)
+    own = np.setdiff1d(np.arange(len(seeds)), total)
     if own.size == 0:
         return
-    if (isinstance(stacked, StackedQ) and isinstance(physics, CartPolePhysics)
-            and not physics.sutton_barto_reward):
+    if (isinstance(stacked, StackedQ) and isinstance(rows, CartPolePhysics)
+            and not rows.sutton_barto_reward):
         for m in own.tolist():
             stats.returns[m], stats.steps[m], stats.instinct_steps[m] = cartpole_q_infancy(
-                physics, max_steps, pinst.instincts[m], stacked, m, env_binning, mask,
-                rngs[m], episodes)
+                rows, world.max_steps, pinst.instincts[m], stacked, m, world.binning,
+                world.mask, rngs[m], episodes)
         return
-    _Lockstep(physics, max_steps, pinst, stacked, key_of, env_binning.index_batch, mask,
-              own, rngs, episodes, stats).run()
+    _Lockstep(world, pinst, stacked, key_of, own, rngs, episodes, stats).run()
 
 
-def _claimed_infancies(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
-                       stacked, total: np.ndarray, rngs, episodes: int,
-                       stats: InfancyStats) -> None:
-    """The infancies of members whose tree claims every step: all episodes side by side."""
+def _claimed_infancies(world: World, pinst: PopulationInstinct, stacked, total: np.ndarray,
+                       rngs, episodes: int, stats: InfancyStats) -> None:
+    """The infancies of members whose tree claims every step: all episodes side by side
+    (row physics only: their steps draw nothing from the stream)."""
     own = np.repeat(total, episodes)
-    cols, obs = physics.reset([rngs[m] for m in own.tolist()])
-    returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, None)
+    cols, obs = world.rows.reset([rngs[m] for m in own.tolist()])
+    returns, steps, inst = _rollout(world, pinst, own, cols, obs, None)
     for m, ret, st, it in zip(total.tolist(), returns.reshape(-1, episodes),
                               steps.reshape(-1, episodes), inst.reshape(-1, episodes)):
         stats.returns[m] = ret.tolist()
@@ -126,16 +132,17 @@ class _Lockstep:
     _ROW_FIELDS = ("own", "obs", "cells", "ep_t", "ep_ret", "pending", "p_cell", "p_act",
                    "acc", "disc", "tainted")
 
-    def __init__(self, physics, max_steps, pinst, stacked, key_of, env_index, mask, own,
-                 rngs, episodes, stats) -> None:
-        self.physics, self.max_steps, self.stacked = physics, max_steps, stacked
-        self.key_of, self.env_index, self.mask = key_of, env_index, mask
+    def __init__(self, world: World, pinst, stacked, key_of, own, rngs, episodes,
+                 stats) -> None:
+        self.rows, self.max_steps, self.stacked = world.rows, world.max_steps, stacked
+        self.key_of, self.env_index, self.mask = key_of, world.binning.index_batch, world.mask
+        self.check = world.check
         self.rngs, self.episodes, self.stats = rngs, episodes, stats
         n = own.size
         self.own = own
-        self.cols, self.obs = physics.reset([rngs[m] for m in own.tolist()])
+        self.cols, self.obs = self._reset(own)
         self.ticker = pinst.ticker(own, self.obs.shape[1])
-        self.cells = key_of(self.obs, env_index(self.obs))
+        self.cells = key_of(self.obs, self.env_index(self.obs))
         self.ep_t = np.zeros(n, dtype=np.int64)
         self.ep_ret = np.zeros(n)
         self.pending = np.zeros(n, dtype=bool)
@@ -147,8 +154,14 @@ class _Lockstep:
         self.done_eps = np.zeros(len(rngs), dtype=np.int64)
         self.not_terminal = np.zeros(n, dtype=bool)
 
+    def _reset(self, members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cols, obs = self.rows.reset([self.rngs[m] for m in members.tolist()])
+        if self.check is not None:
+            self.check(obs, "infancy")
+        return cols, obs
+
     def run(self) -> None:
-        gamma, max_steps = self.stacked.gamma, self.max_steps
+        gamma, max_steps, check = self.stacked.gamma, self.max_steps, self.check
         while self.own.size:
             actions = self.ticker.decide(self.obs)
             claimed = actions >= 0
@@ -156,7 +169,9 @@ class _Lockstep:
             if silent.size:
                 self._learner_acts(silent, actions)
             self.stats.instinct_steps[self.own] += claimed
-            self.cols, terminated, self.obs, reward = self.physics.step(self.cols, actions)
+            self.cols, terminated, self.obs, reward = self.rows.step(self.cols, actions)
+            if check is not None:
+                check(self.obs, "infancy")
             self.ep_t += 1
             ecells = self.env_index(self.obs)
             rewardless = self.mask[ecells]
@@ -204,8 +219,7 @@ class _Lockstep:
             stacked.finish(members[finished])
         again = d[~finished]
         if again.size:
-            new_cols, new_obs = self.physics.reset([self.rngs[m]
-                                                    for m in self.own[again].tolist()])
+            new_cols, new_obs = self._reset(self.own[again])
             self.cols[:, again] = new_cols
             self.obs[again] = new_obs
             self.cells[again] = self.key_of(new_obs, self.env_index(new_obs))
@@ -222,17 +236,18 @@ class _Lockstep:
             self.ticker = self.ticker.select(keep)
 
 
-def _rollout(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, own: np.ndarray,
-             cols: np.ndarray, obs: np.ndarray,
-             greedy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _rollout(world: World, pinst: PopulationInstinct, own: np.ndarray, cols: np.ndarray,
+             obs: np.ndarray, greedy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One episode per row, row ``r`` acted by member ``own[r]``: its instinct where it claims
-    the step, else ``greedy(members, obs)``. No learning.
+    the step, else ``greedy(members, obs)``. No learning; observations of live rows are
+    checked (``world.check``, as maturity).
 
     Finished rows keep being stepped (and ignored) until few enough are left to be worth
     dropping from the batch.
 
     :returns: per-row true returns, live steps and instinct-decided live steps.
     """
+    rows, max_steps, check = world.rows, world.max_steps, world.check
     total = own.size
     out_ret = np.zeros(total)
     out_steps = np.zeros(total, dtype=np.int64)
@@ -245,6 +260,8 @@ def _rollout(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, own
     ticker = pinst.ticker(own, obs.shape[1])
     t = 0
     while True:
+        if check is not None:
+            check(obs[alive], "maturity")
         actions = ticker.decide(obs)
         claimed = actions >= 0
         silent = np.flatnonzero(~claimed)
@@ -252,7 +269,7 @@ def _rollout(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, own
             actions[silent] = greedy(ticker.members[silent], obs[silent])
         steps += alive
         inst += claimed & alive
-        cols, terminated, obs, reward = physics.step(cols, actions)
+        cols, terminated, obs, reward = rows.step(cols, actions)
         ret += reward * alive
         t += 1
         if t >= max_steps:
@@ -276,35 +293,29 @@ def _rollout(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct, own
     return out_ret, out_steps, out_inst
 
 
-def maturity_loop(physics: RowPhysics, max_steps: int, pinst: PopulationInstinct,
-                  stacked: StackedQ | None, agents, seeds: Sequence[int], episodes: int,
-                  default_action: int):
+def maturity_loop(world: World, pinst: PopulationInstinct, greedy, seeds: Sequence[int],
+                  episodes: int):
     """Greedy episodes of every individual side by side (``len(seeds) x episodes`` rows),
     each row's initial state as ``make_vec_env(env_id, episodes).reset(seed=seeds[i])``
     draws it.
 
+    :param greedy: ``greedy(members, obs) -> actions`` where the instinct is silent
+        (:class:`TableGreedy`, :class:`StackedGreedy`, :class:`DefaultAction`, or a live
+        learners' ``act_batch``).
     :returns: ``(returns, steps, instinct_steps)``: ``(n, episodes)`` true returns and the
         per-individual counts of live steps and instinct-decided live steps.
     """
     n = len(seeds)
     own = np.repeat(np.arange(n), episodes)
-    parts = [physics.vector_reset(s, episodes) for s in seeds]
+    parts = [world.rows.vector_reset(s, episodes) for s in seeds]
     cols = np.concatenate([p[0] for p in parts], axis=1)
     obs = np.concatenate([p[1] for p in parts])
-    if isinstance(stacked, StackedQ):
-        greedy = _TableGreedy(stacked)
-    elif stacked is not None:
-        greedy = _StackedGreedy(stacked)
-    elif agents is not None:
-        greedy = _AgentsGreedy(agents)
-    else:
-        greedy = _DefaultAction(default_action)
-    returns, steps, inst = _rollout(physics, max_steps, pinst, own, cols, obs, greedy)
+    returns, steps, inst = _rollout(world, pinst, own, cols, obs, greedy)
     return (returns.reshape(n, episodes), steps.reshape(n, episodes).sum(axis=1),
             inst.reshape(n, episodes).sum(axis=1))
 
 
-class _TableGreedy:
+class TableGreedy:
     """Greedy actions of frozen Q-tables: one argmax per cell, computed once."""
 
     def __init__(self, stacked: StackedQ) -> None:
@@ -315,7 +326,7 @@ class _TableGreedy:
         return self.best[members, self.index(obs)]
 
 
-class _StackedGreedy:
+class StackedGreedy:
     """Greedy actions of stacked networks."""
 
     def __init__(self, stacked) -> None:
@@ -325,23 +336,7 @@ class _StackedGreedy:
         return self.stacked.act(members, obs, explore=False)
 
 
-class _AgentsGreedy:
-    """Greedy actions of live learners, each on its own rows (``members`` sorted)."""
-
-    def __init__(self, agents) -> None:
-        self.agents = agents
-
-    def __call__(self, members: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        out = np.empty(members.size, dtype=np.int64)
-        bounds = np.flatnonzero(np.diff(members)) + 1
-        starts = [0, *bounds.tolist()]
-        ends = [*bounds.tolist(), members.size]
-        for s, e in zip(starts, ends):
-            out[s:e] = self.agents[int(members[s])].act_batch(obs[s:e])
-        return out
-
-
-class _DefaultAction:
+class DefaultAction:
     """EA-only: silent ticks take the default action."""
 
     def __init__(self, action: int) -> None:
