@@ -349,7 +349,8 @@ def maturity(instinct, learner, env_id: str, episodes: int, seed: int | None,
     The instinct decides where it claims the state; the (greedy) learner, or
     ``default_action`` when there is none, decides elsewhere.
 
-    :param instinct: a compiled tree (:func:`~evorl_deap.compile_bt`).
+    :param instinct: a compiled tree (:func:`~evorl_deap.compile_bt`), or any object whose
+        ``batch(obs)`` returns ``(actions, claimed)`` as the compiled tree's does.
     :param learner: a live learner (its ``act_batch`` is used), or ``None``.
     :param env_kwargs: ``bins`` and ``ranges`` of the env's binning, and keyword arguments
         for ``gym.make``.
@@ -366,10 +367,21 @@ def maturity(instinct, learner, env_id: str, episodes: int, seed: int | None,
         greedy = (DefaultAction(default_action) if learner is None else
                   LiveLearners([learner], isinstance(obs_space, spaces.Discrete)).act_batch)
         returns, steps, inst = maturity_loop(
-            world, PopulationInstinct([instinct]), greedy,
+            world, PopulationInstinct([instinct if hasattr(instinct, "decision_table")
+                                       else _Untabled(instinct)]), greedy,
             [random.getrandbits(63) if seed is None else seed], s.eval_episodes)
     finally:
         close = getattr(world.rows, "close", None)
         if close is not None:
             close()
     return returns[0], int(steps[0]), int(inst[0])
+
+
+class _Untabled:
+    """An instinct known only by its ``batch`` face (no decision table): ticked by it."""
+
+    def __init__(self, instinct) -> None:
+        self.batch = instinct.batch
+
+    def decision_table(self) -> None:
+        return None

@@ -1,7 +1,13 @@
-"""The population-batched evaluation against the per-individual path, and its wiring."""
+"""The one life loop against an independent reference, and its wiring.
+
+The reference is the library's scalar runner (``learners.train`` on one ``make_env``, its
+stream continuing across episodes) followed by a greedy maturity on ``make_vec_env``:
+gymnasium's (or our vector env's) own stepping, not the loop's rows.
+"""
 
 import pickle
 import random
+from dataclasses import dataclass
 from functools import partial
 
 import gymnasium as gym
@@ -10,16 +16,10 @@ import pytest
 from deap import gp
 
 from evorl_deap.bt import compile_bt, gen_bt, make_pset
-from evorl_deap.envs import BATCHED_ENV_IDS, make_env
+from evorl_deap.envs import BATCHED_ENV_IDS, make_env, make_vec_env
 from evorl_deap.evolution.batched import evaluate_chunk, evaluate_population
 from evorl_deap.evolution.dispatch import generation_batches, map_workers
-from evorl_deap.evolution.evaluate import (
-    CheckedObservations,
-    EvaluationError,
-    Newborn,
-    evaluate,
-    maturity,
-)
+from evorl_deap.evolution.evaluate import EvaluationError, Newborn, evaluate
 from evorl_deap.evolution.parallel import ProcessMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
@@ -41,6 +41,29 @@ def trees(env_id, n, seed):
     return out
 
 
+def vector_maturity(instinct, learner, env_id, episodes, seed, default_action, **kwargs):
+    """Greedy episodes side by side on ``make_vec_env``, each stopped at its own end."""
+    venv = make_vec_env(env_id, episodes, seed=seed, **kwargs)
+    obs, _ = venv.reset(seed=seed)
+    alive = np.ones(episodes, dtype=bool)
+    returns = np.zeros(episodes)
+    steps = instinct_steps = 0
+    while alive.any():
+        actions, claimed = instinct.batch(obs)
+        silent = ~claimed & alive
+        if silent.any():
+            actions[silent] = (default_action if learner is None
+                               else learner.act_batch(obs[silent]))
+        actions[~alive] = default_action
+        steps += int(alive.sum())
+        instinct_steps += int((claimed & alive).sum())
+        obs, _, terminated, truncated, info = venv.step(actions)
+        returns += np.where(alive, info["true_reward"], 0.0)
+        alive &= ~(np.asarray(terminated) | np.asarray(truncated))
+    venv.close()
+    return returns, steps, instinct_steps
+
+
 def reference(tree, learned, seed, *, pset, env_id, learner, rewardless, infancy_episodes,
               eval_episodes, mask_seed=0, bins=None, ranges=None):
     """The per-individual path from the library's own runner and maturity, with the infancy
@@ -51,15 +74,14 @@ def reference(tree, learned, seed, *, pset, env_id, learner, rewardless, infancy
     live, episodes = None, []
     if learner is not None:
         env = make_env(env_id, rewardless, mask_seed=mask_seed, bins=bins, ranges=ranges)
-        binning = env.binning
-        env = CheckedObservations(env)
         live = learner.build(env.observation_space, env.action_space, seed=s_learner,
-                             binning=binning, env_id=env_id)
+                             binning=env.binning, env_id=env_id)
         if learned is not None:
             live.set_state(learned)
         episodes = train(env, live, infancy_episodes, inst, seed=s_env)
-    returns, steps, inst_steps = maturity(inst, live, env_id, eval_episodes, s_maturity,
-                                          pset.bt_spec.default_action, bins=bins, ranges=ranges)
+    returns, steps, inst_steps = vector_maturity(inst, live, env_id, eval_episodes, s_maturity,
+                                                 pset.bt_spec.default_action, bins=bins,
+                                                 ranges=ranges)
     stats = {
         "fitness": float(returns.mean()),
         "instinct_ratio": inst_steps / steps,
@@ -270,7 +292,7 @@ def test_equals_evaluate_exactly():
         assert evaluate(ind, seed=s, **kw) == res.fitness and ind.stats == res.stats
 
 
-def test_unbatched_env_ids_fall_back_to_the_per_individual_path():
+def test_env_ids_without_row_physics_run_on_gym_rows_as_evaluate_does():
     env_id = "CartPole-v0"
     gym.register("PlainCartPole-v9", entry_point="gymnasium.envs.classic_control:CartPoleEnv",
                  max_episode_steps=50)
@@ -350,3 +372,36 @@ def test_registered_partial_pickles_and_workers_of_maps():
         make_toolbox("CartPole-v0", "q", batched="yes")
     assert [len(c[2]) for c in generation_batches(list(range(5)), list(range(5)), 0, 2)] == [2, 3]
     assert [len(c[2]) for c in generation_batches(list(range(2)), list(range(2)), 0, 8)] == [1, 1]
+
+
+@dataclass(frozen=True)
+class OwnLearner:
+    """A user's own learner config: not one of ours, so it runs as live learners."""
+
+    q: QLearner = QLearner(epsilon=0.3)
+
+    def build(self, observation_space, action_space, *, seed=None, binning=None, env_id=None):
+        return self.q.build(observation_space, action_space, seed=seed, binning=binning,
+                            env_id=env_id)
+
+
+@pytest.mark.parametrize("env_id, env_kwargs", [("CartPole-v0", None),
+                                                ("FrozenLake-v1", {"is_slippery": True})])
+def test_a_custom_learner_lives_through_the_loop_as_the_scalar_runner_trains_it(env_id,
+                                                                                  env_kwargs):
+    pset = make_pset(gym.make(env_id))
+    learner = OwnLearner()
+    kw = dict(pset=pset, env_id=env_id, learner=learner, rewardless=0.3, infancy_episodes=3,
+              eval_episodes=4, mask_seed=1)
+    ts = trees(env_id, 4, 8) if env_id == "CartPole-v0" else [
+        gp.PrimitiveTree.from_string(t, pset) for t in ("learn", "selector(le(x0, 6.0), learn)")]
+    seeds = [31 + i for i in range(len(ts))]
+    results = evaluate_population([Newborn(t) for t in ts], seeds, env_kwargs=env_kwargs, **kw)
+    stacked = evaluate_population([Newborn(t) for t in ts], seeds, env_kwargs=env_kwargs,
+                                  **dict(kw, learner=learner.q))
+    for t, s, res, twin in zip(ts, seeds, results, stacked):
+        if env_kwargs is None:
+            assert_same(res, *reference(t, None, s, **kw))
+        assert res.fitness == twin.fitness and res.stats == twin.stats  # = StackedQ's
+        for k in twin.learned:
+            assert np.array_equal(res.learned[k], twin.learned[k])
