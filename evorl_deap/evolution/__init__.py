@@ -11,6 +11,7 @@ from evorl_deap.evolution.dispatch import (
     map_workers,
 )
 from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
+from evorl_deap.evolution.life import LifeSettings, LiveLearners, lives
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, WorkerError, make_map
@@ -39,6 +40,8 @@ __all__ = [
     "EvoRLIndividual",
     "INHERITANCE",
     "LearnedStateLost",
+    "LifeSettings",
+    "LiveLearners",
     "PRESETS",
     "Preset",
     "ProcessMap",
@@ -55,6 +58,7 @@ __all__ = [
     "evaluate_generation",
     "evolve",
     "generation_batches",
+    "lives",
     "load_checkpoint",
     "make_map",
     "make_toolbox",

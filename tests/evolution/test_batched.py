@@ -19,7 +19,7 @@ from evorl_deap.bt import compile_bt, gen_bt, make_pset
 from evorl_deap.envs import BATCHED_ENV_IDS, make_env, make_vec_env
 from evorl_deap.evolution.batched import evaluate_chunk, evaluate_population
 from evorl_deap.evolution.dispatch import generation_batches, map_workers
-from evorl_deap.evolution.evaluate import EvaluationError, Newborn, evaluate
+from evorl_deap.evolution.evaluate import EvaluationError, Newborn, evaluate, maturity
 from evorl_deap.evolution.parallel import ProcessMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
@@ -405,3 +405,21 @@ def test_a_custom_learner_lives_through_the_loop_as_the_scalar_runner_trains_it(
         assert res.fitness == twin.fitness and res.stats == twin.stats  # = StackedQ's
         for k in twin.learned:
             assert np.array_equal(res.learned[k], twin.learned[k])
+
+
+@pytest.mark.parametrize("env_id, kwargs", [("CartPole-v0", {}), ("Acrobot-v1", {}),
+                                            ("FrozenLake-v1", {"is_slippery": True})])
+def test_the_public_maturity_equals_a_vector_env_rollout(env_id, kwargs):
+    """``maturity`` of a live learner (what rl_only and re-scoring call) on the loop's rows
+    against ``make_vec_env``."""
+    pset = pset_of(env_id) if not kwargs else make_pset(gym.make(env_id))
+    env = make_env(env_id, **kwargs)
+    live = QLearner().build(env.observation_space, env.action_space, seed=4,
+                            binning=env.binning, env_id=env_id)
+    train(env, live, 3, seed=5)
+    for text in ("learn", str(trees(env_id, 3, 2)[0]) if not kwargs else "a1"):
+        inst = compile_bt(gp.PrimitiveTree.from_string(text, pset), pset)
+        for learner in (live, None):
+            got = maturity(inst, learner, env_id, 6, 17, 1, **kwargs)
+            want = vector_maturity(inst, learner, env_id, 6, 17, 1, **kwargs)
+            assert np.array_equal(got[0], want[0]) and got[1:] == want[1:]
