@@ -36,8 +36,8 @@ def evaluate_population(
     default_action: int | None = None,
     env_kwargs: dict | None = None,
 ) -> list[EvaluationResult]:
-    """Evaluate many individuals at once, each as the per-individual path
-    (:func:`~evorl_deap.evolution.evaluate.evaluate` with ``seed=seeds[i]`` and the same
+    """Evaluate many individuals at once, each as
+    :func:`~evorl_deap.evolution.evaluate.evaluate` (with ``seed=seeds[i]`` and the same
     settings) evaluates it: the same seeds, budgets, semi-MDP updates and statistics.
 
     Results are identical to ``evaluate``'s (one loop, :mod:`~evorl_deap.evolution.life`).

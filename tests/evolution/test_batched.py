@@ -66,8 +66,8 @@ def vector_maturity(instinct, learner, env_id, episodes, seed, default_action, *
 
 def reference(tree, learned, seed, *, pset, env_id, learner, rewardless, infancy_episodes,
               eval_episodes, mask_seed=0, bins=None, ranges=None):
-    """The per-individual path from the library's own runner and maturity, with the infancy
-    env's stream continuing across episodes."""
+    """The scalar runner (``train``, the infancy env's stream continuing across episodes),
+    then :func:`vector_maturity`."""
     inst = compile_bt(tree, pset)
     s_env, s_learner, s_maturity = (derive_seed(0 if seed is None else seed, k)
                                     for k in range(3))
