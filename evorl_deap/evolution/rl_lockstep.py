@@ -31,14 +31,18 @@ from deap import tools
 
 from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset, parse_bt
 from evorl_deap.envs import BATCHED_ENV_IDS, env_spec, gym_kwargs_for, make_env, row_physics
-from evorl_deap.evolution.batched_rollouts import maturity_loop
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from evorl_deap.evolution.lockstep import StackedGreedy, TableGreedy, World, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
-from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
-from evorl_deap.learners.batched_nets import StackedDQN
-from evorl_deap.learners.batched_ppo import StackedPPO
-from evorl_deap.learners.batched_q import StackedQ
+from evorl_deap.learners import (
+    DQNLearner,
+    PPOLearner,
+    QLearner,
+    StackedDQN,
+    StackedPPO,
+    StackedQ,
+)
 
 __all__ = ["LOCKSTEP_LEARNERS", "rl_only_lockstep"]
 
@@ -179,11 +183,13 @@ def _evaluate(group: _Group, physics, max_steps: int, silent, runs, members: np.
               eval_episodes: int) -> None:
     """Every member in ``members`` greedily on the true reward; one logbook row each."""
     pinst = PopulationInstinct([silent] * members.size)
-    everyone = members.size == len(runs)
-    stacked = group.stacked if everyone else _Subset(group.stacked, members)
+    stacked = group.stacked
+    greedy = TableGreedy(stacked) if isinstance(stacked, StackedQ) else StackedGreedy(stacked)
+    if members.size < len(runs):
+        greedy = _Members(greedy, members)
     seeds = [derive_seed(runs[m][1], 3, group.point) for m in members.tolist()]
-    returns, steps, _ = maturity_loop(physics, max_steps, pinst, stacked, None, seeds,
-                                      eval_episodes, 0)
+    returns, steps, _ = maturity_loop(World(physics, max_steps), pinst, greedy, seeds,
+                                      eval_episodes)
     for i, m in enumerate(members.tolist()):
         group.eval_steps[m] += int(steps[i])
         mean = float(returns[i].mean())
@@ -196,17 +202,15 @@ def _evaluate(group: _Group, physics, max_steps: int, silent, runs, members: np.
         )
 
 
-class _Subset:
-    """Greedy actions of some of a stack's members: maturity row group ``i`` is member
+class _Members:
+    """A greedy policy of some of a stack's members: maturity row group ``i`` is member
     ``members[i]``."""
 
-    def __init__(self, stacked, members: np.ndarray) -> None:
-        self.stacked, self.members = stacked, members
-        self.index = stacked.binning.index_batch if isinstance(stacked, StackedQ) else None
+    def __init__(self, greedy, members: np.ndarray) -> None:
+        self.greedy, self.members = greedy, members
 
-    def act(self, rows: np.ndarray, obs: np.ndarray, explore: bool = False) -> np.ndarray:
-        keys = obs if self.index is None else self.index(obs)
-        return self.stacked.act(self.members[rows], keys, explore=False)
+    def __call__(self, rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        return self.greedy(self.members[rows], obs)
 
 
 def _silent_instinct(env_id: str, env_kwargs: dict):
