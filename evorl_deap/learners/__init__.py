@@ -9,9 +9,10 @@ from evorl_deap.learners.base import Learner
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
 from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
-from evorl_deap.learners.dqn import DQNAgent, DQNLearner
-from evorl_deap.learners.ppo import PPOAgent, PPOLearner
-from evorl_deap.learners.qlearning import QLearner, TabularQAgent
+from evorl_deap.learners.dqn import DQNLearner
+from evorl_deap.learners.member import StackMember
+from evorl_deap.learners.ppo import PPOLearner
+from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.runner import EpisodeStats, run_episode, train
 from evorl_deap.learners.schedule import linear_by_age
 from evorl_deap.learners.state import (
@@ -23,19 +24,17 @@ from evorl_deap.learners.state import (
 )
 
 __all__ = [
-    "DQNAgent",
     "DQNLearner",
     "EpisodeStats",
     "Learner",
     "MemberStream",
     "MemberUniforms",
-    "PPOAgent",
     "PPOLearner",
     "QLearner",
     "StackedDQN",
     "StackedPPO",
     "StackedQ",
-    "TabularQAgent",
+    "StackMember",
     "average_states",
     "linear_by_age",
     "check_state",

@@ -1,7 +1,9 @@
 """Pieces shared by the stacked network learners (:class:`StackedDQN`, :class:`StackedPPO`).
 
-Each member's weights are one flat row of a ``(members, parameters)`` tensor; these helpers
-build the members, view a row as layers, and take each member's own clipped Adam step.
+Each member's weights are one flat row of a ``(members, parameters)`` tensor (each Linear
+layer's weight ``(out, in)`` then bias, layer after layer); these helpers draw the rows, read
+and write them as learned-state arrays, view a row as layers, check members, and take each
+member's own clipped Adam step (the arithmetic of ``clip_grad_norm_`` and ``torch.optim.Adam``).
 """
 
 from __future__ import annotations
@@ -14,46 +16,72 @@ import torch
 ADAM_BETAS = (0.9, 0.999)
 
 
-def build_agents(config, kind: type, observation_space, action_space,
-                 states: Sequence[Mapping[str, np.ndarray] | None],
-                 seeds: Sequence[int | None], *, prepare=None) -> list:
-    """One live agent per member: ``config.build(..., seed=seeds[i])`` (with the config that
-    ``prepare(config)`` returns, if given), then ``set_state(states[i])`` unless it is ``None``.
+def initial_rows(nets: Sequence[torch.nn.Sequential]) -> tuple[torch.Tensor, list]:
+    """The flat rows of freshly drawn networks (one member per row: each Linear layer's
+    weight then bias, layer after layer, network after network) and the ``(out, in)`` shapes
+    of the layers of one member."""
+    linears = [m for m in nets if isinstance(m, torch.nn.Linear)]
+    shapes = [tuple(lin.weight.shape) for lin in linears]
+    return torch.cat([t.detach().reshape(-1) for lin in linears
+                      for t in (lin.weight, lin.bias)]), shapes
 
-    :raises TypeError: if ``config`` is not a ``kind``.
-    :raises ValueError: if the lengths differ or are 0, or a state does not fit the networks.
+
+def layer_shapes(prefix: str, shapes: Sequence[tuple[int, int]]) -> dict[str, tuple[int, ...]]:
+    """The learned-state keys and shapes of a network of ``(out, in)`` layer ``shapes``, as
+    :func:`row_state` names them."""
+    out: dict[str, tuple[int, ...]] = {}
+    for j, (rows, cols) in enumerate(shapes):
+        out[f"{prefix}.{2 * j}.weight"] = (rows, cols)
+        out[f"{prefix}.{2 * j}.bias"] = (rows,)
+    return out
+
+
+def state_row(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]],
+              prefix: str = "") -> torch.Tensor:
+    """One flat row from a checked state's arrays: for each ``(name, layers)`` of ``nets``,
+    the keys ``{prefix}{name}.{2j}.weight`` and ``.bias`` (float32)."""
+    parts = []
+    for name, layers in nets:
+        for j in range(layers):
+            for part in ("weight", "bias"):
+                arr = np.asarray(state[f"{prefix}{name}.{2 * j}.{part}"], dtype=np.float32)
+                parts.append(torch.from_numpy(np.ascontiguousarray(arr)).reshape(-1))
+    return torch.cat(parts)
+
+
+def adam_keys(weights: Mapping[str, tuple[int, ...]]) -> dict[str, tuple[int, ...]]:
+    """The keys and shapes of Adam's moments of ``weights`` (``adam_m.<key>``,
+    ``adam_v.<key>``) and of its step count ``adam_step``."""
+    out = {f"adam_{mv}.{k}": s for k, s in weights.items() for mv in ("m", "v")}
+    out["adam_step"] = ()
+    return out
+
+
+def adam_from_state(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]]
+                    ) -> tuple[torch.Tensor, torch.Tensor, int] | None:
+    """Inherited Adam moments as flat rows and the step count, or ``None`` if ``state`` has
+    no ``adam_step``. A step count that rounds to 0 gives fresh (zero) moments.
+
+    :raises ValueError: if a second moment is negative or not finite, or the step count is
+        invalid.
     """
-    if not isinstance(config, kind):
-        raise TypeError(f"config must be a {kind.__name__}; got {type(config).__name__}")
-    if len(states) != len(seeds) or len(seeds) == 0:
-        raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
-                         f"{len(states)} and {len(seeds)}")
-    maker = config if prepare is None else prepare(config)
-    agents = []
-    for state, seed in zip(states, seeds):
-        agent = maker.build(observation_space, action_space, seed=seed)
-        if state is not None:
-            agent.set_state(state)
-        agents.append(agent)
-    return agents
-
-
-def adam_rows(agents: Sequence, params_of) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
-    """Each agent's Adam first and second moments as flat rows (parameters in the order of
-    ``params_of(agent)``, each flattened) and its step count; zeros for a fresh optimizer."""
-    rows_m, rows_v, steps = [], [], np.zeros(len(agents), dtype=np.int64)
-    for i, a in enumerate(agents):
-        params = list(params_of(a))
-        st = [a.optimizer.state.get(p, {}) for p in params]
-        if all("exp_avg" in x for x in st):
-            rows_m.append(torch.cat([x["exp_avg"].reshape(-1) for x in st]))
-            rows_v.append(torch.cat([x["exp_avg_sq"].reshape(-1) for x in st]))
-            steps[i] = int(st[0]["step"])
-        else:
-            size = sum(p.numel() for p in params)
-            rows_m.append(torch.zeros(size))
-            rows_v.append(torch.zeros(size))
-    return torch.stack(rows_m), torch.stack(rows_v), steps
+    if "adam_step" not in state:
+        return None
+    step = float(state["adam_step"])
+    if not np.isfinite(step) or step < 0:
+        raise ValueError(f"state['adam_step'] must be finite and >= 0; got {step!r}")
+    step = int(round(step))
+    m = state_row(state, nets, "adam_m.")
+    if step == 0:
+        return torch.zeros_like(m), torch.zeros_like(m), 0
+    for name, layers in nets:
+        for j in range(layers):
+            for part in ("weight", "bias"):
+                key = f"adam_v.{name}.{2 * j}.{part}"
+                v = np.asarray(state[key], dtype=np.float32)
+                if (v < 0).any() or not np.isfinite(v).all():
+                    raise ValueError(f"state['{key}'] must be finite and >= 0")
+    return m, state_row(state, nets, "adam_v."), step
 
 
 def row_state(layers: Sequence[tuple[torch.Tensor, torch.Tensor]], prefix: str
@@ -101,3 +129,25 @@ def clipped_adam_step(grad: torch.Tensor, m: torch.Tensor, v: torch.Tensor, step
     v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
     denom = (v.sqrt() / bc2_sqrt).add_(eps)
     return step_size * (m / denom)
+
+
+def check_members(members, n: int) -> np.ndarray:
+    """``members`` as a 1-d int64 array of indices in ``[0, n)``.
+
+    :raises ValueError: for another shape or dtype, or an index out of range.
+    """
+    members = np.asarray(members)
+    if members.ndim != 1 or (members.size and not np.issubdtype(members.dtype, np.integer)):
+        raise ValueError(f"members must be a 1-d int array of member indices; got "
+                         f"{members.dtype} of shape {members.shape}")
+    members = members.astype(np.int64, copy=False)
+    if members.size and (members.min() < 0 or members.max() >= n):
+        raise ValueError(f"members must be in [0, {n}); got {members.tolist()}")
+    return members
+
+
+def check_seeds(states: Sequence, seeds: Sequence) -> None:
+    """Raise ValueError unless ``states`` and ``seeds`` have one entry per member (>= 1)."""
+    if len(states) != len(seeds) or len(seeds) == 0:
+        raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
+                         f"{len(states)} and {len(seeds)}")

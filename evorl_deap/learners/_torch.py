@@ -1,13 +1,9 @@
-"""Small torch helpers shared by the neural learners (DQN, PPO).
-
-Acting uses a numpy forward pass over views of the parameters (``param.detach().numpy()``
-shares memory with the tensor, and the optimizer updates in place), which costs a few
-microseconds per observation instead of torch's per-call overhead.
-"""
+"""Small torch helpers shared by the neural learners (DQN, PPO): the observation encoder,
+the initial networks and their random generator."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -83,59 +79,6 @@ def make_mlp(
         if not last:
             layers.append(nn.ReLU() if activation == "relu" else nn.Tanh())
     return nn.Sequential(*layers)
-
-
-class ActsThroughViews:
-    """For a live learner that acts through :func:`numpy_views` (``self._views``) of the net
-    named by ``ACTING_NET``: it pickles without the views and rebuilds them when unpickled (a
-    copied view no longer shares memory with the parameters, so acting would use stale
-    weights)."""
-
-    ACTING_NET = ""
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        del state["_views"]
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._views = numpy_views(getattr(self, self.ACTING_NET))
-
-
-def numpy_views(net: nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``(W.T, b)`` numpy views of each Linear layer (shared memory with the parameters)."""
-    out = []
-    for m in net:
-        if isinstance(m, nn.Linear):
-            out.append((m.weight.detach().numpy().T, m.bias.detach().numpy()))
-    return out
-
-
-def forward_np(views: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray, relu: bool) -> np.ndarray:
-    """The MLP's output for ``x`` (one vector or a batch) in numpy."""
-    last = len(views) - 1
-    for i, (wt, b) in enumerate(views):
-        x = x @ wt + b
-        if i != last:
-            x = np.maximum(x, 0.0) if relu else np.tanh(x)
-    return x
-
-
-def net_state(prefix: str, net: nn.Module) -> dict[str, np.ndarray]:
-    """CPU numpy copies of a module's parameters, keys ``prefix.name``."""
-    return {f"{prefix}.{k}": v.detach().cpu().numpy().copy() for k, v in net.state_dict().items()}
-
-
-def net_shapes(prefix: str, net: nn.Module) -> dict[str, tuple[int, ...]]:
-    return {f"{prefix}.{k}": tuple(v.shape) for k, v in net.state_dict().items()}
-
-
-def load_net(prefix: str, net: nn.Module, state: Mapping[str, np.ndarray]) -> None:
-    """Copy ``state``'s ``prefix.*`` arrays into ``net`` in place (keeps numpy views valid)."""
-    with torch.no_grad():
-        for k, v in net.state_dict().items():
-            v.copy_(torch.as_tensor(np.asarray(state[f"{prefix}.{k}"], dtype=np.float32)))
 
 
 def torch_generator(seed: int | None, rng: np.random.Generator) -> torch.Generator:

@@ -139,6 +139,14 @@ def check_bool(name: str, value: object) -> None:
         raise TypeError(f"{name} must be True or False; got {value!r}")
 
 
+def check_hidden(hidden) -> None:
+    """Raise ValueError unless ``hidden`` is a tuple of layer sizes (ints >= 1)."""
+    if not isinstance(hidden, tuple) or not all(
+        isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden
+    ):
+        raise ValueError(f"hidden must be a tuple of ints >= 1; got {hidden!r}")
+
+
 def check_unit(name: str, value: float) -> None:
     """Raise ValueError unless ``0 <= value <= 1``."""
     check_positive(name, value, allow_zero=True)
@@ -255,65 +263,6 @@ def split_optional(
         missing = [k for k in expected if k not in state]
         raise ValueError(f"state keys do not match: missing {missing}, unexpected {extra}")
     return check_state({k: state[k] for k in want if k in state}, want)
-
-
-def adam_state_arrays(optimizer, prefix: str, net) -> dict[str, np.ndarray]:
-    """Adam's moments of ``net``'s parameters as ``adam_m.<prefix>.<name>`` and
-    ``adam_v.<prefix>.<name>`` arrays (zeros before the first step) and its step count as the
-    0-d ``adam_step``."""
-    out: dict[str, np.ndarray] = {}
-    step = 0.0
-    for name, p in net.named_parameters():
-        st = optimizer.state.get(p, {})
-        if "exp_avg" in st:
-            m = st["exp_avg"].detach().numpy().copy()
-            v = st["exp_avg_sq"].detach().numpy().copy()
-            step = float(st["step"])
-        else:
-            m = np.zeros(tuple(p.shape), dtype=np.float32)
-            v = np.zeros(tuple(p.shape), dtype=np.float32)
-        out[f"adam_m.{prefix}.{name}"] = m
-        out[f"adam_v.{prefix}.{name}"] = v
-    out["adam_step"] = np.array(step, dtype=np.float64)
-    return out
-
-
-def adam_step_count(state: Mapping[str, np.ndarray]) -> int:
-    """The inherited Adam step count (an average of parents' counts, rounded).
-
-    :raises ValueError: if it is negative or not finite.
-    """
-    step = float(state["adam_step"])
-    if not np.isfinite(step) or step < 0:
-        raise ValueError(f"state['adam_step'] must be finite and >= 0; got {step!r}")
-    return int(round(step))
-
-
-def load_adam_state(optimizer, prefix: str, net, state: Mapping[str, np.ndarray]) -> None:
-    """Set ``optimizer``'s Adam state for ``net`` from :func:`adam_state_arrays`' arrays in
-    ``state``; nothing if ``state`` has no ``adam_step``. A step count that rounds to 0 gives
-    a fresh optimizer for these parameters.
-
-    :raises ValueError: if a second moment is negative or the step count is invalid.
-    """
-    import torch
-
-    if "adam_step" not in state:
-        return
-    step = adam_step_count(state)
-    for name, p in net.named_parameters():
-        optimizer.state.pop(p, None)
-        if step == 0:
-            continue
-        v = np.asarray(state[f"adam_v.{prefix}.{name}"], dtype=np.float32)
-        if (v < 0).any() or not np.isfinite(v).all():
-            raise ValueError(f"state['adam_v.{prefix}.{name}'] must be finite and >= 0")
-        optimizer.state[p] = {
-            "step": torch.tensor(float(step)),
-            "exp_avg": torch.tensor(np.asarray(state[f"adam_m.{prefix}.{name}"],
-                                               dtype=np.float32)),
-            "exp_avg_sq": torch.tensor(v),
-        }
 
 
 def merge_replays(states: Sequence[Mapping[str, np.ndarray]], bound: int

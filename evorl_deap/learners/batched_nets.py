@@ -1,40 +1,45 @@
-"""Many DQN learners trained together: stacked weights, one batched gradient step for all.
+"""Deep Q-learning, the one implementation: many DQN learners trained together.
 
-A population-batched infancy runs one row per individual in lockstep. :class:`StackedDQN` keeps
-every member's online and target weights as tensors with a leading member axis, its replay
-buffer as one slice of stacked numpy arrays, its own Adam moments and step count, its own
-epsilon and its own ``np.random.default_rng(seed)``. A gradient step for the members that train
-at once is one batched forward (``torch.baddbmm``) and one backward of the *sum* of the members'
-losses: members share no parameters, so each member's gradient is exactly the gradient of its
-own loss. Gradient clipping and Adam then run per member on the stacked tensors.
+:class:`StackedDQN` keeps every member's online and target weights as tensors with a leading
+member axis, its replay buffer as one slice of stacked numpy arrays, its own Adam moments and
+step count, its own epsilon and its own ``np.random.default_rng(seed)``. One learner
+(``DQNLearner().build(...)``) is a stack of one seen through
+:class:`~evorl_deap.learners.member.StackMember`. See :mod:`evorl_deap.learners.dqn` for the
+algorithm and its settings.
 
-Per member it is the algorithm of :class:`~evorl_deap.learners.dqn.DQNAgent`: the same
-initial weights, the same counters (``learning_starts``, ``train_freq``, ``gradient_steps``,
-``target_update_interval`` counted in the member's own transitions), the same minibatch size
-(``min(batch_size, stored)``; members with equal sizes step together), the same inherited
-state (replay rows, target network, Adam moments, as the config says), the same random draws
-in the same order (act: one uniform, two when exploring; train: one ``integers`` minibatch
-draw).
-The float results agree with the single agent to rounding (batched matrix products sum in
-another order), not bit for bit.
+A gradient step for the members that train at once is one batched forward
+(``torch.baddbmm``) and one backward of the *sum* of the members' losses: members share no
+parameters, so each member's gradient is exactly the gradient of its own loss. Gradient
+clipping and Adam then run per member on the stacked tensors. Per member: the counters
+(``learning_starts``, ``train_freq``, ``gradient_steps``, ``target_update_interval``) count
+the member's own transitions, a minibatch is ``min(batch_size, stored)`` (members with equal
+sizes step together), and the random draws are the member's own, in a fixed order (act: one
+uniform, two when exploring; train: one ``integers`` minibatch draw), so a member's results do
+not depend on who else is in the stack except through float rounding (batched matrix
+products sum in another order than one network's).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
-    adam_rows,
-    build_agents,
+    adam_from_state,
+    adam_keys,
+    check_seeds,
     clipped_adam_step,
+    initial_rows,
+    layer_shapes,
     layer_views,
     row_state,
+    state_row,
 )
-from evorl_deap.learners.dqn import DQNAgent, DQNLearner, check_replay, replay_keys
+from evorl_deap.learners._torch import ObsEncoder, make_mlp, torch_generator
+from evorl_deap.learners.base import discrete_actions, split_optional
+from evorl_deap.learners.dqn import REPLAY_FIELDS, DQNLearner, check_replay, replay_keys
 from evorl_deap.learners.schedule import linear_by_age, scheduled_value
 
 __all__ = ["StackedDQN"]
@@ -46,43 +51,49 @@ class StackedDQN:
     """The networks, buffers, optimizers and exploration of many DQN learners.
 
     Build with :meth:`build`. Methods take ``members``, an int array of distinct member
-    indices (one per row), and per-row arrays aligned with it.
+    indices (one per row; repeats are allowed in greedy :meth:`act`), and per-row arrays
+    aligned with it.
     """
 
-    def __init__(self, config: DQNLearner, agents: Sequence[DQNAgent]) -> None:
+    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
+    #: there and the per-member array here.
+    PER_MEMBER = {"age": "age", "epsilon": "epsilon", "transitions": "steps",
+                  "stored": "size", "grad_steps": "grad_steps"}
+
+    def __init__(self, config: DQNLearner, encoder: ObsEncoder, n_actions: int,
+                 seeds: Sequence[int | None]) -> None:
         torch.set_num_threads(config.num_threads)
         self.config = config
         self.gamma = float(config.gamma)
-        self.n_actions = agents[0].n_actions
-        self.encoder = agents[0].encoder
-        n = len(agents)
+        self.n_actions = n_actions
+        self.encoder = encoder
+        n = len(seeds)
         self.n = n
-        linears = [[m for m in a.q_net if isinstance(m, torch.nn.Linear)] for a in agents]
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        rows = [initial_rows(make_mlp(encoder.dim, config.hidden, n_actions, "relu",
+                                      torch_generator(s, g), 1.0, config.weight_init))
+                for s, g in zip(seeds, self.rngs)]
         #: ``(out, in)`` of each layer; a member's weights are one flat row of :attr:`flat`.
-        self.shapes = [tuple(lin.weight.shape) for lin in linears[0]]
-        self.flat = torch.stack([
-            torch.cat([t.detach().reshape(-1) for lin in ls for t in (lin.weight, lin.bias)])
-            for ls in linears
-        ])
-        self.target = torch.stack([
-            torch.cat([t.detach().reshape(-1) for lin in a.target_net
-                       if isinstance(lin, torch.nn.Linear) for t in (lin.weight, lin.bias)])
-            for a in agents
-        ])
-        self._m, self._v, self._adam_steps = adam_rows(agents, lambda a: a.q_net.parameters())
+        self.shapes = rows[0][1]
+        self.flat = torch.stack([r for r, _ in rows])
+        self.target = self.flat.clone()
+        self._m = torch.zeros_like(self.flat)
+        self._v = torch.zeros_like(self.flat)
+        self._adam_steps = np.zeros(n, dtype=np.int64)
         #: Gradient steps each member took since the stack was built.
         self.grad_steps = np.zeros(n, dtype=np.int64)
-        self.rngs = [a._rng for a in agents]
-        self.age = np.array([a.age for a in agents], dtype=np.float64)
+        self.age = np.zeros(n, dtype=np.float64)
+        #: Transitions observed by each member since the stack was built (skipped ones too).
         self.steps = np.zeros(n, dtype=np.int64)
-        self.epsilon = np.array([a.epsilon for a in agents], dtype=np.float64)
-        cap, dim = config.buffer_size, self.encoder.dim
+        self.epsilon = np.array([self._epsilon(m) for m in range(n)], dtype=np.float64)
+        cap, dim = config.buffer_size, encoder.dim
         self._obs = np.zeros((n, cap, dim), dtype=np.float32)
         self._next = np.zeros((n, cap, dim), dtype=np.float32)
         self._act = np.zeros((n, cap), dtype=np.int64)
         self._rew = np.zeros((n, cap), dtype=np.float32)
         self._disc = np.zeros((n, cap), dtype=np.float32)
         self._term = np.zeros((n, cap), dtype=np.float32)
+        #: Transitions in each member's replay buffer (inherited ones included).
         self.size = np.zeros(n, dtype=np.int64)
         self._pos = np.zeros(n, dtype=np.int64)
 
@@ -95,38 +106,86 @@ class StackedDQN:
         states: Sequence[Mapping[str, np.ndarray] | None],
         seeds: Sequence[int | None],
     ) -> StackedDQN:
-        """Stack one learner per entry of ``states`` (``None``: fresh weights).
+        """Stack one learner per entry of ``states`` (``None``: fresh weights), member ``i``
+        drawing its initial weights and its random numbers from ``seeds[i]``.
 
-        Member ``i`` starts as ``config.build(..., seed=seeds[i])`` after
-        ``set_state(states[i])``.
-
-        :raises ValueError: if a state does not fit the network (as ``set_state`` would).
+        :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.DQNLearner`.
+        :raises ValueError: if the lengths differ or are 0, or a state does not fit the
+            network (see :meth:`load`).
         """
-        rows = replay_keys()
-        bare = [None if s is None or not isinstance(s, Mapping)
-                else {k: v for k, v in s.items() if k not in rows or not config.inherited_replay}
-                for s in states]
-        agents = build_agents(config, DQNLearner, observation_space, action_space, bare, seeds,
-                              prepare=_replace_buffer)
-        stack = cls(config, agents)
-        if config.inherited_replay:
-            for i, s in enumerate(states):
-                replay = None if s is None else check_replay(s, stack.encoder.dim,
-                                                             stack.n_actions)
-                if replay is not None:
-                    stack._load_replay(i, replay)
+        if not isinstance(config, DQNLearner):
+            raise TypeError(f"config must be a DQNLearner; got {type(config).__name__}")
+        check_seeds(states, seeds)
+        n_actions = discrete_actions(action_space, "DQNLearner")
+        encoder = ObsEncoder(observation_space, config.obs_encoding, "DQNLearner")
+        stack = cls(config, encoder, n_actions, seeds)
+        for i, state in enumerate(states):
+            if state is not None:
+                stack.load(i, state)
         return stack
+
+    def _epsilon(self, member: int) -> float:
+        c = self.config
+        if c.epsilon_schedule == "steps":
+            return linear_by_age(self.steps[member], c.epsilon_start, c.epsilon_end,
+                                 c.epsilon_decay_steps)
+        return scheduled_value(c.epsilon_schedule, c.epsilon, float(self.age[member]),
+                               c.epsilon_start, c.epsilon_end, c.epsilon_decay_episodes)
+
+    def load(self, member: int, state: Mapping[str, np.ndarray]) -> None:
+        """Set member ``member``'s learned state (from :meth:`state`). The weights and age
+        are required; the target network, Adam moments and replay buffer that the config
+        inherits may each be absent (a state of weights only): then the target is a copy of
+        the online weights, and the moments and buffer stay as they are.
+
+        :raises ValueError: naming missing or unexpected keys, a key and both shapes, or an
+            invalid inherited value.
+        """
+        c = self.config
+        expected = layer_shapes("q_net", self.shapes)
+        optional = {}
+        if c.inherit_target:
+            optional["target"] = layer_shapes("target_net", self.shapes)
+        if c.inherit_optimizer:
+            optional["adam"] = adam_keys(expected)
+        expected["age"] = ()
+        skip = replay_keys() if c.inherited_replay else []
+        checked = split_optional(state, expected, optional, skip)
+        replay = check_replay(state, self.encoder.dim, self.n_actions) if skip else None
+        nets = [("q_net", len(self.shapes))]
+        adam = adam_from_state(checked, nets)
+        self.flat[member] = state_row(checked, nets)
+        if "target_net.0.weight" in checked:
+            self.target[member] = state_row(checked, [("target_net", len(self.shapes))])
+        else:
+            self.target[member] = self.flat[member]
+        if adam is not None:
+            self._m[member], self._v[member], self._adam_steps[member] = adam
+        self.age[member] = float(checked["age"])
+        self.epsilon[member] = self._epsilon(member)
+        if replay is not None:
+            self._load_replay(member, replay)
 
     def _load_replay(self, member: int, replay: Mapping[str, np.ndarray]) -> None:
         cap = self.config.buffer_size
         n = min(len(replay["action"]), cap)
         sl = slice(len(replay["action"]) - n, None)
-        for buf, key in ((self._obs, "obs"), (self._next, "next_obs"), (self._act, "action"),
-                         (self._rew, "reward"), (self._disc, "discount"),
-                         (self._term, "terminated")):
+        for buf, key in zip(self._buffers(), REPLAY_FIELDS):
             buf[member, :n] = replay[key][sl]
         self.size[member] = n
         self._pos[member] = n % cap
+
+    def _buffers(self) -> tuple[np.ndarray, ...]:
+        """The replay arrays in the order of ``REPLAY_FIELDS``."""
+        return self._obs, self._next, self._act, self._rew, self._disc, self._term
+
+    def keys(self, obs: np.ndarray) -> np.ndarray:
+        """A batch of observations as :meth:`act` and :meth:`observe` take them (itself)."""
+        return np.asarray(obs)
+
+    def key(self, obs) -> np.ndarray:
+        """One observation as a batch of one (a copy)."""
+        return np.array([obs])
 
     # -- acting ------------------------------------------------------------------------------
     def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -136,10 +195,13 @@ class StackedDQN:
     def q_values(self, members: np.ndarray, x: np.ndarray, target: bool = False) -> torch.Tensor:
         """Q-values of each row's member for its encoded observation, shape ``(rows, actions)``."""
         flat = self.target if target else self.flat
-        idx = torch.from_numpy(np.asarray(members, dtype=np.int64))
-        h = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[:, None, :]
+        members = np.asarray(members, dtype=np.int64)
+        h = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
         with torch.no_grad():
-            h = _forward(self.layers(flat.index_select(0, idx)), h)
+            if members.size > 1 and (members == members[0]).all():  # one member's batch
+                one = int(members[0])
+                return _forward(self.layers(flat[one:one + 1]), h[None])[0]
+            h = _forward(self.layers(flat.index_select(0, torch.from_numpy(members))), h[:, None])
         return h[:, 0, :]
 
     def act(self, members: np.ndarray, obs: np.ndarray, explore: bool = True) -> np.ndarray:
@@ -165,15 +227,15 @@ class StackedDQN:
         terminated: np.ndarray,
         feedback: np.ndarray,
     ) -> None:
-        """One semi-MDP transition per row (see :meth:`DQNAgent.observe`), then the gradient
-        steps and target updates the members' counters call for."""
+        """One semi-MDP transition per row (stored unless it has no feedback under
+        ``rewardless="skip"``), then the gradient steps and target updates the members'
+        counters call for."""
         c = self.config
         members = np.asarray(members, dtype=np.int64)
         self.steps[members] += 1
         if c.epsilon_schedule == "steps":
             for m in members.tolist():
-                self.epsilon[m] = linear_by_age(self.steps[m], c.epsilon_start, c.epsilon_end,
-                                                c.epsilon_decay_steps)
+                self.epsilon[m] = self._epsilon(m)
         store = np.ones(members.size, dtype=bool) if c.rewardless == "zero" else feedback
         if store.any():
             ms = members[store]
@@ -237,20 +299,18 @@ class StackedDQN:
 
     def end_episode(self, members: np.ndarray) -> None:
         """One more episode of age for each member; the age schedule follows."""
-        c = self.config
         self.age[members] += 1.0
-        if c.epsilon_schedule != "steps":
+        if self.config.epsilon_schedule != "steps":
             for m in np.asarray(members).tolist():
-                self.epsilon[m] = scheduled_value(
-                    c.epsilon_schedule, c.epsilon, float(self.age[m]), c.epsilon_start,
-                    c.epsilon_end, c.epsilon_decay_episodes,
-                )
+                self.epsilon[m] = self._epsilon(m)
 
     def finish(self, members: np.ndarray) -> None:
-        """Nothing is pending: DQN trains as it goes (``DQNAgent.finish``)."""
+        """Nothing is pending: DQN trains as it goes."""
 
     def state(self, member: int) -> dict[str, np.ndarray]:
-        """Member ``member``'s learned state, as ``DQNAgent.get_state`` returns it."""
+        """Member ``member``'s learned state: the online weights (``q_net.*``) and ``age``, and
+        what the config inherits: ``target_net.*``, Adam's ``adam_m.*`` / ``adam_v.*`` /
+        ``adam_step``, the newest ``replay.*`` rows (oldest first)."""
         c = self.config
         out = row_state(self.layers(self.flat[member:member + 1]), "q_net")
         out["age"] = np.array(self.age[member], dtype=np.float64)
@@ -264,17 +324,9 @@ class StackedDQN:
         if c.inherited_replay:
             k = int(min(self.size[member], c.inherited_replay))
             idx = (self._pos[member] - k + np.arange(k)) % c.buffer_size
-            out.update({"replay.obs": self._obs[member, idx], "replay.next_obs":
-                        self._next[member, idx], "replay.action": self._act[member, idx],
-                        "replay.reward": self._rew[member, idx], "replay.discount":
-                        self._disc[member, idx], "replay.terminated": self._term[member, idx]})
+            out.update({f"replay.{f}": buf[member, idx]
+                        for f, buf in zip(REPLAY_FIELDS, self._buffers())})
         return out
-
-
-def _replace_buffer(config: DQNLearner) -> DQNLearner:
-    """The config with a one-slot buffer and no inherited replay: for building agents whose
-    buffers are not used (the stack loads inherited replay rows itself)."""
-    return dataclasses.replace(config, buffer_size=1, inherit_buffer=0)
 
 
 def _forward(layers, x: torch.Tensor) -> torch.Tensor:

@@ -1,58 +1,54 @@
-"""Many PPO learners trained together: stacked actor and critic weights, batched updates.
+"""Proximal Policy Optimization, the one implementation: many PPO learners trained together.
 
-A population-batched infancy runs one row per individual in lockstep. :class:`StackedPPO`
-keeps every member's actor and critic as one flat row of a tensor with a leading member axis
-(so each member's gradient-norm clip and Adam moments cover both networks, as in
-:class:`~evorl_deap.learners.ppo.PPOAgent`), its rollout buffer as one slice of stacked numpy
-arrays, its own transition count, age, update count and ``np.random.default_rng(seed)``.
+:class:`StackedPPO` keeps every member's actor and critic as one flat row of a tensor with a
+leading member axis (so each member's gradient-norm clip and Adam moments cover both
+networks), its rollout buffer as one slice of stacked numpy arrays, its own transition count,
+age, update count and ``np.random.default_rng(seed)``. One learner (``PPOLearner().build(...)``)
+is a stack of one seen through :class:`~evorl_deap.learners.member.StackMember`. See
+:mod:`evorl_deap.learners.ppo` for the algorithm and its settings.
 
 Acting is one batched numpy forward of every member's actor (``np.matmul`` over a contiguous
-``(members, in, out)`` copy of the actor weights, refreshed after each update). An update
-fires when a member's own buffer holds ``n_steps`` transitions; the members whose buffers fill
-in the same :meth:`StackedPPO.observe` call train together: per minibatch one forward
-(``torch.baddbmm``) and one backward of the *sum* of their losses (members share no
+``(members, in, out)`` copy of the actor weights, refreshed after each update and load). An
+update fires when a member's own buffer holds ``n_steps`` transitions; the members whose
+buffers fill in the same :meth:`StackedPPO.observe` call train together: per minibatch one
+forward (``torch.baddbmm``) and one backward of the *sum* of their losses (members share no
 parameters, so each gets the gradient of its own loss), then a per-member gradient-norm clip
 and Adam step on one ``(members, parameters)`` tensor whose views are the autograd leaves.
+``benchmarks/`` and ``docs/design.rst`` give the measurements behind these choices.
 
-Measured on this project's 2-core machine (torch 2.13 CPU, one thread, the other core busy;
-30 members, 4-64-64-2 actor, default :class:`~evorl_deap.learners.ppo.PPOLearner`):
-
-* acting, one call for 30 rows: ``np.matmul`` 106 us, ``torch.baddbmm`` 178 us,
-  ``np.einsum`` 216 us; separate agents 31 us per member (930 us);
-* forward + backward of actor and critic on a 256-rollout, 10 members: hand-stacked leaves
-  5.5 ms, ``torch.func`` ``stack_module_state`` + ``vmap(grad)`` 10.4 ms, so hand-stacked;
-  with flat-row slices as leaves instead of views it was 1.6x slower at one member;
-* one whole update (20 epochs): 47 ms for one member (``PPOAgent``: 67 ms), 198 ms for ten
-  members together (ten agents: about 670 ms).
-
-Per member it is the algorithm of :class:`~evorl_deap.learners.ppo.PPOAgent`: the same
-initial weights, the same random draws in the same order (act: one uniform when exploring;
-update: one ``permutation(n)`` per epoch), the same semi-MDP GAE with chain breaks, the same
-annealing by the member's own transition count, the same entropy schedule by lineage age and
-the same :meth:`~StackedPPO.finish`. The floats agree with the single agent to rounding
-(batched matrix products sum in another order), not bit for bit.
+Per member the random draws are its own, in a fixed order (act: one uniform when exploring;
+update: one ``permutation(n)`` per epoch), so a member's results do not depend on who else is
+in the stack except through float rounding (batched matrix products sum in another order).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
-    adam_rows,
-    build_agents,
+    adam_from_state,
+    adam_keys,
+    check_members,
+    check_seeds,
     clipped_adam_step,
+    initial_rows,
+    layer_shapes,
     layer_views,
     row_state,
+    state_row,
 )
-from evorl_deap.learners.ppo import PPOAgent, PPOLearner
+from evorl_deap.learners._torch import ObsEncoder, make_mlp, torch_generator
+from evorl_deap.learners.base import discrete_actions, split_optional
+from evorl_deap.learners.ppo import PPOLearner
 from evorl_deap.learners.schedule import scheduled_value
 
 __all__ = ["StackedPPO"]
 
-_ADAM_EPS = 1e-5  # PPOAgent's Adam(eps=1e-5)
+_ADAM_EPS = 1e-5  # as Adam(eps=1e-5) of SB3's PPO
 
 
 class StackedPPO:
@@ -62,33 +58,42 @@ class StackedPPO:
     per row; distinct except in greedy :meth:`act`), and per-row arrays aligned with it.
     """
 
-    def __init__(self, config: PPOLearner, agents: Sequence[PPOAgent]) -> None:
+    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
+    #: there and the per-member array (or method of the member) here.
+    PER_MEMBER = {"age": "age", "transitions": "steps", "grad_steps": "grad_steps",
+                  "updates": "updates", "ent_coef": "ent_coef", "buffered": "size"}
+
+    def __init__(self, config: PPOLearner, encoder: ObsEncoder, n_actions: int,
+                 seeds: Sequence[int | None]) -> None:
         torch.set_num_threads(config.num_threads)
         self.config = config
         self.gamma = float(config.gamma)
-        self.n_actions = agents[0].n_actions
-        self.encoder = agents[0].encoder
-        n = len(agents)
+        self.n_actions = n_actions
+        self.encoder = encoder
+        n = len(seeds)
         self.n = n
-        nets = [[m for m in a.actor if isinstance(m, torch.nn.Linear)]
-                + [m for m in a.critic if isinstance(m, torch.nn.Linear)] for a in agents]
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        rows = []
+        for s, g in zip(seeds, self.rngs):
+            gen = torch_generator(s, g)
+            actor = make_mlp(encoder.dim, config.hidden, n_actions, "tanh", gen, 0.01)
+            critic = make_mlp(encoder.dim, config.hidden, 1, "tanh", gen, 1.0)
+            rows.append(initial_rows([*actor, *critic]))
         #: ``(out, in)`` of each layer, actor layers first; a member is one row of :attr:`flat`.
-        self.shapes = [tuple(lin.weight.shape) for lin in nets[0]]
+        self.shapes = rows[0][1]
         self.n_actor = len(self.shapes) // 2
-        self.flat = torch.stack([
-            torch.cat([t.detach().reshape(-1) for lin in ls for t in (lin.weight, lin.bias)])
-            for ls in nets
-        ])
-        self._m, self._v, self._adam_steps = adam_rows(agents, lambda a: a._params)
-        self.rngs = [a._rng for a in agents]
-        self.age = np.array([a.age for a in agents], dtype=np.float64)
+        self.flat = torch.stack([r for r, _ in rows])
+        self._m = torch.zeros_like(self.flat)
+        self._v = torch.zeros_like(self.flat)
+        self._adam_steps = np.zeros(n, dtype=np.int64)
+        self.age = np.zeros(n, dtype=np.float64)
         #: Transitions observed by each member (the annealing clock).
         self.steps = np.zeros(n, dtype=np.int64)
         #: Updates run by each member.
         self.updates = np.zeros(n, dtype=np.int64)
         #: Gradient (minibatch) steps each member took since the stack was built.
         self.grad_steps = np.zeros(n, dtype=np.int64)
-        cap, dim = config.n_steps, self.encoder.dim
+        cap, dim = config.n_steps, encoder.dim
         self._obs = np.zeros((n, cap, dim), dtype=np.float32)
         self._next = np.zeros((n, cap, dim), dtype=np.float32)
         self._act = np.zeros((n, cap), dtype=np.int64)
@@ -113,16 +118,60 @@ class StackedPPO:
         states: Sequence[Mapping[str, np.ndarray] | None],
         seeds: Sequence[int | None],
     ) -> StackedPPO:
-        """Stack one learner per entry of ``states`` (``None``: fresh weights).
+        """Stack one learner per entry of ``states`` (``None``: fresh weights), member ``i``
+        drawing its initial weights and its random numbers from ``seeds[i]``.
 
-        Member ``i`` starts as ``config.build(..., seed=seeds[i])`` after
-        ``set_state(states[i])``.
-
-        :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.ppo.PPOLearner`.
-        :raises ValueError: if the lengths differ or a state does not fit the networks.
+        :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.PPOLearner`.
+        :raises ValueError: if the lengths differ or are 0, or a state does not fit the
+            networks (see :meth:`load`).
         """
-        agents = build_agents(config, PPOLearner, observation_space, action_space, states, seeds)
-        return cls(config, agents)
+        if not isinstance(config, PPOLearner):
+            raise TypeError(f"config must be a PPOLearner; got {type(config).__name__}")
+        check_seeds(states, seeds)
+        n_actions = discrete_actions(action_space, "PPOLearner")
+        encoder = ObsEncoder(observation_space, config.obs_encoding, "PPOLearner")
+        stack = cls(config, encoder, n_actions, seeds)
+        for i, state in enumerate(states):
+            if state is not None:
+                stack.load(i, state)
+        return stack
+
+    def _nets(self) -> list[tuple[str, int]]:
+        return [("actor", self.n_actor), ("critic", len(self.shapes) - self.n_actor)]
+
+    def load(self, member: int, state: Mapping[str, np.ndarray]) -> None:
+        """Set member ``member``'s learned state (from :meth:`state`). The weights and age
+        are required; Adam's moments, if the config inherits them, may be absent (a state of
+        weights only: the moments stay as they are).
+
+        :raises ValueError: naming missing or unexpected keys, a key and both shapes, or an
+            invalid inherited value.
+        """
+        expected = layer_shapes("actor", self.shapes[:self.n_actor])
+        expected.update(layer_shapes("critic", self.shapes[self.n_actor:]))
+        optional = {"adam": adam_keys(expected)} if self.config.inherit_optimizer else {}
+        expected["age"] = ()
+        checked = split_optional(state, expected, optional)
+        adam = adam_from_state(checked, self._nets())
+        self.flat[member] = state_row(checked, self._nets())
+        if adam is not None:
+            self._m[member], self._v[member], self._adam_steps[member] = adam
+        self.age[member] = float(checked["age"])
+        self._refresh(np.array([member]))
+
+    def ent_coef(self, member: int) -> float:
+        """Member ``member``'s entropy coefficient at its lineage age."""
+        c = self.config
+        return scheduled_value(c.entropy_schedule, c.ent_coef, float(self.age[member]),
+                               c.ent_coef_start, c.ent_coef_end, c.ent_decay_episodes)
+
+    def keys(self, obs: np.ndarray) -> np.ndarray:
+        """A batch of observations as :meth:`act` and :meth:`observe` take them (itself)."""
+        return np.asarray(obs)
+
+    def key(self, obs) -> np.ndarray:
+        """One observation as a batch of one (a copy)."""
+        return np.array([obs])
 
     # -- weights -----------------------------------------------------------------------------
     def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -168,7 +217,7 @@ class StackedPPO:
 
     def act(self, members: np.ndarray, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """Sampled (``explore``: one uniform of the row's member) or greedy actions."""
-        members = self._members(members)
+        members = check_members(members, self.n)
         x = self.encoder.encode_batch(obs)
         if x.shape[0] != members.size:
             raise ValueError(f"obs must have one row per member ({members.size}); got "
@@ -179,7 +228,7 @@ class StackedPPO:
         p = np.exp(logits - logits.max(axis=1, keepdims=True))
         cum = np.cumsum(p, axis=1)
         u = np.array([self.rngs[m].random() for m in members.tolist()], dtype=np.float32)
-        # PPOAgent: searchsorted(cum, u * cum[-1], side="right"), all in float32.
+        # The first action whose cumulative weight exceeds u * total, all in float32.
         draw = u * cum[:, -1]
         actions = (cum <= draw[:, None]).sum(axis=1)
         return np.minimum(actions, self.n_actions - 1).astype(np.int64)
@@ -196,9 +245,10 @@ class StackedPPO:
         terminated: np.ndarray,
         feedback: np.ndarray,
     ) -> None:
-        """One semi-MDP transition per row (see :meth:`PPOAgent.observe`); the members whose
+        """One semi-MDP transition per row (buffered unless it has no feedback under
+        ``rewardless="skip"``, which breaks the member's chain instead); the members whose
         buffers reach ``n_steps`` then train together."""
-        members = self._members(members)
+        members = check_members(members, self.n)
         k = members.size
         for name, arr in (("obs", obs), ("actions", actions), ("rewards", rewards),
                           ("next_obs", next_obs), ("discounts", discounts),
@@ -232,19 +282,24 @@ class StackedPPO:
 
     def end_episode(self, members: np.ndarray) -> None:
         """Break each member's chain and add one episode of age."""
-        members = self._members(members)
+        members = check_members(members, self.n)
         self._break(members)
         self.age[members] += 1.0
 
     def finish(self, members: np.ndarray) -> None:
         """Train each member on the transitions collected since its last update (if at least
-        two), then empty its buffer: :meth:`PPOAgent.finish`. Members with equally many
+        two), then empty its buffer. Members with equally many
         transitions train together."""
-        members = self._members(members)
+        members = check_members(members, self.n)
         sizes = self.size[members]
         for n in np.unique(sizes[sizes >= 2]).tolist():
             self._update(members[sizes == n])
         self.size[members] = 0
+
+    def chain_breaks(self, member: int) -> list[bool]:
+        """Whether the GAE chain breaks after each of member ``member``'s buffered
+        transitions (an episode's end, a termination, or a skipped transition next)."""
+        return self._brk[member, :int(self.size[member])].tolist()
 
     def _break(self, members: np.ndarray) -> None:
         has = members[self.size[members] > 0]
@@ -254,78 +309,38 @@ class StackedPPO:
         """PPO's epochs of minibatch steps for ``members``, whose buffers hold equally many
         transitions; empties their buffers."""
         c = self.config
-        k = members.size
         n = int(self.size[members[0]])
         idx = torch.from_numpy(members)
         obs = torch.from_numpy(self._obs[members, :n])
-        nxt = torch.from_numpy(self._next[members, :n])
         act = torch.from_numpy(self._act[members, :n])
-        rew = self._rew[members, :n]
-        disc = self._disc[members, :n]
-        term = self._term[members, :n]
-        brk = self._brk[members, :n].astype(np.float32)
-        brk[:, -1] = 1.0
         self.size[members] = 0
         flat_p, params = self._leaves(self.flat.index_select(0, idx))
         actor, critic = params[:2 * self.n_actor], params[2 * self.n_actor:]
-        with torch.no_grad():
-            values = _forward(critic, obs).squeeze(2).numpy()
-            next_values = _forward(critic, nxt).squeeze(2).numpy()
-            old_logp = torch.log_softmax(_forward(actor, obs), dim=2)
-            old_logp = old_logp.gather(2, act.unsqueeze(2)).squeeze(2)
-        delta = rew + disc * (1.0 - term) * next_values - values
-        link = disc * np.float32(c.gae_lambda) * (1.0 - brk)
-        # The float32 recurrence of PPOAgent, one time step for all members at a time.
-        delta_t, link_t = np.ascontiguousarray(delta.T), np.ascontiguousarray(link.T)
-        adv_rows = np.zeros((n, k), dtype=np.float32)
-        running = np.zeros(k, dtype=np.float32)
-        for t in range(n - 1, -1, -1):
-            running = delta_t[t] + link_t[t] * running
-            adv_rows[t] = running
-        adv = np.ascontiguousarray(adv_rows.T)
-        returns = torch.from_numpy(adv + values)
-        adv_t = torch.from_numpy(adv)
+        adv, returns, old_logp = self._advantages(members, n, obs, actor, critic)
         if c.anneal_steps is not None:
             frac = np.maximum(1.0 - self.steps[members] / c.anneal_steps, 0.0)
         else:
-            frac = np.ones(k)
-        lr = c.learning_rate * frac
-        clip = torch.from_numpy((c.clip_range * frac).astype(np.float32))[:, None]
-        ent = np.array([scheduled_value(c.entropy_schedule, c.ent_coef, float(self.age[m]),
-                                        c.ent_coef_start, c.ent_coef_end,
-                                        c.ent_decay_episodes) for m in members.tolist()])
-        ent_t = torch.from_numpy(ent.astype(np.float32)) if ent.any() else None
-        bs = min(c.batch_size, n)
-        rows = torch.arange(k)[:, None]
+            frac = np.ones(members.size)
+        ent = np.array([self.ent_coef(m) for m in members.tolist()])
         m_k, m_views = self._leaves(self._m.index_select(0, idx))
         v_k, v_views = self._leaves(self._v.index_select(0, idx))
         steps = self._adam_steps[members].astype(np.float64)
         for p in params:
             p.requires_grad_()
+        batch = _Rollout(obs, act, adv, returns, old_logp)
+        lr = c.learning_rate * frac
+        clip = torch.from_numpy((c.clip_range * frac).astype(np.float32))[:, None]
+        ent_t = torch.from_numpy(ent.astype(np.float32)) if ent.any() else None
+        bs = min(c.batch_size, n)
         for _ in range(c.n_epochs):
             perm = torch.from_numpy(np.stack([self.rngs[m].permutation(n)
                                               for m in members.tolist()]))
             for start in range(0, n, bs):
-                mb = perm[:, start:start + bs]
-                o_mb = obs[rows, mb]
-                logp_all = torch.log_softmax(_forward(actor, o_mb), dim=2)
-                logp = logp_all.gather(2, act[rows, mb].unsqueeze(2)).squeeze(2)
-                a = adv_t[rows, mb]
-                if c.normalize_advantage and mb.shape[1] > 1:
-                    a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
-                ratio = torch.exp(logp - old_logp[rows, mb])
-                clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
-                pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
-                v = _forward(critic, o_mb).squeeze(2)
-                v_loss = (v - returns[rows, mb]).pow(2).mean(dim=1)
-                loss = pg + c.vf_coef * v_loss
-                if ent_t is not None:
-                    entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
-                    loss = loss - ent_t * entropy
+                loss = self._loss(batch, perm[:, start:start + bs], actor, critic, clip, ent_t)
                 # Sum over members of each member's loss: per-member gradients.
                 grads = torch.autograd.grad(loss.sum(), params)
                 with torch.no_grad():
-                    grad = torch.cat([g.reshape(k, -1) for g in grads], dim=1)
+                    grad = torch.cat([g.reshape(members.size, -1) for g in grads], dim=1)
                     steps += 1.0
                     flat_p.sub_(clipped_adam_step(grad, m_k, v_k, steps, lr, c.max_grad_norm,
                                                   _ADAM_EPS))
@@ -336,6 +351,57 @@ class StackedPPO:
         self._refresh(members)
         self.updates[members] += 1
         self.grad_steps[members] += c.n_epochs * -(-n // bs)
+
+    def _advantages(self, members: np.ndarray, n: int, obs: torch.Tensor, actor, critic
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The semi-MDP GAE advantages, the returns and the old log-probabilities of the
+        actions of ``members``' first ``n`` buffered transitions, ``(k, n)`` each."""
+        rew = self._rew[members, :n]
+        disc = self._disc[members, :n]
+        term = self._term[members, :n]
+        brk = self._brk[members, :n].astype(np.float32)
+        brk[:, -1] = 1.0
+        nxt = torch.from_numpy(self._next[members, :n])
+        act = torch.from_numpy(self._act[members, :n])
+        with torch.no_grad():
+            values = _forward(critic, obs).squeeze(2).numpy()
+            next_values = _forward(critic, nxt).squeeze(2).numpy()
+            old_logp = torch.log_softmax(_forward(actor, obs), dim=2)
+            old_logp = old_logp.gather(2, act.unsqueeze(2)).squeeze(2)
+        delta = rew + disc * (1.0 - term) * next_values - values
+        link = disc * np.float32(self.config.gae_lambda) * (1.0 - brk)
+        # A float32 recurrence backwards in time, one time step for all members at a time.
+        delta_t, link_t = np.ascontiguousarray(delta.T), np.ascontiguousarray(link.T)
+        adv_rows = np.zeros((n, members.size), dtype=np.float32)
+        running = np.zeros(members.size, dtype=np.float32)
+        for t in range(n - 1, -1, -1):
+            running = delta_t[t] + link_t[t] * running
+            adv_rows[t] = running
+        adv = np.ascontiguousarray(adv_rows.T)
+        return torch.from_numpy(adv), torch.from_numpy(adv + values), old_logp
+
+    def _loss(self, batch: _Rollout, mb: torch.Tensor, actor, critic, clip: torch.Tensor,
+              ent_t: torch.Tensor | None) -> torch.Tensor:
+        """Each member's PPO loss on its minibatch ``mb`` (``(k, b)`` transition indices):
+        the clipped policy loss, ``vf_coef`` times the value loss, minus the entropy bonus."""
+        c = self.config
+        rows = torch.arange(mb.shape[0])[:, None]
+        o_mb = batch.obs[rows, mb]
+        logp_all = torch.log_softmax(_forward(actor, o_mb), dim=2)
+        logp = logp_all.gather(2, batch.act[rows, mb].unsqueeze(2)).squeeze(2)
+        a = batch.adv[rows, mb]
+        if c.normalize_advantage and mb.shape[1] > 1:
+            a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
+        ratio = torch.exp(logp - batch.old_logp[rows, mb])
+        clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
+        pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
+        v = _forward(critic, o_mb).squeeze(2)
+        v_loss = (v - batch.returns[rows, mb]).pow(2).mean(dim=1)
+        loss = pg + c.vf_coef * v_loss
+        if ent_t is not None:
+            entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
+            loss = loss - ent_t * entropy
+        return loss
 
     def _leaves(self, flat: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """Flat rows re-laid for an update: ``(rows, views)``, where ``rows`` (k, P) holds
@@ -359,18 +425,9 @@ class StackedPPO:
         return torch.cat([t.transpose(1, 2).reshape(k, -1) if i % 2 == 0 else t.reshape(k, -1)
                           for i, t in enumerate(leaves)], dim=1)
 
-    def _members(self, members) -> np.ndarray:
-        members = np.asarray(members)
-        if members.ndim != 1 or (members.size and not np.issubdtype(members.dtype, np.integer)):
-            raise ValueError(f"members must be a 1-d int array of member indices; got "
-                             f"{members.dtype} of shape {members.shape}")
-        members = members.astype(np.int64, copy=False)
-        if members.size and (members.min() < 0 or members.max() >= self.n):
-            raise ValueError(f"members must be in [0, {self.n}); got {members.tolist()}")
-        return members
-
     def state(self, member: int) -> dict[str, np.ndarray]:
-        """Member ``member``'s learned state, as ``PPOAgent.get_state`` returns it."""
+        """Member ``member``'s learned state: ``actor.*``, ``critic.*``, ``age``, and with
+        ``inherit_optimizer`` Adam's ``adam_m.*`` / ``adam_v.*`` / ``adam_step``."""
         out = self._row_state(self.flat, member, "")
         out["age"] = np.array(self.age[member], dtype=np.float64)
         if self.config.inherit_optimizer:
@@ -384,6 +441,16 @@ class StackedPPO:
         out = row_state(layers[:self.n_actor], f"{prefix}actor")
         out.update(row_state(layers[self.n_actor:], f"{prefix}critic"))
         return out
+
+
+class _Rollout(NamedTuple):
+    """The tensors of one update that its minibatches index, ``(k, n, ...)`` each."""
+
+    obs: torch.Tensor
+    act: torch.Tensor
+    adv: torch.Tensor
+    returns: torch.Tensor
+    old_logp: torch.Tensor
 
 
 def _forward(leaves: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:

@@ -1,12 +1,13 @@
-"""Many tabular Q-learners stacked into one array, updated with fancy indexing.
+"""Tabular Q-learning, the one implementation: many tables stacked into one array.
 
-A population-batched infancy runs one row per individual in lockstep; :class:`StackedQ` holds
-every member's table as ``q[member, cell, action]`` and applies each row's semi-MDP update and
-epsilon-greedy action in a handful of numpy calls. Per member it is exactly
-:class:`~evorl_deap.learners.qlearning.TabularQAgent`: the same update arithmetic, the same
-epsilon schedule, and the same random numbers in the same order, because each member draws from
-its own ``np.random.default_rng(seed)`` through :class:`MemberUniforms`. So a member's result
-depends only on its own seed and history, never on who else is in the batch.
+:class:`StackedQ` holds every member's table as ``q[member, cell, action]`` and applies each
+row's semi-MDP update and epsilon-greedy action in a handful of numpy calls. One learner
+(``QLearner().build(...)``) is a stack of one seen through
+:class:`~evorl_deap.learners.member.StackMember`, so a population-batched infancy and a single
+learner run the same code. Each member draws from its own ``np.random.default_rng(seed)``
+through :class:`MemberUniforms` (one uniform to decide to explore, one more for the random
+action), so a member's result depends only on its own seed and history, never on who else is
+in the batch.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from evorl_deap.envs.binning import Binning
-from evorl_deap.learners.qlearning import QLearner, TabularQAgent
+from evorl_deap.learners.base import check_state
+from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.schedule import scheduled_value
 
 __all__ = ["MemberStream", "MemberUniforms", "StackedQ"]
@@ -78,7 +80,8 @@ class StackedQ:
     """The tables, visit counts, ages and exploration of many tabular Q-learners.
 
     Build with :meth:`build`; every method takes ``members`` (an int array of distinct member
-    indices, one per row) and per-row arrays aligned with it.
+    indices, one per row; repeats are allowed in greedy :meth:`act`) and per-row arrays
+    aligned with it. ``act`` and ``observe`` take cells (:meth:`keys` of observations).
 
     :ivar q: ``(members, cells, actions)`` float64.
     :ivar visits: same shape, the update counts.
@@ -86,26 +89,24 @@ class StackedQ:
     :ivar epsilon: ``(members,)`` current exploration rates.
     """
 
-    def __init__(
-        self,
-        config: QLearner,
-        binning: Binning,
-        q: np.ndarray,
-        visits: np.ndarray,
-        age: np.ndarray,
-        seeds: Sequence[int | None],
-    ) -> None:
+    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
+    #: there and the per-member array here.
+    PER_MEMBER = {"q": "q", "visits": "visits", "age": "age", "epsilon": "epsilon"}
+
+    def __init__(self, config: QLearner, binning: Binning, n_actions: int,
+                 seeds: Sequence[int | None]) -> None:
+        n = len(seeds)
         self.config = config
         self.binning = binning
-        self.q = q
-        self.visits = visits
-        self.age = age
-        self.n_actions = q.shape[2]
+        self.n_actions = n_actions
         self.gamma = float(config.gamma)
+        self.q = np.full((n, binning.n_bins, n_actions), float(config.q_init))
+        self.visits = np.zeros_like(self.q)
+        self.age = np.zeros(n)
+        self.epsilon = np.full(n, self._schedule(0.0))
         self._lr = float(config.learning_rate)
         self._skip = config.rewardless == "skip"
         self._uniforms = MemberUniforms(seeds)
-        self.epsilon = np.array([self._schedule(a) for a in age.tolist()])
 
     @classmethod
     def build(
@@ -119,39 +120,39 @@ class StackedQ:
         binning: Binning | None = None,
         env_id: str | None = None,
     ) -> StackedQ:
-        """Stack one learner per entry of ``states`` (``None``: a fresh table).
+        """Stack one learner per entry of ``states`` (``None``: a fresh table), member ``i``
+        drawing from ``np.random.default_rng(seeds[i])``.
 
-        Member ``i`` equals ``config.build(..., seed=seeds[i])`` after ``set_state(states[i])``.
-
-        :raises ValueError: if a state does not fit the table (as ``set_state`` would).
+        :param binning: the environment's (rewardless) binning; see :meth:`QLearner.cells`.
+        :param env_id: used for the documented default bins and ranges when ``binning`` is None.
+        :raises ValueError: if the lengths differ, or a state does not fit the table (see
+            :meth:`load`).
         """
         if not isinstance(config, QLearner):
             raise TypeError(f"config must be a QLearner; got {type(config).__name__}")
         if len(states) != len(seeds):
             raise ValueError(f"states and seeds must have one entry per member; got "
                              f"{len(states)} and {len(seeds)}")
-        probe: TabularQAgent = config.build(observation_space, action_space, seed=0,
-                                            binning=binning, env_id=env_id)
-        fresh = probe.get_state()
-        n = len(states)
-        q = np.empty((n, *fresh["q"].shape))
-        visits = np.empty_like(q)
-        age = np.zeros(n)
+        cells, n_actions = config.cells(observation_space, action_space, binning=binning,
+                                        env_id=env_id)
+        stack = cls(config, cells, n_actions, seeds)
         for i, state in enumerate(states):
-            if state is None:
-                s = fresh
-            else:
-                probe.set_state(state)
-                s = probe.get_state()
-            q[i] = s["q"]
-            visits[i] = s["visits"]
-            age[i] = float(s["age"])
-        return cls(config, probe.binning, q, visits, age, seeds)
+            if state is not None:
+                stack.load(i, state)
+        return stack
 
     def _schedule(self, age: float) -> float:
         c = self.config
         return scheduled_value(c.epsilon_schedule, c.epsilon, age, c.epsilon_start,
                                c.epsilon_end, c.epsilon_decay_episodes)
+
+    def keys(self, obs: np.ndarray) -> np.ndarray:
+        """The cells of a batch of observations: what :meth:`act` and :meth:`observe` take."""
+        return self.binning.index_batch(obs)
+
+    def key(self, obs) -> np.ndarray:
+        """The cell of one observation, as a batch of one."""
+        return np.array([self.binning.index(obs)], dtype=np.int64)
 
     def act(self, members: np.ndarray, cells: np.ndarray, explore: bool = True) -> np.ndarray:
         """Epsilon-greedy (``explore``) or greedy actions of each row's member in its cell."""
@@ -175,7 +176,9 @@ class StackedQ:
         terminated: np.ndarray,
         feedback: np.ndarray,
     ) -> None:
-        """One semi-MDP transition per row (see :meth:`TabularQAgent.observe`)."""
+        """One semi-MDP transition per row: ``q[s, a] += lr * (r + discount * max(q[s']) -
+        q[s, a])``, without the bootstrap after a termination; under ``rewardless="skip"`` a
+        row without feedback changes nothing."""
         if self._skip:
             keep = feedback
             if not keep.all():
@@ -205,12 +208,25 @@ class StackedQ:
             self.epsilon[i] = self._schedule(float(self.age[i]))
 
     def finish(self, members: np.ndarray) -> None:
-        """Nothing is pending: Q-learning updates as it goes (``TabularQAgent.finish``)."""
+        """Nothing is pending: Q-learning updates as it goes."""
 
     def state(self, member: int) -> dict[str, np.ndarray]:
-        """Member ``member``'s learned state, as ``TabularQAgent.get_state`` returns it."""
+        """Member ``member``'s learned state: ``q``, ``visits`` and the 0-d ``age``."""
         return {
             "q": self.q[member].copy(),
             "visits": self.visits[member].copy(),
             "age": np.array(self.age[member], dtype=np.float64),
         }
+
+    def load(self, member: int, state: Mapping[str, np.ndarray]) -> None:
+        """Set member ``member``'s learned state (from :meth:`state`); its exploration
+        follows the loaded age.
+
+        :raises ValueError: naming the missing or unexpected keys, or a key and both shapes.
+        """
+        shape = self.q.shape[1:]
+        checked = check_state(state, {"q": shape, "visits": shape, "age": ()})
+        self.q[member] = checked["q"]
+        self.visits[member] = checked["visits"]
+        self.age[member] = float(checked["age"])
+        self.epsilon[member] = self._schedule(self.age[member])

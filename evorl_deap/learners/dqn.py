@@ -24,39 +24,23 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 from gymnasium import spaces
-from torch import nn
 
 from evorl_deap.envs.binning import Binning
-from evorl_deap.learners._torch import (
-    INITS,
-    ActsThroughViews,
-    ObsEncoder,
-    forward_np,
-    load_net,
-    make_mlp,
-    net_shapes,
-    net_state,
-    numpy_views,
-    torch_generator,
-)
+from evorl_deap.learners._torch import INITS
 from evorl_deap.learners.base import (
     NetStateMerging,
-    adam_state_arrays,
     check_bool,
     check_choice,
     check_common,
+    check_hidden,
     check_int,
     check_positive,
     check_unit,
-    discrete_actions,
-    load_adam_state,
-    split_optional,
 )
-from evorl_deap.learners.schedule import linear_by_age, scheduled_value
+from evorl_deap.learners.member import StackMember
 
-__all__ = ["DQNAgent", "DQNLearner", "REPLAY_FIELDS"]
+__all__ = ["DQNLearner", "REPLAY_FIELDS"]
 
 DQN_SCHEDULES = ("constant", "age", "steps")
 #: The replay buffer's arrays in a learned state, as ``"replay.<field>"`` (one row each).
@@ -155,7 +139,7 @@ class DQNLearner(NetStateMerging):
             check_int(name, getattr(self, name), 0)
         for name in ("inherit_target", "inherit_optimizer"):
             check_bool(name, getattr(self, name))
-        _check_hidden(self.hidden)
+        check_hidden(self.hidden)
 
     @property
     def inherited_replay(self) -> int:
@@ -170,21 +154,16 @@ class DQNLearner(NetStateMerging):
         seed: int | None = None,
         binning: Binning | None = None,
         env_id: str | None = None,
-    ) -> DQNAgent:
-        """A live learner for these spaces (``binning`` and ``env_id`` are accepted and unused).
+    ) -> StackMember:
+        """A live learner for these spaces: a :class:`~evorl_deap.learners.StackedDQN` of one
+        (``binning`` and ``env_id`` are accepted and unused).
 
         :param seed: seeds the learner's numpy and torch generators.
         """
-        n_actions = discrete_actions(action_space, "DQNLearner")
-        encoder = ObsEncoder(observation_space, self.obs_encoding, "DQNLearner")
-        return DQNAgent(self, encoder, n_actions, seed)
+        from evorl_deap.learners.batched_nets import StackedDQN
 
-
-def _check_hidden(hidden) -> None:
-    if not isinstance(hidden, tuple) or not all(
-        isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden
-    ):
-        raise ValueError(f"hidden must be a tuple of ints >= 1; got {hidden!r}")
+        return StackMember(StackedDQN.build(self, observation_space, action_space, [None],
+                                            [seed]))
 
 
 def replay_keys() -> list[str]:
@@ -226,193 +205,3 @@ def check_replay(state: Mapping[str, np.ndarray], dim: int, n_actions: int
         "discount": out["replay.discount"].astype(np.float32),
         "terminated": out["replay.terminated"].astype(np.float32),
     }
-
-
-class DQNAgent(ActsThroughViews):
-    """A live DQN learner; see :class:`DQNLearner` for the settings.
-
-    :attr:`grad_steps` counts the gradient steps this live learner took (since it was built:
-    one infancy in Evo-RL); it is not part of the learned state.
-    """
-
-    ACTING_NET = "q_net"
-
-    def __init__(self, config: DQNLearner, encoder: ObsEncoder, n_actions: int, seed):
-        torch.set_num_threads(config.num_threads)
-        self.config = config
-        self.encoder = encoder
-        self.n_actions = n_actions
-        self._rng = np.random.default_rng(seed)
-        gen = torch_generator(seed, self._rng)
-        dim = encoder.dim
-        self.q_net = make_mlp(dim, config.hidden, n_actions, "relu", gen, 1.0, config.weight_init)
-        self.target_net = make_mlp(dim, config.hidden, n_actions, "relu", gen, 1.0,
-                                   config.weight_init)
-        self.target_net.load_state_dict(self.q_net.state_dict())
-        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=config.learning_rate)
-        self._views = numpy_views(self.q_net)
-        cap = config.buffer_size
-        self._obs = np.zeros((cap, dim), dtype=np.float32)
-        self._next = np.zeros((cap, dim), dtype=np.float32)
-        self._act = np.zeros(cap, dtype=np.int64)
-        self._rew = np.zeros(cap, dtype=np.float32)
-        self._disc = np.zeros(cap, dtype=np.float32)
-        self._term = np.zeros(cap, dtype=np.float32)
-        self._size = 0
-        self._pos = 0
-        self._steps = 0
-        self._age = 0.0
-        #: Gradient steps taken since this learner was built.
-        self.grad_steps = 0
-        self._update_epsilon()
-
-    @property
-    def epsilon(self) -> float:
-        """The current exploration rate."""
-        return self._eps
-
-    @property
-    def age(self) -> float:
-        """Lineage age: infancy episodes trained by this state's ancestors and itself."""
-        return self._age
-
-    @property
-    def transitions(self) -> int:
-        """Transitions observed since this learner was built (skipped ones included)."""
-        return self._steps
-
-    @property
-    def stored(self) -> int:
-        """Transitions in the replay buffer (inherited ones included)."""
-        return self._size
-
-    def _update_epsilon(self) -> None:
-        c = self.config
-        if c.epsilon_schedule == "steps":
-            self._eps = linear_by_age(
-                self._steps, c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps
-            )
-        else:
-            self._eps = scheduled_value(
-                c.epsilon_schedule, c.epsilon, self._age, c.epsilon_start, c.epsilon_end,
-                c.epsilon_decay_episodes,
-            )
-
-    def act(self, obs, explore: bool = True) -> int:
-        if explore and self._rng.random() < self._eps:
-            return int(self._rng.random() * self.n_actions)
-        return int(forward_np(self._views, self.encoder.encode(obs), True).argmax())
-
-    def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
-        x = self.encoder.encode_batch(obs2d)
-        return forward_np(self._views, x, True).argmax(axis=1).astype(np.int64)
-
-    def observe(self, obs, action, reward, next_obs, discount, terminated, feedback=True) -> None:
-        c = self.config
-        self._steps += 1
-        if c.epsilon_schedule == "steps":
-            self._update_epsilon()
-        if feedback or c.rewardless == "zero":
-            i = self._pos
-            self._obs[i] = self.encoder.encode(obs)
-            self._next[i] = self.encoder.encode(next_obs)
-            self._act[i] = int(action)
-            self._rew[i] = reward
-            self._disc[i] = discount
-            self._term[i] = 1.0 if terminated else 0.0
-            self._pos = (i + 1) % c.buffer_size
-            self._size = min(self._size + 1, c.buffer_size)
-        if self._steps > c.learning_starts and self._steps % c.train_freq == 0 and self._size:
-            for _ in range(c.gradient_steps):
-                self._train_step()
-        if self._steps % c.target_update_interval == 0:
-            self.target_net.load_state_dict(self.q_net.state_dict())
-
-    def _train_step(self) -> None:
-        bs = min(self.config.batch_size, self._size)
-        idx = self._rng.integers(0, self._size, size=bs)
-        obs = torch.from_numpy(self._obs[idx])
-        nxt = torch.from_numpy(self._next[idx])
-        act = torch.from_numpy(self._act[idx])
-        rew = torch.from_numpy(self._rew[idx])
-        disc = torch.from_numpy(self._disc[idx])
-        term = torch.from_numpy(self._term[idx])
-        with torch.no_grad():
-            next_q = self.target_net(nxt).max(dim=1).values
-            target = rew + disc * (1.0 - term) * next_q
-        q = self.q_net(obs).gather(1, act.unsqueeze(1)).squeeze(1)
-        loss = nn.functional.smooth_l1_loss(q, target)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        nn.utils.clip_grad_norm_(self.q_net.parameters(), self.config.max_grad_norm)
-        self.optimizer.step()
-        self.grad_steps += 1
-
-    def end_episode(self) -> None:
-        self._age += 1.0
-        self._update_epsilon()
-
-    def finish(self) -> None:
-        """Nothing is pending: DQN trains as it goes."""
-
-    def replay(self) -> dict[str, np.ndarray]:
-        """The newest ``config.inherited_replay`` stored transitions, oldest first, keyed
-        ``"replay.<field>"`` (see :data:`REPLAY_FIELDS`)."""
-        k = min(self._size, self.config.inherited_replay)
-        idx = (self._pos - k + np.arange(k)) % self.config.buffer_size
-        return {"replay.obs": self._obs[idx], "replay.next_obs": self._next[idx],
-                "replay.action": self._act[idx], "replay.reward": self._rew[idx],
-                "replay.discount": self._disc[idx], "replay.terminated": self._term[idx]}
-
-    def get_state(self) -> dict[str, np.ndarray]:
-        c = self.config
-        state = net_state("q_net", self.q_net)
-        state["age"] = np.array(self._age, dtype=np.float64)
-        if c.inherit_target:
-            state.update(net_state("target_net", self.target_net))
-        if c.inherit_optimizer:
-            state.update(adam_state_arrays(self.optimizer, "q_net", self.q_net))
-        if c.inherited_replay:
-            state.update(self.replay())
-        return state
-
-    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
-        """Load a learned state. The weights and age are required; the target network, Adam
-        moments and replay buffer that this config inherits may each be absent (a state of
-        weights only), and then start as after :meth:`DQNLearner.build` (the target a copy of
-        the online network)."""
-        c = self.config
-        expected = net_shapes("q_net", self.q_net)
-        expected["age"] = ()
-        optional = {}
-        if c.inherit_target:
-            optional["target"] = net_shapes("target_net", self.target_net)
-        if c.inherit_optimizer:
-            optional["adam"] = {f"adam_{mv}.{k}": s for k, s in expected.items() if k != "age"
-                                for mv in ("m", "v")} | {"adam_step": ()}
-        skip = replay_keys() if c.inherited_replay else []
-        checked = split_optional(state, expected, optional, skip)
-        replay = check_replay(state, self.encoder.dim, self.n_actions) if skip else None
-        load_net("q_net", self.q_net, checked)
-        if "target_net.0.weight" in checked:
-            load_net("target_net", self.target_net, checked)
-        else:
-            self.target_net.load_state_dict(self.q_net.state_dict())
-        load_adam_state(self.optimizer, "q_net", self.q_net, checked)
-        self._age = float(checked["age"])
-        self._update_epsilon()
-        if replay is not None:
-            self._load_replay(replay)
-
-    def _load_replay(self, replay: Mapping[str, np.ndarray]) -> None:
-        cap = self.config.buffer_size
-        n = min(len(replay["action"]), cap)
-        sl = slice(len(replay["action"]) - n, None)
-        self._obs[:n] = replay["obs"][sl]
-        self._next[:n] = replay["next_obs"][sl]
-        self._act[:n] = replay["action"][sl]
-        self._rew[:n] = replay["reward"][sl]
-        self._disc[:n] = replay["discount"][sl]
-        self._term[:n] = replay["terminated"][sl]
-        self._size = n
-        self._pos = n % cap

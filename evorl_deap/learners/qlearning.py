@@ -28,14 +28,13 @@ from evorl_deap.learners.base import (
     check_choice,
     check_common,
     check_positive,
-    check_state,
     check_unit,
     discrete_actions,
     perturb_arrays,
 )
-from evorl_deap.learners.schedule import scheduled_value
+from evorl_deap.learners.member import StackMember
 
-__all__ = ["MAX_TABLE_ENTRIES", "QLearner", "TabularQAgent", "check_table_size"]
+__all__ = ["MAX_TABLE_ENTRIES", "QLearner", "check_table_size"]
 
 MERGES = ("mean", "visits")
 
@@ -118,20 +117,20 @@ class QLearner:
             check_unit(name, getattr(self, name))
         check_positive("epsilon_decay_episodes", self.epsilon_decay_episodes, allow_zero=True)
 
-    def build(
+    def cells(
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
         *,
-        seed: int | None = None,
         binning: Binning | None = None,
         env_id: str | None = None,
-    ) -> TabularQAgent:
-        """A live learner for these spaces.
+    ) -> tuple[Binning, int]:
+        """The table's cells and number of actions for these spaces.
 
-        :param binning: the environment's (rewardless) binning; the table's cells default to it.
+        :param binning: the environment's (rewardless) binning; the cells default to it, and
+            ``bins`` / ``ranges`` override its counts / ranges.
         :param env_id: used for the documented default bins and ranges when ``binning`` is None.
-        :param seed: seeds the learner's own random generator.
+        :raises ValueError: if the table would exceed ``max_table_entries``.
         """
         n_actions = discrete_actions(action_space, "QLearner")
         if binning is not None and not isinstance(binning, Binning):
@@ -146,7 +145,28 @@ class QLearner:
                 bins = binning.counts
             binning = make_binning(observation_space, bins=bins, ranges=ranges, env_id=env_id)
         check_table_size(binning, n_actions, self.max_table_entries)
-        return TabularQAgent(self, binning, n_actions, seed)
+        return binning, n_actions
+
+    def build(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        *,
+        seed: int | None = None,
+        binning: Binning | None = None,
+        env_id: str | None = None,
+    ) -> StackMember:
+        """A live learner for these spaces: a :class:`~evorl_deap.learners.StackedQ` of one.
+
+        :param binning: the environment's (rewardless) binning; the table's cells default to
+            it (see :meth:`cells`).
+        :param env_id: used for the documented default bins and ranges when ``binning`` is None.
+        :param seed: seeds the learner's own random generator.
+        """
+        from evorl_deap.learners.batched_q import StackedQ
+
+        return StackMember(StackedQ.build(self, observation_space, action_space, [None], [seed],
+                                          binning=binning, env_id=env_id))
 
     def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
         """Merge parents' states into a child's (the mate).
@@ -183,94 +203,3 @@ class QLearner:
         return perturb_arrays(
             state, ("q",), rng, indpb, self.perturb_sigma if sigma is None else sigma
         )
-
-
-class TabularQAgent:
-    """A live tabular Q-learner; see :class:`QLearner` for the settings."""
-
-    def __init__(self, config: QLearner, binning: Binning, n_actions: int, seed: int | None):
-        self.config = config
-        self.binning = binning
-        self.n_actions = n_actions
-        self._rng = np.random.default_rng(seed)
-        self._q = np.full((binning.n_bins, n_actions), float(config.q_init))
-        self._visits = np.zeros((binning.n_bins, n_actions))
-        self._age = 0.0
-        self._skip = config.rewardless == "skip"
-        self._lr = float(config.learning_rate)
-        # One-slot cache: the runner passes the same observation object to observe() as
-        # next_obs and then to act(), so each step bins one observation only.
-        self._last_obs: object = None
-        self._last_cell = 0
-        self._update_epsilon()
-
-    @property
-    def epsilon(self) -> float:
-        """The current exploration rate."""
-        return self._eps
-
-    @property
-    def age(self) -> float:
-        """Lineage age: infancy episodes trained by this state's ancestors and itself."""
-        return self._age
-
-    def _update_epsilon(self) -> None:
-        c = self.config
-        self._eps = scheduled_value(
-            c.epsilon_schedule, c.epsilon, self._age, c.epsilon_start, c.epsilon_end,
-            c.epsilon_decay_episodes,
-        )
-
-    def _cell(self, obs) -> int:
-        if obs is self._last_obs:
-            return self._last_cell
-        cell = self.binning.index(obs)
-        self._last_obs = obs
-        self._last_cell = cell
-        return cell
-
-    def act(self, obs, explore: bool = True) -> int:
-        cell = self._cell(obs)
-        if explore and self._rng.random() < self._eps:
-            return int(self._rng.random() * self.n_actions)
-        return int(self._q[cell].argmax())
-
-    def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
-        cells = self.binning.index_batch(obs2d)
-        return self._q[cells].argmax(axis=1).astype(np.int64)
-
-    def observe(self, obs, action, reward, next_obs, discount, terminated, feedback=True) -> None:
-        if self._skip and not feedback:
-            return
-        c = self._cell(obs)
-        if terminated:
-            target = float(reward)
-        else:
-            # max over a Python list: numpy's reduction costs ~1.5 us per call on a short row.
-            target = float(reward) + float(discount) * max(self._q[self._cell(next_obs)].tolist())
-        q = self._q
-        a = int(action)
-        q[c, a] += self._lr * (target - q[c, a])
-        self._visits[c, a] += 1.0
-
-    def end_episode(self) -> None:
-        self._age += 1.0
-        self._update_epsilon()
-
-    def finish(self) -> None:
-        """Nothing is pending in tabular Q-learning."""
-
-    def get_state(self) -> dict[str, np.ndarray]:
-        return {
-            "q": self._q.copy(),
-            "visits": self._visits.copy(),
-            "age": np.array(self._age, dtype=np.float64),
-        }
-
-    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
-        shape = self._q.shape
-        checked = check_state(state, {"q": shape, "visits": shape, "age": ()})
-        self._q = checked["q"]
-        self._visits = checked["visits"]
-        self._age = float(checked["age"])
-        self._update_epsilon()

@@ -124,3 +124,15 @@ class RecordingLearner:
 
     def set_state(self, state):
         self.episodes = int(state["age"])
+
+
+def mlp_outputs(state, prefix: str, obs: np.ndarray, activation) -> np.ndarray:
+    """A reference forward pass in float64 numpy of the MLP ``prefix.0``, ``prefix.2``, ...
+    of a learned state (``activation`` between the layers)."""
+    x = np.asarray(obs, dtype=np.float64)
+    j = 0
+    while f"{prefix}.{j + 2}.weight" in state:
+        x = activation(x @ np.asarray(state[f"{prefix}.{j}.weight"], np.float64).T
+                       + state[f"{prefix}.{j}.bias"])
+        j += 2
+    return x @ np.asarray(state[f"{prefix}.{j}.weight"], np.float64).T + state[f"{prefix}.{j}.bias"]

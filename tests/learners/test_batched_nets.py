@@ -61,16 +61,13 @@ def test_stacked_members_follow_separate_agents(schedule, rewardless):
                 agents[m].end_episode()
         for m in range(n):
             assert stacked.epsilon[m] == agents[m].epsilon
-    assert (stacked.size == [a._size for a in agents]).all()
+    assert (stacked.size == [a.stored for a in agents]).all()
     assert (stacked.size == cfg.buffer_size).any()  # the FIFO wrapped around
     for m in range(n):
         close_states(stacked.state(m), agents[m].get_state())
         assert float(stacked.state(m)["age"]) == agents[m].age
         # The target network follows the online one at the agent's sync points.
-        t_state = {f"q_net.{k}": v.detach().numpy()
-                   for k, v in agents[m].target_net.state_dict().items()}
-        tw = stacked.layers(stacked.target[m:m + 1])
-        np.testing.assert_allclose(tw[0][0][0].numpy(), t_state["q_net.0.weight"],
+        np.testing.assert_allclose(stacked.target[m].numpy(), agents[m].stack.target[0].numpy(),
                                    rtol=2e-4, atol=2e-5)
 
 

@@ -2,11 +2,12 @@ import pickle
 
 import numpy as np
 import pytest
-import torch
 from gymnasium import spaces
 
 from evorl_deap.learners import PPOLearner
 from evorl_deap.learners.batched_ppo import StackedPPO
+
+from .helpers import mlp_outputs
 
 OBS = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
 ACT = spaces.Discrete(3)
@@ -63,7 +64,7 @@ def test_stacked_members_follow_separate_agents(rewardless, entropy, anneal):
             stacked.end_episode(members)
             for m in members.tolist():
                 agents[m].end_episode()
-        assert stacked.size.tolist() == [len(a._buf) for a in agents]
+        assert stacked.size.tolist() == [a.buffered for a in agents]
     assert stacked.updates.tolist() == [a.updates for a in agents]
     assert min(stacked.updates) >= 3
     stacked.finish(np.arange(n))
@@ -143,8 +144,7 @@ def test_greedy_acts_of_repeated_members_equal_act_batch():
     for j, m in enumerate(members.tolist()):
         want = agents[m].act_batch(obs[j:j + 1])[0]
         assert stacked.act(members, obs, explore=False)[j] == want
-        with torch.no_grad():
-            ref = agents[m].actor(torch.from_numpy(obs[j])).numpy()
+        ref = mlp_outputs(agents[m].get_state(), "actor", obs[j], np.tanh)
         np.testing.assert_allclose(logits[j], ref, rtol=1e-5, atol=1e-6)
 
 

@@ -86,7 +86,7 @@ def test_stacked_members_equal_separate_agents(config, seed):
         for k in want:
             assert np.array_equal(got[k], want[k]), k
         greedy = stacked.act(np.array([m] * 16), np.arange(16), explore=False)
-        assert greedy.tolist() == agents[m]._q.argmax(axis=1).tolist()
+        assert greedy.tolist() == agents[m].q.argmax(axis=1).tolist()
 
 
 def test_greedy_acts_draw_no_random_numbers():

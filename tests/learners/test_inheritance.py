@@ -116,7 +116,7 @@ def test_dqn_inherits_target_and_adam_moments_exactly():
     # The next gradient step of parent and child is the same Adam step.
     o = np.zeros(3, np.float32)
     for agent in (parent, child):
-        agent._rng = np.random.default_rng(5)
+        agent.stack.rngs[0] = np.random.default_rng(5)
         agent.observe(o, 0, 1.0, o, 1.0, False)
     np.testing.assert_allclose(parent.get_state()["q_net.0.weight"],
                                child.get_state()["q_net.0.weight"], rtol=1e-6)

@@ -8,6 +8,8 @@ from gymnasium import spaces
 
 from evorl_deap.learners import DQNLearner, PPOLearner, run_episode, train
 
+from .helpers import mlp_outputs
+
 BOX = spaces.Box(-1.0, 1.0, (3,), np.float32)
 CONFIGS = [DQNLearner(hidden=(8,)), PPOLearner(hidden=(8,))]
 IDS = ["dqn", "ppo"]
@@ -122,8 +124,10 @@ def test_dqn_skip_does_not_store_and_zero_does():
     for agent in (skip, zero):
         agent.observe(obs, 1, 0.0, obs, 0.99, False, feedback=False)
         agent.observe(obs, 0, 1.0, obs, 0.99, True, feedback=True)
-    assert skip._size == 1 and zero._size == 2
-    assert list(zero._rew[:2]) == [0.0, 1.0] and list(zero._disc[:2]) == pytest.approx([0.99] * 2)
+    assert skip.stored == 1 and zero.stored == 2
+    rows = zero.get_state()
+    assert list(rows["replay.reward"]) == [0.0, 1.0]
+    assert list(rows["replay.discount"]) == pytest.approx([0.99] * 2)
 
 
 def test_ppo_skip_breaks_chain_and_finish_trains():
@@ -133,15 +137,15 @@ def test_ppo_skip_breaks_chain_and_finish_trains():
     agent.observe(obs, 0, 1.0, obs, 0.9, False)
     agent.observe(obs, 0, 0.0, obs, 0.9, False, feedback=False)
     agent.observe(obs, 1, 1.0, obs, 0.9, False)
-    assert len(agent._buf) == 2 and agent._breaks == [True, False]
+    assert agent.buffered == 2 and agent.stack.chain_breaks(0) == [True, False]
     before = agent.get_state()
     agent.finish()
-    assert agent.updates == 1 and agent._buf == []
+    assert agent.updates == 1 and agent.buffered == 0
     after = agent.get_state()
     assert any(not np.array_equal(before[k], after[k]) for k in before)
     zero = build(PPOLearner(hidden=(4,), rewardless="zero"))
     zero.observe(obs, 0, 0.0, obs, 0.9, False, feedback=False)
-    assert len(zero._buf) == 1
+    assert zero.buffered == 1
 
 
 def test_ppo_entropy_schedule_follows_age():
@@ -198,15 +202,14 @@ def test_a_pickled_live_learner_acts_with_its_trained_weights(cfg):
     train(env, live, 2, seed=0)
     copy = pickle.loads(pickle.dumps(live))
     train(env, copy, 1)  # training the copy must move the weights its greedy act reads
-    from evorl_deap.learners._torch import forward_np
-
+    assert any(not np.array_equal(v, live.get_state()[k]) for k, v in copy.get_state().items())
     obs = np.random.default_rng(0).normal(size=(64, 4)).astype(np.float32)
-    net = copy.q_net if hasattr(copy, "q_net") else copy.actor
-    with torch.no_grad():
-        expected = net(torch.from_numpy(obs)).numpy()
-    acted = forward_np(copy._views, obs, hasattr(copy, "q_net"))  # what act() computes
-    np.testing.assert_allclose(acted, expected, rtol=1e-5, atol=1e-6)
-    np.testing.assert_array_equal(copy.act_batch(obs), expected.argmax(axis=1))
+    dqn = isinstance(cfg, DQNLearner)
+    expected = mlp_outputs(copy.get_state(), "q_net" if dqn else "actor", obs,
+                           (lambda x: np.maximum(x, 0.0)) if dqn else np.tanh)
+    clear = np.abs(expected[:, 0] - expected[:, 1]) > 1e-4  # rounding decides the others
+    np.testing.assert_array_equal(copy.act_batch(obs)[clear], expected.argmax(axis=1)[clear])
+    assert [copy.act(o, False) for o in obs[clear]] == expected.argmax(axis=1)[clear].tolist()
 
 
 def test_dqn_weight_init_choices_are_seeded_and_bounded():

@@ -1,0 +1,96 @@
+"""One live learner: member 0 of a stack of one, with the scalar face.
+
+Each learning algorithm is written once, as a stack of many learners
+(:class:`~evorl_deap.learners.batched_q.StackedQ`,
+:class:`~evorl_deap.learners.batched_nets.StackedDQN`,
+:class:`~evorl_deap.learners.batched_ppo.StackedPPO`), because a population-batched infancy
+trains many at once. ``config.build(observation_space, action_space, seed=...)`` builds a
+stack of one and returns it as a :class:`StackMember`: the scalar face that
+:func:`~evorl_deap.learners.run_episode`, RL-only runs and policies use (one observation, one
+transition at a time). So one learner and a member of a population follow the same update
+rules, schedules and random draws by construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+__all__ = ["StackMember"]
+
+_ONE = np.zeros(1, dtype=np.int64)
+
+
+class StackMember:
+    """Member 0 of a stack of one learner, one observation at a time (the
+    :class:`~evorl_deap.learners.Learner` protocol).
+
+    Besides ``config`` and the protocol's methods it reads out the member's entries of the
+    stack's per-member arrays under the names the stack's ``PER_MEMBER`` lists (for example
+    ``epsilon``, ``age``, ``transitions``, ``grad_steps``; ``q`` for a table), and its shared
+    attributes (``binning``, ``n_actions``, ...). :attr:`stack` is the stack itself.
+    """
+
+    def __init__(self, stack: Any) -> None:
+        self.stack = stack
+        # One-slot cache: the runner passes the same observation object to observe() as
+        # next_obs and then to act(), so each step turns one observation into a key only.
+        self._last_obs: object = None
+        self._last_key: np.ndarray = _ONE
+
+    @property
+    def config(self) -> Any:
+        """The learner's config."""
+        return self.stack.config
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_") or name == "stack":
+            raise AttributeError(name)
+        stack = self.stack
+        field = type(stack).PER_MEMBER.get(name)
+        if field is None:
+            return getattr(stack, name)
+        value = getattr(stack, field)
+        value = value(0) if callable(value) else value[0]
+        return value.item() if isinstance(value, np.generic) else value
+
+    def _key(self, obs) -> np.ndarray:
+        if obs is not self._last_obs:
+            self._last_key = self.stack.key(obs)
+            self._last_obs = obs
+        return self._last_key
+
+    def act(self, obs, explore: bool = True) -> int:
+        """One action for ``obs``: exploratory if ``explore`` (infancy), else greedy."""
+        return int(self.stack.act(_ONE, self._key(obs), explore)[0])
+
+    def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
+        """Greedy actions for a batch of observations, int64 of shape ``(n,)``."""
+        keys = self.stack.keys(obs2d)
+        return self.stack.act(np.zeros(len(keys), dtype=np.int64), keys, False).astype(np.int64)
+
+    def observe(self, obs, action, reward, next_obs, discount, terminated,
+                feedback=True) -> None:
+        """One semi-MDP transition (see :class:`~evorl_deap.learners.Learner`)."""
+        self.stack.observe(_ONE, self._key(obs), np.array([int(action)]),
+                           np.array([float(reward)]), self._key(next_obs),
+                           np.array([float(discount)]), np.array([bool(terminated)]),
+                           np.array([bool(feedback)]))
+
+    def end_episode(self) -> None:
+        """Called after each training episode: advances the age and the schedules."""
+        self.stack.end_episode(_ONE)
+
+    def finish(self) -> None:
+        """Called at the end of training (an infancy): flush pending updates."""
+        self.stack.finish(_ONE)
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """The inheritable learned state: plain CPU numpy arrays, including ``"age"``."""
+        return self.stack.state(0)
+
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Load a state from :meth:`get_state` (ValueError on wrong keys or shapes)."""
+        self.stack.load(0, state)
