@@ -22,16 +22,13 @@ MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
 
 #: Private imports across packages still to remove: ``(importing file, module.name)``.
-PRIVATE_IMPORT_DEBT = {
-    ("tests/learners/test_neural.py", "evorl_deap.learners._torch.forward_np"),
-}
+PRIVATE_IMPORT_DEBT: set[tuple[str, str]] = set()
 
 #: Modules of ``evorl_deap/`` over :data:`MAX_MODULE_LINES` lines (issue 13).
 LONG_MODULE_DEBT = {
     "evorl_deap/cli.py",
     "evorl_deap/experiments/folder.py",
     "evorl_deap/experiments/runner.py",
-    "evorl_deap/learners/dqn.py",
 }
 
 #: Functions of ``evorl_deap/`` over :data:`MAX_FUNCTION_LINES` lines, as ``file:qualname``.
@@ -42,7 +39,6 @@ LONG_FUNCTION_DEBT = {
     "evorl_deap/evolution/toolbox.py:make_toolbox",
     "evorl_deap/experiments/runner.py:run_one",
     "evorl_deap/experiments/runner.py:run_grid",
-    "evorl_deap/learners/batched_ppo.py:StackedPPO._update",
 }
 
 

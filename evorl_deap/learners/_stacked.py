@@ -151,3 +151,51 @@ def check_seeds(states: Sequence, seeds: Sequence) -> None:
     if len(states) != len(seeds) or len(seeds) == 0:
         raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
                          f"{len(states)} and {len(seeds)}")
+
+
+class ObservationKeys:
+    """``keys`` / ``key`` of the network learners, whose ``act`` and ``observe`` take the
+    observations themselves (the tabular learner takes cells)."""
+
+    def keys(self, obs: np.ndarray) -> np.ndarray:
+        """A batch of observations as ``act`` and ``observe`` take them (itself)."""
+        return np.asarray(obs)
+
+    def key(self, obs) -> np.ndarray:
+        """One observation as a batch of one (a copy)."""
+        return np.array([obs])
+
+
+def transposed_rows(flat: torch.Tensor, shapes: Sequence[tuple[int, int]]
+                    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """Flat rows re-laid for an update: ``(rows, views)``, where ``rows`` (k, P) holds each
+    layer's ``W.T`` and ``b`` one after another and ``views`` are its ``W.T (k, in, out)`` and
+    ``b (k, 1, out)`` views. The views are the autograd leaves (no view nodes to walk back),
+    ``rows`` takes the elementwise Adam step in one go."""
+    k = flat.shape[0]
+    rows = torch.cat([t for w, b in layer_views(flat, shapes)
+                      for t in (w.transpose(1, 2).reshape(k, -1), b)], dim=1)
+    views, o = [], 0
+    for out, inp in shapes:
+        views.append(rows[:, o:o + inp * out].view(k, inp, out))
+        o += inp * out
+        views.append(rows[:, o:o + out].view(k, 1, out))
+        o += out
+    return rows, views
+
+
+def flat_rows(leaves: Sequence[torch.Tensor]) -> torch.Tensor:
+    """Flat rows of :func:`transposed_rows`' views (its inverse)."""
+    k = leaves[0].shape[0]
+    return torch.cat([t.transpose(1, 2).reshape(k, -1) if i % 2 == 0 else t.reshape(k, -1)
+                      for i, t in enumerate(leaves)], dim=1)
+
+
+def tanh_forward(leaves: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """Batched tanh MLP: ``x`` (k, rows, in) through per-member ``[W.T, b, W.T, b, ...]``."""
+    last = len(leaves) // 2 - 1
+    for i in range(last + 1):
+        x = torch.baddbmm(leaves[2 * i + 1], x, leaves[2 * i])
+        if i != last:
+            x = torch.tanh(x)
+    return x

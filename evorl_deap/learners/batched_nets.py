@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
+    ObservationKeys,
     adam_from_state,
     adam_keys,
     check_seeds,
@@ -47,7 +48,7 @@ __all__ = ["StackedDQN"]
 _ADAM_EPS = 1e-8
 
 
-class StackedDQN:
+class StackedDQN(ObservationKeys):
     """The networks, buffers, optimizers and exploration of many DQN learners.
 
     Build with :meth:`build`. Methods take ``members``, an int array of distinct member
@@ -178,14 +179,6 @@ class StackedDQN:
     def _buffers(self) -> tuple[np.ndarray, ...]:
         """The replay arrays in the order of ``REPLAY_FIELDS``."""
         return self._obs, self._next, self._act, self._rew, self._disc, self._term
-
-    def keys(self, obs: np.ndarray) -> np.ndarray:
-        """A batch of observations as :meth:`act` and :meth:`observe` take them (itself)."""
-        return np.asarray(obs)
-
-    def key(self, obs) -> np.ndarray:
-        """One observation as a batch of one (a copy)."""
-        return np.array([obs])
 
     # -- acting ------------------------------------------------------------------------------
     def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:

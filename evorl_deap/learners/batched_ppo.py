@@ -14,7 +14,6 @@ buffers fill in the same :meth:`StackedPPO.observe` call train together: per min
 forward (``torch.baddbmm``) and one backward of the *sum* of their losses (members share no
 parameters, so each gets the gradient of its own loss), then a per-member gradient-norm clip
 and Adam step on one ``(members, parameters)`` tensor whose views are the autograd leaves.
-``benchmarks/`` and ``docs/design.rst`` give the measurements behind these choices.
 
 Per member the random draws are its own, in a fixed order (act: one uniform when exploring;
 update: one ``permutation(n)`` per epoch), so a member's results do not depend on who else is
@@ -24,26 +23,29 @@ in the stack except through float rounding (batched matrix products sum in anoth
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
 
 import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
+    ObservationKeys,
     adam_from_state,
     adam_keys,
     check_members,
     check_seeds,
     clipped_adam_step,
+    flat_rows,
     initial_rows,
     layer_shapes,
     layer_views,
     row_state,
     state_row,
+    tanh_forward,
+    transposed_rows,
 )
 from evorl_deap.learners._torch import ObsEncoder, make_mlp, torch_generator
 from evorl_deap.learners.base import discrete_actions, split_optional
-from evorl_deap.learners.ppo import PPOLearner
+from evorl_deap.learners.ppo import PPOLearner, Rollout, ppo_loss
 from evorl_deap.learners.schedule import scheduled_value
 
 __all__ = ["StackedPPO"]
@@ -51,7 +53,7 @@ __all__ = ["StackedPPO"]
 _ADAM_EPS = 1e-5  # as Adam(eps=1e-5) of SB3's PPO
 
 
-class StackedPPO:
+class StackedPPO(ObservationKeys):
     """The networks, rollout buffers, optimizers and random streams of many PPO learners.
 
     Build with :meth:`build`. Methods take ``members``, an int array of member indices (one
@@ -164,14 +166,6 @@ class StackedPPO:
         c = self.config
         return scheduled_value(c.entropy_schedule, c.ent_coef, float(self.age[member]),
                                c.ent_coef_start, c.ent_coef_end, c.ent_decay_episodes)
-
-    def keys(self, obs: np.ndarray) -> np.ndarray:
-        """A batch of observations as :meth:`act` and :meth:`observe` take them (itself)."""
-        return np.asarray(obs)
-
-    def key(self, obs) -> np.ndarray:
-        """One observation as a batch of one (a copy)."""
-        return np.array([obs])
 
     # -- weights -----------------------------------------------------------------------------
     def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -314,7 +308,7 @@ class StackedPPO:
         obs = torch.from_numpy(self._obs[members, :n])
         act = torch.from_numpy(self._act[members, :n])
         self.size[members] = 0
-        flat_p, params = self._leaves(self.flat.index_select(0, idx))
+        flat_p, params = transposed_rows(self.flat.index_select(0, idx), self.shapes)
         actor, critic = params[:2 * self.n_actor], params[2 * self.n_actor:]
         adv, returns, old_logp = self._advantages(members, n, obs, actor, critic)
         if c.anneal_steps is not None:
@@ -322,12 +316,12 @@ class StackedPPO:
         else:
             frac = np.ones(members.size)
         ent = np.array([self.ent_coef(m) for m in members.tolist()])
-        m_k, m_views = self._leaves(self._m.index_select(0, idx))
-        v_k, v_views = self._leaves(self._v.index_select(0, idx))
+        m_k, m_views = transposed_rows(self._m.index_select(0, idx), self.shapes)
+        v_k, v_views = transposed_rows(self._v.index_select(0, idx), self.shapes)
         steps = self._adam_steps[members].astype(np.float64)
         for p in params:
             p.requires_grad_()
-        batch = _Rollout(obs, act, adv, returns, old_logp)
+        batch = Rollout(obs, act, adv, returns, old_logp)
         lr = c.learning_rate * frac
         clip = torch.from_numpy((c.clip_range * frac).astype(np.float32))[:, None]
         ent_t = torch.from_numpy(ent.astype(np.float32)) if ent.any() else None
@@ -336,7 +330,7 @@ class StackedPPO:
             perm = torch.from_numpy(np.stack([self.rngs[m].permutation(n)
                                               for m in members.tolist()]))
             for start in range(0, n, bs):
-                loss = self._loss(batch, perm[:, start:start + bs], actor, critic, clip, ent_t)
+                loss = ppo_loss(c, batch, perm[:, start:start + bs], actor, critic, clip, ent_t)
                 # Sum over members of each member's loss: per-member gradients.
                 grads = torch.autograd.grad(loss.sum(), params)
                 with torch.no_grad():
@@ -345,9 +339,9 @@ class StackedPPO:
                     flat_p.sub_(clipped_adam_step(grad, m_k, v_k, steps, lr, c.max_grad_norm,
                                                   _ADAM_EPS))
         self._adam_steps[members] = steps.astype(np.int64)
-        self._m.index_copy_(0, idx, self._flatten(m_views))
-        self._v.index_copy_(0, idx, self._flatten(v_views))
-        self.flat.index_copy_(0, idx, self._flatten(params).detach())
+        self._m.index_copy_(0, idx, flat_rows(m_views))
+        self._v.index_copy_(0, idx, flat_rows(v_views))
+        self.flat.index_copy_(0, idx, flat_rows(params).detach())
         self._refresh(members)
         self.updates[members] += 1
         self.grad_steps[members] += c.n_epochs * -(-n // bs)
@@ -364,9 +358,9 @@ class StackedPPO:
         nxt = torch.from_numpy(self._next[members, :n])
         act = torch.from_numpy(self._act[members, :n])
         with torch.no_grad():
-            values = _forward(critic, obs).squeeze(2).numpy()
-            next_values = _forward(critic, nxt).squeeze(2).numpy()
-            old_logp = torch.log_softmax(_forward(actor, obs), dim=2)
+            values = tanh_forward(critic, obs).squeeze(2).numpy()
+            next_values = tanh_forward(critic, nxt).squeeze(2).numpy()
+            old_logp = torch.log_softmax(tanh_forward(actor, obs), dim=2)
             old_logp = old_logp.gather(2, act.unsqueeze(2)).squeeze(2)
         delta = rew + disc * (1.0 - term) * next_values - values
         link = disc * np.float32(self.config.gae_lambda) * (1.0 - brk)
@@ -379,51 +373,6 @@ class StackedPPO:
             adv_rows[t] = running
         adv = np.ascontiguousarray(adv_rows.T)
         return torch.from_numpy(adv), torch.from_numpy(adv + values), old_logp
-
-    def _loss(self, batch: _Rollout, mb: torch.Tensor, actor, critic, clip: torch.Tensor,
-              ent_t: torch.Tensor | None) -> torch.Tensor:
-        """Each member's PPO loss on its minibatch ``mb`` (``(k, b)`` transition indices):
-        the clipped policy loss, ``vf_coef`` times the value loss, minus the entropy bonus."""
-        c = self.config
-        rows = torch.arange(mb.shape[0])[:, None]
-        o_mb = batch.obs[rows, mb]
-        logp_all = torch.log_softmax(_forward(actor, o_mb), dim=2)
-        logp = logp_all.gather(2, batch.act[rows, mb].unsqueeze(2)).squeeze(2)
-        a = batch.adv[rows, mb]
-        if c.normalize_advantage and mb.shape[1] > 1:
-            a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
-        ratio = torch.exp(logp - batch.old_logp[rows, mb])
-        clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
-        pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
-        v = _forward(critic, o_mb).squeeze(2)
-        v_loss = (v - batch.returns[rows, mb]).pow(2).mean(dim=1)
-        loss = pg + c.vf_coef * v_loss
-        if ent_t is not None:
-            entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
-            loss = loss - ent_t * entropy
-        return loss
-
-    def _leaves(self, flat: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """Flat rows re-laid for an update: ``(rows, views)``, where ``rows`` (k, P) holds
-        each layer's ``W.T`` and ``b`` one after another and ``views`` are its
-        ``W.T (k, in, out)`` and ``b (k, 1, out)`` views. The views are the autograd leaves
-        (no view nodes to walk back), ``rows`` takes the elementwise Adam step in one go."""
-        k = flat.shape[0]
-        rows = torch.cat([t for w, b in self.layers(flat)
-                          for t in (w.transpose(1, 2).reshape(k, -1), b)], dim=1)
-        views, o = [], 0
-        for out, inp in self.shapes:
-            views.append(rows[:, o:o + inp * out].view(k, inp, out))
-            o += inp * out
-            views.append(rows[:, o:o + out].view(k, 1, out))
-            o += out
-        return rows, views
-
-    def _flatten(self, leaves: Sequence[torch.Tensor]) -> torch.Tensor:
-        """Flat rows of :meth:`_leaves`' tensors (its inverse)."""
-        k = leaves[0].shape[0]
-        return torch.cat([t.transpose(1, 2).reshape(k, -1) if i % 2 == 0 else t.reshape(k, -1)
-                          for i, t in enumerate(leaves)], dim=1)
 
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state: ``actor.*``, ``critic.*``, ``age``, and with
@@ -441,23 +390,3 @@ class StackedPPO:
         out = row_state(layers[:self.n_actor], f"{prefix}actor")
         out.update(row_state(layers[self.n_actor:], f"{prefix}critic"))
         return out
-
-
-class _Rollout(NamedTuple):
-    """The tensors of one update that its minibatches index, ``(k, n, ...)`` each."""
-
-    obs: torch.Tensor
-    act: torch.Tensor
-    adv: torch.Tensor
-    returns: torch.Tensor
-    old_logp: torch.Tensor
-
-
-def _forward(leaves: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-    """Batched tanh MLP: ``x`` (k, rows, in) through per-member ``[W.T, b, W.T, b, ...]``."""
-    last = len(leaves) // 2 - 1
-    for i in range(last + 1):
-        x = torch.baddbmm(leaves[2 * i + 1], x, leaves[2 * i])
-        if i != last:
-            x = torch.tanh(x)
-    return x
