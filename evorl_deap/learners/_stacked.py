@@ -153,17 +153,29 @@ def check_seeds(states: Sequence, seeds: Sequence) -> None:
                          f"{len(states)} and {len(seeds)}")
 
 
-class ObservationKeys:
-    """``keys`` / ``key`` of the network learners, whose ``act`` and ``observe`` take the
-    observations themselves (the tabular learner takes cells)."""
+class ObservationRows:
+    """The one-row face of the network learners, whose ``act`` and ``observe`` take the
+    observations themselves (the tabular learner takes cells): one row is a batch of one."""
 
     def keys(self, obs: np.ndarray) -> np.ndarray:
         """A batch of observations as ``act`` and ``observe`` take them (itself)."""
         return np.asarray(obs)
 
     def key(self, obs) -> np.ndarray:
-        """One observation as a batch of one (a copy)."""
-        return np.array([obs])
+        """One observation as :meth:`act_one` and :meth:`observe_one` take it (a copy)."""
+        return np.array(obs)
+
+    def act_one(self, member: int, obs: np.ndarray, explore: bool = True) -> int:
+        """``act`` of one row."""
+        return int(self.act(np.array([member]), obs[None], explore)[0])
+
+    def observe_one(self, member: int, obs: np.ndarray, action: int, reward: float,
+                    next_obs: np.ndarray, discount: float, terminated: bool,
+                    feedback: bool = True) -> None:
+        """``observe`` of one row."""
+        self.observe(np.array([member]), obs[None], np.array([int(action)]),
+                     np.array([float(reward)]), next_obs[None], np.array([float(discount)]),
+                     np.array([bool(terminated)]), np.array([bool(feedback)]))
 
 
 def transposed_rows(flat: torch.Tensor, shapes: Sequence[tuple[int, int]]

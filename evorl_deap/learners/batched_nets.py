@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
-    ObservationKeys,
+    ObservationRows,
     adam_from_state,
     adam_keys,
     check_seeds,
@@ -48,7 +48,7 @@ __all__ = ["StackedDQN"]
 _ADAM_EPS = 1e-8
 
 
-class StackedDQN(ObservationKeys):
+class StackedDQN(ObservationRows):
     """The networks, buffers, optimizers and exploration of many DQN learners.
 
     Build with :meth:`build`. Methods take ``members``, an int array of distinct member

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
-    ObservationKeys,
+    ObservationRows,
     adam_from_state,
     adam_keys,
     check_members,
@@ -53,7 +53,7 @@ __all__ = ["StackedPPO"]
 _ADAM_EPS = 1e-5  # as Adam(eps=1e-5) of SB3's PPO
 
 
-class StackedPPO(ObservationKeys):
+class StackedPPO(ObservationRows):
     """The networks, rollout buffers, optimizers and random streams of many PPO learners.
 
     Build with :meth:`build`. Methods take ``members``, an int array of member indices (one

@@ -21,7 +21,7 @@ from evorl_deap.learners.base import check_state
 from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.schedule import scheduled_value
 
-__all__ = ["MemberStream", "MemberUniforms", "StackedQ"]
+__all__ = ["MemberStream", "MemberUniforms", "StackedQ", "td_update"]
 
 
 class MemberUniforms:
@@ -55,6 +55,15 @@ class MemberUniforms:
         self._pos[members] = pos + 1
         return self._buf[members, pos]
 
+    def take_one(self, member: int) -> float:
+        """The next uniform of member ``member``, as :meth:`take` would give it."""
+        pos = int(self._pos[member])
+        if pos >= self.block:
+            self._buf[member] = self.rngs[member].random(self.block)
+            pos = 0
+        self._pos[member] = pos + 1
+        return float(self._buf[member, pos])
+
 
 class MemberStream:
     """Member ``i``'s uniforms one at a time, as plain floats (a scalar loop's view of
@@ -74,6 +83,14 @@ class MemberStream:
         if not values:
             values.extend(reversed(self._rng.random(self._block).tolist()))
         return values.pop()
+
+
+def td_update(old, reward, discount, best, live, lr):
+    """The semi-MDP one-step update of ``q[s, a]`` (``old``): ``old + lr * (target - old)``
+    with ``target = reward + discount * best * live``, where ``best`` is ``max(q[s'])`` and
+    ``live`` is 0.0 after a termination (no bootstrap), else 1.0. Plain floats or arrays
+    alike (the same IEEE operations in the same order, so the same results)."""
+    return old + lr * (reward + discount * best * live - old)
 
 
 class StackedQ:
@@ -150,12 +167,14 @@ class StackedQ:
         """The cells of a batch of observations: what :meth:`act` and :meth:`observe` take."""
         return self.binning.index_batch(obs)
 
-    def key(self, obs) -> np.ndarray:
-        """The cell of one observation, as a batch of one."""
-        return np.array([self.binning.index(obs)], dtype=np.int64)
+    def key(self, obs) -> int:
+        """The cell of one observation: what :meth:`act_one` and :meth:`observe_one` take."""
+        return self.binning.index(obs)
 
     def act(self, members: np.ndarray, cells: np.ndarray, explore: bool = True) -> np.ndarray:
-        """Epsilon-greedy (``explore``) or greedy actions of each row's member in its cell."""
+        """Epsilon-greedy (``explore``) or greedy actions of each row's member in its cell:
+        the greedy action (the first of equal values), replaced, if the member's next uniform
+        is below its epsilon, by ``int(u * n_actions)`` for its uniform after that."""
         actions = self.q[members, cells].argmax(axis=1)
         if explore:
             coin = self._uniforms.take(members)
@@ -164,6 +183,14 @@ class StackedQ:
                 pick = self._uniforms.take(members[wild])
                 actions[wild] = (pick * self.n_actions).astype(np.int64)
         return actions
+
+    def act_one(self, member: int, cell: int, explore: bool = True) -> int:
+        """:meth:`act` of one row, in plain floats (a numpy call per row costs more than the
+        arithmetic): the same action from the same draws."""
+        action = int(self.q[member, cell].argmax())
+        if explore and self._uniforms.take_one(member) < self.epsilon[member]:
+            action = int(self._uniforms.take_one(member) * self.n_actions)
+        return action
 
     def observe(
         self,
@@ -188,10 +215,22 @@ class StackedQ:
             if members.size == 0:
                 return
         best = self.q[members, next_cells].max(axis=1)
-        target = np.where(terminated, rewards, rewards + discounts * best)
         old = self.q[members, cells, actions]
-        self.q[members, cells, actions] = old + self._lr * (target - old)
+        self.q[members, cells, actions] = td_update(old, rewards, discounts, best,
+                                                    1.0 - terminated, self._lr)
         self.visits[members, cells, actions] += 1.0
+
+    def observe_one(self, member: int, cell: int, action: int, reward: float, next_cell: int,
+                    discount: float, terminated: bool, feedback: bool = True) -> None:
+        """:meth:`observe` of one row, in plain floats: the same arithmetic
+        (:func:`td_update`), so the same table."""
+        if self._skip and not feedback:
+            return
+        q = self.q[member]
+        best = max(q[next_cell].tolist())
+        q[cell, action] = td_update(float(q[cell, action]), reward, discount, best,
+                                    0.0 if terminated else 1.0, self._lr)
+        self.visits[member, cell, action] += 1.0
 
     def stream(self, member: int) -> MemberStream:
         """Member ``member``'s exploration draws for a scalar loop (see :class:`MemberStream`)."""

@@ -38,7 +38,7 @@ class StackMember:
         # One-slot cache: the runner passes the same observation object to observe() as
         # next_obs and then to act(), so each step turns one observation into a key only.
         self._last_obs: object = None
-        self._last_key: np.ndarray = _ONE
+        self._last_key: Any = None
 
     @property
     def config(self) -> Any:
@@ -56,7 +56,7 @@ class StackMember:
         value = value(0) if callable(value) else value[0]
         return value.item() if isinstance(value, np.generic) else value
 
-    def _key(self, obs) -> np.ndarray:
+    def _key(self, obs):
         if obs is not self._last_obs:
             self._last_key = self.stack.key(obs)
             self._last_obs = obs
@@ -64,7 +64,7 @@ class StackMember:
 
     def act(self, obs, explore: bool = True) -> int:
         """One action for ``obs``: exploratory if ``explore`` (infancy), else greedy."""
-        return int(self.stack.act(_ONE, self._key(obs), explore)[0])
+        return self.stack.act_one(0, self._key(obs), explore)
 
     def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
         """Greedy actions for a batch of observations, int64 of shape ``(n,)``."""
@@ -74,10 +74,9 @@ class StackMember:
     def observe(self, obs, action, reward, next_obs, discount, terminated,
                 feedback=True) -> None:
         """One semi-MDP transition (see :class:`~evorl_deap.learners.Learner`)."""
-        self.stack.observe(_ONE, self._key(obs), np.array([int(action)]),
-                           np.array([float(reward)]), self._key(next_obs),
-                           np.array([float(discount)]), np.array([bool(terminated)]),
-                           np.array([bool(feedback)]))
+        self.stack.observe_one(0, self._key(obs), int(action), float(reward),
+                               self._key(next_obs), float(discount), bool(terminated),
+                               bool(feedback))
 
     def end_episode(self) -> None:
         """Called after each training episode: advances the age and the schedules."""
