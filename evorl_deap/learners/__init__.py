@@ -1,8 +1,11 @@
 """Learners that learn only where the instinct is silent: tabular Q, DQN, PPO.
 
 Configs (``QLearner``, ``DQNLearner``, ``PPOLearner``) are small frozen, picklable dataclasses;
-``config.build(observation_space, action_space, seed=...)`` makes the live learner, which
-follows the :class:`Learner` protocol. ``run_episode`` / ``train`` are the instinct boundary.
+each algorithm is written once, as a stack of many learners (``StackedQ``, ``StackedDQN``,
+``StackedPPO``) that a population-batched infancy trains together, and
+``config.build(observation_space, action_space, seed=...)`` makes a stack of one seen through
+:class:`StackMember`, the live learner of the :class:`Learner` protocol. ``run_episode`` /
+``train`` are the instinct boundary.
 """
 
 from evorl_deap.learners.base import Learner

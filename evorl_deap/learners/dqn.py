@@ -16,6 +16,10 @@ parents, bounded), and optionally the target network. Everything inherited is pa
 learned state: a flat dict of arrays that the mate merges, the mutation perturbs (the online
 weights only), and ``save_state`` writes. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
+
+This module holds the config; the algorithm is
+:class:`~evorl_deap.learners.batched_nets.StackedDQN`, and a live learner (``build``) is a
+stack of one.
 """
 
 from __future__ import annotations

@@ -22,6 +22,10 @@ The learned state is both networks' weights and the age, and with ``inherit_opti
 moments and step count (averaged by the mate like the weights; never perturbed). PPO is
 on-policy, so no transitions are inherited. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
+
+This module holds the config and the per-member loss of a minibatch (:func:`ppo_loss`); the
+algorithm is :class:`~evorl_deap.learners.batched_ppo.StackedPPO`, and a live learner
+(``build``) is a stack of one.
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ The table has one row per cell of a :class:`~evorl_deap.envs.binning.Binning`; b
 cells are the environment's rewardless bins (same bins and ranges), the paper's setup and the
 only pairing that reproduced its RL-only deterioration (see docs/design.rst). The update is the
 semi-MDP one-step rule ``q[s, a] += lr * (r + discount * max(q[s']) - q[s, a])`` (no bootstrap
-after a termination), array-indexed so that many tables can later be stacked and updated with
-fancy indexing.
+after a termination). This module holds the config; the algorithm is
+:class:`~evorl_deap.learners.batched_q.StackedQ`, many tables stacked into one array, and a live
+learner (:meth:`QLearner.build`) is a stack of one.
 
 Under ``rewardless="skip"`` (default) a transition without feedback changes nothing, so a
 move into a rewardless cell keeps ``q_init``: with CartPole's +1 rewards that is below a real

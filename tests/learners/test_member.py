@@ -1,0 +1,160 @@
+"""A live learner is member 0 of a stack of one (``StackMember``): its one-row face, pickling,
+saved states and errors."""
+
+import pickle
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evorl_deap.envs.binning import make_binning
+from evorl_deap.learners import (
+    DQNLearner,
+    PPOLearner,
+    QLearner,
+    StackedDQN,
+    StackedPPO,
+    StackedQ,
+    StackMember,
+    load_state,
+    save_state,
+)
+
+BOX = spaces.Box(-1.0, 1.0, (2,), np.float32)
+ACT = spaces.Discrete(3)
+BINNING = make_binning(BOX, bins=3)
+CONFIGS = [QLearner(epsilon_schedule="constant", epsilon=0.5),
+           DQNLearner(hidden=(8,), batch_size=4, epsilon_schedule="constant", epsilon=0.5),
+           PPOLearner(hidden=(8,), n_steps=6, batch_size=3, n_epochs=2)]
+IDS = ["q", "dqn", "ppo"]
+
+
+def build(cfg, seed=0):
+    return cfg.build(BOX, ACT, seed=seed, binning=BINNING)
+
+
+def play(live, rng, steps=30):
+    """Acts and transitions on random observations; the actions taken."""
+    actions = []
+    obs = rng.uniform(-1, 1, 2).astype(np.float32)
+    for t in range(steps):
+        a = live.act(obs, True)
+        actions.append(a)
+        nxt = rng.uniform(-1, 1, 2).astype(np.float32)
+        live.observe(obs, a, float(rng.normal()), nxt, 0.9, bool(t % 7 == 6), bool(t % 5))
+        if t % 7 == 6:
+            live.end_episode()
+        obs = nxt
+    return actions
+
+
+def same_states(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_build_is_a_stack_of_one(cfg):
+    live = build(cfg, seed=4)
+    assert isinstance(live, StackMember) and live.stack.n_actions == 3
+    assert isinstance(live.stack, {QLearner: StackedQ, DQNLearner: StackedDQN,
+                                   PPOLearner: StackedPPO}[type(cfg)])
+    assert live.config is cfg and live.age == 0.0 and type(live.age) is float
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), rewardless=st.sampled_from(["skip", "zero"]),
+       epsilon=st.sampled_from([0.0, 0.4, 1.0]))
+def test_tabular_one_row_face_equals_the_batched_rows(seed, rewardless, epsilon):
+    """act_one / observe_one (plain floats) and act / observe on one row give the same
+    actions, draws and tables, bit for bit."""
+    cfg = QLearner(epsilon_schedule="constant", epsilon=epsilon, rewardless=rewardless)
+    rng = np.random.default_rng(seed)
+    state = {"q": rng.normal(size=(9, 3)), "visits": np.zeros((9, 3)), "age": np.array(1.0)}
+    one = StackedQ.build(cfg, BOX, ACT, [state], [seed], binning=BINNING)
+    rows = StackedQ.build(cfg, BOX, ACT, [None, state], [seed + 1, seed], binning=BINNING)
+    m = np.array([1])
+    for _ in range(40):
+        c, nc, a = (int(x) for x in rng.integers(0, [9, 9, 3]))
+        r, d = float(rng.normal()), float(rng.uniform(0.5, 1.0))
+        term, fb = bool(rng.random() < 0.3), bool(rng.random() < 0.7)
+        assert one.act_one(0, c, True) == int(rows.act(m, np.array([c]), True)[0])
+        one.observe_one(0, c, a, r, nc, d, term, fb)
+        rows.observe(m, np.array([c]), np.array([a]), np.array([r]), np.array([nc]),
+                     np.array([d]), np.array([term]), np.array([fb]))
+    same_states(one.state(0), rows.state(1))
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_a_pickled_learner_continues_exactly_as_the_original(cfg):
+    live = build(cfg, seed=2)
+    play(live, np.random.default_rng(0))
+    copy = pickle.loads(pickle.dumps(live))
+    assert play(copy, np.random.default_rng(1)) == play(live, np.random.default_rng(1))
+    copy.finish()
+    live.finish()
+    same_states(copy.get_state(), live.get_state())
+    if hasattr(live.stack, "steps"):
+        assert copy.transitions == live.transitions
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_a_saved_state_loads_into_a_fresh_learner(cfg, tmp_path):
+    live = build(cfg, seed=3)
+    play(live, np.random.default_rng(5))
+    live.finish()
+    state = live.get_state()
+    save_state(tmp_path / "s.npz", state)
+    fresh = build(cfg, seed=9)
+    fresh.set_state(load_state(tmp_path / "s.npz", like=fresh.get_state()))
+    same_states(fresh.get_state(), state)
+    obs = np.random.default_rng(6).uniform(-1, 1, (20, 2)).astype(np.float32)
+    assert fresh.act_batch(obs).tolist() == live.act_batch(obs).tolist()
+    assert [fresh.act(o, False) for o in obs] == live.act_batch(obs).tolist()
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_a_stack_member_equals_the_stack_of_one_built_with_its_state(cfg):
+    """Member 1 of a stack of three follows ``config.build`` + ``set_state`` exactly while
+    acting (the networks train only after these few transitions, see the batched tests)."""
+    donor = build(cfg, seed=1)
+    play(donor, np.random.default_rng(2), steps=3)
+    state = donor.get_state()
+    kind = type(donor.stack)
+    extra = {"binning": BINNING} if kind is StackedQ else {}
+    stack = kind.build(cfg, BOX, ACT, [None, state, None], [5, 6, 7], **extra)
+    live = build(cfg, seed=6)
+    live.set_state(state)
+    same_states(stack.state(1), live.get_state())
+    obs = np.random.default_rng(3).uniform(-1, 1, (25, 2)).astype(np.float32)
+    keys = stack.keys(obs)
+    got = [int(stack.act(np.array([1]), keys[j:j + 1], True)[0]) for j in range(len(obs))]
+    assert got == [live.act(o, True) for o in obs]
+
+
+def test_per_member_attributes_read_the_member():
+    live = build(QLearner(epsilon_schedule="age", epsilon_decay_episodes=4.0))
+    live.end_episode()
+    assert live.age == 1.0 and live.epsilon == pytest.approx(1.0 - 0.95 / 4)
+    assert live.q.shape == (9, 3) and live.binning is live.stack.binning
+    dqn = build(CONFIGS[1])
+    assert (dqn.stored, dqn.transitions, dqn.grad_steps) == (0, 0, 0)
+    ppo = build(CONFIGS[2])
+    assert (ppo.updates, ppo.buffered, ppo.ent_coef) == (0, 0, 0.0)
+
+
+def test_bad_input_is_one_clear_error():
+    live = build(CONFIGS[0])
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        live.nope  # noqa: B018
+    with pytest.raises(ValueError, match=r"state\['q'\] has shape \(2, 3\); this learner "
+                                          r"expects \(9, 3\)"):
+        live.set_state({"q": np.zeros((2, 3)), "visits": np.zeros((2, 3)), "age": 0.0})
+    with pytest.raises(ValueError, match="state keys do not match: missing \\['age'\\]"):
+        build(CONFIGS[1]).set_state({k: v for k, v in build(CONFIGS[1]).get_state().items()
+                                     if k != "age"})
+    with pytest.raises(ValueError, match="members must be in \\[0, 1\\)"):
+        build(CONFIGS[2]).stack.act(np.array([1]), np.zeros((1, 2), np.float32))
