@@ -45,7 +45,7 @@ from evorl_deap.learners._stacked import (
 )
 from evorl_deap.learners._torch import ObsEncoder, make_mlp, torch_generator
 from evorl_deap.learners.base import discrete_actions, split_optional
-from evorl_deap.learners.ppo import PPOLearner, Rollout, ppo_loss
+from evorl_deap.learners.ppo import PPOLearner, Rollout, ppo_loss, sample_actions
 from evorl_deap.learners.schedule import scheduled_value
 
 __all__ = ["StackedPPO"]
@@ -191,11 +191,7 @@ class StackedPPO(ObservationRows):
         if counts.max(initial=0) <= 1:
             h = np.zeros((self.n, 1, x.shape[1]), dtype=np.float32)
             h[members, 0] = x
-            for j, (w, b) in enumerate(zip(self._aw, self._ab)):
-                h = np.matmul(h, w) + b
-                if j != self.n_actor - 1:
-                    np.tanh(h, out=h)
-            return h[members, 0]
+            return self._actor(h, slice(None))[members, 0]
         used, inv = np.unique(members, return_inverse=True)
         order = np.argsort(inv, kind="stable")
         starts = np.concatenate(([0], np.cumsum(counts[used])[:-1]))
@@ -203,11 +199,15 @@ class StackedPPO(ObservationRows):
         slot[order] = np.arange(members.size) - starts[inv[order]]
         h = np.zeros((used.size, int(counts.max()), x.shape[1]), dtype=np.float32)
         h[inv, slot] = x
+        return self._actor(h, used)[inv, slot]
+
+    def _actor(self, h: np.ndarray, pick) -> np.ndarray:
+        """``h`` (k, rows, in) through the acting copies of the actors ``pick`` selects."""
         for j, (w, b) in enumerate(zip(self._aw, self._ab)):
-            h = np.matmul(h, w[used]) + b[used]
+            h = np.matmul(h, w[pick]) + b[pick]
             if j != self.n_actor - 1:
                 np.tanh(h, out=h)
-        return h[inv, slot]
+        return h
 
     def act(self, members: np.ndarray, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """Sampled (``explore``: one uniform of the row's member) or greedy actions."""
@@ -219,13 +219,19 @@ class StackedPPO(ObservationRows):
         logits = self.logits(members, x)
         if not explore:
             return logits.argmax(axis=1).astype(np.int64)
-        p = np.exp(logits - logits.max(axis=1, keepdims=True))
-        cum = np.cumsum(p, axis=1)
         u = np.array([self.rngs[m].random() for m in members.tolist()], dtype=np.float32)
-        # The first action whose cumulative weight exceeds u * total, all in float32.
-        draw = u * cum[:, -1]
-        actions = (cum <= draw[:, None]).sum(axis=1)
-        return np.minimum(actions, self.n_actions - 1).astype(np.int64)
+        return sample_actions(logits, u)
+
+    def act_one(self, member: int, obs: np.ndarray, explore: bool = True) -> int:
+        """:meth:`act` of one row, without the batch's bookkeeping."""
+        if not 0 <= member < self.n:
+            raise ValueError(f"member must be in [0, {self.n}); got {member!r}")
+        x = self.encoder.encode_batch(obs[None])
+        logits = self._actor(x[None], slice(member, member + 1))[0]
+        if not explore:
+            return int(logits[0].argmax())
+        u = np.array([self.rngs[member].random()], dtype=np.float32)
+        return int(sample_actions(logits, u)[0])
 
     # -- learning ----------------------------------------------------------------------------
     def observe(

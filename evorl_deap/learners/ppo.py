@@ -23,9 +23,9 @@ moments and step count (averaged by the mate like the weights; never perturbed).
 on-policy, so no transitions are inherited. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
 
-This module holds the config and the per-member loss of a minibatch (:func:`ppo_loss`); the
-algorithm is :class:`~evorl_deap.learners.batched_ppo.StackedPPO`, and a live learner
-(``build``) is a stack of one.
+This module holds the config, the sampling of actions and the per-member loss of a minibatch
+(:func:`ppo_loss`); the algorithm is :class:`~evorl_deap.learners.batched_ppo.StackedPPO`,
+and a live learner (``build``) is a stack of one.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from gymnasium import spaces
 
@@ -154,6 +155,15 @@ class PPOLearner(NetStateMerging):
 
         return StackMember(StackedPPO.build(self, observation_space, action_space, [None],
                                             [seed]))
+
+
+def sample_actions(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Per row, the first action whose cumulative softmax weight of ``logits`` exceeds ``u``
+    times the total (all in float32; ``u`` one uniform per row)."""
+    p = np.exp(logits - logits.max(axis=1, keepdims=True))
+    cum = np.cumsum(p, axis=1)
+    actions = (cum <= (u * cum[:, -1])[:, None]).sum(axis=1)
+    return np.minimum(actions, logits.shape[1] - 1).astype(np.int64)
 
 
 class Rollout(NamedTuple):
