@@ -109,6 +109,9 @@ class StackedQ:
     #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
     #: there and the per-member array here.
     PER_MEMBER = {"q": "q", "visits": "visits", "age": "age", "epsilon": "epsilon"}
+    #: A stack member may reuse the cell of the observation object it saw last (binning an
+    #: observation costs more than the update): an observation is not changed in place.
+    KEY_CACHE = True
 
     def __init__(self, config: QLearner, binning: Binning, n_actions: int,
                  seeds: Sequence[int | None]) -> None:

@@ -35,8 +35,10 @@ class StackMember:
 
     def __init__(self, stack: Any) -> None:
         self.stack = stack
-        # One-slot cache: the runner passes the same observation object to observe() as
-        # next_obs and then to act(), so each step turns one observation into a key only.
+        # One-slot cache of the last observation's key where the stack asks for it: the
+        # runner passes the same observation object to observe() as next_obs and then to
+        # act(), so each step turns one observation into a key only.
+        self._cache = bool(getattr(stack, "KEY_CACHE", False))
         self._last_obs: object = None
         self._last_key: Any = None
 
@@ -57,6 +59,8 @@ class StackMember:
         return value.item() if isinstance(value, np.generic) else value
 
     def _key(self, obs):
+        if not self._cache:
+            return self.stack.key(obs)
         if obs is not self._last_obs:
             self._last_key = self.stack.key(obs)
             self._last_obs = obs
