@@ -8,7 +8,7 @@ each algorithm is written once, as a stack of many learners (``StackedQ``, ``Sta
 ``train`` are the instinct boundary.
 """
 
-from evorl_deap.learners.base import Learner
+from evorl_deap.learners.base import Learner, LearnerConfig
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
 from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
@@ -30,6 +30,7 @@ __all__ = [
     "DQNLearner",
     "EpisodeStats",
     "Learner",
+    "LearnerConfig",
     "MemberStream",
     "MemberUniforms",
     "PPOLearner",

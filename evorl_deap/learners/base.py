@@ -12,6 +12,7 @@ what the mate averages and the mutation perturbs.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -19,6 +20,7 @@ from gymnasium import spaces
 
 __all__ = [
     "Learner",
+    "LearnerConfig",
     "RewardlessMode",
     "average_arrays",
     "check_state",
@@ -154,9 +156,31 @@ def check_unit(name: str, value: float) -> None:
         raise ValueError(f"{name} must be in [0, 1]; got {value!r}")
 
 
+@dataclass(frozen=True)
+class LearnerConfig:
+    """The fields every learner config has (``QLearner``, ``DQNLearner``, ``PPOLearner``
+    derive from it and set their own defaults), validated once by :func:`check_common`."""
+
+    #: Discount per environment step.
+    gamma: float = 0.99
+    #: Step size: of the tabular update, or Adam's for the networks (initial value if annealed).
+    learning_rate: float = 1e-3
+    #: ``"skip"``: transitions without feedback are not used (not stored); ``"zero"``: used
+    #: with the reward the environment gave (0.0 in a rewardless state).
+    rewardless: str = "skip"
+    #: Default standard deviation of ``perturb``'s noise (on the Q entries, in reward units;
+    #: on the acting networks' weights).
+    perturb_sigma: float = 0.02
+
+    def __post_init__(self) -> None:
+        check_common(self)
+
+
 def check_common(config: Any) -> None:
-    """Validate the fields every learner config has."""
+    """Validate the fields every learner config has (and ``num_threads`` and
+    ``obs_encoding``, which the network learners have)."""
     check_unit("gamma", config.gamma)
+    check_positive("learning_rate", config.learning_rate)
     check_choice("rewardless", config.rewardless, REWARDLESS_MODES)
     if hasattr(config, "num_threads"):
         if not isinstance(config.num_threads, int) or config.num_threads < 1:
@@ -164,6 +188,16 @@ def check_common(config: Any) -> None:
     check_positive("perturb_sigma", config.perturb_sigma, allow_zero=True)
     if hasattr(config, "obs_encoding"):
         check_choice("obs_encoding", config.obs_encoding, OBS_ENCODINGS)
+
+
+def check_epsilon(config: Any, schedules: Sequence[str]) -> None:
+    """Validate the epsilon-greedy fields of a config (tabular Q, DQN): ``epsilon_schedule``
+    one of ``schedules``, ``epsilon``, ``epsilon_start``, ``epsilon_end`` in [0, 1], and
+    ``epsilon_decay_episodes`` >= 0."""
+    check_choice("epsilon_schedule", config.epsilon_schedule, schedules)
+    for name in ("epsilon", "epsilon_start", "epsilon_end"):
+        check_unit(name, getattr(config, name))
+    check_positive("epsilon_decay_episodes", config.epsilon_decay_episodes, allow_zero=True)
 
 
 def discrete_actions(action_space: spaces.Space, learner: str) -> int:

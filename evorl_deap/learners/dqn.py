@@ -33,14 +33,14 @@ from gymnasium import spaces
 from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._torch import INITS
 from evorl_deap.learners.base import (
+    LearnerConfig,
     NetStateMerging,
     check_bool,
     check_choice,
-    check_common,
+    check_epsilon,
     check_hidden,
     check_int,
     check_positive,
-    check_unit,
 )
 from evorl_deap.learners.member import StackMember
 
@@ -52,7 +52,7 @@ REPLAY_FIELDS = ("obs", "next_obs", "action", "reward", "discount", "terminated"
 
 
 @dataclass(frozen=True)
-class DQNLearner(NetStateMerging):
+class DQNLearner(LearnerConfig, NetStateMerging):
     """Configuration of a DQN learner (build a live one with :meth:`build`).
 
     The defaults fit an Evo-RL infancy (see the module docstring): gradient steps from the
@@ -69,10 +69,6 @@ class DQNLearner(NetStateMerging):
 
     WEIGHT_PREFIXES = ("q_net.",)
 
-    #: Discount per environment step.
-    gamma: float = 0.99
-    #: Adam step size.
-    learning_rate: float = 1e-3
     #: Hidden layer sizes of the Q-network (ReLU).
     hidden: tuple[int, ...] = (64, 64)
     #: ``"orthogonal"``: orthogonal weights, gain sqrt(2), zero biases; ``"uniform"``:
@@ -109,13 +105,9 @@ class DQNLearner(NetStateMerging):
     epsilon_decay_episodes: float = 100.0
     #: Transitions over which epsilon decays (``"steps"``).
     epsilon_decay_steps: int = 10_000
-    #: ``"skip"``: transitions without feedback are not stored; ``"zero"``: stored with reward 0.
-    rewardless: str = "skip"
     #: ``"auto"``: one-hot for a Discrete observation space, flattened for a Box;
     #: ``"one_hot"`` requires a Discrete space, ``"none"`` a Box.
     obs_encoding: str = "auto"
-    #: Default standard deviation of :meth:`perturb`'s noise on the weights.
-    perturb_sigma: float = 0.02
     #: torch intra-op threads, set at build (two workers on two cores must not fight).
     num_threads: int = 1
     #: The most recent stored transitions a child inherits (bounded by ``buffer_size``; the
@@ -128,13 +120,9 @@ class DQNLearner(NetStateMerging):
     inherit_optimizer: bool = True
 
     def __post_init__(self) -> None:
-        check_common(self)
-        check_positive("learning_rate", self.learning_rate)
-        check_choice("epsilon_schedule", self.epsilon_schedule, DQN_SCHEDULES)
+        super().__post_init__()
+        check_epsilon(self, DQN_SCHEDULES)
         check_choice("weight_init", self.weight_init, INITS)
-        for name in ("epsilon", "epsilon_start", "epsilon_end"):
-            check_unit(name, getattr(self, name))
-        check_positive("epsilon_decay_episodes", self.epsilon_decay_episodes, allow_zero=True)
         check_positive("max_grad_norm", self.max_grad_norm)
         for name in ("batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "target_update_interval"):

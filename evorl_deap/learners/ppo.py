@@ -41,10 +41,10 @@ from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._stacked import tanh_forward
 from evorl_deap.learners.base import (
     SCHEDULES,
+    LearnerConfig,
     NetStateMerging,
     check_bool,
     check_choice,
-    check_common,
     check_hidden,
     check_int,
     check_positive,
@@ -56,7 +56,7 @@ __all__ = ["PPOLearner"]
 
 
 @dataclass(frozen=True)
-class PPOLearner(NetStateMerging):
+class PPOLearner(LearnerConfig, NetStateMerging):
     """Configuration of a PPO learner (build a live one with :meth:`build`).
 
     The defaults are the rl-zoo CartPole-v1 settings except the rollout: 128 transitions,
@@ -75,8 +75,6 @@ class PPOLearner(NetStateMerging):
     gamma: float = 0.98
     #: GAE lambda (per learner decision).
     gae_lambda: float = 0.8
-    #: Adam step size (initial value if annealed).
-    learning_rate: float = 1e-3
     #: Hidden layer sizes of both actor and critic (tanh).
     hidden: tuple[int, ...] = (64, 64)
     #: Transitions per rollout (an update runs when this many are stored).
@@ -106,22 +104,17 @@ class PPOLearner(NetStateMerging):
     ent_coef_end: float = 0.0
     #: Episodes of lineage age over which the entropy coefficient decays.
     ent_decay_episodes: float = 300.0
-    #: ``"skip"``: transitions without feedback are not stored; ``"zero"``: stored with reward 0.
-    rewardless: str = "skip"
     #: ``"auto"``: one-hot for a Discrete observation space, flattened for a Box;
     #: ``"one_hot"`` requires a Discrete space, ``"none"`` a Box.
     obs_encoding: str = "auto"
-    #: Default standard deviation of :meth:`perturb`'s noise on the weights.
-    perturb_sigma: float = 0.02
     #: torch intra-op threads, set at build (two workers on two cores must not fight).
     num_threads: int = 1
     #: Inherit Adam's first and second moments and step count (else a fresh optimizer).
     inherit_optimizer: bool = False
 
     def __post_init__(self) -> None:
-        check_common(self)
+        super().__post_init__()
         check_unit("gae_lambda", self.gae_lambda)
-        check_positive("learning_rate", self.learning_rate)
         check_positive("clip_range", self.clip_range)
         check_positive("vf_coef", self.vf_coef, allow_zero=True)
         check_positive("max_grad_norm", self.max_grad_norm)

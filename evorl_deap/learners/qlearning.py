@@ -25,11 +25,10 @@ from gymnasium import spaces
 from evorl_deap.envs.binning import Binning, make_binning
 from evorl_deap.learners.base import (
     SCHEDULES,
+    LearnerConfig,
     average_arrays,
     check_choice,
-    check_common,
-    check_positive,
-    check_unit,
+    check_epsilon,
     discrete_actions,
     perturb_arrays,
 )
@@ -67,7 +66,7 @@ def check_table_size(binning: Binning, n_actions: int, limit: int = MAX_TABLE_EN
 
 
 @dataclass(frozen=True)
-class QLearner:
+class QLearner(LearnerConfig):
     """Configuration of a tabular Q-learner (build a live one with :meth:`build`).
 
     The default explores by lineage age (ours, measured); a constant epsilon is
@@ -75,8 +74,6 @@ class QLearner:
     the value 0.1 is ours: the paper states no epsilon).
     """
 
-    #: Discount per environment step.
-    gamma: float = 0.99
     #: Step size of the tabular update.
     learning_rate: float = 0.2
     #: Initial value of every Q entry (see the module docstring for why it matters).
@@ -91,8 +88,6 @@ class QLearner:
     epsilon_end: float = 0.05
     #: Episodes of lineage age over which epsilon decays (200-500 worked in our runs).
     epsilon_decay_episodes: float = 400.0
-    #: ``"skip"``: transitions without feedback are not used; ``"zero"``: used with reward 0.
-    rewardless: str = "skip"
     #: Bins per dimension of the table's own cells (``None``: the environment's binning).
     bins: int | tuple[int, ...] | None = None
     #: ``(low, high)`` per dimension of the table's own cells (``None``: the env's ranges).
@@ -103,20 +98,16 @@ class QLearner:
     max_table_entries: int = MAX_TABLE_ENTRIES
 
     def __post_init__(self) -> None:
-        check_common(self)
+        super().__post_init__()
         if isinstance(self.max_table_entries, bool) or not isinstance(
                 self.max_table_entries, int) or self.max_table_entries < 1:
             raise ValueError(f"max_table_entries must be an int >= 1; got "
                              f"{self.max_table_entries!r}")
-        check_positive("learning_rate", self.learning_rate)
         if self.learning_rate > 1:
             raise ValueError(f"learning_rate must be in (0, 1]; got {self.learning_rate!r}")
         if not np.isfinite(self.q_init):
             raise ValueError(f"q_init must be finite; got {self.q_init!r}")
-        check_choice("epsilon_schedule", self.epsilon_schedule, SCHEDULES)
-        for name in ("epsilon", "epsilon_start", "epsilon_end"):
-            check_unit(name, getattr(self, name))
-        check_positive("epsilon_decay_episodes", self.epsilon_decay_episodes, allow_zero=True)
+        check_epsilon(self, SCHEDULES)
 
     def cells(
         self,
