@@ -158,3 +158,60 @@ def test_bad_input_is_one_clear_error():
                                      if k != "age"})
     with pytest.raises(ValueError, match="members must be in \\[0, 1\\)"):
         build(CONFIGS[2]).stack.act(np.array([1]), np.zeros((1, 2), np.float32))
+
+
+def test_a_dqn_gradient_step_is_torch_adam_on_one_network():
+    """An independent reference: one training step of a stack of one equals the Huber loss,
+    ``clip_grad_norm_`` and ``torch.optim.Adam`` on a torch network loaded from the learned
+    state (weights, target, moments, replay rows), on the minibatch the member's generator
+    draws next."""
+    import copy
+
+    import torch
+    from torch import nn
+
+    cfg = DQNLearner(hidden=(8,), batch_size=4, gradient_steps=1, target_update_interval=1000,
+                     inherit_target=True, buffer_size=50, inherit_buffer=50, max_grad_norm=0.5)
+    live = cfg.build(BOX, ACT, seed=0)
+    play(live, np.random.default_rng(7), steps=10)
+    state = live.get_state()
+    rng = copy.deepcopy(live.stack.rngs[0])
+    o, o2 = np.float32([0.1, -0.2]), np.float32([0.3, 0.4])
+    live.observe(o, 2, 0.5, o2, 0.9, False)
+
+    rows = {k: np.asarray(state[f"replay.{k}"]) for k in ("obs", "next_obs", "action", "reward",
+                                                          "discount", "terminated")}
+    for k, v in zip(rows, (o, o2, 2, 0.5, 0.9, 0.0)):
+        rows[k] = np.concatenate([rows[k], np.asarray([v], dtype=rows[k].dtype)])
+    idx = rng.integers(0, len(rows["action"]), size=4)
+
+    def net(prefix):
+        m = nn.Sequential(nn.Linear(2, 8), nn.ReLU(), nn.Linear(8, 3))
+        with torch.no_grad():
+            for j in (0, 2):
+                m[j].weight.copy_(torch.from_numpy(state[f"{prefix}.{j}.weight"]))
+                m[j].bias.copy_(torch.from_numpy(state[f"{prefix}.{j}.bias"]))
+        return m
+
+    online, target = net("q_net"), net("target_net")
+    opt = torch.optim.Adam(online.parameters(), lr=cfg.learning_rate)
+    for j, p in zip((0, 0, 2, 2), online.parameters()):
+        part = "weight" if p.ndim == 2 else "bias"
+        opt.state[p] = {"step": torch.tensor(float(state["adam_step"])),
+                        "exp_avg": torch.from_numpy(state[f"adam_m.q_net.{j}.{part}"].copy()),
+                        "exp_avg_sq": torch.from_numpy(state[f"adam_v.q_net.{j}.{part}"].copy())}
+    t = {k: torch.from_numpy(v[idx]) for k, v in rows.items()}
+    with torch.no_grad():
+        goal = t["reward"] + t["discount"] * (1 - t["terminated"]) * target(
+            t["next_obs"]).max(dim=1).values
+    q = online(t["obs"]).gather(1, t["action"][:, None]).squeeze(1)
+    nn.functional.smooth_l1_loss(q, goal).backward()
+    nn.utils.clip_grad_norm_(online.parameters(), cfg.max_grad_norm)
+    opt.step()
+    got = live.get_state()
+    for j in (0, 2):
+        np.testing.assert_allclose(got[f"q_net.{j}.weight"], online[j].weight.detach().numpy(),
+                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(got[f"q_net.{j}.bias"], online[j].bias.detach().numpy(),
+                                   rtol=1e-5, atol=1e-6)
+    assert float(got["adam_step"]) == float(state["adam_step"]) + 1
