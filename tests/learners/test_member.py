@@ -215,3 +215,65 @@ def test_a_dqn_gradient_step_is_torch_adam_on_one_network():
         np.testing.assert_allclose(got[f"q_net.{j}.bias"], online[j].bias.detach().numpy(),
                                    rtol=1e-5, atol=1e-6)
     assert float(got["adam_step"]) == float(state["adam_step"]) + 1
+
+
+def test_a_ppo_update_is_gae_clipped_loss_and_torch_adam_on_two_networks():
+    """An independent reference for one PPO update (one epoch, one minibatch): GAE over the
+    semi-MDP discounts with a chain break at a termination, the clipped objective with
+    normalised advantages, ``clip_grad_norm_`` over both networks and ``torch.optim.Adam``."""
+    import torch
+    from torch import nn
+
+    cfg = PPOLearner(hidden=(8,), n_steps=6, batch_size=6, n_epochs=1, gae_lambda=0.9)
+    live = cfg.build(BOX, ACT, seed=3)
+    state = live.get_state()
+    rng = np.random.default_rng(4)
+    obs = rng.uniform(-1, 1, (6, 2)).astype(np.float32)
+    nxt = rng.uniform(-1, 1, (6, 2)).astype(np.float32)
+    act = np.array([0, 2, 1, 1, 0, 2])
+    rew = rng.normal(size=6).astype(np.float32)
+    disc = np.float32([0.98, 0.9, 0.98, 0.8, 0.98, 0.98])
+    term = np.array([False, False, True, False, False, False])
+    for j in range(6):
+        live.observe(obs[j], int(act[j]), float(rew[j]), nxt[j], float(disc[j]), bool(term[j]))
+    assert live.updates == 1
+
+    def net(prefix, out):
+        m = nn.Sequential(nn.Linear(2, 8), nn.Tanh(), nn.Linear(8, out))
+        with torch.no_grad():
+            for j in (0, 2):
+                m[j].weight.copy_(torch.from_numpy(state[f"{prefix}.{j}.weight"]))
+                m[j].bias.copy_(torch.from_numpy(state[f"{prefix}.{j}.bias"]))
+        return m
+
+    actor, critic = net("actor", 3), net("critic", 1)
+    o, a = torch.from_numpy(obs), torch.from_numpy(act)
+    with torch.no_grad():
+        v = critic(o).squeeze(1).numpy()
+        nv = critic(torch.from_numpy(nxt)).squeeze(1).numpy()
+        old_logp = torch.log_softmax(actor(o), dim=1).gather(1, a[:, None]).squeeze(1)
+    delta = rew + disc * (1 - term) * nv - v
+    brk = term.astype(np.float32)
+    brk[-1] = 1.0
+    adv, running = np.zeros(6, np.float32), np.float32(0.0)
+    for t in range(5, -1, -1):
+        running = delta[t] + disc[t] * np.float32(cfg.gae_lambda) * (1 - brk[t]) * running
+        adv[t] = running
+    returns = torch.from_numpy(adv + v)
+    norm = torch.from_numpy((adv - adv.mean()) / (adv.std(ddof=1) + 1e-8))
+    params = [*actor.parameters(), *critic.parameters()]
+    opt = torch.optim.Adam(params, lr=cfg.learning_rate, eps=1e-5)
+    ratio = torch.exp(torch.log_softmax(actor(o), dim=1).gather(1, a[:, None]).squeeze(1)
+                      - old_logp)
+    pg = -torch.min(ratio * norm, torch.clamp(ratio, 0.8, 1.2) * norm).mean()
+    loss = pg + cfg.vf_coef * nn.functional.mse_loss(critic(o).squeeze(1), returns)
+    loss.backward()
+    nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+    opt.step()
+    got = live.get_state()
+    for prefix, m in (("actor", actor), ("critic", critic)):
+        for j in (0, 2):
+            np.testing.assert_allclose(got[f"{prefix}.{j}.weight"], m[j].weight.detach().numpy(),
+                                       rtol=1e-4, atol=1e-6)
+            np.testing.assert_allclose(got[f"{prefix}.{j}.bias"], m[j].bias.detach().numpy(),
+                                       rtol=1e-4, atol=1e-6)
