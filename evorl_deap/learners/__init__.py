@@ -1,17 +1,21 @@
 """Learners that learn only where the instinct is silent: tabular Q, DQN, PPO.
 
 Configs (``QLearner``, ``DQNLearner``, ``PPOLearner``) are small frozen, picklable dataclasses;
-``config.build(observation_space, action_space, seed=...)`` makes the live learner, which
-follows the :class:`Learner` protocol. ``run_episode`` / ``train`` are the instinct boundary.
+each algorithm is written once, as a stack of many learners (``StackedQ``, ``StackedDQN``,
+``StackedPPO``) that a population-batched infancy trains together, and
+``config.build(observation_space, action_space, seed=...)`` makes a stack of one seen through
+:class:`StackMember`, the live learner of the :class:`Learner` protocol. ``run_episode`` /
+``train`` are the instinct boundary.
 """
 
-from evorl_deap.learners.base import Learner
+from evorl_deap.learners.base import Learner, LearnerConfig
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
 from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
-from evorl_deap.learners.dqn import DQNAgent, DQNLearner
-from evorl_deap.learners.ppo import PPOAgent, PPOLearner
-from evorl_deap.learners.qlearning import QLearner, TabularQAgent
+from evorl_deap.learners.dqn import DQNLearner
+from evorl_deap.learners.member import StackMember
+from evorl_deap.learners.ppo import PPOLearner
+from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.runner import EpisodeStats, run_episode, train
 from evorl_deap.learners.schedule import linear_by_age
 from evorl_deap.learners.state import (
@@ -23,19 +27,18 @@ from evorl_deap.learners.state import (
 )
 
 __all__ = [
-    "DQNAgent",
     "DQNLearner",
     "EpisodeStats",
     "Learner",
+    "LearnerConfig",
     "MemberStream",
     "MemberUniforms",
-    "PPOAgent",
     "PPOLearner",
     "QLearner",
     "StackedDQN",
     "StackedPPO",
     "StackedQ",
-    "TabularQAgent",
+    "StackMember",
     "average_states",
     "linear_by_age",
     "check_state",

@@ -12,6 +12,7 @@ what the mate averages and the mutation perturbs.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -19,6 +20,7 @@ from gymnasium import spaces
 
 __all__ = [
     "Learner",
+    "LearnerConfig",
     "RewardlessMode",
     "average_arrays",
     "check_state",
@@ -139,6 +141,14 @@ def check_bool(name: str, value: object) -> None:
         raise TypeError(f"{name} must be True or False; got {value!r}")
 
 
+def check_hidden(hidden) -> None:
+    """Raise ValueError unless ``hidden`` is a tuple of layer sizes (ints >= 1)."""
+    if not isinstance(hidden, tuple) or not all(
+        isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden
+    ):
+        raise ValueError(f"hidden must be a tuple of ints >= 1; got {hidden!r}")
+
+
 def check_unit(name: str, value: float) -> None:
     """Raise ValueError unless ``0 <= value <= 1``."""
     check_positive(name, value, allow_zero=True)
@@ -146,9 +156,31 @@ def check_unit(name: str, value: float) -> None:
         raise ValueError(f"{name} must be in [0, 1]; got {value!r}")
 
 
+@dataclass(frozen=True)
+class LearnerConfig:
+    """The fields every learner config has (``QLearner``, ``DQNLearner``, ``PPOLearner``
+    derive from it and set their own defaults), validated once by :func:`check_common`."""
+
+    #: Discount per environment step.
+    gamma: float = 0.99
+    #: Step size: of the tabular update, or Adam's for the networks (initial value if annealed).
+    learning_rate: float = 1e-3
+    #: ``"skip"``: transitions without feedback are not used (not stored); ``"zero"``: used
+    #: with the reward the environment gave (0.0 in a rewardless state).
+    rewardless: str = "skip"
+    #: Default standard deviation of ``perturb``'s noise (on the Q entries, in reward units;
+    #: on the acting networks' weights).
+    perturb_sigma: float = 0.02
+
+    def __post_init__(self) -> None:
+        check_common(self)
+
+
 def check_common(config: Any) -> None:
-    """Validate the fields every learner config has."""
+    """Validate the fields every learner config has (and ``num_threads`` and
+    ``obs_encoding``, which the network learners have)."""
     check_unit("gamma", config.gamma)
+    check_positive("learning_rate", config.learning_rate)
     check_choice("rewardless", config.rewardless, REWARDLESS_MODES)
     if hasattr(config, "num_threads"):
         if not isinstance(config.num_threads, int) or config.num_threads < 1:
@@ -156,6 +188,16 @@ def check_common(config: Any) -> None:
     check_positive("perturb_sigma", config.perturb_sigma, allow_zero=True)
     if hasattr(config, "obs_encoding"):
         check_choice("obs_encoding", config.obs_encoding, OBS_ENCODINGS)
+
+
+def check_epsilon(config: Any, schedules: Sequence[str]) -> None:
+    """Validate the epsilon-greedy fields of a config (tabular Q, DQN): ``epsilon_schedule``
+    one of ``schedules``, ``epsilon``, ``epsilon_start``, ``epsilon_end`` in [0, 1], and
+    ``epsilon_decay_episodes`` >= 0."""
+    check_choice("epsilon_schedule", config.epsilon_schedule, schedules)
+    for name in ("epsilon", "epsilon_start", "epsilon_end"):
+        check_unit(name, getattr(config, name))
+    check_positive("epsilon_decay_episodes", config.epsilon_decay_episodes, allow_zero=True)
 
 
 def discrete_actions(action_space: spaces.Space, learner: str) -> int:
@@ -255,65 +297,6 @@ def split_optional(
         missing = [k for k in expected if k not in state]
         raise ValueError(f"state keys do not match: missing {missing}, unexpected {extra}")
     return check_state({k: state[k] for k in want if k in state}, want)
-
-
-def adam_state_arrays(optimizer, prefix: str, net) -> dict[str, np.ndarray]:
-    """Adam's moments of ``net``'s parameters as ``adam_m.<prefix>.<name>`` and
-    ``adam_v.<prefix>.<name>`` arrays (zeros before the first step) and its step count as the
-    0-d ``adam_step``."""
-    out: dict[str, np.ndarray] = {}
-    step = 0.0
-    for name, p in net.named_parameters():
-        st = optimizer.state.get(p, {})
-        if "exp_avg" in st:
-            m = st["exp_avg"].detach().numpy().copy()
-            v = st["exp_avg_sq"].detach().numpy().copy()
-            step = float(st["step"])
-        else:
-            m = np.zeros(tuple(p.shape), dtype=np.float32)
-            v = np.zeros(tuple(p.shape), dtype=np.float32)
-        out[f"adam_m.{prefix}.{name}"] = m
-        out[f"adam_v.{prefix}.{name}"] = v
-    out["adam_step"] = np.array(step, dtype=np.float64)
-    return out
-
-
-def adam_step_count(state: Mapping[str, np.ndarray]) -> int:
-    """The inherited Adam step count (an average of parents' counts, rounded).
-
-    :raises ValueError: if it is negative or not finite.
-    """
-    step = float(state["adam_step"])
-    if not np.isfinite(step) or step < 0:
-        raise ValueError(f"state['adam_step'] must be finite and >= 0; got {step!r}")
-    return int(round(step))
-
-
-def load_adam_state(optimizer, prefix: str, net, state: Mapping[str, np.ndarray]) -> None:
-    """Set ``optimizer``'s Adam state for ``net`` from :func:`adam_state_arrays`' arrays in
-    ``state``; nothing if ``state`` has no ``adam_step``. A step count that rounds to 0 gives
-    a fresh optimizer for these parameters.
-
-    :raises ValueError: if a second moment is negative or the step count is invalid.
-    """
-    import torch
-
-    if "adam_step" not in state:
-        return
-    step = adam_step_count(state)
-    for name, p in net.named_parameters():
-        optimizer.state.pop(p, None)
-        if step == 0:
-            continue
-        v = np.asarray(state[f"adam_v.{prefix}.{name}"], dtype=np.float32)
-        if (v < 0).any() or not np.isfinite(v).all():
-            raise ValueError(f"state['adam_v.{prefix}.{name}'] must be finite and >= 0")
-        optimizer.state[p] = {
-            "step": torch.tensor(float(step)),
-            "exp_avg": torch.tensor(np.asarray(state[f"adam_m.{prefix}.{name}"],
-                                               dtype=np.float32)),
-            "exp_avg_sq": torch.tensor(v),
-        }
 
 
 def merge_replays(states: Sequence[Mapping[str, np.ndarray]], bound: int

@@ -1,12 +1,13 @@
-"""Many tabular Q-learners stacked into one array, updated with fancy indexing.
+"""Tabular Q-learning, the one implementation: many tables stacked into one array.
 
-A population-batched infancy runs one row per individual in lockstep; :class:`StackedQ` holds
-every member's table as ``q[member, cell, action]`` and applies each row's semi-MDP update and
-epsilon-greedy action in a handful of numpy calls. Per member it is exactly
-:class:`~evorl_deap.learners.qlearning.TabularQAgent`: the same update arithmetic, the same
-epsilon schedule, and the same random numbers in the same order, because each member draws from
-its own ``np.random.default_rng(seed)`` through :class:`MemberUniforms`. So a member's result
-depends only on its own seed and history, never on who else is in the batch.
+:class:`StackedQ` holds every member's table as ``q[member, cell, action]`` and applies each
+row's semi-MDP update and epsilon-greedy action in a handful of numpy calls. One learner
+(``QLearner().build(...)``) is a stack of one seen through
+:class:`~evorl_deap.learners.member.StackMember`, so a population-batched infancy and a single
+learner run the same code. Each member draws from its own ``np.random.default_rng(seed)``
+through :class:`MemberUniforms` (one uniform to decide to explore, one more for the random
+action), so a member's result depends only on its own seed and history, never on who else is
+in the batch.
 """
 
 from __future__ import annotations
@@ -16,10 +17,11 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from evorl_deap.envs.binning import Binning
-from evorl_deap.learners.qlearning import QLearner, TabularQAgent
+from evorl_deap.learners.base import check_state
+from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.schedule import scheduled_value
 
-__all__ = ["MemberStream", "MemberUniforms", "StackedQ"]
+__all__ = ["MemberStream", "MemberUniforms", "StackedQ", "td_update"]
 
 
 class MemberUniforms:
@@ -53,6 +55,15 @@ class MemberUniforms:
         self._pos[members] = pos + 1
         return self._buf[members, pos]
 
+    def take_one(self, member: int) -> float:
+        """The next uniform of member ``member``, as :meth:`take` would give it."""
+        pos = int(self._pos[member])
+        if pos >= self.block:
+            self._buf[member] = self.rngs[member].random(self.block)
+            pos = 0
+        self._pos[member] = pos + 1
+        return float(self._buf[member, pos])
+
 
 class MemberStream:
     """Member ``i``'s uniforms one at a time, as plain floats (a scalar loop's view of
@@ -74,11 +85,20 @@ class MemberStream:
         return values.pop()
 
 
+def td_update(old, reward, discount, best, live, lr):
+    """The semi-MDP one-step update of ``q[s, a]`` (``old``): ``old + lr * (target - old)``
+    with ``target = reward + discount * best * live``, where ``best`` is ``max(q[s'])`` and
+    ``live`` is 0.0 after a termination (no bootstrap), else 1.0. Plain floats or arrays
+    alike (the same IEEE operations in the same order, so the same results)."""
+    return old + lr * (reward + discount * best * live - old)
+
+
 class StackedQ:
     """The tables, visit counts, ages and exploration of many tabular Q-learners.
 
     Build with :meth:`build`; every method takes ``members`` (an int array of distinct member
-    indices, one per row) and per-row arrays aligned with it.
+    indices, one per row; repeats are allowed in greedy :meth:`act`) and per-row arrays
+    aligned with it. ``act`` and ``observe`` take cells (:meth:`keys` of observations).
 
     :ivar q: ``(members, cells, actions)`` float64.
     :ivar visits: same shape, the update counts.
@@ -86,26 +106,27 @@ class StackedQ:
     :ivar epsilon: ``(members,)`` current exploration rates.
     """
 
-    def __init__(
-        self,
-        config: QLearner,
-        binning: Binning,
-        q: np.ndarray,
-        visits: np.ndarray,
-        age: np.ndarray,
-        seeds: Sequence[int | None],
-    ) -> None:
+    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
+    #: there and the per-member array here.
+    PER_MEMBER = {"q": "q", "visits": "visits", "age": "age", "epsilon": "epsilon"}
+    #: A stack member may reuse the cell of the observation object it saw last (binning an
+    #: observation costs more than the update): an observation is not changed in place.
+    KEY_CACHE = True
+
+    def __init__(self, config: QLearner, binning: Binning, n_actions: int,
+                 seeds: Sequence[int | None]) -> None:
+        n = len(seeds)
         self.config = config
         self.binning = binning
-        self.q = q
-        self.visits = visits
-        self.age = age
-        self.n_actions = q.shape[2]
+        self.n_actions = n_actions
         self.gamma = float(config.gamma)
+        self.q = np.full((n, binning.n_bins, n_actions), float(config.q_init))
+        self.visits = np.zeros_like(self.q)
+        self.age = np.zeros(n)
+        self.epsilon = np.full(n, self._schedule(0.0))
         self._lr = float(config.learning_rate)
         self._skip = config.rewardless == "skip"
         self._uniforms = MemberUniforms(seeds)
-        self.epsilon = np.array([self._schedule(a) for a in age.tolist()])
 
     @classmethod
     def build(
@@ -119,42 +140,44 @@ class StackedQ:
         binning: Binning | None = None,
         env_id: str | None = None,
     ) -> StackedQ:
-        """Stack one learner per entry of ``states`` (``None``: a fresh table).
+        """Stack one learner per entry of ``states`` (``None``: a fresh table), member ``i``
+        drawing from ``np.random.default_rng(seeds[i])``.
 
-        Member ``i`` equals ``config.build(..., seed=seeds[i])`` after ``set_state(states[i])``.
-
-        :raises ValueError: if a state does not fit the table (as ``set_state`` would).
+        :param binning: the environment's (rewardless) binning; see :meth:`QLearner.cells`.
+        :param env_id: used for the documented default bins and ranges when ``binning`` is None.
+        :raises ValueError: if the lengths differ, or a state does not fit the table (see
+            :meth:`load`).
         """
         if not isinstance(config, QLearner):
             raise TypeError(f"config must be a QLearner; got {type(config).__name__}")
         if len(states) != len(seeds):
             raise ValueError(f"states and seeds must have one entry per member; got "
                              f"{len(states)} and {len(seeds)}")
-        probe: TabularQAgent = config.build(observation_space, action_space, seed=0,
-                                            binning=binning, env_id=env_id)
-        fresh = probe.get_state()
-        n = len(states)
-        q = np.empty((n, *fresh["q"].shape))
-        visits = np.empty_like(q)
-        age = np.zeros(n)
+        cells, n_actions = config.cells(observation_space, action_space, binning=binning,
+                                        env_id=env_id)
+        stack = cls(config, cells, n_actions, seeds)
         for i, state in enumerate(states):
-            if state is None:
-                s = fresh
-            else:
-                probe.set_state(state)
-                s = probe.get_state()
-            q[i] = s["q"]
-            visits[i] = s["visits"]
-            age[i] = float(s["age"])
-        return cls(config, probe.binning, q, visits, age, seeds)
+            if state is not None:
+                stack.load(i, state)
+        return stack
 
     def _schedule(self, age: float) -> float:
         c = self.config
         return scheduled_value(c.epsilon_schedule, c.epsilon, age, c.epsilon_start,
                                c.epsilon_end, c.epsilon_decay_episodes)
 
+    def keys(self, obs: np.ndarray) -> np.ndarray:
+        """The cells of a batch of observations: what :meth:`act` and :meth:`observe` take."""
+        return self.binning.index_batch(obs)
+
+    def key(self, obs) -> int:
+        """The cell of one observation: what :meth:`act_one` and :meth:`observe_one` take."""
+        return self.binning.index(obs)
+
     def act(self, members: np.ndarray, cells: np.ndarray, explore: bool = True) -> np.ndarray:
-        """Epsilon-greedy (``explore``) or greedy actions of each row's member in its cell."""
+        """Epsilon-greedy (``explore``) or greedy actions of each row's member in its cell:
+        the greedy action (the first of equal values), replaced, if the member's next uniform
+        is below its epsilon, by ``int(u * n_actions)`` for its uniform after that."""
         actions = self.q[members, cells].argmax(axis=1)
         if explore:
             coin = self._uniforms.take(members)
@@ -163,6 +186,14 @@ class StackedQ:
                 pick = self._uniforms.take(members[wild])
                 actions[wild] = (pick * self.n_actions).astype(np.int64)
         return actions
+
+    def act_one(self, member: int, cell: int, explore: bool = True) -> int:
+        """:meth:`act` of one row, in plain floats (a numpy call per row costs more than the
+        arithmetic): the same action from the same draws."""
+        action = int(self.q[member, cell].argmax())
+        if explore and self._uniforms.take_one(member) < self.epsilon[member]:
+            action = int(self._uniforms.take_one(member) * self.n_actions)
+        return action
 
     def observe(
         self,
@@ -175,7 +206,9 @@ class StackedQ:
         terminated: np.ndarray,
         feedback: np.ndarray,
     ) -> None:
-        """One semi-MDP transition per row (see :meth:`TabularQAgent.observe`)."""
+        """One semi-MDP transition per row: ``q[s, a] += lr * (r + discount * max(q[s']) -
+        q[s, a])``, without the bootstrap after a termination; under ``rewardless="skip"`` a
+        row without feedback changes nothing."""
         if self._skip:
             keep = feedback
             if not keep.all():
@@ -185,10 +218,22 @@ class StackedQ:
             if members.size == 0:
                 return
         best = self.q[members, next_cells].max(axis=1)
-        target = np.where(terminated, rewards, rewards + discounts * best)
         old = self.q[members, cells, actions]
-        self.q[members, cells, actions] = old + self._lr * (target - old)
+        self.q[members, cells, actions] = td_update(old, rewards, discounts, best,
+                                                    1.0 - terminated, self._lr)
         self.visits[members, cells, actions] += 1.0
+
+    def observe_one(self, member: int, cell: int, action: int, reward: float, next_cell: int,
+                    discount: float, terminated: bool, feedback: bool = True) -> None:
+        """:meth:`observe` of one row, in plain floats: the same arithmetic
+        (:func:`td_update`), so the same table."""
+        if self._skip and not feedback:
+            return
+        q = self.q[member]
+        best = max(q[next_cell].tolist())
+        q[cell, action] = td_update(float(q[cell, action]), reward, discount, best,
+                                    0.0 if terminated else 1.0, self._lr)
+        self.visits[member, cell, action] += 1.0
 
     def stream(self, member: int) -> MemberStream:
         """Member ``member``'s exploration draws for a scalar loop (see :class:`MemberStream`)."""
@@ -205,12 +250,25 @@ class StackedQ:
             self.epsilon[i] = self._schedule(float(self.age[i]))
 
     def finish(self, members: np.ndarray) -> None:
-        """Nothing is pending: Q-learning updates as it goes (``TabularQAgent.finish``)."""
+        """Nothing is pending: Q-learning updates as it goes."""
 
     def state(self, member: int) -> dict[str, np.ndarray]:
-        """Member ``member``'s learned state, as ``TabularQAgent.get_state`` returns it."""
+        """Member ``member``'s learned state: ``q``, ``visits`` and the 0-d ``age``."""
         return {
             "q": self.q[member].copy(),
             "visits": self.visits[member].copy(),
             "age": np.array(self.age[member], dtype=np.float64),
         }
+
+    def load(self, member: int, state: Mapping[str, np.ndarray]) -> None:
+        """Set member ``member``'s learned state (from :meth:`state`); its exploration
+        follows the loaded age.
+
+        :raises ValueError: naming the missing or unexpected keys, or a key and both shapes.
+        """
+        shape = self.q.shape[1:]
+        checked = check_state(state, {"q": shape, "visits": shape, "age": ()})
+        self.q[member] = checked["q"]
+        self.visits[member] = checked["visits"]
+        self.age[member] = float(checked["age"])
+        self.epsilon[member] = self._schedule(self.age[member])
