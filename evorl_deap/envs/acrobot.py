@@ -17,10 +17,11 @@ A state row is ``(theta1, theta2, dtheta1, dtheta2)`` in float64, as in ``Acrobo
 from __future__ import annotations
 
 from collections.abc import Sequence
-from math import pi
+from math import cos, pi, sin
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
@@ -52,86 +53,118 @@ GRAVITY = 9.8
 #: Torque of actions 0, 1, 2.
 AVAIL_TORQUE = np.array([-1.0, 0.0, 1.0])
 
-# Constant sub-expressions of AcrobotEnv._dsdt, each folded in the reference's own order.
-_D1_A = LINK_MASS_1 * LINK_COM_POS_1**2
-_D1_B = LINK_LENGTH_1**2 + LINK_COM_POS_2**2
-_D2_A = LINK_COM_POS_2**2
-_D2_B = LINK_LENGTH_1 * LINK_COM_POS_2
-# Row-stacked forms of d1 and d2: (1.0 | D2B) * cos2, then + (B | D2A), then + (A | I2).
-_D_MUL = np.array([[1.0], [_D2_B]])
-_D_ADD1 = np.array([[_D1_B], [_D2_A]])
-_D_ADD2 = np.array([[_D1_A], [LINK_MOI]])
-_PHI2_K = LINK_MASS_2 * LINK_COM_POS_2 * GRAVITY
-_PHI1_K1 = -LINK_MASS_2 * LINK_LENGTH_1 * LINK_COM_POS_2
-_PHI1_K3 = (LINK_MASS_1 * LINK_COM_POS_1 + LINK_MASS_2 * LINK_LENGTH_1) * GRAVITY
-_DD2_K = LINK_MASS_2 * LINK_LENGTH_1 * LINK_COM_POS_2
-_DD2_DEN = LINK_MASS_2 * LINK_COM_POS_2**2 + LINK_MOI
-_SQ_K = np.array([[_DD2_K], [_PHI1_K1]])
-_VEL_LOW = np.array([[-MAX_VEL_1], [-MAX_VEL_2]])
-_VEL_HIGH = np.array([[MAX_VEL_1], [MAX_VEL_2]])
-_HALF_PI = pi / 2.0
-# rk4 over t = [0, DT], as the reference computes its step sizes.
-_H = DT - 0
-_H2 = _H / 2.0
-_H6 = _H / 6.0
-_TWO_PI = pi - (-pi)
-
 _DEFAULT_LOW, _DEFAULT_HIGH = -0.1, 0.1
+# The exponent of every squared variable. It reaches the kernels as an argument so that LLVM
+# cannot rewrite pow(x, 2.0) as x * x: the reference squares numpy scalars, which calls libm's
+# pow(), and x * x differs from that by an ulp for about one value in a thousand.
+_TWO = 2.0
 
 
-def _sq(x: np.ndarray) -> np.ndarray:
-    # The reference squares numpy scalars, which calls libm pow(); x * x can differ by an ulp.
-    return np.float_power(x, 2.0)
-
-
-def _dsdt(y: np.ndarray, torque: np.ndarray, book: bool) -> np.ndarray:
-    # y has shape (4, n). Elementwise this is the reference's arithmetic, operation for
-    # operation; rows that share an operation are stacked into one numpy call, and factors that
-    # are exactly 1.0 in the reference (LINK_MASS_2, 2 * l1 * lc2) are left out.
-    theta1, theta2, dtheta1, dtheta2 = y
-    n = y.shape[1]
-    angles = np.empty((3, n))
-    angles[0] = theta2
-    np.subtract(np.add(theta1, theta2, out=angles[1]), _HALF_PI, out=angles[1])
-    np.subtract(theta1, _HALF_PI, out=angles[2])
-    cos2, cos12, cos1 = np.cos(angles)
-    sin2 = np.sin(theta2)
-    # d1 = ((A + (B + cos2)) + I1) + I2 and d2 = (D2A + D2B * cos2) + I2, as two rows.
-    d = _D_MUL * cos2
-    d += _D_ADD1
-    d += _D_ADD2
-    d[0] += LINK_MOI
-    d[0] += LINK_MOI
-    d1, d2 = d
-    # (DD2_K * dtheta1**2) * sin2 and (PHI1_K1 * dtheta2**2) * sin2, as two rows.
-    sq = _sq(y[2:4])
-    sq *= _SQ_K
-    sq *= sin2
-    t_dd2, t_phi1 = sq
-    phi2 = _PHI2_K * cos12
-    phi1 = t_phi1 - dtheta2 * dtheta1 * sin2 + _PHI1_K3 * cos1 + phi2
+@njit(cache=True, inline="always")
+def _dsdt(theta1, theta2, dtheta1, dtheta2, a, book, two):
+    # AcrobotEnv._dsdt, expression for expression (Python's left-to-right evaluation order
+    # is kept; numba folds the constant factors exactly as Python would).
+    m1 = LINK_MASS_1
+    m2 = LINK_MASS_2
+    l1 = LINK_LENGTH_1
+    lc1 = LINK_COM_POS_1
+    lc2 = LINK_COM_POS_2
+    I1 = LINK_MOI
+    I2 = LINK_MOI
+    g = GRAVITY
+    d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * cos(theta2)) + I1 + I2
+    d2 = m2 * (lc2**2 + l1 * lc2 * cos(theta2)) + I2
+    phi2 = m2 * lc2 * g * cos(theta1 + theta2 - pi / 2.0)
+    phi1 = (
+        -m2 * l1 * lc2 * dtheta2**two * sin(theta2)
+        - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin(theta2)
+        + (m1 * lc1 + m2 * l1) * g * cos(theta1 - pi / 2)
+        + phi2
+    )
     if book:
-        num = torque + d2 / d1 * phi1 - t_dd2 - phi2
+        ddtheta2 = (
+            a + d2 / d1 * phi1 - m2 * l1 * lc2 * dtheta1**two * sin(theta2) - phi2
+        ) / (m2 * lc2**2 + I2 - d2**two / d1)
     else:
-        num = torque + d2 / d1 * phi1 - phi2
-    out = np.empty_like(y)
-    out[0:2] = y[2:4]
-    ddtheta2 = np.divide(num, _DD2_DEN - _sq(d2) / d1, out=out[3])
-    np.divide(-(d2 * ddtheta2 + phi1), d1, out=out[2])
-    return out
+        ddtheta2 = (a + d2 / d1 * phi1 - phi2) / (m2 * lc2**2 + I2 - d2**two / d1)
+    ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
+    return dtheta1, dtheta2, ddtheta1, ddtheta2
 
 
-def _wrap(x: np.ndarray) -> np.ndarray:
-    # The reference subtracts (adds) 2 pi repeatedly; repeated subtraction is kept for equality.
-    over = x > pi
-    while over.any():
-        x = np.where(over, x - _TWO_PI, x)
-        over = x > pi
-    under = x < -pi
-    while under.any():
-        x = np.where(under, x + _TWO_PI, x)
-        under = x < -pi
+@njit(cache=True, inline="always")
+def _wrap(x):
+    # The reference's wrap(x, -pi, pi): repeated subtraction (addition) of its range.
+    diff = pi - (-pi)
+    while x > pi:
+        x = x - diff
+    while x < -pi:
+        x = x + diff
     return x
+
+
+@njit(cache=True, inline="always")
+def _observe(cols, i, obs, j):
+    # Row i's _get_ob into obs[j] (float64 trigonometry, cast to float32 as the reference).
+    obs[j, 0] = cos(cols[0, i])
+    obs[j, 1] = sin(cols[0, i])
+    obs[j, 2] = cos(cols[1, i])
+    obs[j, 3] = sin(cols[1, i])
+    obs[j, 4] = cols[2, i]
+    obs[j, 5] = cols[3, i]
+
+
+@njit(cache=True, inline="always")
+def _terminal(theta1, theta2):
+    return -cos(theta1) - cos(theta2 + theta1) > 1.0
+
+
+@njit(cache=True)
+def _step_kernel(cols, actions, book, two):
+    # One reference step per row: rk4 over [0, DT] on the torque-augmented state (whose
+    # torque derivative is 0, so the torque stays exact), wrap, bound, terminal, observation.
+    n = cols.shape[1]
+    out = np.empty((4, n))
+    terminated = np.empty(n, dtype=np.bool_)
+    obs = np.empty((n, 6), dtype=np.float32)
+    dt = DT - 0
+    dt2 = dt / 2.0
+    for i in range(n):
+        a = AVAIL_TORQUE[actions[i]]
+        y0, y1, y2, y3 = cols[0, i], cols[1, i], cols[2, i], cols[3, i]
+        k10, k11, k12, k13 = _dsdt(y0, y1, y2, y3, a, book, two)
+        k20, k21, k22, k23 = _dsdt(y0 + dt2 * k10, y1 + dt2 * k11, y2 + dt2 * k12,
+                                   y3 + dt2 * k13, a, book, two)
+        k30, k31, k32, k33 = _dsdt(y0 + dt2 * k20, y1 + dt2 * k21, y2 + dt2 * k22,
+                                   y3 + dt2 * k23, a, book, two)
+        k40, k41, k42, k43 = _dsdt(y0 + dt * k30, y1 + dt * k31, y2 + dt * k32,
+                                   y3 + dt * k33, a, book, two)
+        out[0, i] = _wrap(y0 + dt / 6.0 * (k10 + 2 * k20 + 2 * k30 + k40))
+        out[1, i] = _wrap(y1 + dt / 6.0 * (k11 + 2 * k21 + 2 * k31 + k41))
+        out[2, i] = min(max(y2 + dt / 6.0 * (k12 + 2 * k22 + 2 * k32 + k42), -MAX_VEL_1),
+                        MAX_VEL_1)
+        out[3, i] = min(max(y3 + dt / 6.0 * (k13 + 2 * k23 + 2 * k33 + k43), -MAX_VEL_2),
+                        MAX_VEL_2)
+        terminated[i] = _terminal(out[0, i], out[1, i])
+        _observe(out, i, obs, i)
+    return out, terminated, obs
+
+
+@njit(cache=True)
+def _terminal_kernel(cols):
+    n = cols.shape[1]
+    terminated = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        terminated[i] = _terminal(cols[0, i], cols[1, i])
+    return terminated
+
+
+@njit(cache=True)
+def _observe_kernel(cols):
+    n = cols.shape[1]
+    obs = np.empty((n, 6), dtype=np.float32)
+    for i in range(n):
+        _observe(cols, i, obs, i)
+    return obs
 
 
 def _check_book_or_nips(book_or_nips: str) -> bool:
@@ -140,49 +173,8 @@ def _check_book_or_nips(book_or_nips: str) -> bool:
     return book_or_nips == "book"
 
 
-def _step_cols(y: np.ndarray, action: np.ndarray, book: bool) -> np.ndarray:
-    """The reference's ``step`` on states stored as columns, shape ``(4, n)``."""
-    torque = AVAIL_TORQUE[action]
-    k1 = _dsdt(y, torque, book)
-    k2 = _dsdt(y + _H2 * k1, torque, book)
-    k3 = _dsdt(y + _H2 * k2, torque, book)
-    k4 = _dsdt(y + _H * k3, torque, book)
-    k2 *= 2
-    k3 *= 2
-    k1 += k2
-    k1 += k3
-    k1 += k4
-    k1 *= _H6
-    y = y + k1
-    if np.abs(y[:2]).max() > pi:
-        y[0] = _wrap(y[0])
-        y[1] = _wrap(y[1])
-    vel = y[2:4]
-    np.minimum(np.maximum(vel, _VEL_LOW, out=vel), _VEL_HIGH, out=vel)
-    return y
-
-
-def _trig_cols(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # cos of (theta1, theta2, theta2 + theta1) and sin of (theta1, theta2), shared by the
-    # observation and the terminal test.
-    angles = np.empty((3, y.shape[1]))
-    angles[:2] = y[:2]
-    np.add(y[1], y[0], out=angles[2])
-    return np.cos(angles), np.sin(y[:2])
-
-
-def _terminal_from_cos(cos: np.ndarray) -> np.ndarray:
-    return -cos[0] - cos[2] > 1.0
-
-
-def _obs_from_trig(y: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
-    obs = np.empty((y.shape[1], 6), dtype=np.float32)
-    obs[:, 0] = cos[0]
-    obs[:, 1] = sin[0]
-    obs[:, 2] = cos[1]
-    obs[:, 3] = sin[1]
-    obs[:, 4:] = y[2:].T
-    return obs
+def _step_cols(cols: np.ndarray, actions: np.ndarray, book: bool):
+    return _step_kernel(cols, np.asarray(actions), book, _TWO)
 
 
 def _cols(state: np.ndarray) -> np.ndarray:
@@ -197,7 +189,7 @@ def terminal_batch(state: np.ndarray) -> np.ndarray:
 
     :param state: states, shape ``(n, 4)``.
     """
-    return _terminal_from_cos(_trig_cols(_cols(state))[0])
+    return _terminal_kernel(_cols(state))
 
 
 def step_batch(
@@ -211,8 +203,8 @@ def step_batch(
     :param book_or_nips: the reference's dynamics switch (``"book"`` is gymnasium's default).
     :returns: ``(new_state, terminated)``, shapes ``(n, 4)`` and ``(n,)``.
     """
-    y = _step_cols(_cols(state), np.asarray(action), _check_book_or_nips(book_or_nips))
-    return y.T.copy(), _terminal_from_cos(_trig_cols(y)[0])
+    cols, terminated, _ = _step_cols(_cols(state), action, _check_book_or_nips(book_or_nips))
+    return cols.T.copy(), terminated
 
 
 def obs_batch(state: np.ndarray) -> np.ndarray:
@@ -224,12 +216,16 @@ def obs_batch(state: np.ndarray) -> np.ndarray:
 
     :param state: states, shape ``(n, 4)``.
     """
-    if np.asarray(state).dtype == np.float32:
-        y = np.array(np.asarray(state).T, order="C")
-        return _obs_from_trig(y, np.cos(y[:2]), np.sin(y[:2]))
-    y = _cols(state)
-    cos, sin = _trig_cols(y)
-    return _obs_from_trig(y, cos, sin)
+    state = np.asarray(state)
+    if state.dtype != np.float32:
+        return _observe_kernel(_cols(state))
+    # numpy's float32 cos and sin (the reference's), not libm's cosf and sinf.
+    angles = np.array(state[:, :2].T, order="C")
+    obs = np.empty((state.shape[0], 6), dtype=np.float32)
+    obs[:, 0:4:2] = np.cos(angles).T
+    obs[:, 1:4:2] = np.sin(angles).T
+    obs[:, 4:] = state[:, 2:]
+    return obs
 
 
 def reset_batch(
@@ -274,9 +270,7 @@ class AcrobotPhysics(RowPhysics):
         return reset_batch(rngs, None, *self.bounds(low, high))
 
     def step_cols(self, cols, actions):
-        cols = _step_cols(cols, actions, self._book)
-        cos, sin = _trig_cols(cols)
-        return cols, _terminal_from_cos(cos), _obs_from_trig(cols, cos, sin)
+        return _step_cols(cols, actions, self._book)
 
     def observe_rows(self, rows):
         return obs_batch(rows)
