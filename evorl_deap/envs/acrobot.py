@@ -174,7 +174,9 @@ def _check_book_or_nips(book_or_nips: str) -> bool:
 
 
 def _step_cols(cols: np.ndarray, actions: np.ndarray, book: bool):
-    return _step_kernel(cols, np.asarray(actions), book, _TWO)
+    # One array layout and dtype per argument, so the kernel is compiled (and cached) once.
+    return _step_kernel(np.ascontiguousarray(cols, dtype=np.float64),
+                        np.ascontiguousarray(actions, dtype=np.int64), book, _TWO)
 
 
 def _cols(state: np.ndarray) -> np.ndarray:

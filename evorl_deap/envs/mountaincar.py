@@ -12,9 +12,11 @@ A state row is ``(position, velocity)`` in float64, as in ``MountainCarEnv.state
 from __future__ import annotations
 
 from collections.abc import Sequence
+from math import cos
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
@@ -43,15 +45,34 @@ GRAVITY = 0.0025
 _DEFAULT_LOW, _DEFAULT_HIGH = -0.6, -0.4
 
 
-def _step_cols(cols: np.ndarray, action: np.ndarray, goal_velocity: float):
-    position = cols[0]
-    velocity = cols[1] + ((action - 1) * FORCE + np.cos(3 * position) * -GRAVITY)
-    np.minimum(np.maximum(velocity, -MAX_SPEED, out=velocity), MAX_SPEED, out=velocity)
-    position = position + velocity
-    np.minimum(np.maximum(position, MIN_POSITION, out=position), MAX_POSITION, out=position)
-    velocity[(position == MIN_POSITION) & (velocity < 0)] = 0.0
-    terminated = (position >= GOAL_POSITION) & (velocity >= goal_velocity)
-    return np.stack((position, velocity)), terminated
+@njit(cache=True)
+def _step_kernel(cols, actions, goal_velocity):
+    # MountainCarEnv.step per row, statement for statement.
+    n = cols.shape[1]
+    out = np.empty((2, n))
+    terminated = np.empty(n, dtype=np.bool_)
+    obs = np.empty((n, 2), dtype=np.float32)
+    for i in range(n):
+        position = cols[0, i]
+        velocity = cols[1, i]
+        velocity += (actions[i] - 1) * FORCE + cos(3 * position) * (-GRAVITY)
+        velocity = min(max(velocity, -MAX_SPEED), MAX_SPEED)
+        position += velocity
+        position = min(max(position, MIN_POSITION), MAX_POSITION)
+        if position == MIN_POSITION and velocity < 0:
+            velocity = 0.0
+        terminated[i] = position >= GOAL_POSITION and velocity >= goal_velocity
+        out[0, i] = position
+        out[1, i] = velocity
+        obs[i, 0] = position
+        obs[i, 1] = velocity
+    return out, terminated, obs
+
+
+def _step_cols(cols: np.ndarray, actions: np.ndarray, goal_velocity: float):
+    # One array layout and dtype per argument, so the kernel is compiled (and cached) once.
+    return _step_kernel(np.ascontiguousarray(cols, dtype=np.float64),
+                        np.ascontiguousarray(actions, dtype=np.int64), float(goal_velocity))
 
 
 def _cols(state: np.ndarray) -> np.ndarray:
@@ -71,7 +92,7 @@ def step_batch(
     :param goal_velocity: the reference's ``goal_velocity`` (0 for MountainCar-v0).
     :returns: ``(new_state, terminated)``, shapes ``(n, 2)`` and ``(n,)``.
     """
-    cols, terminated = _step_cols(_cols(state), np.asarray(action), goal_velocity)
+    cols, terminated, _ = _step_cols(_cols(state), action, goal_velocity)
     return cols.T.copy(), terminated
 
 
@@ -128,8 +149,7 @@ class MountainCarPhysics(RowPhysics):
         return reset_batch(rngs, None, *self.bounds(low, high))
 
     def step_cols(self, cols, actions):
-        cols, terminated = _step_cols(cols, actions, self.goal_velocity)
-        return cols, terminated, cols.T.astype(np.float32)
+        return _step_cols(cols, actions, self.goal_velocity)
 
     def observe_rows(self, rows):
         return obs_batch(rows)
