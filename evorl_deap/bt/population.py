@@ -15,10 +15,26 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from evorl_deap.bt.compile import Instinct
 
 __all__ = ["PopulationInstinct", "Ticker"]
+
+
+@njit(cache=True)
+def _decide_kernel(obs, feat, sign, bound, offset, table):
+    # Per row: bit j is (obs[feat[j]] * sign[j] < bound[j]) in the observation's dtype, the
+    # bits (little-endian) index the member's slice of the concatenated decision table.
+    rows, width = feat.shape
+    actions = np.empty(rows, dtype=table.dtype)
+    for r in range(rows):
+        code = 0
+        for j in range(width):
+            if obs[r, feat[r, j]] * sign[r, j] < bound[r, j]:
+                code |= 1 << j
+        actions[r] = table[offset[r] + code]
+    return actions
 
 
 class PopulationInstinct:
@@ -90,14 +106,10 @@ class Ticker:
         self.pop = pop
         self.members = members
         self.n_features = n_features
-        rows = members.size
-        w = pop.width
-        self._idx = (np.arange(rows, dtype=np.intp)[:, None] * n_features
-                     + pop.feat[members]).reshape(-1)
+        self._feat = pop.feat[members]
         self._sign = {t: v[members] for t, v in pop.sign.items()}
         self._bound = {t: v[members] for t, v in pop.bound.items()}
         self._offset = pop.offset[members]
-        self._shape = (rows, w)
         alone = pop.alone[members]
         self._alone = [(int(m), np.flatnonzero(members == m))
                        for m in np.unique(members[alone]).tolist()]
@@ -111,12 +123,11 @@ class Ticker:
         if obs.dtype != np.float32 and obs.dtype != np.float64:
             obs = obs.astype(np.float64)
         dtype = obs.dtype.type
-        values = np.ascontiguousarray(obs).reshape(-1).take(self._idx).reshape(self._shape)
-        values *= self._sign[dtype]
-        bits = values < self._bound[dtype]
-        codes = np.packbits(bits, axis=1, bitorder="little")
-        codes = codes[:, 0] if self.pop.width == 8 else codes.view("<u2")[:, 0]
-        actions = self.pop.table.take(self._offset + codes)
+        if obs.ndim != 2 or obs.shape != (self.members.size, self.n_features):
+            raise ValueError(f"obs must have shape ({self.members.size}, {self.n_features}); "
+                             f"got {obs.shape}")
+        actions = _decide_kernel(np.ascontiguousarray(obs), self._feat, self._sign[dtype],
+                                 self._bound[dtype], self._offset, self.pop.table)
         for m, rows in self._alone:
             actions[rows] = self.pop.instincts[m].batch(obs[rows])[0]
         return actions

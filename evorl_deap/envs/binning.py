@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 __all__ = [
     "Binning",
@@ -70,6 +71,23 @@ def default_ranges(env_id: str | None) -> tuple[tuple[float, float], ...] | None
     return DEFAULT_RANGES.get(_family(env_id) or "")
 
 
+@njit(cache=True)
+def _index_kernel(obs, low, scale, top, strides):
+    # Per element: shift, scale, floor, clip below at 0 (NaN too) and above at the last cell,
+    # all in float64; the flat index is the integer sum over dimensions.
+    n, ndim = obs.shape
+    flat = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for d in range(ndim):
+            cell = np.floor((np.float64(obs[i, d]) - low[d]) * scale[d])
+            if not cell > 0.0:
+                cell = 0.0
+            elif cell > top[d]:
+                cell = top[d]
+            flat[i] += np.int64(cell) * strides[d]
+    return flat
+
+
 @dataclass(frozen=True)
 class Binning:
     """Uniform cells over ``[low, high]`` per dimension, flattened in C order.
@@ -110,14 +128,7 @@ class Binning:
             np.asarray(self.counts, dtype=np.float64)
             / (np.asarray(self.high, dtype=np.float64) - self._low_a),
         )
-        object.__setattr__(self, "_max_a", np.asarray(self.counts, dtype=np.int64) - 1)
-        # Column forms for index_batch, which works on (ndim, n) so every numpy call runs over
-        # n contiguous values (broadcasting a short row over (n, ndim) is several times slower).
-        # The flat index is a float dot product, exact while n_bins < 2**53.
-        object.__setattr__(self, "_low_c", self._low_a[:, None].copy())
-        object.__setattr__(self, "_scale_c", self._scale_a[:, None].copy())
-        object.__setattr__(self, "_max_c", self._max_a.astype(np.float64)[:, None])
-        object.__setattr__(self, "_strides_f", strides.astype(np.float64))
+        object.__setattr__(self, "_top_f", np.asarray(self.counts, dtype=np.float64) - 1)
         # Plain Python copies for the scalar path: numpy scalars cost 10x per element.
         object.__setattr__(
             self,
@@ -131,6 +142,13 @@ class Binning:
                 )
             ),
         )
+
+    def __setstate__(self, state: dict) -> None:
+        # Rebuild the derived arrays from the fields, so pickles made by any version load.
+        for name in ("low", "high", "counts"):
+            object.__setattr__(self, name, state[name])
+        object.__setattr__(self, "discrete", state.get("discrete", False))
+        self.__post_init__()
 
     @property
     def n_bins(self) -> int:
@@ -178,17 +196,10 @@ class Binning:
             return obs.reshape(-1).astype(np.int64) - int(self.low[0])
         if obs.ndim != 2 or obs.shape[1] != self.ndim:
             raise ValueError(f"obs must have shape (n, {self.ndim}); got {obs.shape}")
-        if self.n_bins >= 2**53:
-            cells = np.floor((obs - self._low_a) * self._scale_a)
-            cells = np.minimum(np.fmax(cells, 0), self._max_a).astype(np.int64)
-            return cells @ self._strides
-        cells = np.array(obs.T, dtype=np.float64, order="C")
-        cells -= self._low_c
-        cells *= self._scale_c
-        np.floor(cells, out=cells)
-        np.fmax(cells, 0.0, out=cells)  # NaN -> cell 0, as the scalar path
-        np.minimum(cells, self._max_c, out=cells)
-        return (self._strides_f @ cells).astype(np.int64)
+        if obs.dtype != np.float32:
+            obs = obs.astype(np.float64, copy=False)
+        return _index_kernel(np.ascontiguousarray(obs), self._low_a, self._scale_a,
+                             self._top_f, self._strides)
 
     def cell_edges(self, dim: int) -> np.ndarray:
         """The ``counts[dim] + 1`` cell edges of one dimension (for plots)."""
