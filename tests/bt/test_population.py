@@ -69,3 +69,12 @@ def test_bad_obs(cart_pset):
     pop = PopulationInstinct([compile_bt("a0", cart_pset)])
     with pytest.raises(ValueError, match=r"obs must have shape \(n, n_features\)"):
         pop.batch(np.zeros(4), np.zeros(4, dtype=int))
+
+
+def test_ticker_refuses_observations_of_another_shape(cart_pset):
+    ticker = PopulationInstinct([compile_bt("sequence(gt(x3, 0.0), a1)", cart_pset)]).ticker(
+        np.zeros(5, dtype=np.int64), 4)
+    assert ticker.decide(np.ones((5, 4))).tolist() == [1] * 5
+    for bad in (np.ones((4, 4)), np.ones((5, 3)), np.ones(20)):
+        with pytest.raises(ValueError, match=r"obs must have shape \(5, 4\); got"):
+            ticker.decide(bad)

@@ -3,6 +3,8 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evorl_deap.envs import acrobot, mountaincar
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
@@ -212,3 +214,61 @@ def test_full_length_acrobot_episodes_stay_exact():
         ref.reset(seed=100 + i)
     counts = run_against_reference(ours, refs, 505, np.random.default_rng(7), atol=1e-9)
     assert counts["truncated"] + counts["terminated"] >= n
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), env_id=st.sampled_from(["Acrobot-v1", "MountainCar-v0"]),
+       actions=st.lists(st.integers(0, 2), min_size=1, max_size=120))
+def test_row_physics_replays_a_seeded_reference_episode_bit_for_bit(seed, env_id, actions):
+    # Each row its own seed and action sequence; states compared exactly (no tolerance).
+    physics = {"Acrobot-v1": acrobot.AcrobotPhysics(),
+               "MountainCar-v0": mountaincar.MountainCarPhysics()}[env_id]
+    seeds = [seed, (seed + 1) % 2**32]
+    refs = [gym.make(env_id).unwrapped for _ in seeds]
+    cols, obs = physics.reset([np.random.default_rng(s) for s in seeds])
+    plan = np.array([actions, actions[::-1]]).T
+    for i, (ref, s) in enumerate(zip(refs, seeds)):
+        assert np.array_equal(obs[i], ref.reset(seed=s)[0])
+    done = np.zeros(len(seeds), dtype=bool)
+    for step in plan:
+        cols, term, obs = physics.step_cols(cols, step)
+        for i, ref in enumerate(refs):
+            if done[i]:
+                continue
+            r_obs, _, r_term, _, _ = ref.step(int(step[i]))
+            assert np.array_equal(cols[:, i], np.asarray(ref.state, dtype=np.float64))
+            assert np.array_equal(obs[i], r_obs) and term[i] == r_term
+            done[i] = r_term
+
+
+def test_acrobot_squares_as_the_reference_does_where_x_times_x_differs():
+    # The reference squares with pow(); x * x is an ulp off for these velocities, and rk4
+    # carries that into the state.
+    rng = np.random.default_rng(8)
+    pool = rng.uniform(-4 * np.pi, 4 * np.pi, 600_000)
+    odd = pool[np.float_power(pool, 2.0) != pool * pool][:300]
+    assert odd.size == 300
+    states = np.column_stack([rng.uniform(-1, 1, 300), rng.uniform(-1, 1, 300), odd, odd[::-1]])
+    actions = rng.integers(0, 3, 300)
+    new, _ = acrobot.step_batch(states, actions)
+    ref = gym.make("Acrobot-v1").unwrapped
+    for i in range(300):
+        ref.state = states[i].copy()
+        ref.step(int(actions[i]))
+        assert np.array_equal(new[i], ref.state)
+
+
+@pytest.mark.parametrize("physics", [acrobot.AcrobotPhysics(), mountaincar.MountainCarPhysics()])
+def test_step_cols_takes_any_layout_and_integer_dtype_and_leaves_input_alone(physics):
+    cols, _ = physics.vector_reset(3, 6)
+    actions = np.array([0, 1, 2, 2, 1, 0])
+    want = physics.step_cols(cols, actions)
+    before = cols.copy()
+    strided = np.repeat(cols, 2, axis=1)[:, ::2]
+    for c, a in ((np.asfortranarray(cols), actions.astype(np.int8)), (cols, list(actions)),
+                 (strided, np.repeat(actions, 2)[::2].astype(np.int32))):
+        got = physics.step_cols(c, a)
+        for g, w in zip(got, want):
+            assert np.array_equal(g, w) and g.dtype == w.dtype
+    assert np.array_equal(cols, before)
+    assert want[0].shape == cols.shape and want[2].dtype == np.float32

@@ -1,3 +1,5 @@
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -94,3 +96,44 @@ def test_make_binning_uses_the_capped_default():
     box = spaces.Box(-1.0, 1.0, shape=(8,))
     assert make_binning(box).counts == (4,) * 8
     assert make_binning(box, bins=10).n_bins == 10 ** 8
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=False, width=32),
+                         min_size=3, max_size=3), min_size=1, max_size=20),
+       st.sampled_from([np.float32, np.float64, np.int64]))
+def test_batch_is_the_scalar_index_per_row_with_nan(rows, dtype):
+    # NaN and values below a range go to cell 0, above it to the last cell, as index does.
+    b = Binning((-1.0, -2.0, 0.0), (1.0, 2.0, 5.0), (3, 7, 5))
+    obs = np.asarray(rows, dtype=np.float64)
+    if dtype is np.int64:
+        obs = np.clip(np.nan_to_num(obs), -100, 100)
+    obs = obs.astype(dtype)
+    assert b.index_batch(obs).tolist() == [b.index(row.astype(np.float64)) for row in obs]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_batch_puts_infinities_in_the_outermost_cells(dtype):
+    b = Binning((-1.0, -2.0, 0.0), (1.0, 2.0, 5.0), (3, 7, 5))
+    obs = np.array([[np.inf, np.inf, np.inf], [-np.inf, -np.inf, -np.inf],
+                    [np.inf, -np.inf, np.nan]], dtype=dtype)
+    assert b.index_batch(obs).tolist() == [b.n_bins - 1, 0, 2 * 35]
+
+
+def test_index_batch_past_two_to_the_53_cells():
+    # 2**60 cells: the flat index is an exact integer sum.
+    b = Binning((0.0,) * 4, (1.0,) * 4, (2**15,) * 4)
+    obs = np.array([[1.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, 2**-15 * 3.5]])
+    assert b.index_batch(obs).tolist() == [2**60 - 1, 3]
+    assert b.index_batch(obs).tolist() == [b.index(row) for row in obs]
+
+
+def test_pickle_round_trip_rebuilds_the_derived_arrays():
+    b = Binning((-1.0, 0.0), (1.0, 4.0), (4, 8))
+    obs = np.array([[0.3, 3.9], [-2.0, 1.0]], dtype=np.float32)
+    c = pickle.loads(pickle.dumps(b))
+    assert c == b and c.index_batch(obs).tolist() == b.index_batch(obs).tolist()
+    # A pickle holding only the fields (as older versions' derived arrays differ) loads too.
+    bare = Binning.__new__(Binning)
+    bare.__setstate__({"low": b.low, "high": b.high, "counts": b.counts})
+    assert bare == b and bare.index_batch(obs).tolist() == b.index_batch(obs).tolist()
