@@ -16,7 +16,9 @@ generation on 1 and 2 pool workers and on a local Ray instance with 2 CPUs; the 
 eQ CartPole-v0 budget (200 generations of 30) extrapolated from the fastest of those measured
 generations (competent agents, so episodes run near the limit: an upper bound); the peak
 RSS of a 30-individual eDQN generation in a fresh process; and ``benchmarks/deep_infancy.py``
-(eDQN and ePPO gradient steps per infancy, final best with and without inheritance).
+(eDQN and ePPO gradient steps per infancy, final best with and without inheritance); and
+from ``benchmarks/physics.py``, the compiled Acrobot-v1 and MountainCar-v0 row physics'
+rows/s against gymnasium's sync vector env and the kernels' first-call cost.
 
 The last line is one JSON object with every figure, the targets and whether each was met.
 """
@@ -39,6 +41,7 @@ from deap import gp
 
 from benchmarks.deep_infancy import measure as deep_infancy
 from benchmarks.generation import reference_generation
+from benchmarks.physics import first_call_s, rows_per_s
 from evorl_deap.bt import make_pset
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
 from evorl_deap.envs.cartpole import CartPoleVectorEnv
@@ -347,6 +350,17 @@ def main(argv=None) -> None:
     for key, s in deep["summary"].items():
         print(f"deep infancy {key:26s} mean final best {s['mean_final_best']:7.2f} "
               f"({s['runs']} runs, {deep['budget']} episodes)", flush=True)
+    figures["physics"] = {"rows_per_s": {e: rows_per_s(e, window / 6, sync_rows=300)
+                                         for e in ("Acrobot-v1", "MountainCar-v0")},
+                          "first_call_s": first_call_s()}
+    for env_id, rows in figures["physics"]["rows_per_s"].items():
+        r = rows["300"]
+        print(f"row physics {env_id:15s} {rows['3000']['ours']:>12,} rows/s at 3000 rows; at "
+              f"300 {r['ours']:,} vs sync {r['sync']:,} ({r['ours'] / r['sync']:.0f}x)",
+              flush=True)
+    fc = figures["physics"]["first_call_s"]
+    print(f"row physics first call: {fc['cached']} s cached, {fc['empty_cache']} s compiling",
+          flush=True)
     eq = figures["generation"]["CartPole-v0/eq"]
     measured = {
         "eq_generation_vs_reference": eq["ratio_to_reference"],
