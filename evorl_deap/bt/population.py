@@ -4,8 +4,9 @@
 :meth:`PopulationInstinct.ticker` fixes which member ticks which row, so a loop that steps a
 whole population's environments together pays a few numpy calls per step for all of them.
 The one idea: every member's conditions are padded to one width and its decision table
-appended to one long table, so a mixed batch is one gather, one comparison and one lookup;
-the results equal each instinct's own ``batch`` row for row. It reads only the instincts'
+appended to one long table, so a mixed batch is, per row, a few comparisons that make a code
+and one lookup (a numba kernel: one call per step, whatever the number of rows); the results
+equal each instinct's own ``batch`` row for row. It reads only the instincts'
 public faces: :meth:`~evorl_deap.bt.compile.Instinct.decision_table` and, for a tree too
 large to tabulate, :meth:`~evorl_deap.bt.compile.Instinct.batch`.
 """

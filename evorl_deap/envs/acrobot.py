@@ -5,9 +5,17 @@ The physics are pure module-level functions over arrays (:func:`step_batch`,
 environments at once without a ``VectorEnv``; :class:`AcrobotPhysics` is them as a
 :class:`~evorl_deap.envs.rows.RowPhysics` and :class:`AcrobotVectorEnv` wraps that as one.
 
-The one idea: every expression keeps the reference's operation order (constant
-sub-expressions are folded exactly as Python folds them left to right), because the acrobot
-is chaotic and a reassociated sum would drift from the reference after a few hundred steps.
+The one idea: the step is one numba kernel that runs the reference's ``step`` on each row,
+expression for expression in the reference's order (numba, like Python, evaluates left to
+right and folds constant factors exactly; it never reassociates without ``fastmath``),
+because the acrobot is chaotic and a reassociated sum would drift from the reference after a
+few hundred steps. Two details keep it bit for bit: squares go through libm's ``pow`` as the
+reference's numpy scalars do (the exponent reaches the kernel at run time, so LLVM cannot turn
+``pow(x, 2.0)`` into ``x * x``, which is an ulp off for about one value in a thousand), and
+numba's ``cos`` / ``sin`` are libm's, as numpy's float64 ones are. Those libm calls (12 ``pow``
+and about 15 ``cos`` / ``sin`` / ``sincos`` per row and step) are nearly the kernel's whole
+cost, ``pow`` alone about half.
+The kernels are compiled on first use and cached beside this module (``cache=True``).
 The reference's defaults are the only supported ones: ``dt = 0.2``, fourth-order Runge-Kutta,
 no torque noise; the ``book_or_nips`` dynamics switch is supported.
 

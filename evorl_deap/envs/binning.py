@@ -4,7 +4,9 @@ One ``Binning`` is shared by the rewardless-state wrapper (which marks cells rew
 the tabular Q-learner (whose states default to the same cells, the paper's setup). Unbounded
 dimensions are clipped to a finite range: either given by the user or, for the paper's
 environments, the documented defaults in ``DEFAULT_RANGES``. Values outside the range fall
-into the outermost cell of that dimension.
+into the outermost cell of that dimension. :meth:`Binning.index` is plain Python (for one
+observation); :meth:`Binning.index_batch` is the same arithmetic as a numba kernel (for the
+batched evaluation, which bins every row at every step).
 """
 
 from __future__ import annotations

@@ -4,7 +4,10 @@ Pure module-level functions over arrays (:func:`step_batch`, :func:`reset_batch`
 :func:`obs_batch`) for population-batched evaluators, :class:`MountainCarPhysics` (them as a
 :class:`~evorl_deap.envs.rows.RowPhysics`) and :class:`MountainCarVectorEnv`, a gymnasium
 ``VectorEnv`` over that. The update, the clipping of speed and position, the
-inelastic left wall and the goal test are the reference's, in the reference's order.
+inelastic left wall and the goal test are the reference's, in the reference's order, written
+once as a numba kernel that steps each row and writes its observation in the same pass (a
+numpy version pays a dozen array calls per step, which dominates at the few dozen rows a
+population's last episodes leave).
 
 A state row is ``(position, velocity)`` in float64, as in ``MountainCarEnv.state``.
 """
