@@ -10,10 +10,10 @@ of CartPole) and :class:`CartPoleVectorEnv`, a ``VectorEnv`` whose rows each own
 
 The arithmetic is the reference's, operation for operation (Euler integration, the default),
 so states agree bit for bit with ``gym.make("CartPole-v1").unwrapped`` stepped on the same
-actions. It is written once, in :func:`step_row`, with operators that mean the same on floats
-and on numpy arrays: the batched step is :func:`step_row` applied to the state's columns, and
-a plain-float loop calls it on one row. A state row is ``(x, x_dot, theta, theta_dot)`` in
-float64.
+actions. It is written once, in :func:`step_row`, on one row's floats: a plain-float loop calls
+it as Python, and the batched step is a numba kernel that compiles the same function into a
+loop over rows (numba keeps its operation order and calls libm's ``cos`` / ``sin``, as
+``math`` does). A state row is ``(x, x_dot, theta, theta_dot)`` in float64.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
@@ -63,8 +64,9 @@ _F32 = struct.Struct("4f")
 def step_row(x, x_dot, theta, theta_dot, force, cos=math.cos, sin=math.sin):
     """The reference's Euler step: ``(x, x_dot, theta, theta_dot, terminated)`` after it.
 
-    Every argument is a float (one row; ``force`` is ``+-FORCE_MAG``) or every one an array of
+    Every argument is a float (one row; ``force`` is ``+-FORCE_MAG``), or every one an array of
     the rows (pass ``np.cos`` and ``np.sin``); the operations, and so the results, are the same.
+    The batched step runs this function compiled (see the module docstring).
 
     :param force: the pushing force, ``FORCE_MAG`` for action 1, ``-FORCE_MAG`` for action 0.
     :param cos: the cosine to use (``math.cos`` for floats, ``np.cos`` for arrays).
@@ -91,10 +93,29 @@ def observe_row(x, x_dot, theta, theta_dot) -> tuple[float, float, float, float]
     return _F32.unpack(_F32.pack(x, x_dot, theta, theta_dot))
 
 
-def _step_cols(cols: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`step_row` on states stored as columns, shape ``(4, n)``."""
-    *state, terminated = step_row(*cols, _FORCE[action], np.cos, np.sin)
-    return np.stack(state), terminated
+_step_row_compiled = njit(cache=True, inline="always")(step_row)
+
+
+@njit(cache=True)
+def _step_kernel(cols, actions):
+    # step_row on each row of states stored as columns, shape (4, n); the observation (the new
+    # state as float32) written in the same pass.
+    n = cols.shape[1]
+    out = np.empty((4, n))
+    terminated = np.empty(n, dtype=np.bool_)
+    obs = np.empty((n, 4), dtype=np.float32)
+    for i in range(n):
+        x, x_dot, theta, theta_dot, terminated[i] = _step_row_compiled(
+            cols[0, i], cols[1, i], cols[2, i], cols[3, i], _FORCE[actions[i]])
+        out[0, i], out[1, i], out[2, i], out[3, i] = x, x_dot, theta, theta_dot
+        obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = x, x_dot, theta, theta_dot
+    return out, terminated, obs
+
+
+def _step_cols(cols: np.ndarray, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # One array layout and dtype per argument, so the kernel is compiled (and cached) once.
+    return _step_kernel(np.ascontiguousarray(cols, dtype=np.float64),
+                        np.ascontiguousarray(actions, dtype=np.int64))
 
 
 def _cols(state: np.ndarray) -> np.ndarray:
@@ -111,7 +132,7 @@ def step_batch(state: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.nd
     :param action: actions in ``{0, 1}`` (push left, push right), shape ``(n,)``.
     :returns: ``(new_state, terminated)``, shapes ``(n, 4)`` and ``(n,)``.
     """
-    cols, terminated = _step_cols(_cols(state), np.asarray(action))
+    cols, terminated, _ = _step_cols(_cols(state), action)
     return cols.T.copy(), terminated
 
 
@@ -176,8 +197,7 @@ class CartPolePhysics(RowPhysics):
         return np.array(rows.T, dtype=np.float64, order="C"), obs_batch(rows)
 
     def step_cols(self, cols, actions):
-        cols, terminated = _step_cols(cols, actions)
-        return cols, terminated, cols.T.astype(np.float32)
+        return _step_cols(cols, actions)
 
     def observe_rows(self, rows):
         return obs_batch(rows)

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from evorl_deap.envs import acrobot, mountaincar
+from evorl_deap.envs import acrobot, cartpole, mountaincar
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
 from evorl_deap.envs.mountaincar import MountainCarVectorEnv
 
@@ -217,16 +217,18 @@ def test_full_length_acrobot_episodes_stay_exact():
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), env_id=st.sampled_from(["Acrobot-v1", "MountainCar-v0"]),
+@given(seed=st.integers(0, 2**32 - 1),
+       env_id=st.sampled_from(["Acrobot-v1", "MountainCar-v0", "CartPole-v1"]),
        actions=st.lists(st.integers(0, 2), min_size=1, max_size=120))
 def test_row_physics_replays_a_seeded_reference_episode_bit_for_bit(seed, env_id, actions):
     # Each row its own seed and action sequence; states compared exactly (no tolerance).
     physics = {"Acrobot-v1": acrobot.AcrobotPhysics(),
-               "MountainCar-v0": mountaincar.MountainCarPhysics()}[env_id]
+               "MountainCar-v0": mountaincar.MountainCarPhysics(),
+               "CartPole-v1": cartpole.CartPolePhysics()}[env_id]
     seeds = [seed, (seed + 1) % 2**32]
     refs = [gym.make(env_id).unwrapped for _ in seeds]
     cols, obs = physics.reset([np.random.default_rng(s) for s in seeds])
-    plan = np.array([actions, actions[::-1]]).T
+    plan = np.array([actions, actions[::-1]]).T % physics.n_actions
     for i, (ref, s) in enumerate(zip(refs, seeds)):
         assert np.array_equal(obs[i], ref.reset(seed=s)[0])
     done = np.zeros(len(seeds), dtype=bool)
@@ -258,10 +260,11 @@ def test_acrobot_squares_as_the_reference_does_where_x_times_x_differs():
         assert np.array_equal(new[i], ref.state)
 
 
-@pytest.mark.parametrize("physics", [acrobot.AcrobotPhysics(), mountaincar.MountainCarPhysics()])
+@pytest.mark.parametrize("physics", [acrobot.AcrobotPhysics(), mountaincar.MountainCarPhysics(),
+                                     cartpole.CartPolePhysics()])
 def test_step_cols_takes_any_layout_and_integer_dtype_and_leaves_input_alone(physics):
     cols, _ = physics.vector_reset(3, 6)
-    actions = np.array([0, 1, 2, 2, 1, 0])
+    actions = np.array([0, 1, 2, 2, 1, 0]) % physics.n_actions
     want = physics.step_cols(cols, actions)
     before = cols.copy()
     strided = np.repeat(cols, 2, axis=1)[:, ::2]
