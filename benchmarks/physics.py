@@ -3,8 +3,8 @@
 Three parts, one run:
 
 * Rows stepped per second by each env's :class:`~evorl_deap.envs.rows.RowPhysics`
-  (``step_cols``: state update, termination and observation of every row; Acrobot-v1 and
-  MountainCar-v0 are numba kernels, CartPole's is gymnasium's numpy arithmetic) at 30, 300 and
+  (``step_cols``: state update, termination and observation of every row, a numba kernel
+  per env) at 30, 300 and
   3,000 rows, against gymnasium's ``gym.make_vec(id, n, vectorization_mode="sync")`` and one
   ``gym.make`` env stepped in the same run with the same random actions (interleaved windows,
   the median of three; gymnasium's figures include its wrappers and autoreset, ours the bare
