@@ -4,11 +4,10 @@ Three parts, one run:
 
 * Rows stepped per second by each env's :class:`~evorl_deap.envs.rows.RowPhysics`
   (``step_cols``: state update, termination and observation of every row, a numba kernel
-  per env) at 30, 300 and
-  3,000 rows, against gymnasium's ``gym.make_vec(id, n, vectorization_mode="sync")`` and one
-  ``gym.make`` env stepped in the same run with the same random actions (interleaved windows,
-  the median of three; gymnasium's figures include its wrappers and autoreset, ours the bare
-  step).
+  per env) at 30, 300 and 3,000 rows, against gymnasium's ``gym.make_vec(id, n,
+  vectorization_mode="sync")`` and one ``gym.make`` env stepped in the same run with the same
+  random actions (interleaved windows, the median of three; gymnasium's figures include its
+  wrappers and autoreset, ours the bare step).
 * The first call's cost in a fresh process: with the kernels' on-disk cache (what every
   process pays after the first) and with an empty cache (a fresh clone's first run compiles).
 * Seconds per eQ generation at the paper's settings (``make_toolbox(env, "q",
