@@ -4,8 +4,9 @@
 :meth:`PopulationInstinct.ticker` fixes which member ticks which row, so a loop that steps a
 whole population's environments together pays a few numpy calls per step for all of them.
 The one idea: every member's conditions are padded to one width and its decision table
-appended to one long table, so a mixed batch is one gather, one comparison and one lookup;
-the results equal each instinct's own ``batch`` row for row. It reads only the instincts'
+appended to one long table, so a mixed batch is, per row, a few comparisons that make a code
+and one lookup (a numba kernel: one call per step, whatever the number of rows); the results
+equal each instinct's own ``batch`` row for row. It reads only the instincts'
 public faces: :meth:`~evorl_deap.bt.compile.Instinct.decision_table` and, for a tree too
 large to tabulate, :meth:`~evorl_deap.bt.compile.Instinct.batch`.
 """
@@ -15,10 +16,26 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from evorl_deap.bt.compile import Instinct
 
 __all__ = ["PopulationInstinct", "Ticker"]
+
+
+@njit(cache=True)
+def _decide_kernel(obs, feat, sign, bound, offset, table):
+    # Per row: bit j is (obs[feat[j]] * sign[j] < bound[j]) in the observation's dtype, the
+    # bits (little-endian) index the member's slice of the concatenated decision table.
+    rows, width = feat.shape
+    actions = np.empty(rows, dtype=table.dtype)
+    for r in range(rows):
+        code = 0
+        for j in range(width):
+            if obs[r, feat[r, j]] * sign[r, j] < bound[r, j]:
+                code |= 1 << j
+        actions[r] = table[offset[r] + code]
+    return actions
 
 
 class PopulationInstinct:
@@ -90,14 +107,10 @@ class Ticker:
         self.pop = pop
         self.members = members
         self.n_features = n_features
-        rows = members.size
-        w = pop.width
-        self._idx = (np.arange(rows, dtype=np.intp)[:, None] * n_features
-                     + pop.feat[members]).reshape(-1)
+        self._feat = pop.feat[members]
         self._sign = {t: v[members] for t, v in pop.sign.items()}
         self._bound = {t: v[members] for t, v in pop.bound.items()}
         self._offset = pop.offset[members]
-        self._shape = (rows, w)
         alone = pop.alone[members]
         self._alone = [(int(m), np.flatnonzero(members == m))
                        for m in np.unique(members[alone]).tolist()]
@@ -111,12 +124,11 @@ class Ticker:
         if obs.dtype != np.float32 and obs.dtype != np.float64:
             obs = obs.astype(np.float64)
         dtype = obs.dtype.type
-        values = np.ascontiguousarray(obs).reshape(-1).take(self._idx).reshape(self._shape)
-        values *= self._sign[dtype]
-        bits = values < self._bound[dtype]
-        codes = np.packbits(bits, axis=1, bitorder="little")
-        codes = codes[:, 0] if self.pop.width == 8 else codes.view("<u2")[:, 0]
-        actions = self.pop.table.take(self._offset + codes)
+        if obs.ndim != 2 or obs.shape != (self.members.size, self.n_features):
+            raise ValueError(f"obs must have shape ({self.members.size}, {self.n_features}); "
+                             f"got {obs.shape}")
+        actions = _decide_kernel(np.ascontiguousarray(obs), self._feat, self._sign[dtype],
+                                 self._bound[dtype], self._offset, self.pop.table)
         for m, rows in self._alone:
             actions[rows] = self.pop.instincts[m].batch(obs[rows])[0]
         return actions
