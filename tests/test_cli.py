@@ -1,4 +1,4 @@
-"""The ``evorl-deap`` command (evorl_deap/cli.py): runs, reports, and one-line errors."""
+"""The ``evorl-deap`` command (evorl_deap/cli/): runs, reports, and one-line errors."""
 
 from __future__ import annotations
 

@@ -28,7 +28,6 @@ PRIVATE_IMPORT_DEBT = {
 
 #: Modules of ``evorl_deap/`` over :data:`MAX_MODULE_LINES` lines (issue 13).
 LONG_MODULE_DEBT = {
-    "evorl_deap/cli.py",
     "evorl_deap/experiments/folder.py",
     "evorl_deap/experiments/runner.py",
     "evorl_deap/learners/dqn.py",
@@ -36,7 +35,6 @@ LONG_MODULE_DEBT = {
 
 #: Functions of ``evorl_deap/`` over :data:`MAX_FUNCTION_LINES` lines, as ``file:qualname``.
 LONG_FUNCTION_DEBT = {
-    "evorl_deap/cli.py:build_parser",
     "evorl_deap/evolution/baselines.py:rl_only",
     "evorl_deap/evolution/loop.py:ea_evorl",
     "evorl_deap/evolution/toolbox.py:make_toolbox",
@@ -101,9 +99,10 @@ def private_imports(rel: str, source: str) -> list[str]:
     ("benchmarks/x.py", "from evorl_deap.evolution import evaluate_generation", []),
     ("evorl_deap/evolution/x.py", "from evorl_deap.evolution.evaluate import _evaluate", []),
     ("evorl_deap/evolution/x.py", "from evorl_deap.learners.base import _lr", ["_lr"]),
-    ("evorl_deap/cli.py", "from evorl_deap.evolution.loop import _stable_repr",
+    ("evorl_deap/cli/run.py", "from evorl_deap.evolution.loop import _stable_repr",
      ["_stable_repr"]),
-    ("evorl_deap/cli.py", "from evorl_deap.version import _x", []),  # both top level
+    ("evorl_deap/algorithms.py", "from evorl_deap.version import _x", []),  # both top level
+    ("evorl_deap/cli/run.py", "from evorl_deap.cli.options import _value", []),
     ("tests/x.py", "from evorl_deap.learners._torch import forward_np", ["forward_np"]),
     ("tests/x.py", "import evorl_deap.learners._torch", ["_torch"]),
     ("tests/x.py", "from evorl_deap import __version__", []),
