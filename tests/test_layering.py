@@ -28,7 +28,6 @@ PRIVATE_IMPORT_DEBT = {
 
 #: Modules of ``evorl_deap/`` over :data:`MAX_MODULE_LINES` lines (issue 13).
 LONG_MODULE_DEBT = {
-    "evorl_deap/experiments/folder.py",
     "evorl_deap/experiments/runner.py",
     "evorl_deap/learners/dqn.py",
 }

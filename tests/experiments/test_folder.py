@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
-
 import pytest
-from deap import tools
 
 from evorl_deap.evolution.checkpoint import save_checkpoint
 from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments import run_files as rf
 from evorl_deap.experiments.runner import run_one
 
 from .conftest import tiny
@@ -65,36 +63,6 @@ def test_file_as_output_is_refused(tmp_path):
         fs.prepare_folder(target, tiny(), resume=False, force=True)
 
 
-def test_logbook_round_trip(tmp_path):
-    logbook = tools.Logbook()
-    logbook.record(gen=0, nevals=4, episodes=4, fitness={"avg": 1.5, "max": 2.0})
-    logbook.record(gen=1, nevals=4, episodes=8, fitness={"avg": 2.5, "max": float("nan")})
-    fs.write_logbook(tmp_path, logbook)
-    rows = fs.read_logbook(tmp_path)
-    assert rows == [
-        {"gen": 0, "nevals": 4, "episodes": 4, "fitness_avg": 1.5, "fitness_max": 2.0},
-        {"gen": 1, "nevals": 4, "episodes": 8, "fitness_avg": 2.5, "fitness_max": None},
-    ]
-    csv_lines = (tmp_path / fs.LOGBOOK_CSV).read_text().splitlines()
-    assert csv_lines[0] == "gen,nevals,episodes,fitness_avg,fitness_max"
-    assert csv_lines[1] == "0,4,4,1.5,2.0"
-
-
-def test_read_config_errors(tmp_path):
-    with pytest.raises(fs.FolderError, match="not a run folder"):
-        fs.read_config(tmp_path)
-    (tmp_path / fs.CONFIG).write_text(json.dumps({"run": {"method": "zz"}}))
-    with pytest.raises(fs.FolderError, match="not a readable run config"):
-        fs.read_config(tmp_path)
-    with pytest.raises(fs.FolderError, match="no finished run"):
-        fs.read_summary(tmp_path)
-
-
-def test_find_runs(tmp_path, two_cell_runs):
-    found = fs.find_runs([two_cell_runs])
-    assert len(found) == 10
-    assert fs.find_runs([found[0]]) == [found[0]]
-    with pytest.raises(fs.FolderError, match="no such run folder"):
-        fs.find_runs([tmp_path / "missing"])
-    with pytest.raises(fs.FolderError, match="holds no run folder"):
-        fs.find_runs([tmp_path])
+def test_the_files_names_and_readers_are_importable_from_folder_too():
+    assert [n for n in rf.__all__ if getattr(fs, n, None) is not getattr(rf, n)] == []
+    assert set(rf.__all__) <= set(fs.__all__)
