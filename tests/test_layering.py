@@ -28,7 +28,6 @@ PRIVATE_IMPORT_DEBT = {
 
 #: Modules of ``evorl_deap/`` over :data:`MAX_MODULE_LINES` lines (issue 13).
 LONG_MODULE_DEBT = {
-    "evorl_deap/experiments/runner.py",
     "evorl_deap/learners/dqn.py",
 }
 
@@ -37,8 +36,6 @@ LONG_FUNCTION_DEBT = {
     "evorl_deap/evolution/baselines.py:rl_only",
     "evorl_deap/evolution/loop.py:ea_evorl",
     "evorl_deap/evolution/toolbox.py:make_toolbox",
-    "evorl_deap/experiments/runner.py:run_one",
-    "evorl_deap/experiments/runner.py:run_grid",
     "evorl_deap/learners/batched_ppo.py:StackedPPO._update",
 }
 

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from evorl_deap.evolution.baselines import SilentInstinct
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
+from evorl_deap.experiments import families, runner
 from evorl_deap.experiments import folder as fs
-from evorl_deap.experiments import runner
 from evorl_deap.experiments.rescoring import (
     RESCORE_EPISODES,
     live_learner,
@@ -44,7 +44,7 @@ class SeedLog:
 
         monkeypatch.setattr(np.random, "default_rng", default_rng)
         monkeypatch.setattr(seeding, "np_random", np_random)
-        real_rescore = runner.rescore
+        real_rescore = families.rescore
 
         def rescoring(*args, **kwargs):
             self.phase = "rescore"
@@ -53,7 +53,7 @@ class SeedLog:
             finally:
                 self.phase = "run"
 
-        monkeypatch.setattr(runner, "rescore", rescoring)
+        monkeypatch.setattr(families, "rescore", rescoring)
 
 
 @pytest.mark.parametrize("method", ["eq", "ea", "q"])

@@ -15,7 +15,7 @@ from evorl_deap.cli import main
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.runner import run_one
-from evorl_deap.experiments.spec import expand_grid, load_grid
+from evorl_deap.experiments.spec import RunConfig, expand_grid, load_grid
 
 from .payloads import Payload, forge_checkpoint
 from .payloads import tree_payload as payload
@@ -239,16 +239,16 @@ def test_failed_start_leaves_nothing_that_blocks_a_rerun(tmp_path, capsys):
 
 
 def test_failure_after_the_folder_was_made_removes_what_the_run_wrote(tmp_path, monkeypatch):
-    from evorl_deap.experiments import runner
+    from evorl_deap.experiments import families
 
     def broken(*args, **kwargs):
         raise RuntimeError("evaluation exploded")
 
-    monkeypatch.setattr(runner, "rl_only", broken)
+    monkeypatch.setattr(families, "rl_only", broken)
     out = tmp_path / "q"
     with pytest.raises(RuntimeError):
-        run_one(runner.RunConfig(method="q", budget=12, population_size=4, infancy_episodes=1,
-                                 eval_episodes=2), out, progress=False)
+        run_one(RunConfig(method="q", budget=12, population_size=4, infancy_episodes=1,
+                          eval_episodes=2), out, progress=False)
     assert not out.exists()
 
 
