@@ -34,7 +34,6 @@ LONG_MODULE_DEBT = {
 #: Functions of ``evorl_deap/`` over :data:`MAX_FUNCTION_LINES` lines, as ``file:qualname``.
 LONG_FUNCTION_DEBT = {
     "evorl_deap/evolution/baselines.py:rl_only",
-    "evorl_deap/evolution/loop.py:ea_evorl",
     "evorl_deap/evolution/toolbox.py:make_toolbox",
     "evorl_deap/learners/batched_ppo.py:StackedPPO._update",
 }

@@ -83,30 +83,14 @@ def _breed(toolbox, cxpb: float, mutpb: float, learned_mutpb: float, elitism: in
     return offspring
 
 
-def ea_evorl(
-    population,
-    toolbox,
-    cxpb: float,
-    mutpb: float,
-    ngen: int,
-    stats=None,
-    halloffame=None,
-    verbose: bool = __debug__,
-    *,
-    seed: int | None = None,
-    learned_mutpb: float = 0.2,
-    inheritance: str = "lamarckian",
-    elitism: int = 0,
-    budget: int | None = None,
-    stop_when_solved: bool = False,
-    checkpoint: str | os.PathLike | None = None,
-    checkpoint_every: int = 1,
-    resume: bool = False,
-    trust_checkpoint: bool = False,
-    config=None,
-    on_generation=None,
-    tensorboard: str | os.PathLike | None = None,
-):
+def ea_evorl(population, toolbox, cxpb: float, mutpb: float, ngen: int, stats=None,
+             halloffame=None, verbose: bool = __debug__, *,
+             seed: int | None = None, learned_mutpb: float = 0.2,
+             inheritance: str = "lamarckian", elitism: int = 0,
+             budget: int | None = None, stop_when_solved: bool = False,
+             checkpoint: str | os.PathLike | None = None, checkpoint_every: int = 1,
+             resume: bool = False, trust_checkpoint: bool = False, config=None,
+             on_generation=None, tensorboard: str | os.PathLike | None = None):
     """The Evo-RL loop, shaped like ``deap.algorithms.eaSimple``.
 
     Generation 0 evaluates ``population``; each later generation selects
