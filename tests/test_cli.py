@@ -175,10 +175,12 @@ def test_ctrl_c_leaves_a_resumable_run(tmp_path):
     assert code.returncode == 2 and b"pass --resume" in code.stderr
 
 
-def test_module_entry_point_help():
-    done = subprocess.run([sys.executable, "-m", "evorl_deap", "--help"], capture_output=True,
+@pytest.mark.parametrize("module", ["evorl_deap", "evorl_deap.cli"])
+def test_module_entry_point_help(module):
+    done = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True,
                           timeout=60)
     assert done.returncode == 0
+    assert done.stdout.startswith(b"usage: evorl-deap ")
     for command in (b"run", b"reproduce", b"report", b"show"):
         assert command in done.stdout
 
