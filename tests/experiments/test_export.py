@@ -7,6 +7,7 @@ import shutil
 import pytest
 
 from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments import run_files
 from evorl_deap.experiments.export import COMPACT_FILES, export_runs
 from evorl_deap.experiments.report import write_report
 from evorl_deap.experiments.runner import run_one
@@ -59,10 +60,10 @@ def test_a_packed_logbook_that_unpacks_too_far_is_refused(two_cell_runs, tmp_pat
                                                             monkeypatch):
     dest = tmp_path / "compact"
     run = export_runs([two_cell_runs], dest)[0]
-    monkeypatch.setattr(fs, "MAX_LOGBOOK_BYTES", 100)
+    monkeypatch.setattr(run_files, "MAX_LOGBOOK_BYTES", 100)
     with pytest.raises(fs.FolderError, match="unpacks to more than 100 bytes"):
         fs.read_logbook(run)
     (run / fs.LOGBOOK_JSONL_GZ).write_bytes(b"not gzip at all")
-    monkeypatch.setattr(fs, "MAX_LOGBOOK_BYTES", 2**20)
+    monkeypatch.setattr(run_files, "MAX_LOGBOOK_BYTES", 2**20)
     with pytest.raises(fs.FolderError, match="cannot read the logbook"):
         fs.read_logbook(run)
