@@ -43,6 +43,9 @@ def add_parser(sub) -> None:
     rep.add_argument("--status", action="store_true",
                      help="say which cells are finished, running or left, and the time left; "
                      "runs nothing")
+    rep.add_argument("--no-lockstep", action="store_true",
+                     help="run RL-only runs one after another (default: the runs of one env "
+                     "and learner train together, each with the results it has alone)")
     add_trust(rep)
     add_parallel(rep, 1)
 
@@ -104,7 +107,8 @@ def _run(args, configs, root: Path) -> dict[str, str] | None:
 
     try:
         return run_grid(configs, root, workers=args.workers, ray_address=args.ray_address,
-                        on_done=on_done, trust_checkpoint=args.trust_checkpoint)
+                        on_done=on_done, trust_checkpoint=args.trust_checkpoint,
+                        lockstep=not args.no_lockstep)
     except KeyboardInterrupt:
         print(f"\ninterrupted: rerun the same command to continue ({root})", file=sys.stderr)
         return None

@@ -29,10 +29,10 @@ from evorl_deap.experiments.rescoring import live_learner, rescore, rescore_seed
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.learners import save_state
 
-__all__ = ["check_runnable", "run_evolution", "run_rl"]
+__all__ = ["check_runnable", "resolved_config", "rl_final", "run_evolution", "run_rl"]
 
 
-def _resolved(config: RunConfig, toolbox=None) -> dict[str, Any]:
+def resolved_config(config: RunConfig, toolbox=None) -> dict[str, Any]:
     """``config.json``: the configuration, what it resolves to (family, generations, the
     preset's parameters and, from ``toolbox``, the learner), and this package's version."""
     from evorl_deap import __version__
@@ -95,7 +95,7 @@ def run_evolution(config: RunConfig, folder: Path, resume: bool, progress: Progr
             population_size=config.population_size, infancy_episodes=config.infancy_episodes,
             eval_episodes=config.eval_episodes, **config.toolbox_kwargs,
         )
-    fs.write_json(folder / fs.CONFIG, _resolved(config, toolbox))
+    fs.write_json(folder / fs.CONFIG, resolved_config(config, toolbox))
     pmap = getattr(toolbox.map, "func", None)
     with contextlib.ExitStack() as stack:
         if hasattr(pmap, "__exit__"):
@@ -135,7 +135,7 @@ def run_rl(config: RunConfig, folder: Path, resume: bool, progress: Progress,
            trust: bool = False, tensorboard=None):
     """Train ``config``'s learner alone (RL-only) in ``folder``; write its learned state and
     return ``(logbook, best)``."""
-    fs.write_json(folder / fs.CONFIG, _resolved(config))
+    fs.write_json(folder / fs.CONFIG, resolved_config(config))
     # A checkpoint (the learner with its replay buffer) per generation's worth of episodes,
     # not per evaluation: evaluations come every 10 episodes.
     per_checkpoint = max(config.generation_cost // config.eval_every, 1)
@@ -159,6 +159,12 @@ def run_rl(config: RunConfig, folder: Path, resume: bool, progress: Progress,
     finally:
         if board is not None:
             board.close()
+    return logbook, rl_final(config, folder, state, logbook)
+
+
+def rl_final(config: RunConfig, folder: Path, state, logbook) -> dict[str, Any]:
+    """An RL-only run's end in ``folder``: keep its learned state, re-score its final policy,
+    and return the summary's fields about it (``best``)."""
     save_state(folder / fs.LEARNED, state)
     last = logbook.chapters["fitness"][-1]["max"]
     learner = resolve_learner(config.learner, PRESETS[config.preset].exploration,
@@ -167,5 +173,5 @@ def run_rl(config: RunConfig, folder: Path, resume: bool, progress: Progress,
     rescored = rescore(config.env_id, SilentInstinct(),
                        live_learner(learner, config.env_id, state, **env_kwargs),
                        seed=rescore_seed(config.seed), **env_kwargs)
-    return logbook, {"best_fitness": float(last), "best_tree": None,
-                     "best_instinct_ratio": 0.0, "best_size": 0, **rescored}
+    return {"best_fitness": float(last), "best_tree": None, "best_instinct_ratio": 0.0,
+            "best_size": 0, **rescored}

@@ -2,9 +2,10 @@
 as Ray tasks on a cluster.
 
 Each function takes the job to run (a picklable module-level function of one argument that
-returns ``(name, status)``), the jobs' arguments, and ``finish(name, status)``, called as each
-job ends. Ctrl-C reaches only the main process (:func:`sigint_ignored`); it stops the pool's
-workers mid-run, which is safe because every run checkpoints each generation atomically.
+returns a list of ``(name, status)``: one run, or the runs of a lockstep group), the jobs'
+arguments, and ``finish(name, status)``, called for each run as its job ends. Ctrl-C reaches
+only the main process (:func:`sigint_ignored`); it stops the pool's workers mid-run, which is
+safe because every run (and every lockstep group) checkpoints atomically.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from evorl_deap.evolution import WorkerError
 
 __all__ = ["run_in_pool", "run_on_ray", "sigint_ignored"]
 
-Job = Callable[[tuple], tuple[str, str]]
+Job = Callable[[tuple], list[tuple[str, str]]]
 Finish = Callable[[str, str], None]
 
 
@@ -51,7 +52,8 @@ def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str) ->
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:
             pending.pop(ref)
-            finish(*ray.get(ref))
+            for name, status in ray.get(ref):
+                finish(name, status)
 
 
 def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -> None:
@@ -66,7 +68,8 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -
     try:
         try:
             for fut in as_completed(futures):
-                finish(*fut.result())
+                for name, status in fut.result():
+                    finish(name, status)
         except BrokenProcessPool as exc:
             raise WorkerError(
                 f"a grid worker process died ({exc}); finished runs are kept and the "

@@ -16,32 +16,19 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from evorl_deap.envs import env_spec
 from evorl_deap.evolution import CheckpointError
 from evorl_deap.evolution.checkpoint import verify_checkpoint
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.families import check_runnable, run_evolution, run_rl
+from evorl_deap.experiments.lockstep_runs import group_key, lockstep_groups, run_lockstep
 from evorl_deap.experiments.parallel import run_in_pool, run_on_ray
 from evorl_deap.experiments.progress import Progress
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.experiments.status import LOCK, check_not_running, episodes_done, run_lock
+from evorl_deap.experiments.summary import finished_summary
 
 # Progress stays importable from here, where it began.
 __all__ = ["Progress", "run_grid", "run_one"]
-
-
-def _threshold(env_id: str) -> float | None:
-    value = env_spec(env_id).reward_threshold
-    return None if value is None else float(value)
-
-
-def _solved_at(rows: list[dict], threshold: float | None) -> int | None:
-    if threshold is None:
-        return None
-    for row in rows:
-        if row.get("fitness_max") is not None and row["fitness_max"] >= threshold:
-            return int(row["episodes"])
-    return None
 
 
 #: The files of a run folder a run writes (the report's are claimed as they are written).
@@ -114,37 +101,11 @@ def run_one(
     finally:
         bar.close()
     fs.write_logbook(folder, logbook)
-    summary = _summary(config, fs.flatten_logbook(logbook), best, start, episodes_before)
+    summary = finished_summary(config, fs.flatten_logbook(logbook), best,
+                               time.perf_counter() - start, episodes_before)
     fs.write_json(folder / fs.SUMMARY, summary)
     return summary
 
-
-def _summary(config: RunConfig, rows: list[dict], best: dict[str, Any], start: float,
-             episodes_before: int) -> dict[str, Any]:
-    """``summary.json``: the configuration, the last logbook row's totals and fitness, whether
-    (and when) the env's reward threshold was reached, the session's cost, and ``best`` (the
-    final agent's fields, :mod:`~evorl_deap.experiments.families`)."""
-    last = rows[-1]
-    threshold = _threshold(config.env_id)
-    final = last.get("fitness_max")
-    return {
-        "name": config.name,
-        "status": "finished",
-        **{k: v for k, v in config.to_dict().items()},
-        "generations": len(rows),
-        "episodes": int(last["episodes"]),
-        "steps": int(last["steps"]),
-        "eval_steps": int(last["eval_steps"]),
-        "final_best": final,
-        "final_avg": last.get("fitness_avg"),
-        "final_instinct_ratio": last.get("instinct_avg", 0.0),
-        "reward_threshold": threshold,
-        "solved": bool(threshold is not None and final is not None and final >= threshold),
-        "solved_at": _solved_at(rows, threshold),
-        "wall_seconds": round(time.perf_counter() - start, 3),
-        "session_episodes": int(last["episodes"]) - episodes_before,
-        **best,
-    }
 
 def _restart(folder: Path, config: RunConfig) -> bool:
     """A folder of this run without a checkpoint stopped before its first generation was
@@ -157,14 +118,28 @@ def _restart(folder: Path, config: RunConfig) -> bool:
         return False
 
 
-def _grid_job(args: tuple) -> tuple[str, str]:
+def _grid_job(args: tuple) -> list[tuple[str, str]]:
     config, folder, resume, force, trust = args
     try:
         run_one(config, folder, resume=resume, force=force, progress=False,
                 trust_checkpoint=trust)
     except fs.FolderError as exc:
-        return config.name, f"skipped: {exc}"
-    return config.name, "finished"
+        return [(config.name, f"skipped: {exc}")]
+    return [(config.name, "finished")]
+
+
+def _group_job(args: tuple) -> list[tuple[str, str]]:
+    configs, root, trust = args
+    try:
+        return list(run_lockstep(configs, root, trust_checkpoint=trust).items())
+    except fs.FolderError as exc:
+        return [(c.name, f"skipped: {exc}") for c in configs]
+
+
+def _job(args: tuple) -> list[tuple[str, str]]:
+    """One job of the grid: a run (``("run", ...)``) or a lockstep group (``("group", ...)``)."""
+    kind, rest = args
+    return _group_job(rest) if kind == "group" else _grid_job(rest)
 
 
 def run_grid(
@@ -175,6 +150,7 @@ def run_grid(
     ray_address: str | None = None,
     on_done: Callable[[str, str], None] | None = None,
     trust_checkpoint: bool = False,
+    lockstep: bool = True,
 ) -> dict[str, str]:
     """Run every configuration into ``root/<config.name>``; finished runs are skipped and
     unfinished ones resumed from their checkpoints, which are all verified (this user's key)
@@ -184,6 +160,9 @@ def run_grid(
     :param ray_address: run each configuration as a Ray task on this cluster instead.
     :param on_done: called as ``on_done(name, status)`` as each run ends.
     :param trust_checkpoint: resume from checkpoints signed with another key.
+    :param lockstep: train fresh RL-only runs that share an env with row physics, a learner,
+        a preset and a budget together (:mod:`~evorl_deap.experiments.lockstep_runs`; each
+        run's results equal running it alone); ``False``: one after another.
     :returns: ``{name: "finished" | "skipped (finished before)" | "skipped: ..."}``.
     :raises CheckpointError: before any run starts, if a checkpoint to resume is not this
         user's (naming the first such file).
@@ -200,14 +179,26 @@ def run_grid(
 
     for name in finished:
         finish(name, "skipped (finished before)")
+    jobs = _jobs(todo, root, workers if ray_address is None else 1, lockstep)
     if ray_address is not None:
-        run_on_ray(_grid_job, todo, finish, ray_address)
-    elif workers > 1 and len(todo) > 1:
-        run_in_pool(_grid_job, todo, finish, workers)
+        run_on_ray(_job, jobs, finish, ray_address)
+    elif workers > 1 and len(jobs) > 1:
+        run_in_pool(_job, jobs, finish, workers)
     else:
-        for job in todo:
-            finish(*_grid_job(job))
+        for job in jobs:
+            for name, status in _job(job):
+                finish(name, status)
     return done
+
+
+def _jobs(todo: list[tuple], root: Path, workers: int, lockstep: bool) -> list[tuple]:
+    """The grid's jobs: fresh RL-only runs that can train together as lockstep groups (split
+    over the workers), every other run alone."""
+    fresh = [job for job in todo if lockstep and not job[2] and group_key(job[0]) is not None]
+    alone = [("run", job) for job in todo if job not in fresh]
+    groups = lockstep_groups([job[0] for job in fresh], workers)
+    trust = todo[0][4] if todo else False
+    return [("group", (group, root, trust)) for group in groups] + alone
 
 
 def _plan(configs: list[RunConfig], root: Path, trust: bool) -> tuple[list[str], list[tuple]]:
