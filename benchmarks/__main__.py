@@ -42,6 +42,7 @@ from deap import gp
 from benchmarks.deep_infancy import measure as deep_infancy
 from benchmarks.generation import reference_generation
 from benchmarks.physics import first_call_s, rows_per_s
+from benchmarks.protocol import measure as protocol
 from evorl_deap.bt import make_pset
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
 from evorl_deap.envs.cartpole import CartPoleVectorEnv
@@ -361,6 +362,15 @@ def main(argv=None) -> None:
     fc = figures["physics"]["first_call_s"]
     print(f"row physics first call: {fc['cached']} s cached, {fc['empty_cache']} s compiling",
           flush=True)
+    proto = protocol(quick=args.quick, verbose=False)
+    figures["protocol"] = {"tables": proto["tables"], "rl_only_lockstep": proto["rl_only_lockstep"],
+                           "met": proto["met"]}
+    for name, t in proto["tables"].items():
+        print(f"protocol {name}: {t['core_hours']} core-hours, {t['wall_hours']} h on 2 workers "
+              f"(projected from short runs)", flush=True)
+    for row in proto["rl_only_lockstep"]:
+        print(f"RL-only {row['learner']} in lockstep ({row['members']} runs): "
+              f"{row['speedup']}x the env steps/s of one at a time", flush=True)
     eq = figures["generation"]["CartPole-v0/eq"]
     measured = {
         "eq_generation_vs_reference": eq["ratio_to_reference"],

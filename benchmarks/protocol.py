@@ -48,7 +48,9 @@ from evorl_deap.experiments import (  # noqa: E402
 SEED = 1
 SHARE = 0.3
 #: Training episodes of the timed run per method family (full mode, quick mode).
-BUDGETS = {"ea": (600, 60), "evo": (1_500, 300), "rl": (300, 60)}
+BUDGETS = {"ea": (600, 40), "evo": (1_500, 16), "rl": (300, 20)}
+#: Quick mode's sizes: figures that only show the script works.
+QUICK_SIZES = {"population_size": 4, "infancy_episodes": 2, "eval_episodes": 5}
 FAMILY = {"ea": "ea", "q": "rl", "dqn": "rl", "ppo": "rl", "eq": "evo", "edqn": "evo",
           "eppo": "evo"}
 TARGET_HOURS = {"table1": 2.0, "table2": 6.0}
@@ -56,7 +58,7 @@ TARGET_HOURS = {"table1": 2.0, "table2": 6.0}
 
 def timed_run(env_id: str, method: str, budget: int, share: float, quick: bool) -> dict:
     """One short seeded run at the paper's preset: seconds per training episode."""
-    sizes = {"population_size": 6, "eval_episodes": 10} if quick else {}
+    sizes = QUICK_SIZES if quick else {}
     config = RunConfig(env_id=env_id, method=method, rewardless=0.0 if method == "ea" else share,
                        seed=SEED, budget=budget, preset="paper", **sizes)
     with tempfile.TemporaryDirectory() as tmp:
@@ -133,25 +135,20 @@ def lockstep_throughput(env_id: str, learner: str, members: int, budget: int, al
             "speedup": round(lock_rate / alone_rate, 2)}
 
 
-def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="CartPole-v0 only, tiny runs")
-    parser.add_argument("--runs", nargs="*", default=[],
-                        help="folders of finished full-budget runs whose wall times to use")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--envs", nargs="*", default=None)
-    parser.add_argument("--methods", nargs="*", default=None)
-    args = parser.parse_args(argv)
+def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
+            verbose: bool = True) -> dict:
+    """Every figure of the benchmark (see the module docstring) as one dict."""
+    say = print if verbose else (lambda *a, **k: None)
     grid = load_grid()
     budget = int(grid["budget"])
-    envs = args.envs or (["CartPole-v0"] if args.quick else list(grid["envs"]))
-    methods = args.methods or list(grid["methods"])
-    measured = finished_costs(args.runs, budget) if args.runs else {}
+    envs = envs or (["CartPole-v0"] if quick else list(grid["envs"]))
+    methods = methods or list(grid["methods"])
+    measured = finished_costs(list(runs), budget) if runs else {}
     per_run, rows = {}, []
     for env_id in envs:
         for method in methods:
-            full, quick = BUDGETS[FAMILY[method]]
-            run = timed_run(env_id, method, quick if args.quick else full, SHARE, args.quick)
+            full, small = BUDGETS[FAMILY[method]]
+            run = timed_run(env_id, method, small if quick else full, SHARE, quick)
             extrapolated = run["s_per_episode"] * budget
             done = measured.get((env_id, method), [])
             seconds = sum(done) / len(done) if done else extrapolated
@@ -164,33 +161,44 @@ def main(argv=None) -> dict:
                    "source": "finished runs" if done else "extrapolated",
                    "core_hours": round(seconds * cells_of(grid, method, env_id) / 3600, 2)}
             rows.append(row)
-            print(f"{env_id:15s} {method:5s} {row['timed_episodes']:6d} episodes in "
-                  f"{row['timed_seconds']:7.1f} s -> {row['run_s']:9.1f} s a run "
-                  f"({row['source']}), {row['core_hours']:7.2f} core-h for its cells",
-                  flush=True)
-    tables = project(grid, per_run, args.workers)
+            say(f"{env_id:15s} {method:5s} {row['timed_episodes']:6d} episodes in "
+                f"{row['timed_seconds']:7.1f} s -> {row['run_s']:9.1f} s a run "
+                f"({row['source']}), {row['core_hours']:7.2f} core-h for its cells",
+                flush=True)
+    tables = project(grid, per_run, workers)
+    for name, t in tables.items():
+        say(f"{name}: {t['core_hours']} core-hours, {t['wall_hours']} h on {workers} "
+            f"workers (target {TARGET_HOURS[name]} h)")
     lock = []
     for learner in ("q", "dqn", "ppo"):
-        members = 6 if args.quick else 60
-        budget = 20 if args.quick else (40 if learner == "dqn" else 200)
-        row = lockstep_throughput("CartPole-v0", learner, members, budget, alone=2,
-                                  eval_episodes=10 if args.quick else 100)
+        members = 6 if quick else 60
+        lock_budget = 10 if quick else (40 if learner == "dqn" else 200)
+        row = lockstep_throughput("CartPole-v0", learner, members, lock_budget, alone=2,
+                                  eval_episodes=5 if quick else 100)
         lock.append(row)
-        print(f"RL-only {learner} on CartPole-v0: {members} runs in lockstep "
-              f"{row['lockstep_steps_per_s']:.0f} env steps/s against "
-              f"{row['alone_steps_per_s']:.0f} one at a time: {row['speedup']}x", flush=True)
-    for name, t in tables.items():
-        print(f"{name}: {t['core_hours']} core-hours, {t['wall_hours']} h on {args.workers} "
-              f"workers (target {TARGET_HOURS[name]} h)")
-    result = {
-        "benchmark": "protocol", "quick": args.quick, "workers": args.workers,
+        say(f"RL-only {learner} on CartPole-v0: {members} runs in lockstep "
+            f"{row['lockstep_steps_per_s']:.0f} env steps/s against "
+            f"{row['alone_steps_per_s']:.0f} one at a time: {row['speedup']}x", flush=True)
+    dqn = next(r["speedup"] for r in lock if r["learner"] == "dqn")
+    return {
+        "benchmark": "protocol", "quick": quick, "workers": workers,
         "budget": budget, "trials": grid["trials"], "cells": rows, "tables": tables,
-        "rl_only_lockstep": lock,
-        "targets_hours": TARGET_HOURS,
+        "rl_only_lockstep": lock, "targets_hours": TARGET_HOURS,
         "met": {**{name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
-                "dqn_lockstep_10x": next(r["speedup"] for r in lock
-                                         if r["learner"] == "dqn") >= 10.0},
+                "dqn_lockstep_10x": dqn >= 10.0},
     }
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="CartPole-v0 only, tiny runs")
+    parser.add_argument("--runs", nargs="*", default=[],
+                        help="folders of finished full-budget runs whose wall times to use")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--envs", nargs="*", default=None)
+    parser.add_argument("--methods", nargs="*", default=None)
+    args = parser.parse_args(argv)
+    result = measure(args.quick, args.runs, args.workers, args.envs, args.methods)
     print(json.dumps(result))
     return result
 
