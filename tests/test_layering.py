@@ -29,7 +29,6 @@ LONG_MODULE_DEBT: set[str] = set()
 
 #: Functions of ``evorl_deap/`` over :data:`MAX_FUNCTION_LINES` lines, as ``file:qualname``.
 LONG_FUNCTION_DEBT = {
-    "evorl_deap/evolution/baselines.py:rl_only",
     "evorl_deap/evolution/toolbox.py:make_toolbox",
 }
 

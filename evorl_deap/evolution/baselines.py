@@ -9,36 +9,26 @@ columns, so the three methods plot on one axis of training episodes.
 
 An evaluation only watches: RL-only trains as one uninterrupted run of ``budget`` episodes
 (the learner's ``finish`` is called once, at the end), so the learned state does not depend on
-``eval_every``. Each evaluation is the batched maturity (``maturity``: all
-``eval_episodes`` greedy episodes side by side), which keeps frequent evaluations cheap.
+``eval_every``. Each evaluation is the batched maturity (all ``eval_episodes`` greedy episodes
+side by side), which keeps frequent evaluations cheap. A run is a lockstep of one
+(:func:`~evorl_deap.evolution.rl_lockstep.rl_only_lockstep`, which trains many runs at once
+with the same results each).
 
 RL-only checkpoints (``checkpoint=``) after every ``checkpoint_every``-th evaluation and at
-the end: the live learner (with its replay buffer, optimizer and pending rollout), the
-environment with its random stream, the logbook and the counters, so ``resume=True``
-continues exactly where the run stopped.
+the end: the learner (with its replay buffer, optimizer and pending rollout), the random
+streams, the logbook and the counters, so ``resume=True`` continues exactly where the run
+stopped.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import inspect
-from pathlib import Path
 
 import numpy as np
-from deap import tools
 
-from evorl_deap.envs import gym_kwargs_for, make_env
-from evorl_deap.evolution.checkpoint import (
-    fingerprint,
-    load_checkpoint,
-    random_states,
-    restore_random_states,
-    save_checkpoint,
-)
-from evorl_deap.evolution.evaluate import maturity
-from evorl_deap.evolution.seeding import derive_seed
-from evorl_deap.evolution.toolbox import evolve, make_toolbox, resolve_learner
-from evorl_deap.learners import run_episode
+from evorl_deap.evolution.rl_lockstep import rl_only_lockstep
+from evorl_deap.evolution.toolbox import evolve, make_toolbox
 
 __all__ = ["SilentInstinct", "ea_only", "rl_only"]
 
@@ -142,75 +132,24 @@ def rl_only(
     :returns: ``(learned_state, logbook)``; the logbook's ``fitness`` chapter holds the mean
         greedy return (a population of one: avg = min = max).
     """
-    if int(budget) != budget or budget < 1:
-        raise ValueError(f"budget must be an integer >= 1; got {budget!r}")
-    if int(eval_every) != eval_every or eval_every < 1:
-        raise ValueError(f"eval_every must be an integer >= 1; got {eval_every!r}")
-    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
-        raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
-    config = resolve_learner(learner, exploration, learner_kwargs)
-    env_kwargs = gym_kwargs_for(env_id, env_kwargs)
-    if config is None:
-        raise ValueError("rl_only needs a learner; got None (use ea_only for EA-only)")
-    if resume and checkpoint is None:
-        raise ValueError("resume=True needs a checkpoint path")
+    def report(member: int, point: int, logbook) -> None:
+        if verbose:
+            row = logbook[-1]
+            print(f"episodes {row['episodes']:>7d}  steps {row['steps']:>9d}  greedy return "
+                  f"{logbook.chapters['fitness'][-1]['max']:9.2f}", flush=True)
+        if on_eval is not None:
+            on_eval(point, logbook)
+
     if on_eval is not None and not callable(on_eval):
         raise TypeError(f"on_eval must be callable; got {on_eval!r}")
-    base = 0 if seed is None else seed
-    digest = fingerprint(("rl_only", env_id, config, int(budget), float(rewardless), base,
-                          int(eval_every), int(eval_episodes), bins, ranges)
-                         + ((sorted(env_kwargs.items()),) if env_kwargs else ()))
-    if resume and Path(checkpoint).exists():
-        saved = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)
-        env, live, logbook = saved["env"], saved["learner"], saved["logbook"]
-        episodes, steps, eval_steps, point = saved["counters"]
-        restore_random_states(saved["random"])
-    else:
-        env = make_env(env_id, rewardless, seed=derive_seed(base, 0), mask_seed=base,
-                       bins=bins, ranges=ranges, **env_kwargs)
-        live = config.build(env.observation_space, env.action_space, seed=derive_seed(base, 1),
-                            binning=env.binning, env_id=env_id)
-        logbook = tools.Logbook()
-        logbook.header = ["gen", "nevals", "episodes", "steps", "eval_steps", "fitness",
-                          "instinct", "size"]
-        episodes = steps = eval_steps = point = 0
-    instinct = SilentInstinct()
-    threshold = env.spec.reward_threshold if env.spec is not None else None
-    try:
-        while episodes < budget:
-            if stop_when_solved and logbook and threshold is not None \
-                    and logbook.chapters["fitness"][-1]["max"] >= threshold:
-                break
-            chunk = min(eval_every, budget - episodes)
-            for _ in range(chunk):
-                first = episodes == 0
-                steps += run_episode(env, live, None,
-                                     seed=derive_seed(base, 2) if first else None).steps
-                episodes += 1
-            if episodes >= budget:
-                live.finish()  # the end of training: flush what is pending (PPO's rollout)
-            returns, es, _ = maturity(instinct, live, env_id, eval_episodes,
-                                      derive_seed(base, 3, point), bins=bins, ranges=ranges,
-                                      **env_kwargs)
-            eval_steps += es
-            mean = float(returns.mean())
-            logbook.record(
-                gen=point, nevals=1, episodes=episodes, steps=steps, eval_steps=eval_steps,
-                fitness={"avg": mean, "std": 0.0, "min": mean, "max": mean},
-                instinct={"avg": 0.0, "min": 0.0, "max": 0.0},
-                size={"avg": 0.0, "max": 0.0},
-            )
-            if verbose:
-                print(f"episodes {episodes:>7d}  steps {steps:>9d}  greedy return {mean:9.2f}",
-                      flush=True)
-            point += 1
-            if checkpoint is not None and (point % checkpoint_every == 0 or episodes >= budget):
-                save_checkpoint(checkpoint, {
-                    "env": env, "learner": live, "logbook": logbook,
-                    "counters": (episodes, steps, eval_steps, point), "random": random_states(),
-                }, digest)
-            if on_eval is not None:
-                on_eval(point - 1, logbook)
-    finally:
-        env.close()
-    return live.get_state(), logbook
+    if seed is not None and (isinstance(seed, bool) or int(seed) != seed):
+        raise ValueError(f"seed must be an integer or None; got {seed!r}")
+    ((state, logbook),) = rl_only_lockstep(
+        env_id, learner, [(rewardless, 0 if seed is None else int(seed))], budget,
+        eval_every=eval_every, eval_episodes=eval_episodes, exploration=exploration, bins=bins,
+        ranges=ranges, env_kwargs=env_kwargs, learner_kwargs=learner_kwargs,
+        stop_when_solved=stop_when_solved, checkpoint=checkpoint,
+        checkpoint_every=checkpoint_every, resume=resume, trust_checkpoint=trust_checkpoint,
+        on_eval=report,
+    )
+    return state, logbook

@@ -52,7 +52,8 @@ from evorl_deap.learners import (
     StackedQ,
 )
 
-__all__ = ["EvaluationResult", "LifeSettings", "LiveLearners", "lives", "maturity"]
+__all__ = ["EvaluationResult", "LifeSettings", "LiveLearners", "greedy_of", "lives", "maturity",
+           "stack_learners"]
 
 
 @dataclass(frozen=True)
@@ -234,8 +235,8 @@ def lives(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset, env_id:
         infancy = InfancyStats(len(newborns))
         stacked = None
         if s.learner is not None:
-            stacked = _learners(s.learner, obs_space, act_space, world.binning, learned,
-                                learner_seeds, infancy_seeds, env_id)
+            stacked = stack_learners(s.learner, obs_space, act_space, world.binning, learned,
+                                     learner_seeds, infancy_seeds, env_id)
             infancy_loop(world, pinst, stacked, _state_key(stacked, world.binning),
                          infancy_seeds, s.infancy_episodes, infancy)
         returns, eval_steps, instinct_steps = maturity_loop(
@@ -309,12 +310,14 @@ def _state_key(stacked, env_binning):
     return lambda obs, env_cells: index(obs)
 
 
-def _learners(learner, obs_space, act_space, binning, learned, seeds, infancy_seeds,
-              env_id: str):
-    """The learners of a batch, stacked; a state that does not fit names its member."""
+def stack_learners(learner, obs_space, act_space, binning, learned, seeds, space_seeds,
+                   env_id: str):
+    """The learners of a batch, stacked (a user's own config: :class:`LiveLearners`, each
+    learner's action space seeded with ``space_seeds[i]`` as ``make_env(seed=...)`` seeds it);
+    a state that does not fit names its member."""
     if not isinstance(learner, (QLearner, DQNLearner, PPOLearner)):
         live = []
-        for i, (state, seed, space_seed) in enumerate(zip(learned, seeds, infancy_seeds)):
+        for i, (state, seed, space_seed) in enumerate(zip(learned, seeds, space_seeds)):
             space = copy.deepcopy(act_space)
             space.seed(space_seed)  # as make_env(seed=...) seeds its action space
             try:

@@ -4,7 +4,11 @@
 paper's grid runs it 10 trials x every rewardless share per env and learner, and each run
 steps one environment at a time. :func:`rl_only_lockstep` runs such a group as one stacked
 learner (a member per run) on the env's row physics (a row per run), and scores every member
-at each evaluation point in one batched maturity (``members x eval_episodes`` rows).
+at each evaluation point in one batched maturity (``members x eval_episodes`` rows). It is
+also how one RL-only run trains: ``rl_only`` is a lockstep of one. Envs without row physics
+(or with ``gym.make`` keywords) run on :class:`~evorl_deap.envs.GymRows`, and a learner config
+without a stacked form behind :class:`~evorl_deap.evolution.life.LiveLearners`, as in the
+life loop.
 
 The one idea: each run keeps its own random streams, the ones ``rl_only`` uses with the same
 seed: its environment stream (the row's generator, seeded as ``rl_only``'s first reset and
@@ -30,24 +34,23 @@ import numpy as np
 from deap import tools
 
 from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset, parse_bt
-from evorl_deap.envs import BATCHED_ENV_IDS, env_spec, gym_kwargs_for, make_env, row_physics
+from evorl_deap.envs import (
+    BATCHED_ENV_IDS,
+    env_spec,
+    gym_kwargs_for,
+    gym_rows,
+    make_env,
+    row_physics,
+)
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
-from evorl_deap.evolution.lockstep import StackedGreedy, TableGreedy, World, maturity_loop
+from evorl_deap.evolution.life import greedy_of, stack_learners
+from evorl_deap.evolution.lockstep import World, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
-from evorl_deap.learners import (
-    DQNLearner,
-    PPOLearner,
-    QLearner,
-    StackedDQN,
-    StackedPPO,
-    StackedQ,
-)
+from evorl_deap.learners import StackedQ
 
-__all__ = ["LOCKSTEP_LEARNERS", "rl_only_lockstep"]
+__all__ = ["rl_only_lockstep"]
 
-#: The learner configs that run in lockstep (those with a stacked form).
-LOCKSTEP_LEARNERS = (QLearner, DQNLearner, PPOLearner)
 LOGBOOK_HEADER = ["gen", "nevals", "episodes", "steps", "eval_steps", "fitness", "instinct",
                   "size"]
 
@@ -87,18 +90,10 @@ class _Group:
             first = envs[0]
             self.binning = first.binning
             self.masks = np.stack([np.asarray(e.mask, dtype=bool) for e in envs])
-            seeds = [derive_seed(seed, 1) for _, seed in runs]
-            states = [None] * len(runs)
-            if isinstance(config, QLearner):
-                self.stacked = StackedQ.build(config, first.observation_space,
-                                              first.action_space, states, seeds,
-                                              binning=first.binning, env_id=env_id)
-            elif isinstance(config, PPOLearner):
-                self.stacked = StackedPPO.build(config, first.observation_space,
-                                                first.action_space, states, seeds)
-            else:
-                self.stacked = StackedDQN.build(config, first.observation_space,
-                                                first.action_space, states, seeds)
+            self.stacked = stack_learners(
+                config, first.observation_space, first.action_space, first.binning,
+                [None] * len(runs), [derive_seed(seed, 1) for _, seed in runs],
+                [derive_seed(seed, 0) for _, seed in runs], env_id)
         finally:
             for e in envs:
                 e.close()
@@ -124,9 +119,10 @@ class _Group:
         return self.stacked.binning.index_batch(obs)
 
 
-def _train_block(group: _Group, physics, max_steps: int, members: np.ndarray,
+def _train_block(group: _Group, world: World, members: np.ndarray,
                  episodes: np.ndarray) -> None:
     """``episodes[i]`` training episodes of ``members[i]``, one row per member, in lockstep."""
+    physics, max_steps, check = world.rows, world.max_steps, world.check
     stacked, gamma = group.stacked, group.stacked.gamma
     index = group.binning.index_batch
     own = members.copy()
@@ -148,6 +144,8 @@ def _train_block(group: _Group, physics, max_steps: int, members: np.ndarray,
         pending[:] = True
         p_key, p_act = keys, actions
         cols, terminated, obs, reward = physics.step(cols, actions)
+        if check is not None:
+            check(obs, "training")
         ep_t += 1
         cells = index(obs)
         rewardless = group.masks[own, cells]
@@ -179,17 +177,15 @@ def _train_block(group: _Group, physics, max_steps: int, members: np.ndarray,
             feedback, not_terminal, discount = feedback[keep], not_terminal[keep], discount[keep]
 
 
-def _evaluate(group: _Group, physics, max_steps: int, silent, runs, members: np.ndarray,
+def _evaluate(group: _Group, world: World, silent, runs, members: np.ndarray,
               eval_episodes: int) -> None:
     """Every member in ``members`` greedily on the true reward; one logbook row each."""
     pinst = PopulationInstinct([silent] * members.size)
-    stacked = group.stacked
-    greedy = TableGreedy(stacked) if isinstance(stacked, StackedQ) else StackedGreedy(stacked)
+    greedy = greedy_of(group.stacked, 0)
     if members.size < len(runs):
         greedy = _Members(greedy, members)
     seeds = [derive_seed(runs[m][1], 3, group.point) for m in members.tolist()]
-    returns, steps, _ = maturity_loop(World(physics, max_steps), pinst, greedy, seeds,
-                                      eval_episodes)
+    returns, steps, _ = maturity_loop(world, pinst, greedy, seeds, eval_episodes)
     for i, m in enumerate(members.tolist()):
         group.eval_steps[m] += int(steps[i])
         mean = float(returns[i].mean())
@@ -213,6 +209,15 @@ class _Members:
         return self.greedy(self.members[rows], obs)
 
 
+def _world(env_id: str, bins, ranges, env_kwargs: dict) -> World:
+    """The env's rows: its row physics where it has them (and no ``gym.make`` keyword), else
+    gymnasium instances. Rewards come back true; the members' own masks take them away."""
+    if env_id in BATCHED_ENV_IDS and not env_kwargs:
+        return World(row_physics(env_id), int(env_spec(env_id).max_episode_steps))
+    rows = gym_rows(env_id, 0.0, bins=bins, ranges=ranges, **env_kwargs)
+    return World(rows, rows.max_steps, check=None if rows.discrete else rows.check)
+
+
 def _silent_instinct(env_id: str, env_kwargs: dict):
     """The compiled tree ``learn``: silent everywhere, so the learner decides every step."""
     env = make_env(env_id, 0.0, **env_kwargs)
@@ -234,6 +239,7 @@ def rl_only_lockstep(
     exploration: str | None = None,
     bins=None,
     ranges=None,
+    env_kwargs: dict | None = None,
     learner_kwargs: dict | None = None,
     stop_when_solved: bool = False,
     checkpoint=None,
@@ -244,50 +250,62 @@ def rl_only_lockstep(
 ) -> list[tuple[dict, tools.Logbook]]:
     """Train one learner per ``(rewardless, seed)`` of ``runs`` for ``budget`` episodes, all at
     once; each as :func:`~evorl_deap.evolution.baselines.rl_only` with the same arguments
-    would (see the module docstring).
+    trains it (see the module docstring).
 
     :param runs: ``(rewardless share, seed)`` pairs, distinct.
+    :param env_kwargs: keyword arguments for ``gym.make`` (the run then steps gymnasium
+        instances, not row physics).
     :param checkpoint: one file for the whole group, written atomically after every
         ``checkpoint_every``-th evaluation point and at the end (``None``: none).
     :param resume: continue from ``checkpoint`` if it exists (same settings required).
     :param on_eval: called as ``on_eval(index, point, logbook)`` for each member evaluated.
     :returns: one ``(learned_state, logbook)`` per run, in order.
-    :raises ValueError: for an env without row physics, a learner without a stacked form, or
-        bad arguments.
+    :raises ValueError: for bad arguments, naming the argument.
     """
     runs = _check(runs, budget, eval_every, checkpoint_every)
-    if env_id not in BATCHED_ENV_IDS:
-        raise ValueError(f"env_id must be one of {BATCHED_ENV_IDS} to run in lockstep; got "
-                         f"{env_id!r} (run rl_only once per seed)")
     config = resolve_learner(learner, exploration, learner_kwargs)
-    if not isinstance(config, LOCKSTEP_LEARNERS):
-        raise ValueError(f"learner must be one of {[c.__name__ for c in LOCKSTEP_LEARNERS]} to "
-                         f"run in lockstep; got {type(config).__name__}")
+    if config is None:
+        raise ValueError("rl_only needs a learner; got None (use ea_only for EA-only)")
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
-    env_kwargs = gym_kwargs_for(env_id, None)
-    digest = fingerprint(("rl_only_lockstep", env_id, config, int(budget), tuple(runs),
-                          int(eval_every), int(eval_episodes), bins, ranges, stop_when_solved))
+    if on_eval is not None and not callable(on_eval):
+        raise TypeError(f"on_eval must be callable; got {on_eval!r}")
+    env_kwargs = gym_kwargs_for(env_id, env_kwargs)
+    digest = fingerprint(("rl_only", env_id, config, int(budget), tuple(runs), int(eval_every),
+                          int(eval_episodes), bins, ranges, stop_when_solved,
+                          sorted(env_kwargs.items())))
     if resume and Path(checkpoint).exists():
         group = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)["group"]
     else:
         group = _Group(env_id, config, runs, bins, ranges, env_kwargs)
-    physics = row_physics(env_id)
-    silent = _silent_instinct(env_id, env_kwargs)
-    max_steps = int(env_spec(env_id).max_episode_steps)
-    threshold = env_spec(env_id).reward_threshold
+    world = _world(env_id, bins, ranges, env_kwargs)
+    try:
+        _train_and_evaluate(group, world, runs, budget, eval_every, eval_episodes,
+                            _silent_instinct(env_id, env_kwargs),
+                            env_spec(env_id).reward_threshold if stop_when_solved else None,
+                            (checkpoint, checkpoint_every, digest), on_eval)
+    finally:
+        if hasattr(world.rows, "close"):
+            world.rows.close()
+    return [(group.stacked.state(m), group.logbooks[m]) for m in range(len(runs))]
+
+
+def _train_and_evaluate(group: _Group, world: World, runs, budget: int, eval_every: int,
+                        eval_episodes: int, silent, threshold, saving, on_eval) -> None:
+    """Blocks of ``eval_every`` training episodes, each followed by an evaluation of every
+    active member, until each has trained ``budget`` episodes (or reached ``threshold``)."""
+    checkpoint, checkpoint_every, digest = saving
     while group.active.any():
         members = np.flatnonzero(group.active)
         left = budget - group.episodes[members]
-        _train_block(group, physics, max_steps, members, np.minimum(eval_every, left))
+        _train_block(group, world, members, np.minimum(eval_every, left))
         ended = members[group.episodes[members] >= budget]
         if ended.size:
-            group.stacked.finish(ended)
-        _evaluate(group, physics, max_steps, silent, runs, members, eval_episodes)
+            group.stacked.finish(ended)  # the end of training: PPO trains on what is pending
+        _evaluate(group, world, silent, runs, members, eval_episodes)
         for m in members.tolist():
             best = group.logbooks[m].chapters["fitness"][-1]["max"]
-            if group.episodes[m] >= budget or (stop_when_solved and threshold is not None
-                                               and best >= threshold):
+            if group.episodes[m] >= budget or (threshold is not None and best >= threshold):
                 group.active[m] = False
         group.point += 1
         if checkpoint is not None and (group.point % checkpoint_every == 0
@@ -296,4 +314,3 @@ def rl_only_lockstep(
         if on_eval is not None:
             for m in members.tolist():
                 on_eval(m, group.point - 1, group.logbooks[m])
-    return [(group.stacked.state(m), group.logbooks[m]) for m in range(len(runs))]

@@ -1,16 +1,61 @@
-"""RL-only runs in lockstep (evorl_deap/evolution/rl_lockstep.py): each run as if alone."""
+"""RL-only runs in lockstep (evorl_deap/evolution/rl_lockstep.py): each run as if alone.
+
+The reference is the per-step definition of an RL-only run, written here: one learner
+(``config.build``) trained by ``run_episode`` on one ``make_env`` seeded once, scored every
+``eval_every`` episodes by the public ``maturity``.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from evorl_deap.evolution import CheckpointError
+from evorl_deap.envs import make_env
+from evorl_deap.evolution import CheckpointError, SilentInstinct, maturity
 from evorl_deap.evolution.baselines import rl_only
 from evorl_deap.evolution.rl_lockstep import rl_only_lockstep
+from evorl_deap.evolution.seeding import derive_seed
+from evorl_deap.evolution.toolbox import resolve_learner
+from evorl_deap.learners import run_episode
 
 RUNS = [(0.3, 0), (0.0, 1), (0.5, 2)]
 ROW_KEYS = ("gen", "nevals", "episodes", "steps", "eval_steps")
+
+
+def reference(env_id, learner, budget, share, seed, eval_every, eval_episodes, stop=None,
+              **env_kwargs):
+    """``(learned state, greedy returns, episodes, training steps)`` of one run, step by step."""
+    config = resolve_learner(learner, None, None)
+    env = make_env(env_id, share, seed=derive_seed(seed, 0), mask_seed=seed, **env_kwargs)
+    live = config.build(env.observation_space, env.action_space, seed=derive_seed(seed, 1),
+                        binning=env.binning, env_id=env_id)
+    fits, episodes, steps = [], [], 0
+    done = 0
+    while done < budget and not (stop is not None and fits and fits[-1] >= stop):
+        for _ in range(min(eval_every, budget - done)):
+            first = done == 0
+            stats = run_episode(env, live, None, seed=derive_seed(seed, 2) if first else None)
+            steps += stats.steps
+            done += 1
+        if done >= budget:
+            live.finish()
+        returns, _, _ = maturity(SilentInstinct(), live, env_id, eval_episodes,
+                                 derive_seed(seed, 3, len(fits)), **env_kwargs)
+        fits.append(float(returns.mean()))
+        episodes.append(done)
+    env.close()
+    return live.get_state(), fits, episodes, steps
+
+
+def same_as_reference(env_id, learner, budget, run, result, *, eval_every, eval_episodes,
+                      stop=None, atol=0.0, **env_kwargs):
+    state, log = result
+    ref_state, ref_fits, ref_episodes, ref_steps = reference(
+        env_id, learner, budget, *run, eval_every, eval_episodes, stop, **env_kwargs)
+    assert [r["episodes"] for r in log] == ref_episodes
+    assert log[-1]["steps"] == ref_steps
+    assert fitness(log) == pytest.approx(ref_fits, abs=atol)
+    assert max_state_diff(state, ref_state) <= atol
 
 
 def rows(logbook):
@@ -27,16 +72,22 @@ def max_state_diff(a, b) -> float:
                if np.asarray(a[k]).size else 0.0 for k in a)
 
 
-@pytest.mark.parametrize("env_id, budget", [("CartPole-v0", 40), ("Acrobot-v1", 12),
-                                            ("MountainCar-v0", 12)])
-def test_tabular_runs_equal_rl_only_alone_bit_for_bit(env_id, budget):
-    group = rl_only_lockstep(env_id, "q", RUNS, budget, eval_every=5, eval_episodes=4)
-    for (share, seed), (state, log) in zip(RUNS, group):
-        ref_state, ref_log = rl_only(env_id, "q", budget, share, seed, eval_every=5,
-                                     eval_episodes=4)
-        assert rows(log) == rows(ref_log)
-        assert fitness(log) == fitness(ref_log)
-        assert max_state_diff(state, ref_state) == 0.0
+@pytest.mark.parametrize("env_id, budget, env_kwargs", [
+    ("CartPole-v0", 40, {}), ("Acrobot-v1", 12, {}), ("MountainCar-v0", 12, {}),
+    ("FrozenLake-v1", 40, {}), ("CartPole-v0", 20, {"max_episode_steps": 30})])
+def test_tabular_runs_equal_the_per_step_definition_bit_for_bit(env_id, budget, env_kwargs):
+    group = rl_only_lockstep(env_id, "q", RUNS, budget, eval_every=5, eval_episodes=4,
+                             env_kwargs=env_kwargs)
+    for run, result in zip(RUNS, group):
+        same_as_reference(env_id, "q", budget, run, result, eval_every=5, eval_episodes=4,
+                          **env_kwargs)
+
+
+def test_rl_only_is_a_lockstep_of_one():
+    state, log = rl_only("CartPole-v0", "q", 20, 0.3, 2, eval_every=5, eval_episodes=4)
+    ((g_state, g_log),) = rl_only_lockstep("CartPole-v0", "q", [(0.3, 2)], 20, eval_every=5,
+                                           eval_episodes=4)
+    assert rows(log) == rows(g_log) and max_state_diff(state, g_state) == 0.0
 
 
 @pytest.mark.parametrize("learner, budget", [("dqn", 12), ("ppo", 16)])
@@ -51,25 +102,23 @@ def test_a_network_run_does_not_depend_on_the_other_members(learner, budget):
 
 
 @pytest.mark.parametrize("learner", ["dqn", "ppo"])
-def test_a_network_run_agrees_with_the_per_step_rl_only_to_float_rounding(learner):
-    (share, seed), budget = RUNS[0], 4
-    ((state, log),) = rl_only_lockstep("CartPole-v0", learner, [RUNS[0]], budget,
-                                       eval_every=4, eval_episodes=3)
-    ref_state, ref_log = rl_only("CartPole-v0", learner, budget, share, seed, eval_every=4,
-                                 eval_episodes=3)
-    assert rows(log) == rows(ref_log)
-    assert fitness(log) == pytest.approx(fitness(ref_log), abs=1e-9)
-    assert max_state_diff(state, ref_state) < 1e-4
+def test_a_network_run_agrees_with_the_per_step_definition_to_float_rounding(learner):
+    result = rl_only_lockstep("CartPole-v0", learner, [RUNS[0]], 4, eval_every=4,
+                              eval_episodes=3)[0]
+    same_as_reference("CartPole-v0", learner, 4, RUNS[0], result, eval_every=4,
+                      eval_episodes=3, atol=1e-4)
 
 
-def test_a_solved_member_stops_and_the_others_go_on(monkeypatch):
-    budget = 30
-    group = rl_only_lockstep("CartPole-v0", "q", RUNS, budget, eval_every=5, eval_episodes=3,
-                             stop_when_solved=True)
-    for (share, seed), (_, log) in zip(RUNS, group):
-        _, ref = rl_only("CartPole-v0", "q", budget, share, seed, eval_every=5,
-                         eval_episodes=3, stop_when_solved=True)
-        assert fitness(log) == fitness(ref)
+def test_a_solved_member_stops_and_the_others_go_on():
+    budget, kw = 300, {"is_slippery": False}  # FrozenLake-v1's threshold: 0.70
+    runs = [(0.0, 0), (0.0, 1), (0.0, 2), (0.0, 3)]
+    group = rl_only_lockstep("FrozenLake-v1", "q", runs, budget, eval_every=10,
+                             eval_episodes=3, stop_when_solved=True, env_kwargs=kw)
+    ended = [log[-1]["episodes"] for _, log in group]
+    assert min(ended) < budget  # someone solved early and stopped there
+    for run, result in zip(runs, group):
+        same_as_reference("FrozenLake-v1", "q", budget, run, result, eval_every=10,
+                          eval_episodes=3, stop=0.7, **kw)
 
 
 def test_an_interrupted_group_resumes_to_the_same_result(tmp_path):
@@ -104,7 +153,7 @@ def test_an_interrupted_group_resumes_to_the_same_result(tmp_path):
     ({"runs": [(0.3, 1.5)]}, "seed must be an integer"),
     ({"budget": 0}, "budget must be an integer >= 1"),
     ({"eval_every": 0}, "eval_every"),
-    ({"env_id": "FrozenLake-v1"}, "to run in lockstep"),
+    ({"learner": None}, "needs a learner"),
     ({"resume": True}, "needs a checkpoint"),
 ])
 def test_bad_arguments_are_one_clear_error(kwargs, message):
