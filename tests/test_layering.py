@@ -28,9 +28,7 @@ PRIVATE_IMPORT_DEBT: set[tuple[str, str]] = set()
 LONG_MODULE_DEBT: set[str] = set()
 
 #: Functions of ``evorl_deap/`` over :data:`MAX_FUNCTION_LINES` lines, as ``file:qualname``.
-LONG_FUNCTION_DEBT = {
-    "evorl_deap/evolution/toolbox.py:make_toolbox",
-}
+LONG_FUNCTION_DEBT: set[str] = set()
 
 
 def _sources(*trees: str) -> list[Path]:

@@ -202,8 +202,7 @@ def make_toolbox(
     :param seed: the run seed; also chooses the rewardless bins (the same for every individual).
     :param preset: ``"paper"`` or ``"default"`` (see the module docstring).
     :param workers: processes for ``toolbox.map`` (1: the builtin ``map``).
-    :param ray_address: run evaluations as Ray tasks on this cluster (``"auto"``, or
-        ``"local"`` to start one here).
+    :param ray_address: evaluate as Ray tasks on this cluster (``"auto"``; ``"local"``: here).
     :param batched: also register ``evaluate_population`` (the population-batched
         evaluation, :func:`~evorl_deap.evolution.batched.evaluate_population`), which
         ``ea_evorl`` then uses with one batch per worker; ``False`` keeps the per-individual
@@ -220,47 +219,15 @@ def make_toolbox(
     :param overrides: any :class:`Preset` field, e.g. ``population_size=10``,
         ``exploration="constant"``.
     :returns: a ``deap.base.Toolbox`` with ``pset``, ``expr``, ``individual``, ``population``,
-        ``evaluate`` (and ``evaluate_population`` if ``batched``), ``mate``, ``mutate`` (the
-        tree only), ``mutate_learned`` (the learned state, with ``learned_indpb``; not for
-        EA-only), ``select``, ``map`` and ``close`` registered, the resolved
-        :class:`Settings` as ``toolbox.settings`` and, if ``batched``, the two evaluations as
-        ``toolbox.evaluation_pair`` (an :class:`~evorl_deap.evolution.dispatch.EvaluationPair`:
-        registering another ``evaluate`` afterwards switches the batched one off).
+        ``evaluate`` (``evaluate_population`` if ``batched``), ``mate``, ``mutate`` (the tree),
+        ``mutate_learned`` (the learned state; not for EA-only), ``select``, ``map``, ``close``,
+        ``settings`` (the resolved :class:`Settings`) and, if ``batched``, ``evaluation_pair``
+        (:class:`~evorl_deap.evolution.dispatch.EvaluationPair`: registering another
+        ``evaluate`` afterwards switches the batched one off).
     """
-    if not isinstance(batched, bool):
-        raise TypeError(f"batched must be True or False; got {batched!r}")
-    if preset not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}; got {preset!r}")
-    unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(Preset)})
-    if unknown:
-        raise TypeError(f"unknown make_toolbox option(s) {unknown}; Preset fields are allowed")
-    if not 0.0 <= rewardless <= 1.0:
-        raise ValueError(f"rewardless must be in [0, 1]; got {rewardless!r}")
-    params = dataclasses.replace(PRESETS[preset], **overrides)
-    config = resolve_learner(learner, params.exploration, learner_kwargs)
-    env_kwargs = gym_kwargs_for(env_id, env_kwargs)
-    merge = params.merge if isinstance(config, QLearner) else "mean"
-    if merge != params.merge:
-        params = dataclasses.replace(params, merge=merge)
-    method = "ea" if config is None else {QLearner: "eq", DQNLearner: "edqn",
-                                          PPOLearner: "eppo"}.get(type(config), "custom")
-
-    probe = make_env(env_id, ranges=ranges, **env_kwargs)
-    try:
-        if isinstance(config, QLearner):
-            # A Q-table too large for memory is refused here, before any evaluation.
-            config.build(probe.observation_space, probe.action_space, env_id=env_id,
-                         binning=make_binning(probe.observation_space, bins=bins,
-                                              ranges=ranges, env_id=env_id))
-        pset_kwargs = dict(pset_kwargs or {})
-        if ranges is not None:
-            pset_kwargs.setdefault("ranges", ranges)
-        if config is None and "nodes" not in pset_kwargs:
-            pset_kwargs["nodes"] = _nodes_without_learn(probe)
-        pset = make_pset(probe, **pset_kwargs)
-    finally:
-        probe.close()
-
+    params, config, env_kwargs, method = _resolve(env_id, learner, rewardless, preset, batched,
+                                                  learner_kwargs, env_kwargs, overrides)
+    pset = _pset_for(env_id, config, bins, ranges, env_kwargs, pset_kwargs)
     toolbox = base.Toolbox()
     toolbox.pset = pset
     toolbox.settings = Settings(env_id, method, config, rewardless, seed, preset, params,
@@ -279,17 +246,66 @@ def make_toolbox(
     if batched:
         toolbox.register("evaluate_population", evaluate_population, **eval_settings)
         toolbox.evaluation_pair = EvaluationPair(toolbox.evaluate, toolbox.evaluate_population)
-    limits = {"max_height": params.max_height, "max_size": params.max_size}
-    toolbox.register("mate", mate, learner=config, merge=merge, **limits)
-    toolbox.register("mutate", mutate, pset=pset, **limits)
-    if config is not None:  # applied by ea_evorl with learned_mutpb, apart from mutate
-        toolbox.register("mutate_learned", mut_learned, learner=config,
-                         indpb=params.learned_indpb)
-    toolbox.register("select", tools.selTournament, tournsize=params.tournsize)
+    _register_variation(toolbox, pset, config, params)
     pmap = make_map(workers, ray_address, start_method)
     toolbox.register("map", pmap)
     toolbox.register("close", getattr(pmap, "close", _noop))
     return toolbox
+
+
+def _resolve(env_id, learner, rewardless, preset, batched, learner_kwargs, env_kwargs,
+             overrides):
+    """``make_toolbox``'s arguments checked and resolved: ``(params, learner config,
+    env_kwargs, method)``; one clear error for a bad one."""
+    if not isinstance(batched, bool):
+        raise TypeError(f"batched must be True or False; got {batched!r}")
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}; got {preset!r}")
+    unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(Preset)})
+    if unknown:
+        raise TypeError(f"unknown make_toolbox option(s) {unknown}; Preset fields are allowed")
+    if not 0.0 <= rewardless <= 1.0:
+        raise ValueError(f"rewardless must be in [0, 1]; got {rewardless!r}")
+    params = dataclasses.replace(PRESETS[preset], **overrides)
+    config = resolve_learner(learner, params.exploration, learner_kwargs)
+    env_kwargs = gym_kwargs_for(env_id, env_kwargs)
+    merge = params.merge if isinstance(config, QLearner) else "mean"
+    if merge != params.merge:
+        params = dataclasses.replace(params, merge=merge)
+    method = "ea" if config is None else {QLearner: "eq", DQNLearner: "edqn",
+                                          PPOLearner: "eppo"}.get(type(config), "custom")
+    return params, config, env_kwargs, method
+
+
+def _pset_for(env_id, config, bins, ranges, env_kwargs, pset_kwargs):
+    """The primitive set of the env's trees (EA-only: without ``learn``), after refusing a
+    Q-table too large for memory, before any evaluation."""
+    probe = make_env(env_id, ranges=ranges, **env_kwargs)
+    try:
+        if isinstance(config, QLearner):
+            config.build(probe.observation_space, probe.action_space, env_id=env_id,
+                         binning=make_binning(probe.observation_space, bins=bins,
+                                              ranges=ranges, env_id=env_id))
+        pset_kwargs = dict(pset_kwargs or {})
+        if ranges is not None:
+            pset_kwargs.setdefault("ranges", ranges)
+        if config is None and "nodes" not in pset_kwargs:
+            pset_kwargs["nodes"] = _nodes_without_learn(probe)
+        return make_pset(probe, **pset_kwargs)
+    finally:
+        probe.close()
+
+
+def _register_variation(toolbox, pset, config, params) -> None:
+    """``mate``, ``mutate`` (the tree), ``mutate_learned`` (the learned state, applied by
+    ``ea_evorl`` with ``learned_mutpb`` apart from ``mutate``; not for EA-only), ``select``."""
+    limits = {"max_height": params.max_height, "max_size": params.max_size}
+    toolbox.register("mate", mate, learner=config, merge=params.merge, **limits)
+    toolbox.register("mutate", mutate, pset=pset, **limits)
+    if config is not None:
+        toolbox.register("mutate_learned", mut_learned, learner=config,
+                         indpb=params.learned_indpb)
+    toolbox.register("select", tools.selTournament, tournsize=params.tournsize)
 
 
 def _noop() -> None:
