@@ -43,11 +43,10 @@ from evorl_deap.envs import (
     row_physics,
 )
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
-from evorl_deap.evolution.life import greedy_of, stack_learners
+from evorl_deap.evolution.life import _state_key, greedy_of, stack_learners
 from evorl_deap.evolution.lockstep import World, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
-from evorl_deap.learners import StackedQ
 
 __all__ = ["rl_only_lockstep"]
 
@@ -110,14 +109,6 @@ class _Group:
         self.point = 0
         self.active = np.ones(n, dtype=bool)
 
-    def keys(self, obs: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """What the stacked learner's ``act`` and ``observe`` take: cells or observations."""
-        if not isinstance(self.stacked, StackedQ):
-            return obs
-        if self.stacked.binning == self.binning:
-            return cells
-        return self.stacked.binning.index_batch(obs)
-
 
 def _train_block(group: _Group, world: World, members: np.ndarray,
                  episodes: np.ndarray) -> None:
@@ -125,10 +116,11 @@ def _train_block(group: _Group, world: World, members: np.ndarray,
     physics, max_steps, check = world.rows, world.max_steps, world.check
     stacked, gamma = group.stacked, group.stacked.gamma
     index = group.binning.index_batch
+    key_of = _state_key(stacked, group.binning)
     own = members.copy()
     left = episodes.copy()
     cols, obs = physics.reset([group.rngs[m] for m in own.tolist()])
-    keys = group.keys(obs, index(obs))
+    keys = key_of(obs, index(obs))
     ep_t = np.zeros(own.size, dtype=np.int64)
     pending = np.zeros(own.size, dtype=bool)
     p_key, p_act = np.zeros_like(keys), np.zeros(own.size, dtype=np.int64)
@@ -151,7 +143,7 @@ def _train_block(group: _Group, world: World, members: np.ndarray,
         rewardless = group.masks[own, cells]
         reward_in = np.where(rewardless, 0.0, reward)
         feedback = ~rewardless
-        keys = group.keys(obs, cells)
+        keys = key_of(obs, cells)
         group.steps[own] += 1
         done = np.flatnonzero(terminated | (ep_t >= max_steps))
         if done.size == 0:
@@ -167,7 +159,7 @@ def _train_block(group: _Group, world: World, members: np.ndarray,
             new_cols, new_obs = physics.reset([group.rngs[m] for m in own[again].tolist()])
             cols[:, again] = new_cols
             obs[again] = new_obs
-            keys[again] = group.keys(new_obs, index(new_obs))
+            keys[again] = key_of(new_obs, index(new_obs))
             ep_t[again] = 0
         keep = left > 0
         if not keep.all():
