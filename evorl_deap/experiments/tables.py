@@ -7,7 +7,8 @@ bold. In brackets follows the re-scored value, ``mean ± SEM`` of each run's fin
 100 fresh episodes (``n/a`` for run folders from before re-scoring; ``*`` when some trials lack
 it and their last-generation value stands in). EA-only never trains on the rewardless reward,
 so its runs (share 0) fill every row. The paper claims significance without a test; here each
-Evo-RL cell is compared with its RL-only and its EA-only cell by a two-sided Mann-Whitney U
+Evo-RL cell is compared with its RL-only cell (of its own preset and of every other preset
+the runs hold: the strongest baseline decides) and its EA-only cell by a two-sided Mann-Whitney U
 test over the trials' re-scored values (``scipy.stats.mannwhitneyu``; no normality assumed):
 the best of 30 noisy scores is biased upward against RL-only's single policy, a re-scored
 agent is not. The effect size beside each p-value is the rank-biserial correlation
@@ -175,16 +176,30 @@ def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
 
 
 def significance(cells: dict[tuple, Cell]) -> list[dict[str, Any]]:
-    """Evo-RL vs RL-only and Evo-RL vs EA-only, per (preset, env, share)."""
+    """Evo-RL vs RL-only and Evo-RL vs EA-only, per (preset, env, share).
+
+    Each Evo-RL cell meets its RL-only cell of the same preset and, where the runs hold
+    them, the RL-only cells of every other preset (``b_preset``): the other preset's
+    exploration may make the stronger baseline, and a claim should survive the strongest
+    one. EA-only learns nothing, so no preset changes it: where a preset has no EA-only
+    cell of its own, another preset's stands in (``b_preset`` says whose).
+    """
+    presets = sorted({k[0] for k in cells})
     rows = []
     for preset, env_id, share in row_keys(cells):
         for evo, rl in COUNTERPART.items():
             a = lookup(cells, preset, env_id, evo, share)
-            for other in (rl, "ea"):
-                res = _test(a, lookup(cells, preset, env_id, other, share))
+            if a is None:
+                continue
+            pairs = [(rl, p) for p in [preset] + [p for p in presets if p != preset]]
+            ea = [p for p in [preset] + presets if lookup(cells, p, env_id, "ea", share)]
+            pairs += [("ea", ea[0])] if ea else []
+            for other, b_preset in pairs:
+                res = _test(a, lookup(cells, b_preset, env_id, other, share))
                 if res is not None:
                     rows.append({"preset": preset, "env_id": env_id, "rewardless": share,
-                                 "comparison": f"{evo} vs {other}", **res})
+                                 "comparison": f"{evo} vs {other}", "b_preset": b_preset,
+                                 **res})
     return rows
 
 
@@ -228,6 +243,11 @@ def _display_csv(grid: list[list[str]]) -> str:
     return buf.getvalue()
 
 
+def _comparison_text(a: str, b: str, preset: str, b_preset: str) -> str:
+    text = f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}"
+    return text if b_preset == preset else f"{text} ({b_preset} preset)"
+
+
 def _p_text(row: dict[str, Any]) -> str:
     if row["p"] is None:
         return "n/a (needs 2+ trials each)"
@@ -268,7 +288,7 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
         a, b = r["comparison"].split(" vs ")
         effect = "n/a" if r["effect_r"] is None else f"{r['effect_r']:+.2f}"
         display.append([r["preset"], r["env_id"], f"{r['rewardless']:.0%}",
-                        f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}", r["values"],
+                        _comparison_text(a, b, r["preset"], r["b_preset"]), r["values"],
                         f"{r['mean_a']:.1f}", f"{r['mean_b']:.1f}", f"{r['n_a']} / {r['n_b']}",
                         _p_text(r), effect])
     title = "Significance (two-sided Mann-Whitney U over trials' re-scored final values)"

@@ -214,3 +214,15 @@ def test_oversized_q_table_is_refused_before_any_evaluation():
         make_toolbox("LunarLander-v3", "q", bins=10)
     toolbox = make_toolbox("LunarLander-v3", "q")
     assert toolbox.evaluate.keywords["bins"] is None  # the capped default: 4 per dimension
+
+
+def test_ea_only_is_the_same_under_every_preset():
+    """The presets differ only in how a learner explores and merges, so an EA-only run (no
+    learner) is the same under each: the report lets one preset's EA-only cell serve them all."""
+    runs = []
+    for preset in sorted(PRESETS):
+        tb = make_toolbox("CartPole-v0", None, 0.0, seed=3, preset=preset, population_size=8,
+                          eval_episodes=5)
+        pop, log, _ = evolve(tb, ngen=3, verbose=False)
+        runs.append(([str(ind) for ind in pop], log.chapters["fitness"].select("max")))
+    assert len(runs) >= 2 and all(run == runs[0] for run in runs)

@@ -257,3 +257,26 @@ def test_a_failing_report_leaves_the_previous_one_untouched(two_cell_runs, tmp_p
     with pytest.raises(RuntimeError):
         write_report([two_cell_runs], tmp_path / "fresh")
     assert not (tmp_path / "fresh").exists()
+
+
+def test_evo_rl_meets_the_rl_only_cells_of_every_preset(two_cell_runs):
+    """The strong-baseline rows: an Evo-RL cell against the RL-only cells of other presets,
+    and against another preset's EA-only cell where its own preset has none."""
+    from evorl_deap.experiments.results import Cell
+    from evorl_deap.experiments.tables import significance
+
+    cells = pool(load_runs([two_cell_runs]))
+    for (_, env_id, method, share), cell in list(cells.items()):
+        if method in ("q", "eq"):
+            cells[("paper", env_id, method, share)] = Cell("paper", env_id, method, share,
+                                                           cell.runs)
+    rows = {(r["preset"], r["rewardless"], r["comparison"], r["b_preset"]): r
+            for r in significance(cells)}
+    assert set(rows) == {(p, s, c, b) for s in (0.0, 0.3) for p, c, b in [
+        ("default", "eq vs q", "default"), ("default", "eq vs q", "paper"),
+        ("default", "eq vs ea", "default"), ("paper", "eq vs q", "paper"),
+        ("paper", "eq vs q", "default"), ("paper", "eq vs ea", "default")]}
+    a = cells[("paper", "CartPole-v0", "eq", 0.3)].rescored
+    b = cells[("default", "CartPole-v0", "q", 0.3)].rescored
+    want = stats.mannwhitneyu(a, b, alternative="two-sided").pvalue
+    assert math.isclose(rows[("paper", 0.3, "eq vs q", "default")]["p"], want, abs_tol=1e-6)
