@@ -10,6 +10,12 @@ replace the extrapolation for those cells: an early generation is not a typical 
 agents that have learned to balance play 200-step episodes, Acrobot agents that have learned
 to swing up play short ones), so the measured runs are the better evidence.
 
+Also measured, side by side in the same run: RL-only throughput per run in lockstep against
+one at a time, and whether a generation of several EA-only trials evaluated as one larger
+population-batched call costs less per individual than each trial's own (it would pay only
+where a trial's own batch, ``population x eval_episodes`` maturity rows, is too narrow to fill
+the vectorised physics).
+
 Reported per env and method: seconds per run (and where it came from), core-hours of the
 method's cells; per table: core-hours and the wall time on ``--workers`` worker processes (the
 runs are independent, so the grid divides over workers up to the last, longest run).
@@ -34,6 +40,8 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from evorl_deap import evolve, make_toolbox  # noqa: E402
+from evorl_deap.evolution import evaluate_generation  # noqa: E402
 from evorl_deap.evolution.baselines import rl_only  # noqa: E402
 from evorl_deap.evolution.rl_lockstep import rl_only_lockstep  # noqa: E402
 from evorl_deap.experiments import (  # noqa: E402
@@ -135,6 +143,32 @@ def lockstep_throughput(env_id: str, learner: str, members: int, budget: int, al
             "speedup": round(lock_rate / alone_rate, 2)}
 
 
+def trial_batching(env_id: str, population: int, trials: int, ngen: int,
+                   eval_episodes: int = 100) -> dict:
+    """Would one generation of ``trials`` EA-only trials, evaluated as one population-batched
+    call, cost less per individual than each trial's generation alone?
+
+    A population evolved ``ngen`` generations (so its trees play typical, not first-generation,
+    episodes) is evaluated as it is and as ``trials`` copies side by side (``population x
+    trials`` individuals, ``x eval_episodes`` maturity rows), in the same process.
+    """
+    tb = make_toolbox(env_id, None, 0.0, seed=SEED, preset="paper",
+                      population_size=population, eval_episodes=eval_episodes)
+    pop, _, _ = evolve(tb, ngen=ngen, verbose=False)
+    cost = {}
+    for k in (1, trials):
+        group = [tb.clone(ind) for _ in range(k) for ind in pop]
+        reps = max(1, trials // k)
+        t0 = time.perf_counter()
+        for r in range(reps):
+            evaluate_generation(group, tb, 10_000 + r, SEED)
+        cost[k] = (time.perf_counter() - t0) / (reps * len(group))
+    return {"env": env_id, "population": population, "trials": trials,
+            "alone_ms_per_individual": round(cost[1] * 1e3, 3),
+            "batched_ms_per_individual": round(cost[trials] * 1e3, 3),
+            "speedup": round(cost[1] / cost[trials], 2)}
+
+
 def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
             verbose: bool = True) -> dict:
     """Every figure of the benchmark (see the module docstring) as one dict."""
@@ -179,11 +213,19 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
         say(f"RL-only {learner} on CartPole-v0: {members} runs in lockstep "
             f"{row['lockstep_steps_per_s']:.0f} env steps/s against "
             f"{row['alone_steps_per_s']:.0f} one at a time: {row['speedup']}x", flush=True)
+    batching = []
+    for env_id in envs:
+        row = trial_batching(env_id, 4 if quick else 30, 10, 2 if quick else 10,
+                             eval_episodes=5 if quick else 100)
+        batching.append(row)
+        say(f"EA-only on {env_id}: {row['trials']} trials' generations as one batch "
+            f"{row['batched_ms_per_individual']} ms an individual against "
+            f"{row['alone_ms_per_individual']} ms alone: {row['speedup']}x", flush=True)
     dqn = next(r["speedup"] for r in lock if r["learner"] == "dqn")
     return {
         "benchmark": "protocol", "quick": quick, "workers": workers,
         "budget": budget, "trials": grid["trials"], "cells": rows, "tables": tables,
-        "rl_only_lockstep": lock, "targets_hours": TARGET_HOURS,
+        "rl_only_lockstep": lock, "trial_batching": batching, "targets_hours": TARGET_HOURS,
         "met": {**{name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
                 "dqn_lockstep_10x": dqn >= 10.0},
     }
