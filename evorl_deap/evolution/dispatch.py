@@ -18,8 +18,8 @@ from functools import partial
 
 import numpy as np
 
-from evorl_deap.evolution.batched import evaluate_chunk
-from evorl_deap.evolution.evaluate import Newborn, evaluate_job
+from evorl_deap.evolution.batched import evaluate_chunk, evaluate_each
+from evorl_deap.evolution.evaluate import Newborn
 from evorl_deap.evolution.seeding import derive_seed
 
 __all__ = ["EvaluationPair", "evaluate_generation", "generation_batches", "map_workers"]
@@ -72,7 +72,7 @@ def generation_batches(newborns, seeds, gen: int, workers: int) -> list[tuple]:
     """``(gen, start, newborns, seeds)`` jobs: the population cut into ``workers`` contiguous
     batches of near-equal size, none empty (the results do not depend on the cut)."""
     n = len(newborns)
-    k = min(workers, n)
+    k = max(min(workers, n), 1)
     bounds = [round(j * n / k) for j in range(k + 1)]
     return [(gen, a, newborns[a:b], seeds[a:b]) for a, b in zip(bounds, bounds[1:]) if b > a]
 
@@ -84,7 +84,8 @@ def evaluate_generation(population, toolbox, gen: int, seed: int | None) -> tupl
     With a batched evaluation (``toolbox.evaluate_population``, see :class:`EvaluationPair`
     for when it is used) the population is cut into one batch per worker of the map
     (:func:`map_workers`, :func:`generation_batches`), each evaluated at once; else each
-    individual is evaluated on its own with ``toolbox.evaluate``. Both give the same results.
+    individual is a batch of its own, evaluated with ``toolbox.evaluate``. Both give the same
+    results.
 
     :param population: individuals with a ``fitness`` and, for inheritance, ``learned``.
     :param toolbox: a toolbox with ``evaluate`` and ``map`` (``make_toolbox``'s, or your own).
@@ -101,13 +102,13 @@ def evaluate_generation(population, toolbox, gen: int, seed: int | None) -> tupl
     pair = getattr(toolbox, "evaluation_pair", None)
     batch_fn = (pair.batch_for(toolbox) if isinstance(pair, EvaluationPair)
                 else getattr(toolbox, "evaluate_population", None))
-    if batch_fn is not None:
-        batches = generation_batches(newborns, seeds, gen, map_workers(toolbox.map))
-        results = [res for chunk in toolbox.map(partial(evaluate_chunk, batch_fn), batches)
-                   for res in chunk]
+    if batch_fn is None:  # one individual per batch, each evaluated on its own
+        batch_fn, workers = partial(evaluate_each, toolbox.evaluate), len(newborns)
     else:
-        jobs = [(gen, i, nb, s) for i, (nb, s) in enumerate(zip(newborns, seeds))]
-        results = list(toolbox.map(partial(evaluate_job, toolbox.evaluate), jobs))
+        workers = map_workers(toolbox.map)
+    batches = generation_batches(newborns, seeds, gen, workers)
+    results = [res for chunk in toolbox.map(partial(evaluate_chunk, batch_fn), batches)
+               for res in chunk]
     episodes = steps = eval_steps = 0
     for ind, res in zip(population, results):
         ind.fitness.values = res.fitness

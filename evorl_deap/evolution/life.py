@@ -82,11 +82,13 @@ class LifeSettings:
     learner: Any = None
     #: Share of the state bins that give no reward feedback during infancy, in [0, 1].
     rewardless: float = 0.0
-    #: Training episodes per individual (the paper: 10).
+    #: Training episodes per individual (the paper: 10). EA-only spends none; its one counted
+    #: "training episode" per evaluation is reported in the statistics.
     infancy_episodes: int = 10
     #: Greedy maturity episodes that make the fitness (the paper: 100).
     eval_episodes: int = 100
-    #: Chooses the rewardless bins (``None``: 0, one fixed problem).
+    #: Chooses the rewardless bins, the same for every individual of a run (``None``: 0, one
+    #: fixed problem).
     mask_seed: Any = 0
     #: Bins per dimension of the rewardless mask (and the Q-learner's cells).
     bins: Any = None
@@ -94,7 +96,9 @@ class LifeSettings:
     ranges: Any = None
     #: The EA-only action for silent ticks (``None``: the pset's).
     default_action: int | None = None
-    #: Keyword arguments for ``gym.make`` (``None`` or empty: the registered settings).
+    #: Keyword arguments for ``gym.make`` of the infancy and maturity envs, e.g.
+    #: ``{"is_slippery": False}`` (``None`` or empty: the registered settings; given any, the
+    #: rows are gymnasium instances, the numpy dynamics know only the registered settings).
     env_kwargs: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
@@ -214,6 +218,9 @@ def lives(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset, env_id:
     :returns: one :class:`EvaluationResult` per newborn, in order. An exception raised for
         one individual carries its batch position as the attribute ``member``.
     """
+    if len(seeds) != len(newborns):
+        raise ValueError(f"seeds must have one entry per newborn ({len(newborns)}); got "
+                         f"{len(seeds)}")
     if not newborns:
         return []
     s = settings
@@ -329,19 +336,20 @@ def stack_learners(learner, obs_space, act_space, binning, learned, seeds, space
                 raise _tag(exc, i) from None
             live.append(agent)
         return LiveLearners(live, isinstance(obs_space, spaces.Discrete))
-    if any(state is not None for state in learned):
-        probe = learner.build(obs_space, act_space, seed=0, binning=binning, env_id=env_id)
-        for i, state in enumerate(learned):
-            if state is not None:
-                try:
-                    probe.set_state(state)
-                except Exception as exc:
-                    raise _tag(exc, i) from None
+    fresh = [None] * len(learned)
     if isinstance(learner, QLearner):
-        return StackedQ.build(learner, obs_space, act_space, learned, seeds, binning=binning,
-                              env_id=env_id)
-    stack = StackedPPO if isinstance(learner, PPOLearner) else StackedDQN
-    return stack.build(learner, obs_space, act_space, learned, seeds)
+        stack = StackedQ.build(learner, obs_space, act_space, fresh, seeds, binning=binning,
+                               env_id=env_id)
+    else:
+        stack_type = StackedPPO if isinstance(learner, PPOLearner) else StackedDQN
+        stack = stack_type.build(learner, obs_space, act_space, fresh, seeds)
+    for i, state in enumerate(learned):
+        if state is not None:
+            try:
+                stack.load(i, state)
+            except Exception as exc:
+                raise _tag(exc, i) from None
+    return stack
 
 
 def maturity(instinct, learner, env_id: str, episodes: int, seed: int | None,
