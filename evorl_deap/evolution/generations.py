@@ -35,6 +35,8 @@ __all__ = ["INHERITANCE", "default_stats", "run_generations"]
 #: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
 #: ``"baldwinian"``: every infancy starts fresh, only the instinct is inherited.
 INHERITANCE = ("lamarckian", "baldwinian")
+#: The cumulative costs of a run: logbook columns and checkpoint entries.
+_COUNTERS = ("episodes", "steps", "eval_steps")
 
 
 def _fitness(ind) -> float:
@@ -118,18 +120,6 @@ def _price(logbook: tools.Logbook, n_offspring: int) -> int:
     return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
 
 
-def _chain(first, then):
-    """One ``on_generation`` hook that calls ``first`` and then ``then`` (if any)."""
-    if then is None:
-        return first
-
-    def both(gen, population, logbook):
-        first(gen, population, logbook)
-        then(gen, population, logbook)
-
-    return both
-
-
 def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
                 learned_mutpb=0.0):
     if not population:
@@ -200,7 +190,7 @@ def run_generations(
     elif seed is not None:
         random.seed(seed)
     board = None if tensorboard is None else TensorBoardLog(tensorboard)
-    run.on_generation = on_generation if board is None else _chain(board, on_generation)
+    run.hooks = [hook for hook in (board, on_generation) if hook is not None]
     try:
         if not resumed:
             run.live(0, population)
@@ -208,7 +198,8 @@ def run_generations(
         for gen in range(run.gen + 1, ngen + 1):
             if stop_when_solved and run.solved():
                 break
-            if budget is not None and run.episodes + _price(run.logbook, n_offspring) > budget:
+            spent = run.counters["episodes"]
+            if budget is not None and spent + _price(run.logbook, n_offspring) > budget:
                 break
             offspring = breed(population)
             if inheritance == "baldwinian":
@@ -250,9 +241,10 @@ class _Run:
         self.verbose, self.checkpoint, self.digest, self.seed = verbose, checkpoint, digest, seed
         self.logbook = tools.Logbook()
         _set_headers(self.logbook, self.stats)
-        self.gen = self.episodes = self.steps = self.eval_steps = 0
+        self.gen = 0
+        self.counters = dict.fromkeys(_COUNTERS, 0)
         self.last = None
-        self.on_generation = None
+        self.hooks = []
 
     def resume(self, trust: bool) -> None:
         state = load_checkpoint(self.checkpoint, self.digest, trust=trust)
@@ -262,8 +254,7 @@ class _Run:
             self.halloffame.update(state["halloffame"])
         self.logbook = state["logbook"]
         self.gen = state["gen"]
-        self.episodes, self.steps = state["episodes"], state["steps"]
-        self.eval_steps = state["eval_steps"]
+        self.counters = {name: state[name] for name in _COUNTERS}
         restore_random_states(state["random"])
         self.last = self.snapshot(self.gen)
         if self.verbose:
@@ -271,25 +262,24 @@ class _Run:
 
     def live(self, gen: int, individuals) -> None:
         """Evaluate ``individuals`` as generation ``gen`` and add their cost to the counters."""
-        e, s, es = evaluate_generation(individuals, self.toolbox, gen, self.seed)
-        self.episodes, self.steps, self.eval_steps = (
-            self.episodes + e, self.steps + s, self.eval_steps + es)
+        costs = evaluate_generation(individuals, self.toolbox, gen, self.seed)
+        for name, cost in zip(_COUNTERS, costs):
+            self.counters[name] += cost
 
     def close_generation(self, gen: int, evaluated, save: bool) -> None:
         """The hall of fame, the logbook's row, the snapshot (saved if ``save``), the hook."""
         if self.halloffame is not None:
             self.halloffame.update(evaluated)
         row = self.stats.compile(self.population) if self.stats else {}
-        self.logbook.record(gen=gen, nevals=len(evaluated), episodes=self.episodes,
-                            steps=self.steps, eval_steps=self.eval_steps, **row)
+        self.logbook.record(gen=gen, nevals=len(evaluated), **self.counters, **row)
         if self.verbose:
             print(self.logbook.stream, flush=True)
         self.gen = gen
         self.last = self.snapshot(gen)
         if save and self.checkpoint is not None:
             save_checkpoint(self.checkpoint, self.last, self.digest)
-        if self.on_generation is not None:
-            self.on_generation(gen, self.population, self.logbook)
+        for hook in self.hooks:
+            hook(gen, self.population, self.logbook)
 
     def snapshot(self, gen: int) -> dict:
         return {
@@ -297,9 +287,7 @@ class _Run:
             "population": self.population,
             "halloffame": list(self.halloffame) if self.halloffame is not None else None,
             "logbook": self.logbook,
-            "episodes": self.episodes,
-            "steps": self.steps,
-            "eval_steps": self.eval_steps,
+            **self.counters,
             "random": random_states(),
         }
 

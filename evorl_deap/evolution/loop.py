@@ -42,24 +42,6 @@ def same_agent(a, b) -> bool:
     return la.keys() == lb.keys() and all(np.array_equal(la[k], lb[k]) for k in la)
 
 
-def _vary(population, toolbox, cxpb: float, mutpb: float, learned_mutpb: float = 0.0):
-    """eaSimple's varAnd, without invalidating fitness: everyone is re-evaluated anyway.
-
-    After the tree's mutation (``mutpb``) each child gets ``toolbox.mutate_learned``, if the
-    toolbox has one, with its own probability ``learned_mutpb``: the two mutations are
-    independent, as in the paper's protocol.
-    """
-    offspring = [toolbox.clone(ind) for ind in population]
-    for i in range(1, len(offspring), 2):
-        if random.random() < cxpb:
-            offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
-    for i in range(len(offspring)):
-        if random.random() < mutpb:
-            (offspring[i],) = toolbox.mutate(offspring[i])
-        offspring[i] = mutate_learned_maybe(offspring[i], toolbox, learned_mutpb)
-    return offspring
-
-
 def mutate_learned_maybe(ind, toolbox, learned_mutpb: float):
     """``toolbox.mutate_learned(ind)`` with probability ``learned_mutpb`` (one draw from
     Python's ``random``), if the toolbox has that step; the individual either way.
@@ -75,9 +57,17 @@ def mutate_learned_maybe(ind, toolbox, learned_mutpb: float):
 
 def _breed(toolbox, cxpb: float, mutpb: float, learned_mutpb: float, elitism: int,
            population):
-    """eaSimple's breeding: select, vary, and (with ``elitism``) copies of the best first."""
-    offspring = toolbox.select(population, len(population))
-    offspring = _vary(offspring, toolbox, cxpb, mutpb, learned_mutpb)
+    """eaSimple's breeding: select, clone, then its varAnd without invalidating fitness
+    (everyone is re-evaluated anyway), each child's learned state mutated apart from its tree
+    (:func:`mutate_learned_maybe`); with ``elitism``, copies of the best replace the first."""
+    offspring = [toolbox.clone(ind) for ind in toolbox.select(population, len(population))]
+    for i in range(1, len(offspring), 2):
+        if random.random() < cxpb:
+            offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
+    for i in range(len(offspring)):
+        if random.random() < mutpb:
+            (offspring[i],) = toolbox.mutate(offspring[i])
+        offspring[i] = mutate_learned_maybe(offspring[i], toolbox, learned_mutpb)
     if elitism:
         offspring[:elitism] = [toolbox.clone(ind) for ind in tools.selBest(population, elitism)]
     return offspring

@@ -22,7 +22,7 @@ from typing import Any
 
 from deap import base, gp, tools
 
-from evorl_deap.bt import gen_bt, make_pset
+from evorl_deap.bt import DEFAULT_NODES, gen_bt, make_pset
 from evorl_deap.envs import gym_kwargs_for, make_binning, make_env
 from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.dispatch import EvaluationPair
@@ -103,7 +103,6 @@ class Settings:
     params: Preset
     workers: int | None = 1
     ray_address: str | None = None
-    extra: dict = field(default_factory=dict)
     #: Keyword arguments for ``gym.make`` (env constructor arguments, ``max_episode_steps``).
     env_kwargs: dict = field(default_factory=dict)
 
@@ -290,7 +289,7 @@ def _pset_for(env_id, config, bins, ranges, env_kwargs, pset_kwargs):
         if ranges is not None:
             pset_kwargs.setdefault("ranges", ranges)
         if config is None and "nodes" not in pset_kwargs:
-            pset_kwargs["nodes"] = _nodes_without_learn(probe)
+            pset_kwargs["nodes"] = tuple(n for n in DEFAULT_NODES if n != "learn")
         return make_pset(probe, **pset_kwargs)
     finally:
         probe.close()
@@ -310,11 +309,6 @@ def _register_variation(toolbox, pset, config, params) -> None:
 
 def _noop() -> None:
     """Nothing to close for the builtin map."""
-
-
-def _nodes_without_learn(env) -> tuple[str, ...]:
-    spec = make_pset(env).bt_spec
-    return tuple(n for n in spec.nodes if n != "learn")
 
 
 def evolve(
