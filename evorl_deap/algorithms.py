@@ -14,8 +14,6 @@ in DEAP: it is not retrained.
 
 from __future__ import annotations
 
-import os
-
 from deap import algorithms as deap_algorithms
 
 from evorl_deap.evolution.loop import (
@@ -27,8 +25,13 @@ from evorl_deap.evolution.loop import (
 
 __all__ = ["INHERITANCE", "eaMuCommaLambda", "eaMuPlusLambda", "ea_evorl"]
 
+#: The keywords of :func:`ea_evorl` that both loops take, with its meaning.
+_RUN_OPTIONS = ("seed", "inheritance", "budget", "stop_when_solved", "checkpoint",
+                "checkpoint_every", "resume", "trust_checkpoint", "config", "on_generation",
+                "tensorboard")
 
-def _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma: bool) -> None:
+
+def _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma: bool, options: dict) -> None:
     for name, value in (("mu", mu), ("lambda_", lambda_)):
         if isinstance(value, bool) or int(value) != value or value < 1:
             raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
@@ -41,11 +44,15 @@ def _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma: bool) -> None:
     if comma and lambda_ < mu:
         raise ValueError(f"lambda_ must be >= mu in (mu, lambda); got mu={mu!r}, "
                          f"lambda_={lambda_!r}")
+    unknown = sorted(set(options) - set(_RUN_OPTIONS))
+    if unknown:
+        raise TypeError(f"unknown keyword(s) {unknown}; allowed: learned_mutpb and "
+                        f"ea_evorl's {list(_RUN_OPTIONS)}")
 
 
 def _mu_lambda(population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame,
-               verbose, comma: bool, learned_mutpb: float, **options):
-    _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma)
+               verbose, comma: bool, learned_mutpb: float, options: dict):
+    _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma, options)
     mu, lambda_ = int(mu), int(lambda_)
 
     def breed(population):
@@ -67,90 +74,29 @@ _OPTIONS_DOC = """
     :param learned_mutpb: probability that an offspring then gets ``toolbox.mutate_learned``
         (the learned-state mutation, independent of the tree's; the paper: 0.2), where the
         toolbox has that step.
-    :param seed: seeds Python's ``random`` at the start and derives every evaluation's seed
-        from (seed, generation, index), so serial and parallel maps give one logbook.
-    :param inheritance: ``"lamarckian"`` (children start from their parents' learned state)
-        or ``"baldwinian"`` (every infancy starts fresh).
-    :param budget: stop before a generation that would push the cumulative training
-        episodes past ``budget``.
-    :param stop_when_solved: stop after a generation whose best individual is ``solved``.
-    :param checkpoint: a file written every ``checkpoint_every`` generations, at the end and
-        on ``KeyboardInterrupt``; ``resume=True`` continues from it to the result of an
-        uninterrupted run.
-    :param config: what identifies the run's settings in checkpoints (see :func:`ea_evorl`).
-    :param on_generation: called as ``on_generation(gen, population, logbook)``.
-    :param tensorboard: a folder for TensorBoard event files of the logbook's statistics
-        (needs the ``tensorboard`` extra).
+    :param options: :func:`ea_evorl`'s run keywords, with its meaning: ``seed`` (serial and
+        parallel maps give one logbook), ``inheritance``, ``budget``, ``stop_when_solved``,
+        ``checkpoint``, ``checkpoint_every``, ``resume``, ``trust_checkpoint``, ``config``,
+        ``on_generation`` and ``tensorboard``.
     :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals`` (the offspring
         evaluated), cumulative training ``episodes`` and ``steps``, ``eval_steps`` and the
         statistics' chapters, as :func:`ea_evorl`'s.
 """
 
 
-def eaMuPlusLambda(  # DEAP's name: this module is a drop-in
-    population,
-    toolbox,
-    mu: int,
-    lambda_: int,
-    cxpb: float,
-    mutpb: float,
-    ngen: int,
-    stats=None,
-    halloffame=None,
-    verbose: bool = __debug__,
-    *,
-    learned_mutpb: float = 0.2,
-    seed: int | None = None,
-    inheritance: str = "lamarckian",
-    budget: int | None = None,
-    stop_when_solved: bool = False,
-    checkpoint: str | os.PathLike | None = None,
-    checkpoint_every: int = 1,
-    resume: bool = False,
-    config=None,
-    on_generation=None,
-    tensorboard: str | os.PathLike | None = None,
-):
-    return _mu_lambda(
-        population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame, verbose,
-        comma=False, learned_mutpb=learned_mutpb, seed=seed, inheritance=inheritance, budget=budget,
-        stop_when_solved=stop_when_solved, checkpoint=checkpoint,
-        checkpoint_every=checkpoint_every, resume=resume, config=config,
-        on_generation=on_generation, tensorboard=tensorboard,
-    )
+# DEAP's names, in camelCase: this module is a drop-in for deap.algorithms.
+def eaMuPlusLambda(population, toolbox, mu: int, lambda_: int, cxpb: float, mutpb: float,
+                   ngen: int, stats=None, halloffame=None, verbose: bool = __debug__, *,
+                   learned_mutpb: float = 0.2, **options):
+    return _mu_lambda(population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame,
+                      verbose, False, learned_mutpb, options)
 
 
-def eaMuCommaLambda(  # DEAP's name: this module is a drop-in
-    population,
-    toolbox,
-    mu: int,
-    lambda_: int,
-    cxpb: float,
-    mutpb: float,
-    ngen: int,
-    stats=None,
-    halloffame=None,
-    verbose: bool = __debug__,
-    *,
-    learned_mutpb: float = 0.2,
-    seed: int | None = None,
-    inheritance: str = "lamarckian",
-    budget: int | None = None,
-    stop_when_solved: bool = False,
-    checkpoint: str | os.PathLike | None = None,
-    checkpoint_every: int = 1,
-    resume: bool = False,
-    config=None,
-    on_generation=None,
-    tensorboard: str | os.PathLike | None = None,
-):
-    return _mu_lambda(
-        population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame, verbose,
-        comma=True, learned_mutpb=learned_mutpb, seed=seed, inheritance=inheritance, budget=budget,
-        stop_when_solved=stop_when_solved, checkpoint=checkpoint,
-        checkpoint_every=checkpoint_every, resume=resume, config=config,
-        on_generation=on_generation, tensorboard=tensorboard,
-    )
+def eaMuCommaLambda(population, toolbox, mu: int, lambda_: int, cxpb: float, mutpb: float,
+                    ngen: int, stats=None, halloffame=None, verbose: bool = __debug__, *,
+                    learned_mutpb: float = 0.2, **options):
+    return _mu_lambda(population, toolbox, mu, lambda_, cxpb, mutpb, ngen, stats, halloffame,
+                      verbose, True, learned_mutpb, options)
 
 
 eaMuPlusLambda.__doc__ = """The (mu + lambda) Evo-RL loop, shaped like

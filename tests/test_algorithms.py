@@ -1,6 +1,7 @@
 """evorl_deap.algorithms: DEAP's (mu + lambda) and (mu, lambda) with Evo-RL's guarantees, and
 DEAP's own algorithms over a process pool (state kept, or one warning)."""
 
+import inspect
 import multiprocessing as mp
 import random
 import warnings
@@ -215,3 +216,20 @@ def test_learned_state_mutation_is_its_own_step(toolbox_factory, algorithm, lear
 def test_learned_mutpb_out_of_range_is_refused(toolbox_factory):
     with pytest.raises(ValueError, match="learned_mutpb must be in"):
         run(toolbox_factory(), "eaMuPlusLambda", learned_mutpb=1.5)
+
+
+
+@ALGORITHMS
+def test_the_run_keywords_are_ea_evorls_and_no_other(toolbox_factory, algorithm):
+    """Every run keyword of ea_evorl reaches the loop (trust_checkpoint included); an unknown
+    one is refused in one line naming the allowed ones."""
+    params = inspect.signature(algorithms.ea_evorl).parameters.values()
+    run_keywords = [p.name for p in params if p.kind is p.KEYWORD_ONLY
+                    and p.name not in ("learned_mutpb", "elitism")]
+    with pytest.raises(TypeError) as info:
+        run(toolbox_factory(), algorithm, patience=3)
+    assert str(info.value) == (f"unknown keyword(s) ['patience']; allowed: learned_mutpb and "
+                               f"ea_evorl's {run_keywords}")
+    _, log = run(toolbox_factory(), algorithm, ngen=1, trust_checkpoint=True,
+                 stop_when_solved=False, checkpoint_every=1)
+    assert log.select("gen") == [0, 1]

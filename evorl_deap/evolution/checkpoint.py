@@ -198,12 +198,10 @@ def verify_checkpoint(path: str | os.PathLike, config_digest: str | None = None,
 
 def load_checkpoint(path: str | os.PathLike, config_digest: str | None = None, *,
                     trust: bool = False) -> dict[str, Any]:
-    """Read a checkpoint: :func:`verify_checkpoint`, then unpickle.
+    """Read a checkpoint: :func:`verify_checkpoint` (with the same arguments), then unpickle.
 
-    :param config_digest: the :func:`fingerprint` of the resuming run's configuration; ``None``
-        skips the configuration check.
-    :param trust: accept a checkpoint written under another key (see :func:`verify_checkpoint`).
-    :raises CheckpointError: with a message that names the file and says what is wrong.
+    :raises CheckpointError: as :func:`verify_checkpoint`, or if this version of the code
+        cannot unpickle it.
     """
     body = verify_checkpoint(path, config_digest, trust=trust)
     try:

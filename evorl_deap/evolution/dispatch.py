@@ -2,10 +2,9 @@
 
 The one idea: a toolbox may carry two evaluations that give the same results, one per
 individual (``evaluate``) and one for many at once (``evaluate_population``, cut into one
-batch per worker of the map). :class:`EvaluationPair` is the written contract that says when
-the batched one stands in for the other: while ``evaluate`` is still the one it was paired
-with. Each individual's seed depends only on the run seed, the generation and its position,
-so the results never depend on the path or the cut.
+batch per worker of the map); :class:`EvaluationPair` says when the batched one stands in.
+Each individual's seed depends only on the run seed, the generation and its position, so the
+results never depend on the path or the cut.
 """
 
 from __future__ import annotations
@@ -28,19 +27,18 @@ __all__ = ["EvaluationPair", "evaluate_generation", "generation_batches", "map_w
 @dataclass(frozen=True)
 class EvaluationPair:
     """Two evaluations of one toolbox that give the same results: the contract between
-    :func:`~evorl_deap.make_toolbox` and :func:`evaluate_generation`.
+    :func:`~evorl_deap.make_toolbox`, which records the pair it registered as
+    ``toolbox.evaluation_pair``, and :func:`evaluate_generation`.
 
-    ``make_toolbox`` records the ``evaluate`` and ``evaluate_population`` it registered as
-    ``toolbox.evaluation_pair``. :func:`evaluate_generation` uses ``evaluate_population``
-    while ``toolbox.evaluate`` is still the pair's ``evaluate``; a user who registers their own
-    ``evaluate`` later gets it used for every individual, with a warning (their own
-    ``evaluate_population``, registered after ``make_toolbox``, is used as it is). A toolbox
-    without ``evaluation_pair`` uses its ``evaluate_population`` whenever it has one.
+    The batched one stands in while ``toolbox.evaluate`` is still the pair's ``evaluate``: an
+    ``evaluate`` registered later is used for every individual, with a warning, and an
+    ``evaluate_population`` registered later is used as it is. A toolbox without
+    ``evaluation_pair`` uses its ``evaluate_population`` whenever it has one.
 
-    :param evaluate: the per-individual evaluation, ``evaluate(ind, seed=...)`` (it sets
-        ``ind.learned`` and ``ind.stats`` and returns the fitness).
-    :param evaluate_population: the batched one, ``evaluate_population(newborns, seeds)``,
-        with the results ``evaluate`` gives each newborn with its seed.
+    :param evaluate: ``evaluate(ind, seed=...)``, which sets ``ind.learned`` and
+        ``ind.stats`` and returns the fitness.
+    :param evaluate_population: ``evaluate_population(newborns, seeds)``, with the results
+        ``evaluate`` gives each newborn with its seed.
     """
 
     evaluate: Callable

@@ -2,13 +2,8 @@
 
 ``mate`` crosses the trees and gives both children the merge of the parents' learned states
 (the paper: "the weights of the network of the parents is averaged"). Mutation is two
-operators, as the paper's protocol has two rates: ``mutate`` mutates the tree (15% of
-individuals in the paper) and ``mut_learned`` perturbs the learned state (20% of individuals,
-each element with probability 10%), each applied with its own probability, independently of
-the other. :func:`~evorl_deap.ea_evorl` applies ``toolbox.mutate`` with ``mutpb`` and
-``toolbox.mutate_learned`` with ``learned_mutpb`` to every child. ``mutate`` perturbs the
-learned state itself only when given ``learned_mutpb > 0``, for loops with a single mutation
-step (DEAP's ``varAnd``); register one or the other for the learned state, never both.
+operators, as the paper's protocol has two rates, each applied with its own probability:
+``mutate`` (the tree) and ``mut_learned`` (the learned state).
 
 All are DEAP-style: in place, returning tuples, randomness from Python's ``random`` (seeded by
 the caller).
