@@ -112,12 +112,13 @@ def _worker_died(exc: WorkerError, last, checkpoint) -> WorkerError:
     return WorkerError(f"generation {gen} stopped: {exc}; {kept}")
 
 
-def _price(logbook: tools.Logbook, n_offspring: int) -> int:
-    """Training episodes the next generation will cost: the last generation's cost per
-    evaluation times ``n_offspring`` (read from the logbook, so a resumed run prices alike)."""
+def _projected(logbook: tools.Logbook, n_offspring: int) -> int:
+    """Training episodes spent once the next generation is: so far, plus the last
+    generation's cost per evaluation times ``n_offspring`` (read from the logbook, so a
+    resumed run prices alike)."""
     last = logbook[-1]
     spent = last["episodes"] - (logbook[-2]["episodes"] if len(logbook) > 1 else 0)
-    return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
+    return last["episodes"] + max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
 
 
 def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
@@ -198,8 +199,7 @@ def run_generations(
         for gen in range(run.gen + 1, ngen + 1):
             if stop_when_solved and run.solved():
                 break
-            spent = run.counters["episodes"]
-            if budget is not None and spent + _price(run.logbook, n_offspring) > budget:
+            if budget is not None and _projected(run.logbook, n_offspring) > budget:
                 break
             offspring = breed(population)
             if inheritance == "baldwinian":
