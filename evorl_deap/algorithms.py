@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from deap import algorithms as deap_algorithms
 
+from evorl_deap.evolution.generations import check_probabilities
 from evorl_deap.evolution.loop import (
     INHERITANCE,
     ea_evorl,
@@ -35,9 +36,7 @@ def _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma: bool, options: dict) 
     for name, value in (("mu", mu), ("lambda_", lambda_)):
         if isinstance(value, bool) or int(value) != value or value < 1:
             raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
-    for name, p in (("cxpb", cxpb), ("mutpb", mutpb), ("learned_mutpb", learned_mutpb)):
-        if not 0.0 <= p <= 1.0:
-            raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
+    check_probabilities(cxpb=cxpb, mutpb=mutpb, learned_mutpb=learned_mutpb)
     if cxpb + mutpb > 1.0:
         raise ValueError(f"cxpb + mutpb must be <= 1 (varOr applies one operator per child); "
                          f"got {cxpb!r} + {mutpb!r}")

@@ -29,7 +29,7 @@ from evorl_deap.evolution.dispatch import evaluate_generation
 from evorl_deap.evolution.parallel import WorkerError
 from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 
-__all__ = ["INHERITANCE", "default_stats", "run_generations"]
+__all__ = ["INHERITANCE", "check_probabilities", "default_stats", "run_generations"]
 
 
 #: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
@@ -121,19 +121,20 @@ def _projected(logbook: tools.Logbook, n_offspring: int) -> int:
     return last["episodes"] + max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
 
 
-def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
-                learned_mutpb=0.0):
-    if not population:
-        raise ValueError("population must hold at least one individual; got an empty one")
-    for name, p in (("cxpb", cxpb), ("mutpb", mutpb), ("learned_mutpb", learned_mutpb)):
+def check_probabilities(**probabilities: float) -> None:
+    """Raise ``ValueError`` naming the first of the breeding probabilities outside [0, 1]."""
+    for name, p in probabilities.items():
         if not 0.0 <= p <= 1.0:
             raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
+
+
+def _check_run(population, ngen, inheritance, budget, checkpoint_every) -> None:
+    if not population:
+        raise ValueError("population must hold at least one individual; got an empty one")
     if int(ngen) != ngen or ngen < 0:
         raise ValueError(f"ngen must be an integer >= 0; got {ngen!r}")
     if inheritance not in INHERITANCE:
         raise ValueError(f"inheritance must be one of {INHERITANCE}; got {inheritance!r}")
-    if int(elitism) != elitism or not 0 <= elitism <= len(population):
-        raise ValueError(f"elitism must be an integer in [0, {len(population)}]; got {elitism!r}")
     if budget is not None and budget < 1:
         raise ValueError(f"budget must be >= 1 training episode or None; got {budget!r}")
     if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
@@ -181,7 +182,7 @@ def run_generations(
         offspring replace the population).
     :returns: ``(population, logbook)`` as :func:`ea_evorl`.
     """
-    _check_args(population, 0.0, 0.0, ngen, inheritance, 0, budget, checkpoint_every)
+    _check_run(population, ngen, inheritance, budget, checkpoint_every)
     _check_sendable(toolbox)
     run = _Run(population, toolbox, stats, halloffame, verbose, checkpoint,
                _digest(identity, config, toolbox), seed)

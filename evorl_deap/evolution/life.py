@@ -33,6 +33,7 @@ from gymnasium import spaces
 
 from evorl_deap.bt import PopulationInstinct, compile_bt
 from evorl_deap.envs import BATCHED_ENV_IDS, env_spec, gym_rows, make_env, row_physics
+from evorl_deap.envs.rewardless import check_fraction
 from evorl_deap.evolution.lockstep import (
     DefaultAction,
     InfancyStats,
@@ -105,10 +106,7 @@ class LifeSettings:
         set_ = object.__setattr__
         set_(self, "infancy_episodes", _count("infancy_episodes", self.infancy_episodes, 0))
         set_(self, "eval_episodes", _count("eval_episodes", self.eval_episodes, 1))
-        r = self.rewardless
-        if isinstance(r, bool) or not isinstance(r, (int, float, np.number)) \
-                or not 0.0 <= r <= 1.0:
-            raise ValueError(f"rewardless must be in [0, 1]; got {r!r}")
+        check_fraction(self.rewardless, "rewardless")
         if self.mask_seed is None:
             set_(self, "mask_seed", 0)
         a = self.default_action

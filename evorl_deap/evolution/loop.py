@@ -18,7 +18,7 @@ from deap import tools
 
 from evorl_deap.evolution.generations import (
     INHERITANCE,
-    _check_args,
+    check_probabilities,
     default_stats,
     run_generations,
 )
@@ -129,9 +129,9 @@ def ea_evorl(population, toolbox, cxpb: float, mutpb: float, ngen: int, stats=No
     :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals``, cumulative
         training ``episodes`` and ``steps``, ``eval_steps`` and the statistics' chapters.
     """
-    _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
-                learned_mutpb)
-
+    check_probabilities(cxpb=cxpb, mutpb=mutpb, learned_mutpb=learned_mutpb)
+    if int(elitism) != elitism or not 0 <= elitism <= len(population):
+        raise ValueError(f"elitism must be an integer in [0, {len(population)}]; got {elitism!r}")
     breed = partial(_breed, toolbox, cxpb, mutpb, learned_mutpb, elitism)
     return run_generations(
         population, toolbox, ngen, breed, len(population),

@@ -24,6 +24,7 @@ from deap import base, gp, tools
 
 from evorl_deap.bt import DEFAULT_NODES, gen_bt, make_pset
 from evorl_deap.envs import gym_kwargs_for, make_binning, make_env
+from evorl_deap.envs.rewardless import check_fraction
 from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.dispatch import EvaluationPair
 from evorl_deap.evolution.evaluate import evaluate
@@ -263,8 +264,7 @@ def _resolve(env_id, learner, rewardless, preset, batched, learner_kwargs, env_k
     unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(Preset)})
     if unknown:
         raise TypeError(f"unknown make_toolbox option(s) {unknown}; Preset fields are allowed")
-    if not 0.0 <= rewardless <= 1.0:
-        raise ValueError(f"rewardless must be in [0, 1]; got {rewardless!r}")
+    check_fraction(rewardless, "rewardless")
     params = dataclasses.replace(PRESETS[preset], **overrides)
     config = resolve_learner(learner, params.exploration, learner_kwargs)
     env_kwargs = gym_kwargs_for(env_id, env_kwargs)
@@ -278,11 +278,12 @@ def _resolve(env_id, learner, rewardless, preset, batched, learner_kwargs, env_k
 
 def _pset_for(env_id, config, bins, ranges, env_kwargs, pset_kwargs):
     """The primitive set of the env's trees (EA-only: without ``learn``), after refusing a
-    Q-table too large for memory, before any evaluation."""
+    Q-table too large for memory (its cells are counted, no table is made), before any
+    evaluation."""
     probe = make_env(env_id, ranges=ranges, **env_kwargs)
     try:
         if isinstance(config, QLearner):
-            config.build(probe.observation_space, probe.action_space, env_id=env_id,
+            config.cells(probe.observation_space, probe.action_space, env_id=env_id,
                          binning=make_binning(probe.observation_space, bins=bins,
                                               ranges=ranges, env_id=env_id))
         pset_kwargs = dict(pset_kwargs or {})
