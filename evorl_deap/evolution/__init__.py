@@ -1,7 +1,9 @@
 """The Evo-RL loop: fitness with infancy, inheriting variation, ea_evorl, baselines, maps."""
 
+from evorl_deap.bt import PopulationInstinct
+from evorl_deap.envs import BATCHED_ENV_IDS
 from evorl_deap.evolution.baselines import SilentInstinct, ea_only, rl_only
-from evorl_deap.evolution.batched import BATCHED_ENV_IDS, PopulationInstinct, evaluate_population
+from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.carry import LearnedStateLost
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.dispatch import (

@@ -13,13 +13,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from evorl_deap.bt import PopulationInstinct
-from evorl_deap.envs import BATCHED_ENV_IDS
 from evorl_deap.evolution.evaluate import EvaluationError
 from evorl_deap.evolution.life import EvaluationResult, LifeSettings, lives
 
-__all__ = ["BATCHED_ENV_IDS", "PopulationInstinct", "evaluate_chunk", "evaluate_each",
-           "evaluate_population"]
+__all__ = ["evaluate_chunk", "evaluate_each", "evaluate_population"]
 
 
 def evaluate_population(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset,
@@ -34,8 +31,8 @@ def evaluate_population(newborns: Sequence[Any], seeds: Sequence[int | None], *,
     :param seeds: one evaluation seed per newborn (``None``: drawn from Python's ``random``,
         as ``evaluate``'s default).
     :param pset: the primitive set of the trees.
-    :param env_id: a gymnasium id; :data:`BATCHED_ENV_IDS` run on numpy row physics, any
-        other on rows of gymnasium instances (:class:`~evorl_deap.envs.GymRows`).
+    :param env_id: a gymnasium id; :data:`~evorl_deap.envs.BATCHED_ENV_IDS` run on numpy row
+        physics, any other on rows of gymnasium instances (:class:`~evorl_deap.envs.GymRows`).
     :param settings: the fields of :class:`~evorl_deap.evolution.life.LifeSettings`
         (``learner``, ``rewardless``, ``infancy_episodes``, ...), as keywords.
     :returns: one :class:`~evorl_deap.evolution.life.EvaluationResult` per newborn, in order.

@@ -1,16 +1,9 @@
 """The fitness function of Evo-RL: one individual's life, as a population of one.
 
-``evaluate`` compiles the individual's behaviour tree into an instinct, builds its learner
-from the inherited state (or fresh), trains the learner for ``infancy_episodes`` on the
-rewardless environment, then scores the greedy agent on the true reward over
-``eval_episodes`` episodes run side by side. It is :func:`~evorl_deap.evolution.life.lives`
-of a batch of one: the same loop, and the same numbers, as the population-batched
-evaluation (:func:`~evorl_deap.evolution.batched.evaluate_population`).
-
-DEAP's ``toolbox.map`` returns only what the evaluation returns, so the learned state and the
-statistics are also part of an :class:`EvaluationResult` that the loop carries back
-(:func:`~evorl_deap.evolution.batched.evaluate_each`); :func:`evaluate` sets them on the
-individual for direct callers.
+:func:`evaluate` is :func:`~evorl_deap.evolution.life.lives` of a batch of one: the same loop,
+and the same numbers, as :func:`~evorl_deap.evolution.batched.evaluate_population`. It sets
+the learned state and the statistics on the individual; the loop carries them back from a
+worker as :class:`EvaluationResult` (DEAP's ``toolbox.map`` returns only the fitness).
 """
 
 from __future__ import annotations
