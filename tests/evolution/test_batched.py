@@ -17,7 +17,7 @@ from deap import gp
 
 from evorl_deap.bt import compile_bt, gen_bt, make_pset
 from evorl_deap.envs import BATCHED_ENV_IDS, make_env, make_vec_env
-from evorl_deap.evolution.batched import evaluate_chunk, evaluate_population
+from evorl_deap.evolution.batched import evaluate_chunk, evaluate_each, evaluate_population
 from evorl_deap.evolution.dispatch import generation_batches, map_workers
 from evorl_deap.evolution.evaluate import EvaluationError, Newborn, evaluate, maturity
 from evorl_deap.evolution.parallel import ProcessMap
@@ -331,6 +331,27 @@ def test_chunk_errors_name_generation_individual_and_tree():
         evaluate_chunk(failing_batch, (4, 7, nbs, [0, 1]))
     with pytest.raises(EvaluationError, match="returned 0 results for 2 newborns"):
         evaluate_chunk(short_batch, (4, 7, nbs, [0, 1]))
+
+
+def failing_evaluate(individual, seed=None):
+    if str(individual) == "learn":
+        raise ValueError(f"no learner for seed {seed}")
+    individual.learned, individual.stats = {"w": np.ones(2)}, {"seed": seed}
+    return (float(seed),)
+
+
+def test_evaluate_each_is_a_batched_evaluation_of_a_per_individual_one():
+    """What the loop uses for a toolbox without a batched evaluation: each newborn's fitness,
+    learned state and statistics as evaluate left them; a failure names its individual."""
+    pset = pset_of("CartPole-v0")
+    nbs = [Newborn(gp.PrimitiveTree.from_string(t, pset)) for t in ("a0", "a1", "learn")]
+    results = evaluate_each(failing_evaluate, nbs[:2], [5, 6])
+    assert [r.fitness for r in results] == [(5.0,), (6.0,)]
+    assert [r.stats for r in results] == [{"seed": 5}, {"seed": 6}]
+    assert all(np.array_equal(r.learned["w"], np.ones(2)) for r in results)
+    with pytest.raises(EvaluationError, match=r"generation 3, individual 12 \(learn\): "
+                                              r"ValueError: no learner for seed 7"):
+        evaluate_chunk(partial(evaluate_each, failing_evaluate), (3, 10, nbs, [5, 6, 7]))
 
 
 def test_a_bad_inherited_state_names_its_member():

@@ -86,7 +86,8 @@ def test_a_toolbox_without_a_pair_uses_its_batched_evaluation(tiny_toolbox):
 
 
 @pytest.mark.parametrize(("n", "workers", "sizes"),
-                         [(5, 2, [2, 3]), (2, 8, [1, 1]), (6, 3, [2, 2, 2]), (1, 1, [1])])
+                         [(5, 2, [2, 3]), (2, 8, [1, 1]), (6, 3, [2, 2, 2]), (1, 1, [1]),
+                          (3, 3, [1, 1, 1]), (0, 2, [])])
 def test_generation_batches_cut_contiguous_near_equal_batches(n, workers, sizes):
     jobs = generation_batches(list(range(n)), list(range(10, 10 + n)), 4, workers)
     assert [len(j[2]) for j in jobs] == sizes

@@ -23,6 +23,7 @@ from evorl_deap.learners import DQNLearner, QLearner
     ("eval_episodes", "5", ValueError, r"^eval_episodes must be an integer >= 1; got '5'$"),
     ("rewardless", 1.5, ValueError, r"^rewardless must be in \[0, 1\]; got 1\.5$"),
     ("rewardless", -0.1, ValueError, r"^rewardless must be in \[0, 1\]; got -0\.1$"),
+    ("rewardless", True, TypeError, r"^rewardless must be a number in \[0, 1\]; got True$"),
     ("default_action", 1.0, TypeError, r"^default_action must be an int or None; got 1\.0$"),
     ("env_kwargs", [("is_slippery", False)], TypeError, r"^env_kwargs must be a dict or None"),
 ])
@@ -76,13 +77,18 @@ def test_a_population_of_one_is_a_member_of_many_on_gym_rows(learner):
     assert sum(r.stats["eval_steps"] for r in many) > 3 * 6
 
 
-def test_lives_of_nobody_and_member_tags():
+@pytest.mark.parametrize("learner", [QLearner(), DQNLearner(hidden=(8,))], ids=["q", "dqn"])
+def test_lives_of_nobody_and_member_tags(learner):
+    """A state that does not fit its learner names its member; a seed count that does not
+    fit the newborns is one clear error."""
     pset = make_pset(gym.make("CartPole-v0"))
-    s = LifeSettings(QLearner(), infancy_episodes=1, eval_episodes=2)
+    s = LifeSettings(learner, infancy_episodes=1, eval_episodes=2)
     assert lives([], [], pset=pset, env_id="CartPole-v0", settings=s) == []
     bad = Newborn(gp.PrimitiveTree.from_string("learn", pset),
                   {"q": np.zeros((2, 2)), "visits": np.zeros((2, 2)), "age": 0.0})
     good = Newborn(gp.PrimitiveTree.from_string("learn", pset))
-    with pytest.raises(ValueError, match="shape") as info:
-        lives([good, bad], [1, 2], pset=pset, env_id="CartPole-v0", settings=s)
-    assert info.value.member == 1
+    with pytest.raises(ValueError) as info:
+        lives([good, good, bad], [1, 2, 3], pset=pset, env_id="CartPole-v0", settings=s)
+    assert info.value.member == 2
+    with pytest.raises(ValueError, match=r"^seeds must have one entry per newborn \(2\); got 1$"):
+        lives([good, good], [1], pset=pset, env_id="CartPole-v0", settings=s)
