@@ -5,7 +5,7 @@
 
 For each env and learner it runs one generation of a fixed population (competent instincts,
 some with a ``learn`` branch, so episodes run long) through the batched evaluation
-(:func:`~evorl_deap.evolution.batched.evaluate_population`; the fastest of 3 identical seeded
+(:func:`~evorl_deap.evolution.evaluate_population`; the fastest of 3 identical seeded
 runs) and reports env-steps/s, the ratio
 to raw batched stepping of the same physics with random actions (the limit of this design on
 this machine), the same ratio for the maturity alone, and the ratio to the straightforward
@@ -48,8 +48,7 @@ from evorl_deap.envs.acrobot import AcrobotVectorEnv
 from evorl_deap.envs.cartpole import CartPoleVectorEnv
 from evorl_deap.envs.mountaincar import MountainCarVectorEnv
 from evorl_deap.evolution import evaluate_generation
-from evorl_deap.evolution.batched import evaluate_population
-from evorl_deap.evolution.evaluate import Newborn
+from evorl_deap.evolution.evaluate import Newborn, evaluate_population
 from evorl_deap.evolution.parallel import ProcessMap, RayMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import EvoRLIndividual
@@ -279,8 +278,7 @@ warnings.filterwarnings("ignore")
 import gymnasium as gym
 from deap import creator, gp
 from evorl_deap.bt import make_pset
-from evorl_deap.evolution.batched import evaluate_population
-from evorl_deap.evolution.evaluate import Newborn
+from evorl_deap.evolution.evaluate import Newborn, evaluate_population
 from evorl_deap.learners import DQNLearner
 pset = make_pset(gym.make("CartPole-v0"))
 trees = {trees!r}

@@ -31,8 +31,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from evorl_deap import PPOLearner, QLearner, RewardlessStates, compile_bt, make_pset  # noqa: E402
 from evorl_deap.evolution import evaluate_generation  # noqa: E402
-from evorl_deap.evolution.batched import evaluate_population  # noqa: E402
-from evorl_deap.evolution.evaluate import evaluate  # noqa: E402
+from evorl_deap.evolution.evaluate import evaluate, evaluate_population  # noqa: E402
 from evorl_deap.evolution.parallel import ProcessMap  # noqa: E402
 from evorl_deap.evolution.seeding import derive_seed  # noqa: E402
 from evorl_deap.evolution.toolbox import EvoRLIndividual  # noqa: E402

@@ -3,7 +3,6 @@
 from evorl_deap.bt import PopulationInstinct
 from evorl_deap.envs import BATCHED_ENV_IDS
 from evorl_deap.evolution.baselines import SilentInstinct, ea_only, rl_only
-from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.carry import LearnedStateLost
 from evorl_deap.evolution.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.dispatch import (
@@ -12,8 +11,8 @@ from evorl_deap.evolution.dispatch import (
     generation_batches,
     map_workers,
 )
-from evorl_deap.evolution.evaluate import EvaluationError, EvaluationResult, evaluate, maturity
-from evorl_deap.evolution.life import LifeSettings, LiveLearners, lives
+from evorl_deap.evolution.evaluate import EvaluationError, evaluate, evaluate_population, maturity
+from evorl_deap.evolution.life import EvaluationResult, LifeSettings, LiveLearners, lives
 from evorl_deap.evolution.loop import INHERITANCE, default_stats, ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import ProcessMap, RayMap, WorkerError, make_map

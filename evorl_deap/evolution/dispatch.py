@@ -17,8 +17,7 @@ from functools import partial
 
 import numpy as np
 
-from evorl_deap.evolution.batched import evaluate_chunk, evaluate_each
-from evorl_deap.evolution.evaluate import Newborn
+from evorl_deap.evolution.evaluate import Newborn, evaluate_chunk, evaluate_each
 from evorl_deap.evolution.seeding import derive_seed
 
 __all__ = ["EvaluationPair", "evaluate_generation", "generation_batches", "map_workers"]

@@ -25,9 +25,8 @@ from deap import base, gp, tools
 from evorl_deap.bt import DEFAULT_NODES, gen_bt, make_pset
 from evorl_deap.envs import gym_kwargs_for, make_binning, make_env
 from evorl_deap.envs.rewardless import check_fraction
-from evorl_deap.evolution.batched import evaluate_population
 from evorl_deap.evolution.dispatch import EvaluationPair
-from evorl_deap.evolution.evaluate import evaluate
+from evorl_deap.evolution.evaluate import evaluate, evaluate_population
 from evorl_deap.evolution.loop import ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import make_map
@@ -204,7 +203,7 @@ def make_toolbox(
     :param workers: processes for ``toolbox.map`` (1: the builtin ``map``).
     :param ray_address: evaluate as Ray tasks on this cluster (``"auto"``; ``"local"``: here).
     :param batched: also register ``evaluate_population`` (the population-batched
-        evaluation, :func:`~evorl_deap.evolution.batched.evaluate_population`), which
+        evaluation, :func:`~evorl_deap.evolution.evaluate_population`), which
         ``ea_evorl`` then uses with one batch per worker; ``False`` keeps the per-individual
         ``evaluate`` path (the reference).
     :param bins: bins per dimension of the rewardless mask (and the Q-table's cells).

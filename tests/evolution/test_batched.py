@@ -17,9 +17,16 @@ from deap import gp
 
 from evorl_deap.bt import compile_bt, gen_bt, make_pset
 from evorl_deap.envs import BATCHED_ENV_IDS, make_env, make_vec_env
-from evorl_deap.evolution.batched import evaluate_chunk, evaluate_each, evaluate_population
 from evorl_deap.evolution.dispatch import generation_batches, map_workers
-from evorl_deap.evolution.evaluate import EvaluationError, Newborn, evaluate, maturity
+from evorl_deap.evolution.evaluate import (
+    EvaluationError,
+    Newborn,
+    evaluate,
+    evaluate_chunk,
+    evaluate_each,
+    evaluate_population,
+    maturity,
+)
 from evorl_deap.evolution.parallel import ProcessMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train

@@ -9,8 +9,7 @@ import pytest
 from deap import gp
 
 from evorl_deap.bt import make_pset
-from evorl_deap.evolution.batched import evaluate_population
-from evorl_deap.evolution.evaluate import Newborn, evaluate
+from evorl_deap.evolution.evaluate import Newborn, evaluate, evaluate_population
 from evorl_deap.evolution.life import LifeSettings, lives
 from evorl_deap.learners import DQNLearner, QLearner
 

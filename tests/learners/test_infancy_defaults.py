@@ -6,8 +6,7 @@ import pytest
 from deap import gp
 
 from evorl_deap import evolve, make_pset, make_toolbox
-from evorl_deap.evolution.batched import evaluate_population
-from evorl_deap.evolution.evaluate import Newborn, evaluate
+from evorl_deap.evolution.evaluate import Newborn, evaluate, evaluate_population
 from evorl_deap.learners import DQNLearner, PPOLearner
 
 SIZES = dict(population_size=6, eval_episodes=5)
