@@ -91,10 +91,8 @@ def evaluate_generation(population, toolbox, gen: int, seed: int | None) -> tupl
         ``derive_seed(seed, gen, i)``; ``None`` draws each from Python's ``random``.
     :returns: ``(training episodes, training steps, evaluation steps)`` of the generation.
     """
-    seeds = [
-        derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
-        for i in range(len(population))
-    ]
+    seeds = [derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
+             for i in range(len(population))]
     newborns = [Newborn(ind, getattr(ind, "learned", None)) for ind in population]
     pair = getattr(toolbox, "evaluation_pair", None)
     batch_fn = (pair.batch_for(toolbox) if isinstance(pair, EvaluationPair)
@@ -106,12 +104,9 @@ def evaluate_generation(population, toolbox, gen: int, seed: int | None) -> tupl
     batches = generation_batches(newborns, seeds, gen, workers)
     results = [res for chunk in toolbox.map(partial(evaluate_chunk, batch_fn), batches)
                for res in chunk]
-    episodes = steps = eval_steps = 0
     for ind, res in zip(population, results):
         ind.fitness.values = res.fitness
         ind.learned = res.learned
         ind.stats = res.stats
-        episodes += int(res.stats.get("train_episodes", 0))
-        steps += int(res.stats.get("train_steps", 0))
-        eval_steps += int(res.stats.get("eval_steps", 0))
-    return episodes, steps, eval_steps
+    return tuple(sum(int(res.stats.get(key, 0)) for res in results)
+                 for key in ("train_episodes", "train_steps", "eval_steps"))
