@@ -123,16 +123,7 @@ eaMuPlusLambda.__doc__ = """The (mu + lambda) Evo-RL loop, shaped like
 eaMuCommaLambda.__doc__ = """The (mu, lambda) Evo-RL loop, shaped like
     ``deap.algorithms.eaMuCommaLambda``.
 
-    As :func:`eaMuPlusLambda`, except that the next ``mu`` individuals are selected from the
-    ``lambda_`` offspring only (``lambda_ >= mu``): no parent survives its generation.
-
-    :param population: individuals with ``fitness`` and ``learned`` attributes.
-    :param toolbox: as :func:`ea_evorl`'s.
-    :param mu: individuals selected for the next generation.
-    :param lambda\\_: offspring bred per generation (at least ``mu``).
-    :param cxpb: probability that an offspring is made by crossover.
-    :param mutpb: probability that an offspring is made by mutation (``cxpb + mutpb <= 1``).
-    :param ngen: generations after generation 0.
-    :param stats: a DEAP ``Statistics`` (default :func:`~evorl_deap.default_stats`).
-    :param halloffame: a DEAP ``HallOfFame``, updated with every generation's offspring.
-    :param verbose: print the logbook's stream.""" + _OPTIONS_DOC
+    As :func:`eaMuPlusLambda`, with its parameters and result, except that the next ``mu``
+    individuals are selected from the ``lambda_`` offspring only (``lambda_ >= mu``): no
+    parent survives its generation.
+    """
