@@ -231,8 +231,8 @@ def lives(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset, env_id:
             instincts.append(compile_bt(ind, pset))
         except Exception as exc:
             raise _tag(exc, i) from None
-    coords = [[derive_seed(x, k) for k in range(3)] for x in seeds]
-    infancy_seeds, learner_seeds, maturity_seeds = ([c[k] for c in coords] for k in range(3))
+    infancy_seeds, learner_seeds, maturity_seeds = ([derive_seed(x, k) for x in seeds]
+                                                    for k in range(3))
     pinst = PopulationInstinct(instincts)
     learned = [getattr(ind, "learned", None) for ind in newborns]
     world, obs_space, act_space = _world(env_id, s, s.learner is not None)
