@@ -2,10 +2,9 @@
 
 The one idea: a toolbox may carry two evaluations that give the same results, one per
 individual (``evaluate``) and one for many at once (``evaluate_population``, cut into one
-batch per worker of the map). :class:`EvaluationPair` is the written contract that says when
-the batched one stands in for the other: while ``evaluate`` is still the one it was paired
-with. Each individual's seed depends only on the run seed, the generation and its position,
-so the results never depend on the path or the cut.
+batch per worker of the map); :class:`EvaluationPair` says when the batched one stands in.
+Each individual's seed depends only on the run seed, the generation and its position, so the
+results never depend on the path or the cut.
 """
 
 from __future__ import annotations
@@ -18,8 +17,7 @@ from functools import partial
 
 import numpy as np
 
-from evorl_deap.evolution.batched import evaluate_chunk
-from evorl_deap.evolution.evaluate import Newborn, evaluate_job
+from evorl_deap.evolution.evaluate import Newborn, evaluate_chunk, evaluate_each
 from evorl_deap.evolution.seeding import derive_seed
 
 __all__ = ["EvaluationPair", "evaluate_generation", "generation_batches", "map_workers"]
@@ -28,19 +26,18 @@ __all__ = ["EvaluationPair", "evaluate_generation", "generation_batches", "map_w
 @dataclass(frozen=True)
 class EvaluationPair:
     """Two evaluations of one toolbox that give the same results: the contract between
-    :func:`~evorl_deap.make_toolbox` and :func:`evaluate_generation`.
+    :func:`~evorl_deap.make_toolbox`, which records the pair it registered as
+    ``toolbox.evaluation_pair``, and :func:`evaluate_generation`.
 
-    ``make_toolbox`` records the ``evaluate`` and ``evaluate_population`` it registered as
-    ``toolbox.evaluation_pair``. :func:`evaluate_generation` uses ``evaluate_population``
-    while ``toolbox.evaluate`` is still the pair's ``evaluate``; a user who registers their own
-    ``evaluate`` later gets it used for every individual, with a warning (their own
-    ``evaluate_population``, registered after ``make_toolbox``, is used as it is). A toolbox
-    without ``evaluation_pair`` uses its ``evaluate_population`` whenever it has one.
+    The batched one stands in while ``toolbox.evaluate`` is still the pair's ``evaluate``: an
+    ``evaluate`` registered later is used for every individual, with a warning, and an
+    ``evaluate_population`` registered later is used as it is. A toolbox without
+    ``evaluation_pair`` uses its ``evaluate_population`` whenever it has one.
 
-    :param evaluate: the per-individual evaluation, ``evaluate(ind, seed=...)`` (it sets
-        ``ind.learned`` and ``ind.stats`` and returns the fitness).
-    :param evaluate_population: the batched one, ``evaluate_population(newborns, seeds)``,
-        with the results ``evaluate`` gives each newborn with its seed.
+    :param evaluate: ``evaluate(ind, seed=...)``, which sets ``ind.learned`` and
+        ``ind.stats`` and returns the fitness.
+    :param evaluate_population: ``evaluate_population(newborns, seeds)``, with the results
+        ``evaluate`` gives each newborn with its seed.
     """
 
     evaluate: Callable
@@ -72,7 +69,7 @@ def generation_batches(newborns, seeds, gen: int, workers: int) -> list[tuple]:
     """``(gen, start, newborns, seeds)`` jobs: the population cut into ``workers`` contiguous
     batches of near-equal size, none empty (the results do not depend on the cut)."""
     n = len(newborns)
-    k = min(workers, n)
+    k = max(min(workers, n), 1)
     bounds = [round(j * n / k) for j in range(k + 1)]
     return [(gen, a, newborns[a:b], seeds[a:b]) for a, b in zip(bounds, bounds[1:]) if b > a]
 
@@ -84,7 +81,8 @@ def evaluate_generation(population, toolbox, gen: int, seed: int | None) -> tupl
     With a batched evaluation (``toolbox.evaluate_population``, see :class:`EvaluationPair`
     for when it is used) the population is cut into one batch per worker of the map
     (:func:`map_workers`, :func:`generation_batches`), each evaluated at once; else each
-    individual is evaluated on its own with ``toolbox.evaluate``. Both give the same results.
+    individual is a batch of its own, evaluated with ``toolbox.evaluate``. Both give the same
+    results.
 
     :param population: individuals with a ``fitness`` and, for inheritance, ``learned``.
     :param toolbox: a toolbox with ``evaluate`` and ``map`` (``make_toolbox``'s, or your own).
@@ -93,27 +91,22 @@ def evaluate_generation(population, toolbox, gen: int, seed: int | None) -> tupl
         ``derive_seed(seed, gen, i)``; ``None`` draws each from Python's ``random``.
     :returns: ``(training episodes, training steps, evaluation steps)`` of the generation.
     """
-    seeds = [
-        derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
-        for i in range(len(population))
-    ]
+    seeds = [derive_seed(seed, gen, i) if seed is not None else random.getrandbits(63)
+             for i in range(len(population))]
     newborns = [Newborn(ind, getattr(ind, "learned", None)) for ind in population]
     pair = getattr(toolbox, "evaluation_pair", None)
     batch_fn = (pair.batch_for(toolbox) if isinstance(pair, EvaluationPair)
                 else getattr(toolbox, "evaluate_population", None))
-    if batch_fn is not None:
-        batches = generation_batches(newborns, seeds, gen, map_workers(toolbox.map))
-        results = [res for chunk in toolbox.map(partial(evaluate_chunk, batch_fn), batches)
-                   for res in chunk]
+    if batch_fn is None:  # one individual per batch, each evaluated on its own
+        batch_fn, workers = partial(evaluate_each, toolbox.evaluate), len(newborns)
     else:
-        jobs = [(gen, i, nb, s) for i, (nb, s) in enumerate(zip(newborns, seeds))]
-        results = list(toolbox.map(partial(evaluate_job, toolbox.evaluate), jobs))
-    episodes = steps = eval_steps = 0
+        workers = map_workers(toolbox.map)
+    batches = generation_batches(newborns, seeds, gen, workers)
+    results = [res for chunk in toolbox.map(partial(evaluate_chunk, batch_fn), batches)
+               for res in chunk]
     for ind, res in zip(population, results):
         ind.fitness.values = res.fitness
         ind.learned = res.learned
         ind.stats = res.stats
-        episodes += int(res.stats.get("train_episodes", 0))
-        steps += int(res.stats.get("train_steps", 0))
-        eval_steps += int(res.stats.get("eval_steps", 0))
-    return episodes, steps, eval_steps
+    return tuple(sum(int(res.stats.get(key, 0)) for res in results)
+                 for key in ("train_episodes", "train_steps", "eval_steps"))

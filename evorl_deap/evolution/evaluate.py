@@ -1,29 +1,26 @@
-"""The fitness function of Evo-RL: one individual's life, as a population of one.
+"""The fitness function of Evo-RL, an individual's life, and its faces for the loop.
 
-``evaluate`` compiles the individual's behaviour tree into an instinct, builds its learner
-from the inherited state (or fresh), trains the learner for ``infancy_episodes`` on the
-rewardless environment, then scores the greedy agent on the true reward over
-``eval_episodes`` episodes run side by side. It is :func:`~evorl_deap.evolution.life.lives`
-of a batch of one: the same loop, and the same numbers, as the population-batched
-evaluation (:func:`~evorl_deap.evolution.batched.evaluate_population`).
-
-DEAP's ``toolbox.map`` returns only what the evaluation returns, so the learned state and the
-statistics are also part of an :class:`EvaluationResult` that the loop carries back
-(:func:`evaluate_job`); :func:`evaluate` sets them on the individual for direct callers.
+:func:`evaluate` (DEAP's ``toolbox.evaluate``) is :func:`~evorl_deap.evolution.life.lives` of a
+batch of one, :func:`evaluate_population` of a batch of many: the same loop, and the same
+numbers, since a result depends only on the individual and its seed. ``evaluate`` sets the
+learned state and the statistics on the individual; the loop carries them back from a worker
+as :class:`EvaluationResult` records (DEAP's ``toolbox.map`` returns only the fitness), a batch
+at a time (:func:`evaluate_chunk`: a batched evaluation, or :func:`evaluate_each` of a
+per-individual one).
 """
 
 from __future__ import annotations
 
-import random
+from collections.abc import Sequence
+from typing import Any
 
 from deap import gp
 
 from evorl_deap.evolution.carry import FitnessValues
 from evorl_deap.evolution.life import EvaluationResult, LifeSettings, lives, maturity
 
-__all__ = [
-    "EvaluationError", "EvaluationResult", "Newborn", "evaluate", "evaluate_job", "maturity",
-]
+__all__ = ["EvaluationError", "EvaluationResult", "Newborn", "evaluate", "evaluate_chunk",
+           "evaluate_each", "evaluate_population", "maturity"]
 
 
 class Newborn(gp.PrimitiveTree):
@@ -61,60 +58,93 @@ def evaluate(
 ) -> tuple[float]:
     """Evo-RL fitness: infancy on the rewardless env, then greedy maturity on the true reward.
 
+    The other arguments (``rewardless`` to ``env_kwargs``) are the fields of
+    :class:`~evorl_deap.evolution.life.LifeSettings`, documented and checked there.
+
     :param individual: a ``gp.PrimitiveTree`` (the instinct) with a ``learned`` attribute
         (``None`` for a fresh learner, else the inherited state).
     :param pset: the primitive set the tree was built from (:func:`~evorl_deap.make_pset`).
     :param env_id: a gymnasium id, e.g. ``"CartPole-v0"``.
     :param learner: a learner config (``QLearner()``, ``DQNLearner()``, ``PPOLearner()``), or
         ``None`` for EA-only: no infancy, silent ticks take ``default_action``.
-    :param rewardless: share of the state bins that give no reward feedback during infancy.
-    :param infancy_episodes: training episodes (the paper: 10). EA-only spends none; its one
-        counted "training episode" per evaluation is reported in ``stats``.
-    :param eval_episodes: greedy maturity episodes that make the fitness (the paper: 100).
     :param seed: seeds the infancy env, the learner and the maturity envs. ``None`` (what
         DEAP's stock algorithms pass) draws one from Python's ``random``, so ``random.seed``
         still makes a run repeatable and every call sees new episodes.
-    :param mask_seed: chooses the rewardless bins; the same for every individual of a run
-        (default: 0, one fixed problem).
-    :param bins: bins per dimension of the rewardless mask (and the Q-learner's states).
-    :param ranges: clipping ranges for unbounded dimensions.
-    :param default_action: the EA-only action for silent ticks (default: the pset's).
-    :param env_kwargs: keyword arguments for ``gym.make`` (e.g. ``{"is_slippery": False}``,
-        ``{"max_episode_steps": 50}``), for the infancy and the maturity environments.
     :returns: ``(mean maturity return,)``; sets ``individual.learned`` and ``individual.stats``.
         From a worker process, only a map that carries them back keeps the two
         (:mod:`~evorl_deap.evolution.carry`); any other warns once that they are lost.
     """
     settings = LifeSettings(learner, rewardless, infancy_episodes, eval_episodes, mask_seed,
                             bins, ranges, default_action, env_kwargs)
-    if seed is None:
-        seed = random.getrandbits(63)
     result = lives([individual], [seed], pset=pset, env_id=env_id, settings=settings)[0]
     individual.learned = result.learned
     individual.stats = result.stats
     return FitnessValues(result.fitness)
 
 
-def evaluate_job(evaluate_fn, job) -> EvaluationResult:
-    """Run one evaluation for the loop and return everything it produced.
+def evaluate_population(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset,
+                        env_id: str, **settings) -> list[EvaluationResult]:
+    """Evaluate many individuals at once, each as
+    :func:`evaluate` with ``seed=seeds[i]`` and the same
+    settings evaluates it: one loop (:func:`~evorl_deap.evolution.life.lives`), the same
+    numbers.
 
-    ``job`` is ``(generation, index, individual, seed)``. Any exception is re-raised as an
-    :class:`EvaluationError` naming the generation, the index and the tree, so that the failure
-    reads the same from a worker process as from the main one.
+    :param newborns: trees (``gp.PrimitiveTree``) with a ``learned`` attribute (``None``: a
+        fresh learner).
+    :param seeds: one evaluation seed per newborn (``None``: drawn from Python's ``random``,
+        as ``evaluate``'s default).
+    :param pset: the primitive set of the trees.
+    :param env_id: a gymnasium id; :data:`~evorl_deap.envs.BATCHED_ENV_IDS` run on numpy row
+        physics, any other on rows of gymnasium instances (:class:`~evorl_deap.envs.GymRows`).
+    :param settings: the fields of :class:`~evorl_deap.evolution.life.LifeSettings`
+        (``learner``, ``rewardless``, ``infancy_episodes``, ...), as keywords.
+    :returns: one :class:`EvaluationResult` per newborn, in order.
+        An exception raised for one individual carries its batch position as the attribute
+        ``member``.
     """
-    generation, index, individual, seed = job
+    return lives(newborns, seeds, pset=pset, env_id=env_id, settings=LifeSettings(**settings))
+
+
+def evaluate_each(evaluate_fn, newborns: Sequence[Any],
+                  seeds: Sequence[int]) -> list[EvaluationResult]:
+    """A batched evaluation made of a per-individual one: ``evaluate_fn(newborn, seed=seed)``
+    for each, with what it left in ``learned`` and ``stats``; an exception carries the failing
+    newborn's batch position as the attribute ``member``."""
+    results = []
+    for i, (newborn, seed) in enumerate(zip(newborns, seeds)):
+        try:
+            fitness = evaluate_fn(newborn, seed=seed)
+        except Exception as exc:
+            exc.member = i  # type: ignore[attr-defined]
+            raise
+        results.append(EvaluationResult(tuple(float(f) for f in fitness),
+                                        getattr(newborn, "learned", None),
+                                        dict(getattr(newborn, "stats", None) or {})))
+    return results
+
+
+def evaluate_chunk(evaluate_population_fn, job) -> list[EvaluationResult]:
+    """Run one batch of the loop's population and return its results.
+
+    ``job`` is ``(generation, start, newborns, seeds)``: the batch holds the individuals
+    ``start, start + 1, ...`` of the generation. Any exception is re-raised as an
+    :class:`EvaluationError` naming the generation and, where
+    the failure belongs to one individual, its index and tree.
+    """
+    generation, start, newborns, seeds = job
     try:
-        if seed is None:
-            fitness = evaluate_fn(individual)
-        else:
-            fitness = evaluate_fn(individual, seed=seed)
+        results = list(evaluate_population_fn(newborns, seeds))
+        if len(results) != len(newborns):
+            raise ValueError(f"evaluate_population returned {len(results)} results for "
+                             f"{len(newborns)} newborns")
+        return results
     except Exception as exc:
+        member = getattr(exc, "member", None)
+        if member is not None and 0 <= member < len(newborns):
+            who = f"individual {start + member} ({newborns[member]})"
+        else:
+            who = f"individuals {start}..{start + len(newborns) - 1} (a batch)"
         raise EvaluationError(
-            f"evaluation failed at generation {generation}, individual {index} "
-            f"({individual}): {type(exc).__name__}: {exc}"
+            f"evaluation failed at generation {generation}, {who}: "
+            f"{type(exc).__name__}: {exc}"
         ) from exc
-    return EvaluationResult(
-        tuple(float(f) for f in fitness),
-        getattr(individual, "learned", None),
-        dict(getattr(individual, "stats", None) or {}),
-    )

@@ -29,12 +29,14 @@ from evorl_deap.evolution.dispatch import evaluate_generation
 from evorl_deap.evolution.parallel import WorkerError
 from evorl_deap.evolution.tensorboard_log import TensorBoardLog
 
-__all__ = ["INHERITANCE", "default_stats", "run_generations"]
+__all__ = ["INHERITANCE", "check_probabilities", "default_stats", "run_generations"]
 
 
 #: ``"lamarckian"``: children start from the merge of the parents' learned states (the paper);
 #: ``"baldwinian"``: every infancy starts fresh, only the instinct is inherited.
 INHERITANCE = ("lamarckian", "baldwinian")
+#: The cumulative costs of a run: logbook columns and checkpoint entries.
+_COUNTERS = ("episodes", "steps", "eval_steps")
 
 
 def _fitness(ind) -> float:
@@ -110,39 +112,29 @@ def _worker_died(exc: WorkerError, last, checkpoint) -> WorkerError:
     return WorkerError(f"generation {gen} stopped: {exc}; {kept}")
 
 
-def _price(logbook: tools.Logbook, n_offspring: int) -> int:
-    """Training episodes the next generation will cost: the last generation's cost per
-    evaluation times ``n_offspring`` (read from the logbook, so a resumed run prices alike)."""
+def _projected(logbook: tools.Logbook, n_offspring: int) -> int:
+    """Training episodes spent once the next generation is: so far, plus the last
+    generation's cost per evaluation times ``n_offspring`` (read from the logbook, so a
+    resumed run prices alike)."""
     last = logbook[-1]
     spent = last["episodes"] - (logbook[-2]["episodes"] if len(logbook) > 1 else 0)
-    return max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
+    return last["episodes"] + max(-(-spent * n_offspring // max(last["nevals"], 1)), 1)
 
 
-def _chain(first, then):
-    """One ``on_generation`` hook that calls ``first`` and then ``then`` (if any)."""
-    if then is None:
-        return first
-
-    def both(gen, population, logbook):
-        first(gen, population, logbook)
-        then(gen, population, logbook)
-
-    return both
-
-
-def _check_args(population, cxpb, mutpb, ngen, inheritance, elitism, budget, checkpoint_every,
-                learned_mutpb=0.0):
-    if not population:
-        raise ValueError("population must hold at least one individual; got an empty one")
-    for name, p in (("cxpb", cxpb), ("mutpb", mutpb), ("learned_mutpb", learned_mutpb)):
+def check_probabilities(**probabilities: float) -> None:
+    """Raise ``ValueError`` naming the first of the breeding probabilities outside [0, 1]."""
+    for name, p in probabilities.items():
         if not 0.0 <= p <= 1.0:
             raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
+
+
+def _check_run(population, ngen, inheritance, budget, checkpoint_every) -> None:
+    if not population:
+        raise ValueError("population must hold at least one individual; got an empty one")
     if int(ngen) != ngen or ngen < 0:
         raise ValueError(f"ngen must be an integer >= 0; got {ngen!r}")
     if inheritance not in INHERITANCE:
         raise ValueError(f"inheritance must be one of {INHERITANCE}; got {inheritance!r}")
-    if int(elitism) != elitism or not 0 <= elitism <= len(population):
-        raise ValueError(f"elitism must be an integer in [0, {len(population)}]; got {elitism!r}")
     if budget is not None and budget < 1:
         raise ValueError(f"budget must be >= 1 training episode or None; got {budget!r}")
     if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
@@ -190,7 +182,7 @@ def run_generations(
         offspring replace the population).
     :returns: ``(population, logbook)`` as :func:`ea_evorl`.
     """
-    _check_args(population, 0.0, 0.0, ngen, inheritance, 0, budget, checkpoint_every)
+    _check_run(population, ngen, inheritance, budget, checkpoint_every)
     _check_sendable(toolbox)
     run = _Run(population, toolbox, stats, halloffame, verbose, checkpoint,
                _digest(identity, config, toolbox), seed)
@@ -200,7 +192,7 @@ def run_generations(
     elif seed is not None:
         random.seed(seed)
     board = None if tensorboard is None else TensorBoardLog(tensorboard)
-    run.on_generation = on_generation if board is None else _chain(board, on_generation)
+    run.hooks = [hook for hook in (board, on_generation) if hook is not None]
     try:
         if not resumed:
             run.live(0, population)
@@ -208,7 +200,7 @@ def run_generations(
         for gen in range(run.gen + 1, ngen + 1):
             if stop_when_solved and run.solved():
                 break
-            if budget is not None and run.episodes + _price(run.logbook, n_offspring) > budget:
+            if budget is not None and _projected(run.logbook, n_offspring) > budget:
                 break
             offspring = breed(population)
             if inheritance == "baldwinian":
@@ -250,9 +242,10 @@ class _Run:
         self.verbose, self.checkpoint, self.digest, self.seed = verbose, checkpoint, digest, seed
         self.logbook = tools.Logbook()
         _set_headers(self.logbook, self.stats)
-        self.gen = self.episodes = self.steps = self.eval_steps = 0
+        self.gen = 0
+        self.counters = dict.fromkeys(_COUNTERS, 0)
         self.last = None
-        self.on_generation = None
+        self.hooks = []
 
     def resume(self, trust: bool) -> None:
         state = load_checkpoint(self.checkpoint, self.digest, trust=trust)
@@ -262,8 +255,7 @@ class _Run:
             self.halloffame.update(state["halloffame"])
         self.logbook = state["logbook"]
         self.gen = state["gen"]
-        self.episodes, self.steps = state["episodes"], state["steps"]
-        self.eval_steps = state["eval_steps"]
+        self.counters = {name: state[name] for name in _COUNTERS}
         restore_random_states(state["random"])
         self.last = self.snapshot(self.gen)
         if self.verbose:
@@ -271,25 +263,24 @@ class _Run:
 
     def live(self, gen: int, individuals) -> None:
         """Evaluate ``individuals`` as generation ``gen`` and add their cost to the counters."""
-        e, s, es = evaluate_generation(individuals, self.toolbox, gen, self.seed)
-        self.episodes, self.steps, self.eval_steps = (
-            self.episodes + e, self.steps + s, self.eval_steps + es)
+        costs = evaluate_generation(individuals, self.toolbox, gen, self.seed)
+        for name, cost in zip(_COUNTERS, costs):
+            self.counters[name] += cost
 
     def close_generation(self, gen: int, evaluated, save: bool) -> None:
         """The hall of fame, the logbook's row, the snapshot (saved if ``save``), the hook."""
         if self.halloffame is not None:
             self.halloffame.update(evaluated)
         row = self.stats.compile(self.population) if self.stats else {}
-        self.logbook.record(gen=gen, nevals=len(evaluated), episodes=self.episodes,
-                            steps=self.steps, eval_steps=self.eval_steps, **row)
+        self.logbook.record(gen=gen, nevals=len(evaluated), **self.counters, **row)
         if self.verbose:
             print(self.logbook.stream, flush=True)
         self.gen = gen
         self.last = self.snapshot(gen)
         if save and self.checkpoint is not None:
             save_checkpoint(self.checkpoint, self.last, self.digest)
-        if self.on_generation is not None:
-            self.on_generation(gen, self.population, self.logbook)
+        for hook in self.hooks:
+            hook(gen, self.population, self.logbook)
 
     def snapshot(self, gen: int) -> dict:
         return {
@@ -297,9 +288,7 @@ class _Run:
             "population": self.population,
             "halloffame": list(self.halloffame) if self.halloffame is not None else None,
             "logbook": self.logbook,
-            "episodes": self.episodes,
-            "steps": self.steps,
-            "eval_steps": self.eval_steps,
+            **self.counters,
             "random": random_states(),
         }
 

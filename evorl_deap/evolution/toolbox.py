@@ -22,11 +22,11 @@ from typing import Any
 
 from deap import base, gp, tools
 
-from evorl_deap.bt import gen_bt, make_pset
+from evorl_deap.bt import DEFAULT_NODES, gen_bt, make_pset
 from evorl_deap.envs import gym_kwargs_for, make_binning, make_env
-from evorl_deap.evolution.batched import evaluate_population
+from evorl_deap.envs.rewardless import check_fraction
 from evorl_deap.evolution.dispatch import EvaluationPair
-from evorl_deap.evolution.evaluate import evaluate
+from evorl_deap.evolution.evaluate import evaluate, evaluate_population
 from evorl_deap.evolution.loop import ea_evorl, same_agent
 from evorl_deap.evolution.operators import mate, mut_learned, mutate
 from evorl_deap.evolution.parallel import make_map
@@ -103,7 +103,6 @@ class Settings:
     params: Preset
     workers: int | None = 1
     ray_address: str | None = None
-    extra: dict = field(default_factory=dict)
     #: Keyword arguments for ``gym.make`` (env constructor arguments, ``max_episode_steps``).
     env_kwargs: dict = field(default_factory=dict)
 
@@ -204,7 +203,7 @@ def make_toolbox(
     :param workers: processes for ``toolbox.map`` (1: the builtin ``map``).
     :param ray_address: evaluate as Ray tasks on this cluster (``"auto"``; ``"local"``: here).
     :param batched: also register ``evaluate_population`` (the population-batched
-        evaluation, :func:`~evorl_deap.evolution.batched.evaluate_population`), which
+        evaluation, :func:`~evorl_deap.evolution.evaluate_population`), which
         ``ea_evorl`` then uses with one batch per worker; ``False`` keeps the per-individual
         ``evaluate`` path (the reference).
     :param bins: bins per dimension of the rewardless mask (and the Q-table's cells).
@@ -264,8 +263,7 @@ def _resolve(env_id, learner, rewardless, preset, batched, learner_kwargs, env_k
     unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(Preset)})
     if unknown:
         raise TypeError(f"unknown make_toolbox option(s) {unknown}; Preset fields are allowed")
-    if not 0.0 <= rewardless <= 1.0:
-        raise ValueError(f"rewardless must be in [0, 1]; got {rewardless!r}")
+    check_fraction(rewardless, "rewardless")
     params = dataclasses.replace(PRESETS[preset], **overrides)
     config = resolve_learner(learner, params.exploration, learner_kwargs)
     env_kwargs = gym_kwargs_for(env_id, env_kwargs)
@@ -279,18 +277,19 @@ def _resolve(env_id, learner, rewardless, preset, batched, learner_kwargs, env_k
 
 def _pset_for(env_id, config, bins, ranges, env_kwargs, pset_kwargs):
     """The primitive set of the env's trees (EA-only: without ``learn``), after refusing a
-    Q-table too large for memory, before any evaluation."""
+    Q-table too large for memory (its cells are counted, no table is made), before any
+    evaluation."""
     probe = make_env(env_id, ranges=ranges, **env_kwargs)
     try:
         if isinstance(config, QLearner):
-            config.build(probe.observation_space, probe.action_space, env_id=env_id,
+            config.cells(probe.observation_space, probe.action_space, env_id=env_id,
                          binning=make_binning(probe.observation_space, bins=bins,
                                               ranges=ranges, env_id=env_id))
         pset_kwargs = dict(pset_kwargs or {})
         if ranges is not None:
             pset_kwargs.setdefault("ranges", ranges)
         if config is None and "nodes" not in pset_kwargs:
-            pset_kwargs["nodes"] = _nodes_without_learn(probe)
+            pset_kwargs["nodes"] = tuple(n for n in DEFAULT_NODES if n != "learn")
         return make_pset(probe, **pset_kwargs)
     finally:
         probe.close()
@@ -310,11 +309,6 @@ def _register_variation(toolbox, pset, config, params) -> None:
 
 def _noop() -> None:
     """Nothing to close for the builtin map."""
-
-
-def _nodes_without_learn(env) -> tuple[str, ...]:
-    spec = make_pset(env).bt_spec
-    return tuple(n for n in spec.nodes if n != "learn")
 
 
 def evolve(
