@@ -238,7 +238,8 @@ def lives(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset, env_id:
             stacked = stack_learners(s.learner, obs_space, act_space, world.binning, learned,
                                      learner_seeds, infancy_seeds, env_id)
             infancy_loop(world, pinst, stacked, _state_key(stacked, world.binning),
-                         infancy_seeds, s.infancy_episodes, infancy)
+                         [np.random.default_rng(x) for x in infancy_seeds],
+                         s.infancy_episodes, infancy)
         returns, eval_steps, instinct_steps = maturity_loop(
             world, pinst, greedy_of(stacked, default_action), maturity_seeds,
             s.eval_episodes)

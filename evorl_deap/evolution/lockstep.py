@@ -18,6 +18,9 @@ rewardless states, which also take its feedback away) and closes at the row's ne
 or at its episode's end. Each member's ``finish`` runs when its own infancy ends (PPO trains on what
 remains). An individual whose tree claims every step never asks its learner, so on row physics
 (whose steps draw no randomness) its episodes run side by side as rows of their own.
+RL-only training is this loop too: a population whose tree is ``learn`` (silent everywhere, so
+the instinct is not ticked), a mask per member, and blocks of episodes between evaluations that
+continue each member's stream and leave ``finish`` to the end of the budget.
 :func:`maturity_loop` then runs ``population x eval_episodes`` greedy rows in one batch.
 
 A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
@@ -35,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from evorl_deap.bt import PopulationInstinct
 from evorl_deap.envs import Binning, CartPolePhysics, RowPhysics
@@ -55,7 +59,8 @@ class World:
     max_steps: int
     #: The env's cells (those of ``mask``); ``None`` when no infancy runs.
     binning: Binning | None = None
-    #: The rewardless flag of every cell of ``binning``.
+    #: The rewardless flag of every cell of ``binning``: one row for all members, or a
+    #: ``(members, cells)`` array of one row per member.
     mask: np.ndarray | None = None
     #: ``check(obs, where)`` raises on a NaN or infinite observation; ``None``: no check.
     check: Callable[[np.ndarray, str], None] | None = None
@@ -71,52 +76,83 @@ class InfancyStats:
 
 
 def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
-                 seeds: Sequence[int], episodes: int, stats: InfancyStats) -> None:
+                 rngs: Sequence[np.random.Generator], episodes, stats: InfancyStats, *,
+                 finish: bool = True) -> None:
     """All infancies at once, episodes truncated at ``world.max_steps``.
 
     ``stacked`` is a :class:`~evorl_deap.learners.StackedQ`,
     :class:`~evorl_deap.learners.StackedDQN`, :class:`~evorl_deap.learners.StackedPPO` or
     :class:`~evorl_deap.evolution.life.LiveLearners`; ``key_of(obs, env_cells)`` turns observations
-    into what its ``act`` and ``observe`` take (cells or observations). Member ``i``'s stream is
-    ``default_rng(seeds[i])``. A member's ``finish`` is called after its last episode's
-    ``end_episode``, as ``train`` does (at once for ``episodes == 0``).
+    into what its ``act`` and ``observe`` take (cells or observations). Member ``i`` draws its
+    initial states from ``rngs[i]`` (the caller's generator, continued) and plays
+    ``episodes[i]`` episodes (an int: as many for every member; 0: none).
+
+    :param finish: call a member's ``finish`` after its last episode's ``end_episode``, as
+        ``train`` does (at once for no episodes). ``False``: training goes on after this call
+        (RL-only's blocks), so every member stays on the stack's numpy face, whose exploration
+        stream a later call continues (the plain-float CartPole path takes a member's stream
+        over for good).
     """
-    if episodes == 0:
-        stacked.finish(np.arange(len(seeds)))
-        return
-    rngs = [np.random.default_rng(s) for s in seeds]
+    counts = np.broadcast_to(np.asarray(episodes, dtype=np.int64), (len(rngs),))
+    idle = counts == 0
+    if finish and idle.any():
+        stacked.finish(np.flatnonzero(idle))
     rows = world.rows
-    total = np.flatnonzero(pinst.total) if isinstance(rows, RowPhysics) else np.zeros(0, int)
+    claims = pinst.total & ~idle if isinstance(rows, RowPhysics) else np.zeros(idle.size, bool)
+    total = np.flatnonzero(claims)
     if total.size:
-        _claimed_infancies(world, pinst, stacked, total, rngs, episodes, stats)
-    own = np.setdiff1d(np.arange(len(seeds)), total)
+        _claimed_infancies(world, pinst, stacked, total, rngs, counts[total], stats, finish)
+    own = np.flatnonzero(~idle & ~claims)
     if own.size == 0:
         return
-    if (isinstance(stacked, StackedQ) and isinstance(rows, CartPolePhysics)
+    if (finish and isinstance(stacked, StackedQ) and isinstance(rows, CartPolePhysics)
             and not rows.sutton_barto_reward):
         for m in own.tolist():
+            mask = world.mask if world.mask.ndim == 1 else world.mask[m]
             stats.returns[m], stats.steps[m], stats.instinct_steps[m] = cartpole_q_infancy(
-                rows, world.max_steps, pinst.instincts[m], stacked, m, world.binning,
-                world.mask, rngs[m], episodes)
+                rows, world.max_steps, pinst.instincts[m], stacked, m, world.binning, mask,
+                rngs[m], int(counts[m]))
         return
-    _Lockstep(world, pinst, stacked, key_of, own, rngs, episodes, stats).run()
+    _Lockstep(world, pinst, stacked, key_of, own, rngs, counts, stats, finish).run()
 
 
 def _claimed_infancies(world: World, pinst: PopulationInstinct, stacked, total: np.ndarray,
-                       rngs, episodes: int, stats: InfancyStats) -> None:
-    """The infancies of members whose tree claims every step: all episodes side by side
-    (row physics only: their steps draw nothing from the stream)."""
-    own = np.repeat(total, episodes)
+                       rngs, counts: np.ndarray, stats: InfancyStats, finish: bool) -> None:
+    """The infancies of members whose tree claims every step (``counts[i]`` episodes of
+    ``total[i]``): all episodes side by side (row physics only: their steps draw nothing from
+    the stream)."""
+    own = np.repeat(total, counts)
     cols, obs = world.rows.reset([rngs[m] for m in own.tolist()])
     returns, steps, inst = _rollout(world, pinst, own, cols, obs, None)
-    for m, ret, st, it in zip(total.tolist(), returns.reshape(-1, episodes),
-                              steps.reshape(-1, episodes), inst.reshape(-1, episodes)):
+    bounds = np.cumsum(counts)[:-1]
+    for m, ret, st, it in zip(total.tolist(), np.split(returns, bounds),
+                              np.split(steps, bounds), np.split(inst, bounds)):
         stats.returns[m] = ret.tolist()
         stats.steps[m] = int(st.sum())
         stats.instinct_steps[m] = int(it.sum())
-    for _ in range(episodes):
-        stacked.end_episode(total)
-    stacked.finish(total)
+    for k in range(int(counts.max())):
+        stacked.end_episode(total[counts > k])
+    if finish:
+        stacked.finish(total)
+
+
+@njit(cache=True)
+def _account(reward, rewardless, terminated, ep_t, ep_ret, acc, disc, tainted, gamma,
+             max_steps):
+    # One step of every row's bookkeeping, in place: its episode's step count and true
+    # return, its pending transition's discounted reward sum (0 in a rewardless state),
+    # discount and taint. Per row the float operations of the numpy expressions
+    # ``acc += disc * where(rewardless, 0, reward)``, ``disc *= gamma``, so the same sums.
+    # Returns the rows whose episode ended (terminated or truncated).
+    done = np.empty(reward.size, dtype=np.bool_)
+    for r in range(reward.size):
+        ep_t[r] += 1
+        ep_ret[r] += reward[r]
+        acc[r] += disc[r] * (0.0 if rewardless[r] else reward[r])
+        disc[r] *= gamma
+        tainted[r] |= rewardless[r]
+        done[r] = terminated[r] or ep_t[r] >= max_steps
+    return done
 
 
 class _Lockstep:
@@ -126,22 +162,25 @@ class _Lockstep:
     the episode's step count and true return, and its pending semi-MDP transition (``p_cell``,
     ``p_act``, the discounted reward sum ``acc``, the discount ``disc``, and ``tainted``: the
     transition crossed a rewardless state). A row without a pending transition keeps
-    ``disc`` 0, so the accumulation leaves its sum at 0 without a mask.
+    ``disc`` 0, so the accumulation leaves its sum at 0 without a mask. When no instinct
+    claims any state (RL-only's tree ``learn``), nothing is ticked (``ticker`` is ``None``)
+    and the learner acts on every row.
     """
 
     _ROW_FIELDS = ("own", "obs", "cells", "ep_t", "ep_ret", "pending", "p_cell", "p_act",
                    "acc", "disc", "tainted")
 
-    def __init__(self, world: World, pinst, stacked, key_of, own, rngs, episodes,
-                 stats) -> None:
+    def __init__(self, world: World, pinst, stacked, key_of, own, rngs, counts, stats,
+                 finish: bool) -> None:
         self.rows, self.max_steps, self.stacked = world.rows, world.max_steps, stacked
         self.key_of, self.env_index, self.mask = key_of, world.binning.index_batch, world.mask
-        self.check = world.check
-        self.rngs, self.episodes, self.stats = rngs, episodes, stats
+        self.check, self.shared_mask = world.check, world.mask.ndim == 1
+        self.rngs, self.counts, self.stats, self.finish = rngs, counts, stats, finish
         n = own.size
         self.own = own
         self.cols, self.obs = self._reset(own)
-        self.ticker = pinst.ticker(own, self.obs.shape[1])
+        silent = not pinst.alone.any() and bool((pinst.table < 0).all())
+        self.ticker = None if silent else pinst.ticker(own, self.obs.shape[1])
         self.cells = key_of(self.obs, self.env_index(self.obs))
         self.ep_t = np.zeros(n, dtype=np.int64)
         self.ep_ret = np.zeros(n)
@@ -163,24 +202,23 @@ class _Lockstep:
     def run(self) -> None:
         gamma, max_steps, check = self.stacked.gamma, self.max_steps, self.check
         while self.own.size:
-            actions = self.ticker.decide(self.obs)
-            claimed = actions >= 0
-            silent = np.flatnonzero(~claimed)
-            if silent.size:
-                self._learner_acts(silent, actions)
-            self.stats.instinct_steps[self.own] += claimed
+            if self.ticker is None:
+                actions = self._learner_acts_everywhere()
+            else:
+                actions = self.ticker.decide(self.obs)
+                claimed = actions >= 0
+                silent = np.flatnonzero(~claimed)
+                if silent.size:
+                    self._learner_acts(silent, actions)
+                self.stats.instinct_steps[self.own] += claimed
             self.cols, terminated, self.obs, reward = self.rows.step(self.cols, actions)
             if check is not None:
                 check(self.obs, "infancy")
-            self.ep_t += 1
             ecells = self.env_index(self.obs)
-            rewardless = self.mask[ecells]
-            self.ep_ret += reward
-            self.acc += self.disc * np.where(rewardless, 0.0, reward)
-            self.disc *= gamma
-            self.tainted |= rewardless
+            rewardless = self.mask[ecells] if self.shared_mask else self.mask[self.own, ecells]
+            done = _account(reward, rewardless, terminated, self.ep_t, self.ep_ret, self.acc,
+                            self.disc, self.tainted, gamma, max_steps)
             self.cells = self.key_of(self.obs, ecells)
-            done = terminated | (self.ep_t >= max_steps)
             if done.any():
                 self._end_episodes(np.flatnonzero(done), terminated)
 
@@ -188,9 +226,7 @@ class _Lockstep:
         """Rows the instinct leaves silent: close their pending transition, ask the learner."""
         ps = silent[self.pending[silent]]
         if ps.size:
-            self.stacked.observe(self.own[ps], self.p_cell[ps], self.p_act[ps], self.acc[ps],
-                                 self.cells[ps], self.disc[ps], self.not_terminal[:ps.size],
-                                 ~self.tainted[ps])
+            self._close(ps, self.not_terminal[:ps.size])
         cs = self.cells[silent]
         a = self.stacked.act(self.own[silent], cs, explore=True)
         actions[silent] = a
@@ -201,21 +237,41 @@ class _Lockstep:
         self.disc[silent] = 1.0
         self.tainted[silent] = False
 
+    def _learner_acts_everywhere(self) -> np.ndarray:
+        """:meth:`_learner_acts` of every row, in whole-array operations."""
+        ps = np.flatnonzero(self.pending)
+        if ps.size:
+            self._close(ps, self.not_terminal[:ps.size])
+        actions = self.stacked.act(self.own, self.cells, explore=True)
+        self.pending.fill(True)
+        self.p_cell[...] = self.cells
+        self.p_act = actions
+        self.acc.fill(0.0)
+        self.disc.fill(1.0)
+        self.tainted.fill(False)
+        return actions
+
+    def _close(self, rows: np.ndarray, terminated: np.ndarray) -> None:
+        """Hand the pending transitions of ``rows`` to the learner."""
+        self.stacked.observe(self.own[rows], self.p_cell[rows], self.p_act[rows],
+                             self.acc[rows], self.cells[rows], self.disc[rows], terminated,
+                             ~self.tainted[rows])
+
     def _end_episodes(self, d: np.ndarray, terminated: np.ndarray) -> None:
         """Rows ``d`` ended an episode: close their transition, restart or drop them."""
         stacked, stats = self.stacked, self.stats
         pd = d[self.pending[d]]
         if pd.size:
-            stacked.observe(self.own[pd], self.p_cell[pd], self.p_act[pd], self.acc[pd],
-                            self.cells[pd], self.disc[pd], terminated[pd], ~self.tainted[pd])
+            self._close(pd, terminated[pd])
         members = self.own[d]
         stacked.end_episode(members)
-        for row, m in zip(d.tolist(), members.tolist()):
-            stats.returns[m].append(float(self.ep_ret[row]))
+        for m, ret in zip(members.tolist(), self.ep_ret[d].tolist()):
+            stats.returns[m].append(ret)
         stats.steps[members] += self.ep_t[d]
         self.done_eps[members] += 1
-        finished = self.done_eps[members] >= self.episodes
-        if finished.any():
+        finished = self.done_eps[members] >= self.counts[members]
+        any_finished = finished.any()
+        if self.finish and any_finished:
             stacked.finish(members[finished])
         again = d[~finished]
         if again.size:
@@ -227,13 +283,14 @@ class _Lockstep:
             self.ep_ret[again] = 0.0
             self.pending[again] = False
             self.disc[again] = 0.0
-        if finished.any():
+        if any_finished:
             keep = np.ones(self.own.size, dtype=bool)
             keep[d[finished]] = False
             for name in self._ROW_FIELDS:
                 setattr(self, name, getattr(self, name)[keep])
             self.cols = self.cols[:, keep]
-            self.ticker = self.ticker.select(keep)
+            if self.ticker is not None:
+                self.ticker = self.ticker.select(keep)
 
 
 def _rollout(world: World, pinst: PopulationInstinct, own: np.ndarray, cols: np.ndarray,

@@ -18,11 +18,15 @@ evaluation seeds. So a run's logbook and learned state do not depend on the othe
 for tabular Q they are *identical* to ``rl_only``'s, for DQN and PPO equal to float rounding
 (the stacked networks compute the same arithmetic in other groupings).
 
-Every step of RL-only is the learner's (there is no instinct), so each transition spans one
-env step: the state where the learner acted, its action, the reward (0 in a rewardless
-state, and then without feedback), the next state and ``gamma``. A run trains in blocks of
-``eval_every`` episodes; the rows of members whose block is done leave the lockstep until
-every member's block is done, then all are evaluated together.
+Training is the life loop's infancy (:func:`~evorl_deap.evolution.lockstep.infancy_loop`)
+with the tree ``learn`` for every member: silent everywhere, so every step is the learner's
+and each transition spans one env step (the state where the learner acted, its action, the
+reward, 0 in a rewardless state and then without feedback, the next state and ``gamma``). The
+loop runs once per block of ``eval_every`` episodes, on the members' own masks (one row of
+``World.mask`` per member) and generators (continued from block to block), without
+``finish``, which each member's learner gets once, at the end of its budget. The rows of
+members whose block is done leave the lockstep until every member's block is done, then all
+are evaluated together.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ from evorl_deap.envs import (
 )
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.life import _state_key, greedy_of, stack_learners
-from evorl_deap.evolution.lockstep import World, maturity_loop
+from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
 
@@ -110,69 +114,22 @@ class _Group:
         self.active = np.ones(n, dtype=bool)
 
 
-def _train_block(group: _Group, world: World, members: np.ndarray,
+def _train_block(group: _Group, world: World, pinst, members: np.ndarray,
                  episodes: np.ndarray) -> None:
-    """``episodes[i]`` training episodes of ``members[i]``, one row per member, in lockstep."""
-    physics, max_steps, check = world.rows, world.max_steps, world.check
-    stacked, gamma = group.stacked, group.stacked.gamma
-    index = group.binning.index_batch
-    key_of = _state_key(stacked, group.binning)
-    own = members.copy()
-    left = episodes.copy()
-    cols, obs = physics.reset([group.rngs[m] for m in own.tolist()])
-    keys = key_of(obs, index(obs))
-    ep_t = np.zeros(own.size, dtype=np.int64)
-    pending = np.zeros(own.size, dtype=bool)
-    p_key, p_act = np.zeros_like(keys), np.zeros(own.size, dtype=np.int64)
-    reward_in, feedback = np.zeros(own.size), np.ones(own.size, dtype=bool)
-    not_terminal = np.zeros(own.size, dtype=bool)
-    discount = np.full(own.size, gamma)
-    while own.size:
-        ps = np.flatnonzero(pending)
-        if ps.size:
-            stacked.observe(own[ps], p_key[ps], p_act[ps], reward_in[ps], keys[ps],
-                            discount[ps], not_terminal[ps], feedback[ps])
-        actions = stacked.act(own, keys, explore=True)
-        pending[:] = True
-        p_key, p_act = keys, actions
-        cols, terminated, obs, reward = physics.step(cols, actions)
-        if check is not None:
-            check(obs, "training")
-        ep_t += 1
-        cells = index(obs)
-        rewardless = group.masks[own, cells]
-        reward_in = np.where(rewardless, 0.0, reward)
-        feedback = ~rewardless
-        keys = key_of(obs, cells)
-        group.steps[own] += 1
-        done = np.flatnonzero(terminated | (ep_t >= max_steps))
-        if done.size == 0:
-            continue
-        stacked.observe(own[done], p_key[done], p_act[done], reward_in[done], keys[done],
-                        discount[done], terminated[done], feedback[done])
-        stacked.end_episode(own[done])
-        group.episodes[own[done]] += 1
-        pending[done] = False
-        left[done] -= 1
-        again = done[left[done] > 0]
-        if again.size:
-            new_cols, new_obs = physics.reset([group.rngs[m] for m in own[again].tolist()])
-            cols[:, again] = new_cols
-            obs[again] = new_obs
-            keys[again] = key_of(new_obs, index(new_obs))
-            ep_t[again] = 0
-        keep = left > 0
-        if not keep.all():
-            own, left, cols, obs, keys = own[keep], left[keep], cols[:, keep], obs[keep], keys[keep]
-            ep_t, pending = ep_t[keep], pending[keep]
-            p_key, p_act, reward_in = p_key[keep], p_act[keep], reward_in[keep]
-            feedback, not_terminal, discount = feedback[keep], not_terminal[keep], discount[keep]
+    """``episodes[i]`` training episodes of ``members[i]``: the life loop's infancy, each
+    member's stream and learner continued, ``finish`` left to the end of the budget."""
+    counts = np.zeros(len(group.rngs), dtype=np.int64)
+    counts[members] = episodes
+    stats = InfancyStats(counts.size)
+    infancy_loop(world, pinst, group.stacked, _state_key(group.stacked, group.binning),
+                 group.rngs, counts, stats, finish=False)
+    group.steps += stats.steps
+    group.episodes += counts
 
 
-def _evaluate(group: _Group, world: World, silent, runs, members: np.ndarray,
+def _evaluate(group: _Group, world: World, pinst, runs, members: np.ndarray,
               eval_episodes: int) -> None:
     """Every member in ``members`` greedily on the true reward; one logbook row each."""
-    pinst = PopulationInstinct([silent] * members.size)
     greedy = greedy_of(group.stacked, 0)
     if members.size < len(runs):
         greedy = _Members(greedy, members)
@@ -201,23 +158,26 @@ class _Members:
         return self.greedy(self.members[rows], obs)
 
 
-def _world(env_id: str, bins, ranges, env_kwargs: dict) -> World:
+def _world(env_id: str, group: _Group, bins, ranges, env_kwargs: dict) -> World:
     """The env's rows: its row physics where it has them (and no ``gym.make`` keyword), else
     gymnasium instances. Rewards come back true; the members' own masks take them away."""
     if env_id in BATCHED_ENV_IDS and not env_kwargs:
-        return World(row_physics(env_id), int(env_spec(env_id).max_episode_steps))
+        return World(row_physics(env_id), int(env_spec(env_id).max_episode_steps),
+                     group.binning, group.masks)
     rows = gym_rows(env_id, 0.0, bins=bins, ranges=ranges, **env_kwargs)
-    return World(rows, rows.max_steps, check=None if rows.discrete else rows.check)
+    return World(rows, rows.max_steps, group.binning, group.masks,
+                 None if rows.discrete else rows.check)
 
 
-def _silent_instinct(env_id: str, env_kwargs: dict):
-    """The compiled tree ``learn``: silent everywhere, so the learner decides every step."""
+def _silent_instincts(env_id: str, env_kwargs: dict, n: int) -> PopulationInstinct:
+    """``n`` members whose tree is ``learn``: silent everywhere, so the learner decides every
+    step."""
     env = make_env(env_id, 0.0, **env_kwargs)
     try:
         pset = make_pset(env, env_id=env_id)
     finally:
         env.close()
-    return compile_bt(parse_bt("learn", pset), pset)
+    return PopulationInstinct([compile_bt(parse_bt("learn", pset), pset)] * n)
 
 
 def rl_only_lockstep(
@@ -270,10 +230,10 @@ def rl_only_lockstep(
         group = load_checkpoint(checkpoint, digest, trust=trust_checkpoint)["group"]
     else:
         group = _Group(env_id, config, runs, bins, ranges, env_kwargs)
-    world = _world(env_id, bins, ranges, env_kwargs)
+    world = _world(env_id, group, bins, ranges, env_kwargs)
     try:
         _train_and_evaluate(group, world, runs, budget, eval_every, eval_episodes,
-                            _silent_instinct(env_id, env_kwargs),
+                            _silent_instincts(env_id, env_kwargs, len(runs)),
                             env_spec(env_id).reward_threshold if stop_when_solved else None,
                             (checkpoint, checkpoint_every, digest), on_eval)
     finally:
@@ -283,18 +243,18 @@ def rl_only_lockstep(
 
 
 def _train_and_evaluate(group: _Group, world: World, runs, budget: int, eval_every: int,
-                        eval_episodes: int, silent, threshold, saving, on_eval) -> None:
+                        eval_episodes: int, pinst, threshold, saving, on_eval) -> None:
     """Blocks of ``eval_every`` training episodes, each followed by an evaluation of every
     active member, until each has trained ``budget`` episodes (or reached ``threshold``)."""
     checkpoint, checkpoint_every, digest = saving
     while group.active.any():
         members = np.flatnonzero(group.active)
         left = budget - group.episodes[members]
-        _train_block(group, world, members, np.minimum(eval_every, left))
+        _train_block(group, world, pinst, members, np.minimum(eval_every, left))
         ended = members[group.episodes[members] >= budget]
         if ended.size:
             group.stacked.finish(ended)  # the end of training: PPO trains on what is pending
-        _evaluate(group, world, silent, runs, members, eval_episodes)
+        _evaluate(group, world, pinst, runs, members, eval_episodes)
         for m in members.tolist():
             best = group.logbooks[m].chapters["fitness"][-1]["max"]
             if group.episodes[m] >= budget or (threshold is not None and best >= threshold):
