@@ -89,46 +89,20 @@ def _keyword_names() -> tuple[set[str], set[str]]:
     return toolbox, run
 
 
-def rl_only(
-    env_id: str,
-    learner="q",
-    budget: int = 60_000,
-    rewardless: float = 0.0,
-    seed: int | None = None,
-    *,
-    eval_every: int = 10,
-    eval_episodes: int = 100,
-    exploration: str | None = None,
-    bins=None,
-    ranges=None,
-    env_kwargs: dict | None = None,
-    learner_kwargs: dict | None = None,
-    stop_when_solved: bool = False,
-    verbose: bool = False,
-    checkpoint=None,
-    checkpoint_every: int = 1,
-    resume: bool = False,
-    trust_checkpoint: bool = False,
-    on_eval=None,
-):
-    """Train one learner alone for ``budget`` episodes on the rewardless environment.
+def rl_only(env_id: str, learner="q", budget: int = 60_000, rewardless: float = 0.0,
+            seed: int | None = None, *, verbose: bool = False, on_eval=None, **kwargs):
+    """Train one learner alone for ``budget`` episodes on the rewardless environment: the
+    lockstep of one run ``(rewardless, seed)``.
 
-    :param env_kwargs: keyword arguments for ``gym.make`` (see :func:`~evorl_deap.make_env`).
-    :param learner_kwargs: fields of the learner config (see
-        :func:`~evorl_deap.evolution.toolbox.resolve_learner`).
-    :param eval_every: training episodes between greedy evaluations on the true reward
-        (default 10, so that ``@N`` resolves to 10 episodes, as in the paper's RL-only
-        cells); the learned state is the same for any value.
-    :param checkpoint: a file written atomically after every ``checkpoint_every``-th
-        evaluation and after the last one (``None``: none).
-    :param checkpoint_every: evaluations between checkpoints (an interrupted run resumes from
-        the last one written).
-    :param resume: continue from ``checkpoint`` if it exists (same settings required; a
-        checkpoint of other settings raises :class:`~evorl_deap.evolution.CheckpointError`, as
-        does one not signed with this user's key).
-    :param trust_checkpoint: resume from a checkpoint signed with another key.
+    :param seed: the run's seed (``None``: 0).
+    :param verbose: print a line at each evaluation.
     :param on_eval: called as ``on_eval(point, logbook)`` after each evaluation and its
         checkpoint (an exception there stops the run, which can then resume).
+    :param kwargs: the keyword arguments of
+        :func:`~evorl_deap.evolution.rl_lockstep.rl_only_lockstep` (``eval_every``,
+        ``eval_episodes``, ``exploration``, ``bins``, ``ranges``, ``env_kwargs``,
+        ``learner_kwargs``, ``stop_when_solved``, ``checkpoint``, ``checkpoint_every``,
+        ``resume``, ``trust_checkpoint``), documented there.
     :returns: ``(learned_state, logbook)``; the logbook's ``fitness`` chapter holds the mean
         greedy return (a population of one: avg = min = max).
     """
@@ -146,10 +120,5 @@ def rl_only(
         raise ValueError(f"seed must be an integer or None; got {seed!r}")
     ((state, logbook),) = rl_only_lockstep(
         env_id, learner, [(rewardless, 0 if seed is None else int(seed))], budget,
-        eval_every=eval_every, eval_episodes=eval_episodes, exploration=exploration, bins=bins,
-        ranges=ranges, env_kwargs=env_kwargs, learner_kwargs=learner_kwargs,
-        stop_when_solved=stop_when_solved, checkpoint=checkpoint,
-        checkpoint_every=checkpoint_every, resume=resume, trust_checkpoint=trust_checkpoint,
-        on_eval=report,
-    )
+        on_eval=report, **kwargs)
     return state, logbook

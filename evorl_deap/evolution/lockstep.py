@@ -7,28 +7,24 @@ random streams and stepped one action per row. A population of one is the per-in
 evaluation; there is no second loop.
 
 :func:`infancy_loop` trains every individual of a batch at once: one row per individual, each row
-playing its own episodes back to back, its instinct ticked on it, and the learners stacked
-(:class:`~evorl_deap.learners.StackedQ` updated with array indexing;
-:class:`~evorl_deap.learners.StackedDQN`: one batched gradient step for every member that trains on
-a lockstep; :class:`~evorl_deap.learners.StackedPPO`: one batched forward for all acting rows;
-:class:`~evorl_deap.evolution.life.LiveLearners`: a user's own learners, one call per row). The
+playing its own episodes back to back, its instinct ticked on it, and the learners stacked. The
 semi-MDP transition of :func:`~evorl_deap.learners.run_episode` is accumulated here, once, for every
 row: a pending transition opens where the learner acts, sums ``gamma**k``-discounted rewards (0 in
 rewardless states, which also take its feedback away) and closes at the row's next learner decision
 or at its episode's end. Each member's ``finish`` runs when its own infancy ends (PPO trains on what
 remains). An individual whose tree claims every step never asks its learner, so on row physics
 (whose steps draw no randomness) its episodes run side by side as rows of their own.
-RL-only training is this loop too: a population whose tree is ``learn`` (silent everywhere, so
-the instinct is not ticked), a mask per member, and blocks of episodes between evaluations that
-continue each member's stream and leave ``finish`` to the end of the budget.
 :func:`maturity_loop` then runs ``population x eval_episodes`` greedy rows in one batch.
+RL-only training is the same infancy: members whose tree is ``learn`` (nothing to tick), a mask
+per member, and blocks of episodes that continue each member's stream, ``finish`` left to the
+end of the budget.
 
 A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
 number of steps is that of the longest infancy, so narrow batches (a population split over
-workers, a population of one) gain little from it. Tabular CartPole infancies therefore run
-as plain-float loops, one member after another, on the member's slice of the stack (same
-arithmetic, same draws; :mod:`~evorl_deap.evolution.cartpole_q`): the loop's narrow-width
-strategy, not a second life.
+workers, a population of one) gain little from it. Tabular CartPole infancies that end with
+``finish`` therefore run as plain-float loops, one member after another, on the member's slice
+of the stack (same arithmetic, same draws; :mod:`~evorl_deap.evolution.cartpole_q`): the loop's
+narrow-width strategy, not a second life.
 """
 
 from __future__ import annotations
@@ -245,7 +241,7 @@ class _Lockstep:
         actions = self.stacked.act(self.own, self.cells, explore=True)
         self.pending.fill(True)
         self.p_cell[...] = self.cells
-        self.p_act = actions
+        self.p_act[...] = actions
         self.acc.fill(0.0)
         self.disc.fill(1.0)
         self.tainted.fill(False)

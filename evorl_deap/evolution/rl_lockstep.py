@@ -47,7 +47,7 @@ from evorl_deap.envs import (
     row_physics,
 )
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
-from evorl_deap.evolution.life import _state_key, greedy_of, stack_learners
+from evorl_deap.evolution.life import _count, _state_key, greedy_of, stack_learners
 from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
@@ -59,12 +59,9 @@ LOGBOOK_HEADER = ["gen", "nevals", "episodes", "steps", "eval_steps", "fitness",
 
 
 def _check(runs, budget, eval_every, checkpoint_every) -> list[tuple[float, int]]:
-    if int(budget) != budget or budget < 1:
-        raise ValueError(f"budget must be an integer >= 1; got {budget!r}")
-    if int(eval_every) != eval_every or eval_every < 1:
-        raise ValueError(f"eval_every must be an integer >= 1; got {eval_every!r}")
-    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
-        raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
+    for name, value in (("budget", budget), ("eval_every", eval_every),
+                        ("checkpoint_every", checkpoint_every)):
+        _count(name, value, 1)
     out = []
     for run in runs:
         try:
@@ -205,12 +202,23 @@ def rl_only_lockstep(
     trains it (see the module docstring).
 
     :param runs: ``(rewardless share, seed)`` pairs, distinct.
-    :param env_kwargs: keyword arguments for ``gym.make`` (the run then steps gymnasium
-        instances, not row physics).
+    :param eval_every: training episodes between greedy evaluations on the true reward
+        (default 10, so that ``@N`` resolves to 10 episodes, as in the paper's RL-only
+        cells); the learned state is the same for any value.
+    :param env_kwargs: keyword arguments for ``gym.make`` (see :func:`~evorl_deap.make_env`;
+        the run then steps gymnasium instances, not row physics).
+    :param learner_kwargs: fields of the learner config (see
+        :func:`~evorl_deap.evolution.toolbox.resolve_learner`).
     :param checkpoint: one file for the whole group, written atomically after every
-        ``checkpoint_every``-th evaluation point and at the end (``None``: none).
-    :param resume: continue from ``checkpoint`` if it exists (same settings required).
-    :param on_eval: called as ``on_eval(index, point, logbook)`` for each member evaluated.
+        ``checkpoint_every``-th evaluation point and at the end (``None``: none); an
+        interrupted run resumes from the last one written.
+    :param resume: continue from ``checkpoint`` if it exists (same settings required; a
+        checkpoint of other settings raises :class:`~evorl_deap.evolution.CheckpointError`, as
+        does one not signed with this user's key).
+    :param trust_checkpoint: resume from a checkpoint signed with another key.
+    :param on_eval: called as ``on_eval(index, point, logbook)`` for each member evaluated,
+        after the point's checkpoint (an exception there stops the run, which can then
+        resume).
     :returns: one ``(learned_state, logbook)`` per run, in order.
     :raises ValueError: for bad arguments, naming the argument.
     """
