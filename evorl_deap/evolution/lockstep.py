@@ -133,47 +133,49 @@ def _claimed_infancies(world: World, pinst: PopulationInstinct, stacked, total: 
 
 
 @njit(cache=True)
-def _account(reward, rewardless, terminated, ep_t, ep_ret, acc, disc, tainted, gamma,
-             max_steps):
-    # One step of every row's bookkeeping, in place: its episode's step count and true
-    # return, its pending transition's discounted reward sum (0 in a rewardless state),
-    # discount and taint. Per row the float operations of the numpy expressions
-    # ``acc += disc * where(rewardless, 0, reward)``, ``disc *= gamma``, so the same sums.
+def _account(reward, masks, mask_row, cells, terminated, ep_t, ep_ret, acc, disc, tainted,
+             gamma, max_steps):
+    # One step of every row's bookkeeping, in place (episode step and return; the pending
+    # transition's sum, discount and taint, 0 added in a rewardless cell) with the float
+    # operations of ``acc += disc * where(rewardless, 0, reward)``, ``disc *= gamma``.
     # Returns the rows whose episode ended (terminated or truncated).
-    done = np.empty(reward.size, dtype=np.bool_)
+    done = np.zeros(reward.size, dtype=np.bool_)
     for r in range(reward.size):
+        rewardless = masks[mask_row[r], cells[r]]
         ep_t[r] += 1
         ep_ret[r] += reward[r]
-        acc[r] += disc[r] * (0.0 if rewardless[r] else reward[r])
+        acc[r] += disc[r] * (0.0 if rewardless else reward[r])
         disc[r] *= gamma
-        tainted[r] |= rewardless[r]
+        tainted[r] |= rewardless
         done[r] = terminated[r] or ep_t[r] >= max_steps
-    return done
+    return np.flatnonzero(done)
 
 
 class _Lockstep:
     """The lockstep infancy: one row per member, each playing its episodes back to back.
 
-    Per row: the member (``own``), its state and observation, its learner key (``cells``),
-    the episode's step count and true return, and its pending semi-MDP transition (``p_cell``,
-    ``p_act``, the discounted reward sum ``acc``, the discount ``disc``, and ``tainted``: the
-    transition crossed a rewardless state). A row without a pending transition keeps
-    ``disc`` 0, so the accumulation leaves its sum at 0 without a mask. When no instinct
-    claims any state (RL-only's tree ``learn``), nothing is ticked (``ticker`` is ``None``)
-    and the learner acts on every row.
+    Per row: the member (``own``), its episodes ``left``, its state and observation, its
+    learner key (``cells``), the episode's step count and true return, and its pending semi-MDP
+    transition (``p_cell``, ``p_act``, the discounted reward sum ``acc``, the discount
+    ``disc``, and ``tainted``: the transition crossed a rewardless state). A row without a
+    pending transition keeps ``disc`` 0, so the accumulation leaves its sum at 0 without a
+    mask. When no instinct claims any state (RL-only's tree ``learn``), nothing is ticked
+    (``ticker`` is ``None``) and the learner acts on every row.
     """
 
-    _ROW_FIELDS = ("own", "obs", "cells", "ep_t", "ep_ret", "pending", "p_cell", "p_act",
-                   "acc", "disc", "tainted")
+    _ROW_FIELDS = ("own", "mask_row", "left", "obs", "cells", "ep_t", "ep_ret", "pending",
+                   "p_cell", "p_act", "acc", "disc", "tainted")
 
     def __init__(self, world: World, pinst, stacked, key_of, own, rngs, counts, stats,
                  finish: bool) -> None:
         self.rows, self.max_steps, self.stacked = world.rows, world.max_steps, stacked
-        self.key_of, self.env_index, self.mask = key_of, world.binning.index_batch, world.mask
-        self.check, self.shared_mask = world.check, world.mask.ndim == 1
-        self.rngs, self.counts, self.stats, self.finish = rngs, counts, stats, finish
+        self.key_of, self.env_index, self.check = key_of, world.binning.index_batch, world.check
+        self.masks = world.mask.reshape(-1, world.mask.shape[-1])
+        self.rngs, self.stats, self.finish = rngs, stats, finish
         n = own.size
         self.own = own
+        self.mask_row = own if world.mask.ndim == 2 else np.zeros_like(own)
+        self.left = counts[own].copy()
         self.cols, self.obs = self._reset(own)
         silent = not pinst.alone.any() and bool((pinst.table < 0).all())
         self.ticker = None if silent else pinst.ticker(own, self.obs.shape[1])
@@ -186,7 +188,6 @@ class _Lockstep:
         self.acc = np.zeros(n)
         self.disc = np.zeros(n)
         self.tainted = np.zeros(n, dtype=bool)
-        self.done_eps = np.zeros(len(rngs), dtype=np.int64)
         self.not_terminal = np.zeros(n, dtype=bool)
 
     def _reset(self, members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -211,12 +212,11 @@ class _Lockstep:
             if check is not None:
                 check(self.obs, "infancy")
             ecells = self.env_index(self.obs)
-            rewardless = self.mask[ecells] if self.shared_mask else self.mask[self.own, ecells]
-            done = _account(reward, rewardless, terminated, self.ep_t, self.ep_ret, self.acc,
-                            self.disc, self.tainted, gamma, max_steps)
+            done = _account(reward, self.masks, self.mask_row, ecells, terminated, self.ep_t,
+                            self.ep_ret, self.acc, self.disc, self.tainted, gamma, max_steps)
             self.cells = self.key_of(self.obs, ecells)
-            if done.any():
-                self._end_episodes(np.flatnonzero(done), terminated)
+            if done.size:
+                self._end_episodes(done, terminated)
 
     def _learner_acts(self, silent: np.ndarray, actions: np.ndarray) -> None:
         """Rows the instinct leaves silent: close their pending transition, ask the learner."""
@@ -264,8 +264,8 @@ class _Lockstep:
         for m, ret in zip(members.tolist(), self.ep_ret[d].tolist()):
             stats.returns[m].append(ret)
         stats.steps[members] += self.ep_t[d]
-        self.done_eps[members] += 1
-        finished = self.done_eps[members] >= self.counts[members]
+        self.left[d] -= 1
+        finished = self.left[d] == 0
         any_finished = finished.any()
         if self.finish and any_finished:
             stacked.finish(members[finished])
