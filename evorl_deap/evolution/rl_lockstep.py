@@ -127,9 +127,11 @@ def _train_block(group: _Group, world: World, pinst, members: np.ndarray,
 def _evaluate(group: _Group, world: World, pinst, runs, members: np.ndarray,
               eval_episodes: int) -> None:
     """Every member in ``members`` greedily on the true reward; one logbook row each."""
-    greedy = greedy_of(group.stacked, 0)
-    if members.size < len(runs):
-        greedy = _Members(greedy, members)
+    policy = greedy_of(group.stacked, 0)
+
+    def greedy(rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        return policy(members[rows], obs)  # maturity row group i is member members[i]
+
     seeds = [derive_seed(runs[m][1], 3, group.point) for m in members.tolist()]
     returns, steps, _ = maturity_loop(world, pinst, greedy, seeds, eval_episodes)
     for i, m in enumerate(members.tolist()):
@@ -142,17 +144,6 @@ def _evaluate(group: _Group, world: World, pinst, runs, members: np.ndarray,
             instinct={"avg": 0.0, "min": 0.0, "max": 0.0},
             size={"avg": 0.0, "max": 0.0},
         )
-
-
-class _Members:
-    """A greedy policy of some of a stack's members: maturity row group ``i`` is member
-    ``members[i]``."""
-
-    def __init__(self, greedy, members: np.ndarray) -> None:
-        self.greedy, self.members = greedy, members
-
-    def __call__(self, rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        return self.greedy(self.members[rows], obs)
 
 
 def _world(env_id: str, group: _Group, bins, ranges, env_kwargs: dict) -> World:
