@@ -111,12 +111,9 @@ class _Group:
         self.active = np.ones(n, dtype=bool)
 
 
-def _train_block(group: _Group, world: World, pinst, members: np.ndarray,
-                 episodes: np.ndarray) -> None:
-    """``episodes[i]`` training episodes of ``members[i]``: the life loop's infancy, each
-    member's stream and learner continued, ``finish`` left to the end of the budget."""
-    counts = np.zeros(len(group.rngs), dtype=np.int64)
-    counts[members] = episodes
+def _train_block(group: _Group, world: World, pinst, counts: np.ndarray) -> None:
+    """``counts[i]`` training episodes of member ``i``: the life loop's infancy, each member's
+    stream and learner continued, ``finish`` left to the end of the budget."""
     stats = InfancyStats(counts.size)
     infancy_loop(world, pinst, group.stacked, _state_key(group.stacked, group.binning),
                  group.rngs, counts, stats, finish=False)
@@ -248,8 +245,8 @@ def _train_and_evaluate(group: _Group, world: World, runs, budget: int, eval_eve
     checkpoint, checkpoint_every, digest = saving
     while group.active.any():
         members = np.flatnonzero(group.active)
-        left = budget - group.episodes[members]
-        _train_block(group, world, pinst, members, np.minimum(eval_every, left))
+        _train_block(group, world, pinst,
+                     np.where(group.active, np.minimum(eval_every, budget - group.episodes), 0))
         ended = members[group.episodes[members] >= budget]
         if ended.size:
             group.stacked.finish(ended)  # the end of training: PPO trains on what is pending
