@@ -55,8 +55,7 @@ class World:
     max_steps: int
     #: The env's cells (those of ``mask``); ``None`` when no infancy runs.
     binning: Binning | None = None
-    #: The rewardless flag of every cell of ``binning``: one row for all members, or a
-    #: ``(members, cells)`` array of one row per member.
+    #: The rewardless flags of the cells of ``binning``: ``(cells,)``, or ``(members, cells)``.
     mask: np.ndarray | None = None
     #: ``check(obs, where)`` raises on a NaN or infinite observation; ``None``: no check.
     check: Callable[[np.ndarray, str], None] | None = None
@@ -90,6 +89,8 @@ def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
         over for good).
     """
     counts = np.broadcast_to(np.asarray(episodes, dtype=np.int64), (len(rngs),))
+    if (counts < 0).any():
+        raise ValueError(f"episodes must be >= 0 for every member; got {episodes!r}")
     idle = counts == 0
     if finish and idle.any():
         stacked.finish(np.flatnonzero(idle))
@@ -114,9 +115,8 @@ def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
 
 def _claimed_infancies(world: World, pinst: PopulationInstinct, stacked, total: np.ndarray,
                        rngs, counts: np.ndarray, stats: InfancyStats, finish: bool) -> None:
-    """The infancies of members whose tree claims every step (``counts[i]`` episodes of
-    ``total[i]``): all episodes side by side (row physics only: their steps draw nothing from
-    the stream)."""
+    """``counts[i]`` episodes of ``total[i]``, whose tree claims every step, all side by side
+    (row physics only: their steps draw nothing from the stream)."""
     own = np.repeat(total, counts)
     cols, obs = world.rows.reset([rngs[m] for m in own.tolist()])
     returns, steps, inst = _rollout(world, pinst, own, cols, obs, None)

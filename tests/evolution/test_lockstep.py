@@ -151,3 +151,10 @@ def test_finish_follows_each_members_last_episode_or_never(finish):
         assert mine == ["end"] * n + (["finish"] if finish else [])
         assert len(stats.returns[m]) == n
     assert stats.steps[1] == 0 and stats.returns[1] == []
+
+
+def test_a_negative_episode_count_is_refused_naming_the_argument():
+    world, pinst, stacked, rngs = setup(3)
+    with pytest.raises(ValueError, match=r"episodes must be >= 0 for every member; got "):
+        infancy_loop(world, pinst, stacked, cells_of, rngs, np.array([2, -1, 2]),
+                     InfancyStats(3))
