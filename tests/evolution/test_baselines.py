@@ -41,6 +41,13 @@ def test_rl_only_bad_input(kwargs):
         rl_only("CartPole-v0", **args)
 
 
+def test_rl_only_passes_its_keywords_to_the_lockstep_and_refuses_unknown_ones():
+    with pytest.raises(TypeError, match="eval_evry"):
+        rl_only("CartPole-v0", "q", 3, eval_evry=1)
+    _, log = rl_only("CartPole-v0", "q", 4, 0.3, 1, eval_every=2, eval_episodes=2)
+    assert [row["episodes"] for row in log] == [2, 4]
+
+
 class _StopAfter:
     """An ``on_eval`` callback that interrupts the run after ``n`` evaluations."""
 
