@@ -1,17 +1,24 @@
-"""Pieces shared by the stacked network learners (:class:`StackedDQN`, :class:`StackedPPO`).
+"""What the stacked network learners (:class:`StackedDQN`, :class:`StackedPPO`) share.
 
 Each member's weights are one flat row of a ``(members, parameters)`` tensor (each Linear
-layer's weight ``(out, in)`` then bias, layer after layer); these helpers draw the rows, read
-and write them as learned-state arrays, view a row as layers, check members, and take each
-member's own clipped Adam step (the arithmetic of ``clip_grad_norm_`` and ``torch.optim.Adam``).
+layer's weight ``(out, in)`` then bias, layer after layer, network after network).
+:class:`NetStack` holds the rows, Adam's moments, the transition buffers and the learned-state
+rules; the helpers draw the rows, read and write them as learned-state arrays, view a row as
+layers, check members, and take each member's own clipped Adam step (the arithmetic of
+``clip_grad_norm_`` and ``torch.optim.Adam``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
 import torch
+
+from evorl_deap.learners._torch import ObsEncoder, torch_generator
+from evorl_deap.learners.base import discrete_actions
+from evorl_deap.learners.member import Stack
+from evorl_deap.learners.state import check_shapes
 
 ADAM_BETAS = (0.9, 0.999)
 
@@ -146,16 +153,116 @@ def check_members(members, n: int) -> np.ndarray:
     return members
 
 
-def check_seeds(states: Sequence, seeds: Sequence) -> None:
-    """Raise ValueError unless ``states`` and ``seeds`` have one entry per member (>= 1)."""
-    if len(states) != len(seeds) or len(seeds) == 0:
-        raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
-                         f"{len(states)} and {len(seeds)}")
+class NetStack(Stack):
+    """The weights, Adam moments, transition buffers and random generators of many network
+    learners, and their one-row face: ``act`` and ``observe`` take the observations themselves
+    (the tabular learner takes cells), so one row is a batch of one. A subclass draws one
+    member's networks (``draw``) and names them with their numbers of layers (``nets``)."""
 
+    def __init__(self, config, encoder: ObsEncoder, n_actions: int,
+                 seeds: Sequence[int | None], capacity: int) -> None:
+        torch.set_num_threads(config.num_threads)
+        self.config = config
+        self.gamma = float(config.gamma)
+        self.n_actions = n_actions
+        self.encoder = encoder
+        n = len(seeds)
+        self.n = n
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        rows = [initial_rows(self.draw(torch_generator(s, g))) for s, g in zip(seeds, self.rngs)]
+        #: ``(out, in)`` of each layer, network after network; a member is one row of
+        #: :attr:`flat`.
+        self.shapes = rows[0][1]
+        self.flat = torch.stack([r for r, _ in rows])
+        self._m = torch.zeros_like(self.flat)
+        self._v = torch.zeros_like(self.flat)
+        self._adam_steps = np.zeros(n, dtype=np.int64)
+        #: Gradient steps each member took since the stack was built.
+        self.grad_steps = np.zeros(n, dtype=np.int64)
+        self.age = np.zeros(n, dtype=np.float64)
+        #: Transitions observed by each member since the stack was built (skipped ones too).
+        self.steps = np.zeros(n, dtype=np.int64)
+        dim = encoder.dim
+        self._obs = np.zeros((n, capacity, dim), dtype=np.float32)
+        self._next = np.zeros((n, capacity, dim), dtype=np.float32)
+        self._act = np.zeros((n, capacity), dtype=np.int64)
+        self._rew = np.zeros((n, capacity), dtype=np.float32)
+        self._disc = np.zeros((n, capacity), dtype=np.float32)
+        self._term = np.zeros((n, capacity), dtype=np.float32)
+        #: Transitions in each member's buffer.
+        self.size = np.zeros(n, dtype=np.int64)
 
-class ObservationRows:
-    """The one-row face of the network learners, whose ``act`` and ``observe`` take the
-    observations themselves (the tabular learner takes cells): one row is a batch of one."""
+    @classmethod
+    def layout(cls, config, observation_space, action_space, binning, env_id
+               ) -> tuple[ObsEncoder, int]:
+        """The observation encoder and the number of actions (``binning`` and ``env_id`` are
+        not used)."""
+        name = cls.CONFIG.__name__
+        n_actions = discrete_actions(action_space, name)
+        return ObsEncoder(observation_space, config.obs_encoding, name), n_actions
+
+    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``."""
+        return layer_views(flat, self.shapes)
+
+    def _by_net(self, per_layer: Sequence) -> Iterator[tuple[str, Sequence]]:
+        """``(name, its part of per_layer)`` for each network of ``nets()``."""
+        start = 0
+        for name, count in self.nets():
+            yield name, per_layer[start:start + count]
+            start += count
+
+    def _row_state(self, flat: torch.Tensor, member: int, prefix: str = ""
+                   ) -> dict[str, np.ndarray]:
+        layers = self.layers(flat[member:member + 1])
+        out = {}
+        for name, part in self._by_net(layers):
+            out.update(row_state(part, f"{prefix}{name}"))
+        return out
+
+    def state(self, member: int) -> dict[str, np.ndarray]:
+        """Member ``member``'s learned state: the weights of each network, ``age``, and with
+        ``inherit_optimizer`` Adam's ``adam_m.*`` / ``adam_v.*`` / ``adam_step``."""
+        out = self._row_state(self.flat, member)
+        out["age"] = np.array(self.age[member], dtype=np.float64)
+        if self.config.inherit_optimizer:
+            out.update(self._row_state(self._m, member, "adam_m."))
+            out.update(self._row_state(self._v, member, "adam_v."))
+            out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
+        return out
+
+    def _check(self, state: Mapping[str, np.ndarray], optional: dict | None = None,
+               skip: Sequence[str] = ()) -> dict[str, np.ndarray]:
+        """``state`` checked (:func:`~evorl_deap.learners.state.check_shapes`): the weights
+        and age are required; Adam's moments, if the config inherits them, and each group of
+        ``optional`` may be absent."""
+        expected = {}
+        for name, part in self._by_net(self.shapes):
+            expected.update(layer_shapes(name, part))
+        optional = dict(optional or {})
+        if self.config.inherit_optimizer:
+            optional["adam"] = adam_keys(expected)
+        expected["age"] = ()
+        return check_shapes(state, expected, optional, skip)
+
+    def _set(self, member: int, checked: Mapping[str, np.ndarray]) -> None:
+        """Load the weights, age and (if present) Adam state of a state from :meth:`_check`
+        (moments and step count stay as they are where the state has none)."""
+        adam = adam_from_state(checked, self.nets())
+        self.flat[member] = state_row(checked, self.nets())
+        if adam is not None:
+            self._m[member], self._v[member], self._adam_steps[member] = adam
+        self.age[member] = float(checked["age"])
+
+    def _store(self, ms: np.ndarray, pos: np.ndarray, store: np.ndarray, obs, next_obs,
+               actions, rewards, discounts, terminated) -> None:
+        """Write the ``store`` rows of a transition batch at ``pos`` of members ``ms``."""
+        self._obs[ms, pos] = self.encoder.encode_batch(np.asarray(obs)[store])
+        self._next[ms, pos] = self.encoder.encode_batch(np.asarray(next_obs)[store])
+        self._act[ms, pos] = np.asarray(actions)[store]
+        self._rew[ms, pos] = np.asarray(rewards)[store]
+        self._disc[ms, pos] = np.asarray(discounts)[store]
+        self._term[ms, pos] = np.asarray(terminated, dtype=bool)[store]
 
     def keys(self, obs: np.ndarray) -> np.ndarray:
         """A batch of observations as ``act`` and ``observe`` take them (itself)."""

@@ -13,25 +13,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from gymnasium import spaces
 
-__all__ = [
-    "Learner",
-    "LearnerConfig",
-    "RewardlessMode",
-    "average_arrays",
-    "check_state",
-    "merge_replays",
-    "perturb_arrays",
-    "resolve_obs_encoding",
-]
+from evorl_deap.envs.binning import Binning
+from evorl_deap.learners.member import StackMember
+from evorl_deap.learners.state import average_arrays, merge_replays
 
-#: ``"skip"``: a transition that crossed a rewardless state is not used for an update (no
-#: feedback); ``"zero"``: it is used with the reward the environment gave (0.0 there).
-RewardlessMode = str
+__all__ = ["Learner", "LearnerConfig", "resolve_obs_encoding"]
+
 REWARDLESS_MODES = ("skip", "zero")
 SCHEDULES = ("constant", "age")
 #: ``obs_encoding`` values of the network learners: ``"auto"`` picks ``"one_hot"`` for a
@@ -159,7 +151,16 @@ def check_unit(name: str, value: float) -> None:
 @dataclass(frozen=True)
 class LearnerConfig:
     """The fields every learner config has (``QLearner``, ``DQNLearner``, ``PPOLearner``
-    derive from it and set their own defaults), validated once by :func:`check_common`."""
+    derive from it and set their own defaults), validated once here, and what the three
+    share: :meth:`build`, the mate's :meth:`average` and the mutation's
+    :meth:`perturb`."""
+
+    #: The ``merge`` rules :meth:`average` knows.
+    MERGES: ClassVar[tuple[str, ...]] = ("mean",)
+    #: Key prefixes of the learnable arrays of a state, the ones :meth:`perturb` changes.
+    LEARNABLE: ClassVar[tuple[str, ...]] = ()
+    #: How many ``replay.*`` rows (stored transitions) a learned state carries at most.
+    inherited_replay: ClassVar[int] = 0
 
     #: Discount per environment step.
     gamma: float = 0.99
@@ -173,21 +174,92 @@ class LearnerConfig:
     perturb_sigma: float = 0.02
 
     def __post_init__(self) -> None:
-        check_common(self)
+        check_unit("gamma", self.gamma)
+        check_positive("learning_rate", self.learning_rate)
+        check_choice("rewardless", self.rewardless, REWARDLESS_MODES)
+        check_positive("perturb_sigma", self.perturb_sigma, allow_zero=True)
+
+    def stack_type(self) -> type:
+        """The stacked implementation of the config's algorithm, which :meth:`build` uses."""
+        raise NotImplementedError(f"{type(self).__name__} must define build() or stack_type()")
+
+    def build(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        *,
+        seed: int | None = None,
+        binning: Binning | None = None,
+        env_id: str | None = None,
+    ) -> StackMember:
+        """A live learner for these spaces: a stack of one (:meth:`stack_type`) seen through
+        :class:`~evorl_deap.learners.StackMember`.
+
+        :param seed: seeds the learner's own random generators (numpy's, and torch's for the
+            networks' initial weights).
+        :param binning: the environment's (rewardless) binning; a table's cells default to it
+            (see :meth:`QLearner.cells <evorl_deap.learners.QLearner.cells>`), the network
+            learners ignore it.
+        :param env_id: used for a table's documented default bins and ranges when ``binning``
+            is None (the network learners ignore it).
+        """
+        return StackMember(self.stack_type().build(
+            self, observation_space, action_space, [None], [seed], binning=binning,
+            env_id=env_id))
+
+    def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
+        """Merge parents' states into a child's (the mate): ``"mean"`` is the element-wise
+        mean of every array (the paper's), except the ``replay.*`` rows, which
+        :func:`merge_replays` merges up to :attr:`inherited_replay`."""
+        check_choice("merge", merge, self.MERGES)
+        if isinstance(states, Mapping) or len(states) == 0:
+            raise ValueError("states must be a non-empty sequence of state dicts")
+        rows = merge_replays(states, self.inherited_replay)
+        out = average_arrays([{k: v for k, v in s.items() if not k.startswith("replay.")}
+                              for s in states])
+        out.update(rows)
+        return out
+
+    def perturb(
+        self,
+        state: Mapping[str, np.ndarray],
+        rng: np.random.Generator,
+        indpb: float,
+        sigma: float | None = None,
+    ) -> dict:
+        """A new state with N(0, sigma) noise on each element of the learnable arrays (keys
+        starting with one of :attr:`LEARNABLE`) with probability ``indpb``; everything else
+        (visits, age, moments, target network, replay) is copied unchanged. ``sigma``
+        defaults to ``perturb_sigma``.
+
+        :raises ValueError: if ``state`` has no learnable array.
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
+        sigma = self.perturb_sigma if sigma is None else sigma
+        check_unit("indpb", indpb)
+        check_positive("sigma", sigma, allow_zero=True)
+        keys = [k for k in state if k.startswith(self.LEARNABLE)]
+        if not keys:
+            raise ValueError(f"state has no key starting with {list(self.LEARNABLE)}; keys "
+                             f"are {sorted(state)}")
+        out = {k: np.array(v, copy=True) for k, v in state.items()}
+        for k in keys:
+            arr = out[k]
+            mask = rng.random(arr.shape) < indpb
+            noise = rng.normal(0.0, sigma, size=arr.shape)
+            out[k] = np.where(mask, arr + noise, arr).astype(arr.dtype)
+        return out
 
 
-def check_common(config: Any) -> None:
-    """Validate the fields every learner config has (and ``num_threads`` and
-    ``obs_encoding``, which the network learners have)."""
-    check_unit("gamma", config.gamma)
-    check_positive("learning_rate", config.learning_rate)
-    check_choice("rewardless", config.rewardless, REWARDLESS_MODES)
-    if hasattr(config, "num_threads"):
-        if not isinstance(config.num_threads, int) or config.num_threads < 1:
-            raise ValueError(f"num_threads must be an int >= 1; got {config.num_threads!r}")
-    check_positive("perturb_sigma", config.perturb_sigma, allow_zero=True)
-    if hasattr(config, "obs_encoding"):
-        check_choice("obs_encoding", config.obs_encoding, OBS_ENCODINGS)
+def check_network(config: Any) -> None:
+    """Validate the fields the network learners' configs share: ``hidden``,
+    ``max_grad_norm``, ``inherit_optimizer``, ``num_threads`` and ``obs_encoding``."""
+    check_hidden(config.hidden)
+    check_positive("max_grad_norm", config.max_grad_norm)
+    check_bool("inherit_optimizer", config.inherit_optimizer)
+    check_int("num_threads", config.num_threads, 1)
+    check_choice("obs_encoding", config.obs_encoding, OBS_ENCODINGS)
 
 
 def check_epsilon(config: Any, schedules: Sequence[str]) -> None:
@@ -212,172 +284,3 @@ def discrete_actions(action_space: spaces.Space, learner: str) -> int:
             f"action_space must start at 0 for {learner}; got start={int(action_space.start)}"
         )
     return int(action_space.n)
-
-
-def check_state(
-    state: Mapping[str, np.ndarray], expected: Mapping[str, tuple[int, ...]]
-) -> dict[str, np.ndarray]:
-    """Check that ``state`` has exactly the keys and shapes of ``expected``.
-
-    :returns: a dict of float arrays (copies) in ``expected``'s key order.
-    :raises ValueError: naming the missing/unexpected keys, or the key and both shapes.
-    """
-    if not isinstance(state, Mapping):
-        raise TypeError(f"state must be a mapping of arrays; got {type(state).__name__}")
-    missing = [k for k in expected if k not in state]
-    extra = [k for k in state if k not in expected]
-    if missing or extra:
-        raise ValueError(f"state keys do not match: missing {missing}, unexpected {extra}")
-    out = {}
-    for key, shape in expected.items():
-        arr = np.asarray(state[key])
-        if arr.shape != tuple(shape):
-            raise ValueError(
-                f"state[{key!r}] has shape {arr.shape}; this learner expects {tuple(shape)}"
-            )
-        out[key] = np.array(arr, dtype=np.float64 if key in ("age", "q", "visits") else None)
-    return out
-
-
-def average_arrays(states: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    """Element-wise mean of every array over ``states`` (the paper's mate).
-
-    :raises ValueError: for an empty sequence or states with different keys/shapes.
-    """
-    if isinstance(states, Mapping) or len(states) == 0:
-        raise ValueError("states must be a non-empty sequence of state dicts")
-    first = states[0]
-    for i, s in enumerate(states[1:], start=1):
-        if set(s) != set(first):
-            raise ValueError(
-                f"states[{i}] has keys {sorted(s)}; states[0] has {sorted(first)}"
-            )
-        for k in first:
-            if np.shape(s[k]) != np.shape(first[k]):
-                raise ValueError(
-                    f"states[{i}][{k!r}] has shape {np.shape(s[k])}; states[0] has "
-                    f"{np.shape(first[k])}"
-                )
-    out = {}
-    for k in first:
-        ref = np.asarray(first[k])
-        dtype = ref.dtype if np.issubdtype(ref.dtype, np.floating) else np.float64
-        out[k] = np.mean([np.asarray(s[k], dtype=np.float64) for s in states], axis=0).astype(
-            dtype
-        )
-    return out
-
-
-def split_optional(
-    state: Mapping[str, np.ndarray],
-    expected: Mapping[str, tuple[int, ...]],
-    optional: Mapping[str, Mapping[str, tuple[int, ...]]],
-    skip: Sequence[str] = (),
-) -> dict[str, np.ndarray]:
-    """:func:`check_state` for a state whose ``optional`` groups of keys (``{group: {key:
-    shape}}``) may each be wholly absent; keys in ``skip`` are allowed and left out (the
-    caller checks them).
-
-    :raises ValueError: naming missing or unexpected keys, a partly present group, or a shape.
-    """
-    if not isinstance(state, Mapping):
-        raise TypeError(f"state must be a mapping of arrays; got {type(state).__name__}")
-    want = dict(expected)
-    for group, keys in optional.items():
-        present = [k for k in keys if k in state]
-        if present and len(present) != len(keys):
-            missing = [k for k in keys if k not in state]
-            raise ValueError(f"state keys do not match: the {group} arrays are partly present, "
-                             f"missing {missing}")
-        if present:
-            want.update(keys)
-    allowed = set(want) | {k for keys in optional.values() for k in keys} | set(skip)
-    extra = [k for k in state if k not in allowed]
-    if extra:
-        missing = [k for k in expected if k not in state]
-        raise ValueError(f"state keys do not match: missing {missing}, unexpected {extra}")
-    return check_state({k: state[k] for k in want if k in state}, want)
-
-
-def merge_replays(states: Sequence[Mapping[str, np.ndarray]], bound: int
-                  ) -> dict[str, np.ndarray]:
-    """The parents' ``replay.*`` arrays (one row per transition, oldest first) merged: their
-    newest transitions taken in turn (the newest of ``states[0]``, the newest of ``states[1]``,
-    the next newest of ``states[0]``, ...) up to ``bound``, in chronological order.
-
-    :raises ValueError: if the states' replay keys differ.
-    """
-    keys = sorted(k for k in states[0] if k.startswith("replay."))
-    for i, s in enumerate(states):
-        if sorted(k for k in s if k.startswith("replay.")) != keys:
-            raise ValueError(f"states[{i}] has other replay keys than states[0] ({keys})")
-    if not keys:
-        return {}
-    sizes = [len(s[keys[0]]) for s in states]
-    rank = np.concatenate([np.arange(n)[::-1] for n in sizes])  # 0: a parent's newest
-    parent = np.concatenate([np.full(n, j) for j, n in enumerate(sizes)])
-    order = np.lexsort((parent, rank))[:max(int(bound), 0)]
-    order = order[np.lexsort((parent[order], -rank[order]))]
-    return {k: np.concatenate([np.asarray(s[k]) for s in states])[order] for k in keys}
-
-
-class NetStateMerging:
-    """``average`` and ``perturb`` of the network learners' configs, whose states are weight
-    arrays (keys starting with one of ``WEIGHT_PREFIXES``), the lineage ``"age"`` and what
-    else the config inherits (optimizer moments, a target network, ``replay.*`` rows). Mixed
-    into ``DQNLearner`` and ``PPOLearner``, which provide ``perturb_sigma`` and
-    ``inherited_replay``."""
-
-    WEIGHT_PREFIXES: tuple[str, ...] = ()
-
-    def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
-        """Element-wise mean of every array (weights, age, moments: the paper's mate), except
-        the replay rows, which :func:`merge_replays` merges up to ``inherited_replay``."""
-        check_choice("merge", merge, ("mean",))
-        if isinstance(states, Mapping) or len(states) == 0:
-            raise ValueError("states must be a non-empty sequence of state dicts")
-        rows = merge_replays(states, self.inherited_replay)
-        out = average_arrays([{k: v for k, v in s.items() if not k.startswith("replay.")}
-                              for s in states])
-        out.update(rows)
-        return out
-
-    def perturb(
-        self,
-        state: Mapping[str, np.ndarray],
-        rng: np.random.Generator,
-        indpb: float,
-        sigma: float | None = None,
-    ) -> dict:
-        """A new state with N(0, sigma) noise on each weight of the acting networks w.p.
-        ``indpb``; everything else (age, moments, target network, replay) unchanged."""
-        keys = [k for k in state if k.startswith(self.WEIGHT_PREFIXES)]
-        return perturb_arrays(
-            state, keys, rng, indpb, self.perturb_sigma if sigma is None else sigma
-        )
-
-
-def perturb_arrays(
-    state: Mapping[str, np.ndarray],
-    keys: Sequence[str],
-    rng: np.random.Generator,
-    indpb: float,
-    sigma: float,
-) -> dict[str, np.ndarray]:
-    """A new state with N(0, ``sigma``) noise on each element of ``keys`` w.p. ``indpb``.
-
-    Arrays not in ``keys`` (visits, age) are copied unchanged.
-    """
-    if not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
-    check_unit("indpb", indpb)
-    check_positive("sigma", sigma, allow_zero=True)
-    out = {k: np.array(v, copy=True) for k, v in state.items()}
-    for k in keys:
-        if k not in out:
-            raise ValueError(f"state has no key {k!r}; keys are {sorted(out)}")
-        arr = out[k]
-        mask = rng.random(arr.shape) < indpb
-        noise = rng.normal(0.0, sigma, size=arr.shape)
-        out[k] = np.where(mask, arr + noise, arr).astype(arr.dtype)
-    return out

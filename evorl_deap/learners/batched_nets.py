@@ -27,19 +27,13 @@ import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
-    ObservationRows,
-    adam_from_state,
-    adam_keys,
-    check_seeds,
+    NetStack,
     clipped_adam_step,
-    initial_rows,
     layer_shapes,
-    layer_views,
     row_state,
     state_row,
 )
-from evorl_deap.learners._torch import ObsEncoder, make_mlp, torch_generator
-from evorl_deap.learners.base import discrete_actions, split_optional
+from evorl_deap.learners._torch import make_mlp
 from evorl_deap.learners.dqn import REPLAY_FIELDS, DQNLearner, check_replay, replay_keys
 from evorl_deap.learners.schedule import linear_by_age, scheduled_value
 
@@ -48,82 +42,30 @@ __all__ = ["StackedDQN"]
 _ADAM_EPS = 1e-8
 
 
-class StackedDQN(ObservationRows):
-    """The networks, buffers, optimizers and exploration of many DQN learners.
+class StackedDQN(NetStack):
+    """The networks, buffers, optimizers and exploration of many DQN learners (build with
+    :meth:`~evorl_deap.learners.member.Stack.build`)."""
 
-    Build with :meth:`build`. Methods take ``members``, an int array of distinct member
-    indices (one per row; repeats are allowed in greedy :meth:`act`), and per-row arrays
-    aligned with it.
-    """
-
-    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
-    #: there and the per-member array here.
+    CONFIG = DQNLearner
     PER_MEMBER = {"age": "age", "epsilon": "epsilon", "transitions": "steps",
                   "stored": "size", "grad_steps": "grad_steps"}
 
-    def __init__(self, config: DQNLearner, encoder: ObsEncoder, n_actions: int,
+    def __init__(self, config: DQNLearner, encoder, n_actions: int,
                  seeds: Sequence[int | None]) -> None:
-        torch.set_num_threads(config.num_threads)
-        self.config = config
-        self.gamma = float(config.gamma)
-        self.n_actions = n_actions
-        self.encoder = encoder
-        n = len(seeds)
-        self.n = n
-        self.rngs = [np.random.default_rng(s) for s in seeds]
-        rows = [initial_rows(make_mlp(encoder.dim, config.hidden, n_actions, "relu",
-                                      torch_generator(s, g), 1.0, config.weight_init))
-                for s, g in zip(seeds, self.rngs)]
-        #: ``(out, in)`` of each layer; a member's weights are one flat row of :attr:`flat`.
-        self.shapes = rows[0][1]
-        self.flat = torch.stack([r for r, _ in rows])
+        super().__init__(config, encoder, n_actions, seeds, config.buffer_size)
         self.target = self.flat.clone()
-        self._m = torch.zeros_like(self.flat)
-        self._v = torch.zeros_like(self.flat)
-        self._adam_steps = np.zeros(n, dtype=np.int64)
-        #: Gradient steps each member took since the stack was built.
-        self.grad_steps = np.zeros(n, dtype=np.int64)
-        self.age = np.zeros(n, dtype=np.float64)
-        #: Transitions observed by each member since the stack was built (skipped ones too).
-        self.steps = np.zeros(n, dtype=np.int64)
-        self.epsilon = np.array([self._epsilon(m) for m in range(n)], dtype=np.float64)
-        cap, dim = config.buffer_size, encoder.dim
-        self._obs = np.zeros((n, cap, dim), dtype=np.float32)
-        self._next = np.zeros((n, cap, dim), dtype=np.float32)
-        self._act = np.zeros((n, cap), dtype=np.int64)
-        self._rew = np.zeros((n, cap), dtype=np.float32)
-        self._disc = np.zeros((n, cap), dtype=np.float32)
-        self._term = np.zeros((n, cap), dtype=np.float32)
-        #: Transitions in each member's replay buffer (inherited ones included).
-        self.size = np.zeros(n, dtype=np.int64)
-        self._pos = np.zeros(n, dtype=np.int64)
+        self.epsilon = np.array([self._epsilon(m) for m in range(self.n)], dtype=np.float64)
+        self._pos = np.zeros(self.n, dtype=np.int64)
 
-    @classmethod
-    def build(
-        cls,
-        config: DQNLearner,
-        observation_space,
-        action_space,
-        states: Sequence[Mapping[str, np.ndarray] | None],
-        seeds: Sequence[int | None],
-    ) -> StackedDQN:
-        """Stack one learner per entry of ``states`` (``None``: fresh weights), member ``i``
-        drawing its initial weights and its random numbers from ``seeds[i]``.
+    def draw(self, gen: torch.Generator) -> torch.nn.Sequential:
+        """One member's fresh Q-network."""
+        c = self.config
+        return make_mlp(self.encoder.dim, c.hidden, self.n_actions, "relu", gen, 1.0,
+                        c.weight_init)
 
-        :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.DQNLearner`.
-        :raises ValueError: if the lengths differ or are 0, or a state does not fit the
-            network (see :meth:`load`).
-        """
-        if not isinstance(config, DQNLearner):
-            raise TypeError(f"config must be a DQNLearner; got {type(config).__name__}")
-        check_seeds(states, seeds)
-        n_actions = discrete_actions(action_space, "DQNLearner")
-        encoder = ObsEncoder(observation_space, config.obs_encoding, "DQNLearner")
-        stack = cls(config, encoder, n_actions, seeds)
-        for i, state in enumerate(states):
-            if state is not None:
-                stack.load(i, state)
-        return stack
+    def nets(self) -> list[tuple[str, int]]:
+        """The networks of a member's row, with their numbers of layers."""
+        return [("q_net", len(self.shapes))]
 
     def _epsilon(self, member: int) -> float:
         c = self.config
@@ -143,26 +85,15 @@ class StackedDQN(ObservationRows):
             invalid inherited value.
         """
         c = self.config
-        expected = layer_shapes("q_net", self.shapes)
-        optional = {}
-        if c.inherit_target:
-            optional["target"] = layer_shapes("target_net", self.shapes)
-        if c.inherit_optimizer:
-            optional["adam"] = adam_keys(expected)
-        expected["age"] = ()
+        optional = {"target": layer_shapes("target_net", self.shapes)} if c.inherit_target else {}
         skip = replay_keys() if c.inherited_replay else []
-        checked = split_optional(state, expected, optional, skip)
+        checked = self._check(state, optional, skip)
         replay = check_replay(state, self.encoder.dim, self.n_actions) if skip else None
-        nets = [("q_net", len(self.shapes))]
-        adam = adam_from_state(checked, nets)
-        self.flat[member] = state_row(checked, nets)
+        self._set(member, checked)
         if "target_net.0.weight" in checked:
             self.target[member] = state_row(checked, [("target_net", len(self.shapes))])
         else:
             self.target[member] = self.flat[member]
-        if adam is not None:
-            self._m[member], self._v[member], self._adam_steps[member] = adam
-        self.age[member] = float(checked["age"])
         self.epsilon[member] = self._epsilon(member)
         if replay is not None:
             self._load_replay(member, replay)
@@ -181,10 +112,6 @@ class StackedDQN(ObservationRows):
         return self._obs, self._next, self._act, self._rew, self._disc, self._term
 
     # -- acting ------------------------------------------------------------------------------
-    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``."""
-        return layer_views(flat, self.shapes)
-
     def q_values(self, members: np.ndarray, x: np.ndarray, target: bool = False) -> torch.Tensor:
         """Q-values of each row's member for its encoded observation, shape ``(rows, actions)``."""
         flat = self.target if target else self.flat
@@ -233,12 +160,7 @@ class StackedDQN(ObservationRows):
         if store.any():
             ms = members[store]
             pos = self._pos[ms]
-            self._obs[ms, pos] = self.encoder.encode_batch(obs[store])
-            self._next[ms, pos] = self.encoder.encode_batch(next_obs[store])
-            self._act[ms, pos] = actions[store]
-            self._rew[ms, pos] = rewards[store]
-            self._disc[ms, pos] = discounts[store]
-            self._term[ms, pos] = terminated[store]
+            self._store(ms, pos, store, obs, next_obs, actions, rewards, discounts, terminated)
             self._pos[ms] = (pos + 1) % c.buffer_size
             self.size[ms] = np.minimum(self.size[ms] + 1, c.buffer_size)
         steps = self.steps[members]
@@ -301,19 +223,13 @@ class StackedDQN(ObservationRows):
         """Nothing is pending: DQN trains as it goes."""
 
     def state(self, member: int) -> dict[str, np.ndarray]:
-        """Member ``member``'s learned state: the online weights (``q_net.*``) and ``age``, and
-        what the config inherits: ``target_net.*``, Adam's ``adam_m.*`` / ``adam_v.*`` /
-        ``adam_step``, the newest ``replay.*`` rows (oldest first)."""
+        """Member ``member``'s learned state: the online weights (``q_net.*``), ``age``, and
+        what the config inherits: Adam's ``adam_m.*`` / ``adam_v.*`` / ``adam_step``,
+        ``target_net.*``, the newest ``replay.*`` rows (oldest first)."""
         c = self.config
-        out = row_state(self.layers(self.flat[member:member + 1]), "q_net")
-        out["age"] = np.array(self.age[member], dtype=np.float64)
+        out = super().state(member)
         if c.inherit_target:
             out.update(row_state(self.layers(self.target[member:member + 1]), "target_net"))
-        if c.inherit_optimizer:
-            for mv, t in (("m", self._m), ("v", self._v)):
-                rows = row_state(self.layers(t[member:member + 1]), "q_net")
-                out.update({f"adam_{mv}.{k}": v for k, v in rows.items()})
-            out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
         if c.inherited_replay:
             k = int(min(self.size[member], c.inherited_replay))
             idx = (self._pos[member] - k + np.arange(k)) % c.buffer_size

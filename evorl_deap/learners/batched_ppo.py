@@ -28,23 +28,14 @@ import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
-    ObservationRows,
-    adam_from_state,
-    adam_keys,
+    NetStack,
     check_members,
-    check_seeds,
     clipped_adam_step,
     flat_rows,
-    initial_rows,
-    layer_shapes,
-    layer_views,
-    row_state,
-    state_row,
     tanh_forward,
     transposed_rows,
 )
-from evorl_deap.learners._torch import ObsEncoder, make_mlp, torch_generator
-from evorl_deap.learners.base import discrete_actions, split_optional
+from evorl_deap.learners._torch import make_mlp
 from evorl_deap.learners.ppo import PPOLearner, Rollout, ppo_loss, sample_actions
 from evorl_deap.learners.schedule import scheduled_value
 
@@ -53,92 +44,36 @@ __all__ = ["StackedPPO"]
 _ADAM_EPS = 1e-5  # as Adam(eps=1e-5) of SB3's PPO
 
 
-class StackedPPO(ObservationRows):
-    """The networks, rollout buffers, optimizers and random streams of many PPO learners.
+class StackedPPO(NetStack):
+    """The networks, rollout buffers, optimizers and random streams of many PPO learners
+    (build with :meth:`~evorl_deap.learners.member.Stack.build`)."""
 
-    Build with :meth:`build`. Methods take ``members``, an int array of member indices (one
-    per row; distinct except in greedy :meth:`act`), and per-row arrays aligned with it.
-    """
-
-    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
-    #: there and the per-member array (or method of the member) here.
+    CONFIG = PPOLearner
     PER_MEMBER = {"age": "age", "transitions": "steps", "grad_steps": "grad_steps",
                   "updates": "updates", "ent_coef": "ent_coef", "buffered": "size"}
 
-    def __init__(self, config: PPOLearner, encoder: ObsEncoder, n_actions: int,
+    def __init__(self, config: PPOLearner, encoder, n_actions: int,
                  seeds: Sequence[int | None]) -> None:
-        torch.set_num_threads(config.num_threads)
-        self.config = config
-        self.gamma = float(config.gamma)
-        self.n_actions = n_actions
-        self.encoder = encoder
-        n = len(seeds)
-        self.n = n
-        self.rngs = [np.random.default_rng(s) for s in seeds]
-        rows = []
-        for s, g in zip(seeds, self.rngs):
-            gen = torch_generator(s, g)
-            actor = make_mlp(encoder.dim, config.hidden, n_actions, "tanh", gen, 0.01)
-            critic = make_mlp(encoder.dim, config.hidden, 1, "tanh", gen, 1.0)
-            rows.append(initial_rows([*actor, *critic]))
-        #: ``(out, in)`` of each layer, actor layers first; a member is one row of :attr:`flat`.
-        self.shapes = rows[0][1]
+        super().__init__(config, encoder, n_actions, seeds, config.n_steps)
         self.n_actor = len(self.shapes) // 2
-        self.flat = torch.stack([r for r, _ in rows])
-        self._m = torch.zeros_like(self.flat)
-        self._v = torch.zeros_like(self.flat)
-        self._adam_steps = np.zeros(n, dtype=np.int64)
-        self.age = np.zeros(n, dtype=np.float64)
-        #: Transitions observed by each member (the annealing clock).
-        self.steps = np.zeros(n, dtype=np.int64)
         #: Updates run by each member.
-        self.updates = np.zeros(n, dtype=np.int64)
-        #: Gradient (minibatch) steps each member took since the stack was built.
-        self.grad_steps = np.zeros(n, dtype=np.int64)
-        cap, dim = config.n_steps, encoder.dim
-        self._obs = np.zeros((n, cap, dim), dtype=np.float32)
-        self._next = np.zeros((n, cap, dim), dtype=np.float32)
-        self._act = np.zeros((n, cap), dtype=np.int64)
-        self._rew = np.zeros((n, cap), dtype=np.float32)
-        self._disc = np.zeros((n, cap), dtype=np.float32)
-        self._term = np.zeros((n, cap), dtype=np.float32)
-        self._brk = np.zeros((n, cap), dtype=bool)
-        #: Transitions in each member's buffer.
-        self.size = np.zeros(n, dtype=np.int64)
+        self.updates = np.zeros(self.n, dtype=np.int64)
+        self._brk = np.zeros(self._term.shape, dtype=bool)
         self._aw: list[np.ndarray] = []
         self._ab: list[np.ndarray] = []
         for w, b in self.layers(self.flat)[:self.n_actor]:
             self._aw.append(np.ascontiguousarray(w.transpose(1, 2).numpy()))
             self._ab.append(np.ascontiguousarray(b.unsqueeze(1).numpy()))
 
-    @classmethod
-    def build(
-        cls,
-        config: PPOLearner,
-        observation_space,
-        action_space,
-        states: Sequence[Mapping[str, np.ndarray] | None],
-        seeds: Sequence[int | None],
-    ) -> StackedPPO:
-        """Stack one learner per entry of ``states`` (``None``: fresh weights), member ``i``
-        drawing its initial weights and its random numbers from ``seeds[i]``.
+    def draw(self, gen: torch.Generator) -> list[torch.nn.Module]:
+        """One member's fresh actor and critic, their modules in one list."""
+        c = self.config
+        actor = make_mlp(self.encoder.dim, c.hidden, self.n_actions, "tanh", gen, 0.01)
+        critic = make_mlp(self.encoder.dim, c.hidden, 1, "tanh", gen, 1.0)
+        return [*actor, *critic]
 
-        :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.PPOLearner`.
-        :raises ValueError: if the lengths differ or are 0, or a state does not fit the
-            networks (see :meth:`load`).
-        """
-        if not isinstance(config, PPOLearner):
-            raise TypeError(f"config must be a PPOLearner; got {type(config).__name__}")
-        check_seeds(states, seeds)
-        n_actions = discrete_actions(action_space, "PPOLearner")
-        encoder = ObsEncoder(observation_space, config.obs_encoding, "PPOLearner")
-        stack = cls(config, encoder, n_actions, seeds)
-        for i, state in enumerate(states):
-            if state is not None:
-                stack.load(i, state)
-        return stack
-
-    def _nets(self) -> list[tuple[str, int]]:
+    def nets(self) -> list[tuple[str, int]]:
+        """The networks of a member's row, with their numbers of layers."""
         return [("actor", self.n_actor), ("critic", len(self.shapes) - self.n_actor)]
 
     def load(self, member: int, state: Mapping[str, np.ndarray]) -> None:
@@ -149,16 +84,7 @@ class StackedPPO(ObservationRows):
         :raises ValueError: naming missing or unexpected keys, a key and both shapes, or an
             invalid inherited value.
         """
-        expected = layer_shapes("actor", self.shapes[:self.n_actor])
-        expected.update(layer_shapes("critic", self.shapes[self.n_actor:]))
-        optional = {"adam": adam_keys(expected)} if self.config.inherit_optimizer else {}
-        expected["age"] = ()
-        checked = split_optional(state, expected, optional)
-        adam = adam_from_state(checked, self._nets())
-        self.flat[member] = state_row(checked, self._nets())
-        if adam is not None:
-            self._m[member], self._v[member], self._adam_steps[member] = adam
-        self.age[member] = float(checked["age"])
+        self._set(member, self._check(state))
         self._refresh(np.array([member]))
 
     def ent_coef(self, member: int) -> float:
@@ -168,11 +94,6 @@ class StackedPPO(ObservationRows):
                                c.ent_coef_start, c.ent_coef_end, c.ent_decay_episodes)
 
     # -- weights -----------------------------------------------------------------------------
-    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``
-        (actor layers, then critic layers)."""
-        return layer_views(flat, self.shapes)
-
     def _refresh(self, members: np.ndarray) -> None:
         """Copy the actor weights of ``members`` into the acting arrays."""
         idx = torch.from_numpy(members)
@@ -267,14 +188,8 @@ class StackedPPO(ObservationRows):
             return
         ms = members[store]
         pos = self.size[ms]
-        self._obs[ms, pos] = self.encoder.encode_batch(np.asarray(obs)[store])
-        self._next[ms, pos] = self.encoder.encode_batch(np.asarray(next_obs)[store])
-        self._act[ms, pos] = np.asarray(actions)[store]
-        self._rew[ms, pos] = np.asarray(rewards)[store]
-        self._disc[ms, pos] = np.asarray(discounts)[store]
-        term = np.asarray(terminated, dtype=bool)[store]
-        self._term[ms, pos] = term
-        self._brk[ms, pos] = term
+        self._store(ms, pos, store, obs, next_obs, actions, rewards, discounts, terminated)
+        self._brk[ms, pos] = np.asarray(terminated, dtype=bool)[store]
         self.size[ms] = pos + 1
         full = ms[self.size[ms] >= self.config.n_steps]
         if full.size:
@@ -379,20 +294,3 @@ class StackedPPO(ObservationRows):
             adv_rows[t] = running
         adv = np.ascontiguousarray(adv_rows.T)
         return torch.from_numpy(adv), torch.from_numpy(adv + values), old_logp
-
-    def state(self, member: int) -> dict[str, np.ndarray]:
-        """Member ``member``'s learned state: ``actor.*``, ``critic.*``, ``age``, and with
-        ``inherit_optimizer`` Adam's ``adam_m.*`` / ``adam_v.*`` / ``adam_step``."""
-        out = self._row_state(self.flat, member, "")
-        out["age"] = np.array(self.age[member], dtype=np.float64)
-        if self.config.inherit_optimizer:
-            out.update(self._row_state(self._m, member, "adam_m."))
-            out.update(self._row_state(self._v, member, "adam_v."))
-            out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
-        return out
-
-    def _row_state(self, flat: torch.Tensor, member: int, prefix: str) -> dict[str, np.ndarray]:
-        layers = self.layers(flat[member:member + 1])
-        out = row_state(layers[:self.n_actor], f"{prefix}actor")
-        out.update(row_state(layers[self.n_actor:], f"{prefix}critic"))
-        return out

@@ -17,9 +17,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from evorl_deap.envs.binning import Binning
-from evorl_deap.learners.base import check_state
+from evorl_deap.learners.member import Stack
 from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.schedule import scheduled_value
+from evorl_deap.learners.state import check_shapes
 
 __all__ = ["MemberStream", "MemberUniforms", "StackedQ", "td_update"]
 
@@ -93,12 +94,10 @@ def td_update(old, reward, discount, best, live, lr):
     return old + lr * (reward + discount * best * live - old)
 
 
-class StackedQ:
-    """The tables, visit counts, ages and exploration of many tabular Q-learners.
-
-    Build with :meth:`build`; every method takes ``members`` (an int array of distinct member
-    indices, one per row; repeats are allowed in greedy :meth:`act`) and per-row arrays
-    aligned with it. ``act`` and ``observe`` take cells (:meth:`keys` of observations).
+class StackedQ(Stack):
+    """The tables, visit counts, ages and exploration of many tabular Q-learners (build with
+    :meth:`~evorl_deap.learners.member.Stack.build`). ``act`` and ``observe`` take cells
+    (:meth:`keys` of observations).
 
     :ivar q: ``(members, cells, actions)`` float64.
     :ivar visits: same shape, the update counts.
@@ -106,8 +105,7 @@ class StackedQ:
     :ivar epsilon: ``(members,)`` current exploration rates.
     """
 
-    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
-    #: there and the per-member array here.
+    CONFIG = QLearner
     PER_MEMBER = {"q": "q", "visits": "visits", "age": "age", "epsilon": "epsilon"}
     #: A stack member may reuse the cell of the observation object it saw last (binning an
     #: observation costs more than the update): an observation is not changed in place.
@@ -129,37 +127,10 @@ class StackedQ:
         self._uniforms = MemberUniforms(seeds)
 
     @classmethod
-    def build(
-        cls,
-        config: QLearner,
-        observation_space,
-        action_space,
-        states: Sequence[Mapping[str, np.ndarray] | None],
-        seeds: Sequence[int | None],
-        *,
-        binning: Binning | None = None,
-        env_id: str | None = None,
-    ) -> StackedQ:
-        """Stack one learner per entry of ``states`` (``None``: a fresh table), member ``i``
-        drawing from ``np.random.default_rng(seeds[i])``.
-
-        :param binning: the environment's (rewardless) binning; see :meth:`QLearner.cells`.
-        :param env_id: used for the documented default bins and ranges when ``binning`` is None.
-        :raises ValueError: if the lengths differ, or a state does not fit the table (see
-            :meth:`load`).
-        """
-        if not isinstance(config, QLearner):
-            raise TypeError(f"config must be a QLearner; got {type(config).__name__}")
-        if len(states) != len(seeds):
-            raise ValueError(f"states and seeds must have one entry per member; got "
-                             f"{len(states)} and {len(seeds)}")
-        cells, n_actions = config.cells(observation_space, action_space, binning=binning,
-                                        env_id=env_id)
-        stack = cls(config, cells, n_actions, seeds)
-        for i, state in enumerate(states):
-            if state is not None:
-                stack.load(i, state)
-        return stack
+    def layout(cls, config: QLearner, observation_space, action_space, binning, env_id
+               ) -> tuple[Binning, int]:
+        """The table's cells and number of actions (:meth:`QLearner.cells`)."""
+        return config.cells(observation_space, action_space, binning=binning, env_id=env_id)
 
     def _schedule(self, age: float) -> float:
         c = self.config
@@ -239,10 +210,6 @@ class StackedQ:
         """Member ``member``'s exploration draws for a scalar loop (see :class:`MemberStream`)."""
         return MemberStream(self._uniforms, member)
 
-    def schedule(self, age: float) -> float:
-        """The exploration rate at lineage age ``age``."""
-        return self._schedule(age)
-
     def end_episode(self, members: np.ndarray) -> None:
         """One more episode of age for each member in ``members``; exploration follows."""
         self.age[members] += 1.0
@@ -267,7 +234,7 @@ class StackedQ:
         :raises ValueError: naming the missing or unexpected keys, or a key and both shapes.
         """
         shape = self.q.shape[1:]
-        checked = check_state(state, {"q": shape, "visits": shape, "age": ()})
+        checked = check_shapes(state, {"q": shape, "visits": shape, "age": ()})
         self.q[member] = checked["q"]
         self.visits[member] = checked["visits"]
         self.age[member] = float(checked["age"])

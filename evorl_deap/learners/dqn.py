@@ -28,21 +28,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from gymnasium import spaces
 
-from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._torch import INITS
 from evorl_deap.learners.base import (
     LearnerConfig,
-    NetStateMerging,
     check_bool,
     check_choice,
     check_epsilon,
-    check_hidden,
     check_int,
-    check_positive,
+    check_network,
 )
-from evorl_deap.learners.member import StackMember
 
 __all__ = ["DQNLearner", "REPLAY_FIELDS"]
 
@@ -52,7 +47,7 @@ REPLAY_FIELDS = ("obs", "next_obs", "action", "reward", "discount", "terminated"
 
 
 @dataclass(frozen=True)
-class DQNLearner(LearnerConfig, NetStateMerging):
+class DQNLearner(LearnerConfig):
     """Configuration of a DQN learner (build a live one with :meth:`build`).
 
     The defaults fit an Evo-RL infancy (see the module docstring): gradient steps from the
@@ -67,7 +62,7 @@ class DQNLearner(LearnerConfig, NetStateMerging):
     inherit_optimizer=False)``.
     """
 
-    WEIGHT_PREFIXES = ("q_net.",)
+    LEARNABLE = ("q_net.",)
 
     #: Hidden layer sizes of the Q-network (ReLU).
     hidden: tuple[int, ...] = (64, 64)
@@ -123,39 +118,24 @@ class DQNLearner(LearnerConfig, NetStateMerging):
         super().__post_init__()
         check_epsilon(self, DQN_SCHEDULES)
         check_choice("weight_init", self.weight_init, INITS)
-        check_positive("max_grad_norm", self.max_grad_norm)
+        check_network(self)
         for name in ("batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "target_update_interval"):
             check_int(name, getattr(self, name), 1)
         for name in ("learning_starts", "epsilon_decay_steps", "inherit_buffer"):
             check_int(name, getattr(self, name), 0)
-        for name in ("inherit_target", "inherit_optimizer"):
-            check_bool(name, getattr(self, name))
-        check_hidden(self.hidden)
+        check_bool("inherit_target", self.inherit_target)
 
     @property
     def inherited_replay(self) -> int:
         """How many transitions a learned state carries at most."""
         return min(self.inherit_buffer, self.buffer_size)
 
-    def build(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        *,
-        seed: int | None = None,
-        binning: Binning | None = None,
-        env_id: str | None = None,
-    ) -> StackMember:
-        """A live learner for these spaces: a :class:`~evorl_deap.learners.StackedDQN` of one
-        (``binning`` and ``env_id`` are accepted and unused).
-
-        :param seed: seeds the learner's numpy and torch generators.
-        """
+    def stack_type(self) -> type:
+        """The algorithm: :class:`~evorl_deap.learners.StackedDQN`."""
         from evorl_deap.learners.batched_nets import StackedDQN
 
-        return StackMember(StackedDQN.build(self, observation_space, action_space, [None],
-                                            [seed]))
+        return StackedDQN
 
 
 def replay_keys() -> list[str]:

@@ -1,6 +1,6 @@
-"""One live learner: member 0 of a stack of one, with the scalar face.
+"""Stacks of learners, and one live learner as member 0 of a stack of one.
 
-Each learning algorithm is written once, as a stack of many learners
+Each learning algorithm is written once, as a :class:`Stack` of many learners
 (:class:`~evorl_deap.learners.batched_q.StackedQ`,
 :class:`~evorl_deap.learners.batched_nets.StackedDQN`,
 :class:`~evorl_deap.learners.batched_ppo.StackedPPO`), because a population-batched infancy
@@ -13,14 +13,64 @@ rules, schedules and random draws by construction.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
-__all__ = ["StackMember"]
+__all__ = ["Stack", "StackMember"]
 
 _ONE = np.zeros(1, dtype=np.int64)
+
+
+class Stack:
+    """What every stack of learners shares: :meth:`build` from a config and one optional
+    learned state per member. Its methods take ``members``, an int array of member indices
+    (one per row; distinct except in greedy ``act``), and per-row arrays aligned with it.
+    A stack class defines ``layout`` (a classmethod: what its constructor takes between
+    ``config`` and ``seeds``, from the config and the spaces) and ``load(member, state)``."""
+
+    #: The config class the stack is built from.
+    CONFIG: ClassVar[type]
+    #: What :class:`StackMember` reads of its member: its name there and the per-member
+    #: array (or method of the member) here.
+    PER_MEMBER: ClassVar[dict[str, str]]
+
+    @classmethod
+    def build(
+        cls,
+        config: Any,
+        observation_space,
+        action_space,
+        states: Sequence[Mapping[str, np.ndarray] | None],
+        seeds: Sequence[int | None],
+        *,
+        binning=None,
+        env_id: str | None = None,
+    ) -> Stack:
+        """Stack one learner per entry of ``states`` (``None``: a fresh one), member ``i``
+        drawing its initial weights and its random numbers from ``seeds[i]``.
+
+        :param binning: the environment's (rewardless) binning, for a table's cells (see
+            :meth:`QLearner.cells <evorl_deap.learners.QLearner.cells>`).
+        :param env_id: used for a table's documented default bins and ranges when ``binning``
+            is None.
+        :raises TypeError: if ``config`` is not of the stack's config class.
+        :raises ValueError: if the lengths differ or are 0, or a state does not fit (see the
+            stack's ``load``).
+        """
+        if not isinstance(config, cls.CONFIG):
+            raise TypeError(f"config must be a {cls.CONFIG.__name__}; got "
+                            f"{type(config).__name__}")
+        if len(states) != len(seeds) or len(seeds) == 0:
+            raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
+                             f"{len(states)} and {len(seeds)}")
+        layout = cls.layout(config, observation_space, action_space, binning, env_id)
+        stack = cls(config, *layout, seeds)
+        for i, state in enumerate(states):
+            if state is not None:
+                stack.load(i, state)
+        return stack
 
 
 class StackMember:

@@ -35,28 +35,23 @@ from typing import NamedTuple
 
 import numpy as np
 import torch
-from gymnasium import spaces
 
-from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._stacked import tanh_forward
 from evorl_deap.learners.base import (
     SCHEDULES,
     LearnerConfig,
-    NetStateMerging,
-    check_bool,
     check_choice,
-    check_hidden,
     check_int,
+    check_network,
     check_positive,
     check_unit,
 )
-from evorl_deap.learners.member import StackMember
 
 __all__ = ["PPOLearner"]
 
 
 @dataclass(frozen=True)
-class PPOLearner(LearnerConfig, NetStateMerging):
+class PPOLearner(LearnerConfig):
     """Configuration of a PPO learner (build a live one with :meth:`build`).
 
     The defaults are the rl-zoo CartPole-v1 settings except the rollout: 128 transitions,
@@ -67,9 +62,8 @@ class PPOLearner(LearnerConfig, NetStateMerging):
     ``grad_steps`` counts a live learner's gradient steps.
     """
 
-    WEIGHT_PREFIXES = ("actor.", "critic.")
-    #: PPO learns on-policy: no transitions are inherited.
-    inherited_replay = 0
+    #: PPO learns on-policy: no transitions are inherited (``inherited_replay`` is 0).
+    LEARNABLE = ("actor.", "critic.")
 
     #: Discount per environment step.
     gamma: float = 0.98
@@ -117,7 +111,6 @@ class PPOLearner(LearnerConfig, NetStateMerging):
         check_unit("gae_lambda", self.gae_lambda)
         check_positive("clip_range", self.clip_range)
         check_positive("vf_coef", self.vf_coef, allow_zero=True)
-        check_positive("max_grad_norm", self.max_grad_norm)
         check_choice("entropy_schedule", self.entropy_schedule, SCHEDULES)
         for name in ("ent_coef", "ent_coef_start", "ent_coef_end", "ent_decay_episodes"):
             check_positive(name, getattr(self, name), allow_zero=True)
@@ -127,27 +120,13 @@ class PPOLearner(LearnerConfig, NetStateMerging):
             not isinstance(self.anneal_steps, int) or self.anneal_steps < 1
         ):
             raise ValueError(f"anneal_steps must be None or an int >= 1; got {self.anneal_steps!r}")
-        check_bool("inherit_optimizer", self.inherit_optimizer)
-        check_hidden(self.hidden)
+        check_network(self)
 
-    def build(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        *,
-        seed: int | None = None,
-        binning: Binning | None = None,
-        env_id: str | None = None,
-    ) -> StackMember:
-        """A live learner for these spaces: a :class:`~evorl_deap.learners.StackedPPO` of one
-        (``binning`` and ``env_id`` are accepted and unused).
-
-        :param seed: seeds the learner's numpy and torch generators.
-        """
+    def stack_type(self) -> type:
+        """The algorithm: :class:`~evorl_deap.learners.StackedPPO`."""
         from evorl_deap.learners.batched_ppo import StackedPPO
 
-        return StackMember(StackedPPO.build(self, observation_space, action_space, [None],
-                                            [seed]))
+        return StackedPPO
 
 
 def sample_actions(logits: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -26,17 +26,12 @@ from evorl_deap.envs.binning import Binning, make_binning
 from evorl_deap.learners.base import (
     SCHEDULES,
     LearnerConfig,
-    average_arrays,
-    check_choice,
     check_epsilon,
+    check_int,
     discrete_actions,
-    perturb_arrays,
 )
-from evorl_deap.learners.member import StackMember
 
 __all__ = ["MAX_TABLE_ENTRIES", "QLearner", "check_table_size"]
-
-MERGES = ("mean", "visits")
 
 #: Default limit on a Q-table's entries (cells x actions): 2,000,000 entries are 32 MB with
 #: the visit counts, per individual. Raise ``QLearner(max_table_entries=...)`` deliberately.
@@ -74,6 +69,9 @@ class QLearner(LearnerConfig):
     the value 0.1 is ours: the paper states no epsilon).
     """
 
+    MERGES = ("mean", "visits")
+    LEARNABLE = ("q",)
+
     #: Step size of the tabular update.
     learning_rate: float = 0.2
     #: Initial value of every Q entry (see the module docstring for why it matters).
@@ -99,10 +97,7 @@ class QLearner(LearnerConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if isinstance(self.max_table_entries, bool) or not isinstance(
-                self.max_table_entries, int) or self.max_table_entries < 1:
-            raise ValueError(f"max_table_entries must be an int >= 1; got "
-                             f"{self.max_table_entries!r}")
+        check_int("max_table_entries", self.max_table_entries, 1)
         if self.learning_rate > 1:
             raise ValueError(f"learning_rate must be in (0, 1]; got {self.learning_rate!r}")
         if not np.isfinite(self.q_init):
@@ -139,26 +134,12 @@ class QLearner(LearnerConfig):
         check_table_size(binning, n_actions, self.max_table_entries)
         return binning, n_actions
 
-    def build(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        *,
-        seed: int | None = None,
-        binning: Binning | None = None,
-        env_id: str | None = None,
-    ) -> StackMember:
-        """A live learner for these spaces: a :class:`~evorl_deap.learners.StackedQ` of one.
-
-        :param binning: the environment's (rewardless) binning; the table's cells default to
-            it (see :meth:`cells`).
-        :param env_id: used for the documented default bins and ranges when ``binning`` is None.
-        :param seed: seeds the learner's own random generator.
-        """
+    def stack_type(self) -> type:
+        """The algorithm: :class:`~evorl_deap.learners.StackedQ` (its ``build`` takes the
+        ``binning`` and ``env_id`` of :meth:`cells`)."""
         from evorl_deap.learners.batched_q import StackedQ
 
-        return StackMember(StackedQ.build(self, observation_space, action_space, [None], [seed],
-                                          binning=binning, env_id=env_id))
+        return StackedQ
 
     def average(self, states: Sequence[Mapping[str, np.ndarray]], merge: str = "mean") -> dict:
         """Merge parents' states into a child's (the mate).
@@ -169,8 +150,7 @@ class QLearner(LearnerConfig):
         learned; ``visits`` and ``age`` are still the mean, so the child's counts stay on the
         parents' scale rather than growing with every generation.
         """
-        check_choice("merge", merge, MERGES)
-        out = average_arrays(states)
+        out = super().average(states, merge)
         if merge == "visits":
             v = np.stack([np.asarray(s["visits"], dtype=np.float64) for s in states])
             q = np.stack([np.asarray(s["q"], dtype=np.float64) for s in states])
@@ -180,18 +160,3 @@ class QLearner(LearnerConfig):
                 total > 0, weighted / np.where(total > 0, total, 1.0), self.q_init
             )
         return out
-
-    def perturb(
-        self,
-        state: Mapping[str, np.ndarray],
-        rng: np.random.Generator,
-        indpb: float,
-        sigma: float | None = None,
-    ) -> dict:
-        """A new state with N(0, sigma) noise on each Q entry with probability ``indpb``.
-
-        ``visits`` and ``age`` are copied unchanged; ``sigma`` defaults to ``perturb_sigma``.
-        """
-        return perturb_arrays(
-            state, ("q",), rng, indpb, self.perturb_sigma if sigma is None else sigma
-        )

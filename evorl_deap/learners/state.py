@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MAX_STATE_BYTES", "average_states", "check_state", "load_state", "perturb_state",
-           "save_state"]
+__all__ = ["MAX_STATE_BYTES", "average_arrays", "average_states", "check_shapes", "check_state",
+           "load_state", "merge_replays", "perturb_state", "save_state"]
 
 #: Largest learned-state file :func:`load_state` reads (uncompressed bytes).
 MAX_STATE_BYTES = 1 << 30
@@ -161,3 +161,97 @@ def perturb_state(
 ) -> dict[str, np.ndarray]:
     """``config.perturb(state, rng, indpb, sigma)``: the learned-weight mutation."""
     return config.perturb(state, rng, indpb, sigma)
+
+
+def check_shapes(
+    state: Mapping[str, np.ndarray],
+    expected: Mapping[str, tuple[int, ...]],
+    optional: Mapping[str, Mapping[str, tuple[int, ...]]] | None = None,
+    skip: Sequence[str] = (),
+) -> dict[str, np.ndarray]:
+    """Check that ``state`` has exactly the keys and shapes of ``expected``, and of each of
+    the ``optional`` groups of keys (``{group: {key: shape}}``) that is present (a group is
+    wholly present or wholly absent); keys in ``skip`` are allowed and left out (the caller
+    checks them).
+
+    :returns: a dict of arrays (copies; ``age``, ``q`` and ``visits`` as float64) of the
+        checked keys, ``expected``'s first.
+    :raises ValueError: naming the missing/unexpected keys, a partly present group, or the key
+        and both shapes.
+    """
+    if not isinstance(state, Mapping):
+        raise TypeError(f"state must be a mapping of arrays; got {type(state).__name__}")
+    want, allowed = dict(expected), set(skip)
+    for group, keys in (optional or {}).items():
+        present = [k for k in keys if k in state]
+        if present and len(present) != len(keys):
+            missing = [k for k in keys if k not in state]
+            raise ValueError(f"state keys do not match: the {group} arrays are partly present, "
+                             f"missing {missing}")
+        if present:
+            want.update(keys)
+        allowed.update(keys)
+    missing = [k for k in want if k not in state]
+    extra = [k for k in state if k not in want and k not in allowed]
+    if missing or extra:
+        raise ValueError(f"state keys do not match: missing {missing}, unexpected {extra}")
+    out = {}
+    for key, shape in want.items():
+        arr = np.asarray(state[key])
+        if arr.shape != tuple(shape):
+            raise ValueError(
+                f"state[{key!r}] has shape {arr.shape}; this learner expects {tuple(shape)}"
+            )
+        out[key] = np.array(arr, dtype=np.float64 if key in ("age", "q", "visits") else None)
+    return out
+
+
+def average_arrays(states: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Element-wise mean of every array over ``states`` (the paper's mate).
+
+    :raises ValueError: for an empty sequence or states with different keys/shapes.
+    """
+    if isinstance(states, Mapping) or len(states) == 0:
+        raise ValueError("states must be a non-empty sequence of state dicts")
+    first = states[0]
+    for i, s in enumerate(states[1:], start=1):
+        if set(s) != set(first):
+            raise ValueError(
+                f"states[{i}] has keys {sorted(s)}; states[0] has {sorted(first)}"
+            )
+        for k in first:
+            if np.shape(s[k]) != np.shape(first[k]):
+                raise ValueError(
+                    f"states[{i}][{k!r}] has shape {np.shape(s[k])}; states[0] has "
+                    f"{np.shape(first[k])}"
+                )
+    out = {}
+    for k in first:
+        ref = np.asarray(first[k])
+        dtype = ref.dtype if np.issubdtype(ref.dtype, np.floating) else np.float64
+        out[k] = np.mean([np.asarray(s[k], dtype=np.float64) for s in states], axis=0).astype(
+            dtype
+        )
+    return out
+
+
+def merge_replays(states: Sequence[Mapping[str, np.ndarray]], bound: int
+                  ) -> dict[str, np.ndarray]:
+    """The parents' ``replay.*`` arrays (one row per transition, oldest first) merged: their
+    newest transitions taken in turn (the newest of ``states[0]``, the newest of ``states[1]``,
+    the next newest of ``states[0]``, ...) up to ``bound``, in chronological order.
+
+    :raises ValueError: if the states' replay keys differ.
+    """
+    keys = sorted(k for k in states[0] if k.startswith("replay."))
+    for i, s in enumerate(states):
+        if sorted(k for k in s if k.startswith("replay.")) != keys:
+            raise ValueError(f"states[{i}] has other replay keys than states[0] ({keys})")
+    if not keys:
+        return {}
+    sizes = [len(s[keys[0]]) for s in states]
+    rank = np.concatenate([np.arange(n)[::-1] for n in sizes])  # 0: a parent's newest
+    parent = np.concatenate([np.full(n, j) for j, n in enumerate(sizes)])
+    order = np.lexsort((parent, rank))[:max(int(bound), 0)]
+    order = order[np.lexsort((parent[order], -rank[order]))]
+    return {k: np.concatenate([np.asarray(s[k]) for s in states])[order] for k in keys}

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from evorl_deap.evolution.operators import merge_learned
 from evorl_deap.learners import DQNLearner, PPOLearner, load_state, save_state
-from evorl_deap.learners.base import merge_replays
+from evorl_deap.learners.state import merge_replays
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
 
@@ -164,7 +164,7 @@ def test_mate_averages_perturb_leaves_all_but_weights_and_files_round_trip(cfg, 
     noisy = cfg.perturb(merged, np.random.default_rng(0), 1.0)
     for k in merged:
         changed = not np.array_equal(noisy[k], merged[k])
-        assert changed == k.startswith(cfg.WEIGHT_PREFIXES), k
+        assert changed == k.startswith(cfg.LEARNABLE), k
     path = tmp_path / "child.npz"
     save_state(path, noisy)
     loaded = load_state(path)

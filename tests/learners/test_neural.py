@@ -59,7 +59,7 @@ def test_perturb_changes_about_indpb_of_weights(cfg):
     big = type(cfg)(hidden=(64, 64))
     state = build(big).get_state()
     out = big.perturb(state, np.random.default_rng(0), 0.1)
-    weights = [k for k in state if k.startswith(big.WEIGHT_PREFIXES)]
+    weights = [k for k in state if k.startswith(big.LEARNABLE)]
     changed = sum(np.sum(out[k] != state[k]) for k in weights)
     total = sum(state[k].size for k in weights)
     assert 0.09 < changed / total < 0.11
