@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 
 from evorl_deap.evolution.operators import merge_learned
 from evorl_deap.learners import DQNLearner, PPOLearner, load_state, save_state
-from evorl_deap.learners.state import merge_replays
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
+from evorl_deap.learners.state import merge_replays
 
 OBS = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
 ACT = spaces.Discrete(2)
