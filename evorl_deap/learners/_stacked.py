@@ -1,13 +1,16 @@
 """What the stacked network learners (:class:`StackedDQN`, :class:`StackedPPO`) share.
 
 Each member's weights are one flat row of a ``(members, parameters)`` tensor (each Linear
-layer's weight ``(out, in)`` then bias, layer after layer, network after network).
-:class:`NetStack` holds the rows, Adam's moments, the transition buffers and the learned-state
-rules; the helpers draw the rows, read and write them as learned-state arrays, view a row as
-layers, check members, and take each member's own clipped Adam step (the arithmetic of
-``clip_grad_norm_`` and ``torch.optim.Adam``).
+layer's weight ``(out, in)`` then bias, layer after layer, network after network);
+:class:`NetStack` holds the rows, Adam's moments, the transition buffers, the random generators
+and the learned-state rules. A gradient step for the members that train at once is one batched
+forward (``torch.baddbmm``) and one backward of the *sum* of their losses: members share no
+parameters, so each member's gradient is exactly that of its own loss. The gradient-norm clip
+and the Adam step (:func:`clipped_adam_step`, the arithmetic of ``clip_grad_norm_`` and
+``torch.optim.Adam``) then run per member on the stacked rows. A member's random draws are its
+own, in a fixed order, so its results do not depend on who else is in the stack except through
+float rounding (batched matrix products sum in another order than one network's).
 """
-
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence

@@ -10,26 +10,43 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from evorl_deap.learners.base import resolve_obs_encoding
+from evorl_deap.learners.base import OBS_ENCODINGS, check_choice
 
 
 class ObsEncoder:
-    """Turns observations of a space into float32 vectors: flatten a Box, one-hot a Discrete
-    (the encoding resolved by :func:`~evorl_deap.learners.base.resolve_obs_encoding`)."""
+    """Turns observations of a space into float32 vectors: flatten a ``Box``
+    (``encoding="none"``), one-hot a ``Discrete`` space (``"one_hot"``, one input per state);
+    ``"auto"`` picks by the space.
+
+    :param learner: the learner's name, for error messages.
+    :raises ValueError: for an unknown encoding or one that does not fit the space.
+    :raises TypeError: for a space that is neither ``Box`` nor ``Discrete``.
+    """
 
     def __init__(self, observation_space: spaces.Space, encoding: str, learner: str):
-        self.one_hot = resolve_obs_encoding(observation_space, encoding, learner) == "one_hot"
+        check_choice("obs_encoding", encoding, OBS_ENCODINGS)
+        self.one_hot = isinstance(observation_space, spaces.Discrete)
         if self.one_hot:
+            if encoding == "none":
+                raise ValueError(
+                    f"observation_space is {observation_space}: {learner} needs vector "
+                    f"observations; pass obs_encoding='one_hot' (or 'auto') to encode the states"
+                )
             self.start = int(observation_space.start)
             self.dim = int(observation_space.n)
             self._eye = np.eye(self.dim, dtype=np.float32)
-        else:
+        elif isinstance(observation_space, spaces.Box):
+            if encoding == "one_hot":
+                raise ValueError(
+                    f"obs_encoding='one_hot' applies to Discrete observation spaces; use 'none' "
+                    f"or 'auto' for {type(observation_space).__name__}"
+                )
             self.dim = int(np.prod(observation_space.shape))
-
-    def encode(self, obs) -> np.ndarray:
-        if self.one_hot:
-            return self._eye[int(obs) - self.start]
-        return np.asarray(obs, dtype=np.float32).reshape(self.dim)
+        else:
+            raise TypeError(
+                f"observation_space must be a Box or Discrete space for {learner}; got "
+                f"{type(observation_space).__name__}"
+            )
 
     def encode_batch(self, obs) -> np.ndarray:
         if self.one_hot:
@@ -59,8 +76,6 @@ def make_mlp(
     initialisation, weights and biases uniform in +-1/sqrt(fan_in) (SB3's and CleanRL's DQN);
     ``out_gain`` is then unused.
     """
-    if init not in INITS:
-        raise ValueError(f"init must be one of {list(INITS)}; got {init!r}")
     layers: list[nn.Module] = []
     sizes = [in_dim, *hidden, out_dim]
     for i in range(len(sizes) - 1):

@@ -22,43 +22,13 @@ from evorl_deap.envs.binning import Binning
 from evorl_deap.learners.member import StackMember
 from evorl_deap.learners.state import average_arrays, merge_replays
 
-__all__ = ["Learner", "LearnerConfig", "resolve_obs_encoding"]
+__all__ = ["Learner", "LearnerConfig"]
 
 REWARDLESS_MODES = ("skip", "zero")
 SCHEDULES = ("constant", "age")
 #: ``obs_encoding`` values of the network learners: ``"auto"`` picks ``"one_hot"`` for a
 #: ``Discrete`` observation space and ``"none"`` (flatten) for a ``Box``.
 OBS_ENCODINGS = ("auto", "none", "one_hot")
-
-
-def resolve_obs_encoding(observation_space: spaces.Space, encoding: str, learner: str) -> str:
-    """The encoding a network learner uses for ``observation_space``: ``"none"`` (a ``Box``,
-    flattened) or ``"one_hot"`` (a ``Discrete`` space, one input per state).
-
-    :param encoding: ``"auto"`` (choose by the space), ``"none"`` or ``"one_hot"``.
-    :param learner: the learner's name, for error messages.
-    :raises ValueError: for an unknown encoding or one that does not fit the space.
-    :raises TypeError: for a space that is neither ``Box`` nor ``Discrete``.
-    """
-    check_choice("obs_encoding", encoding, OBS_ENCODINGS)
-    if isinstance(observation_space, spaces.Discrete):
-        if encoding == "none":
-            raise ValueError(
-                f"observation_space is {observation_space}: {learner} needs vector "
-                f"observations; pass obs_encoding='one_hot' (or 'auto') to encode the states"
-            )
-        return "one_hot"
-    if isinstance(observation_space, spaces.Box):
-        if encoding == "one_hot":
-            raise ValueError(
-                f"obs_encoding='one_hot' applies to Discrete observation spaces; use 'none' "
-                f"or 'auto' for {type(observation_space).__name__}"
-            )
-        return "none"
-    raise TypeError(
-        f"observation_space must be a Box or Discrete space for {learner}; got "
-        f"{type(observation_space).__name__}"
-    )
 
 
 @runtime_checkable

@@ -1,24 +1,13 @@
 """Deep Q-learning, the one implementation: many DQN learners trained together.
 
-:class:`StackedDQN` keeps every member's online and target weights as tensors with a leading
-member axis, its replay buffer as one slice of stacked numpy arrays, its own Adam moments and
-step count, its own epsilon and its own ``np.random.default_rng(seed)``. One learner
-(``DQNLearner().build(...)``) is a stack of one seen through
-:class:`~evorl_deap.learners.member.StackMember`. See :mod:`evorl_deap.learners.dqn` for the
-algorithm and its settings.
-
-A gradient step for the members that train at once is one batched forward
-(``torch.baddbmm``) and one backward of the *sum* of the members' losses: members share no
-parameters, so each member's gradient is exactly the gradient of its own loss. Gradient
-clipping and Adam then run per member on the stacked tensors. Per member: the counters
+:class:`StackedDQN` keeps every member's online and target weights, replay buffer, Adam
+moments, epsilon and generator, and trains the members together as ``_stacked.py`` describes;
+:mod:`evorl_deap.learners.dqn` has the algorithm and its settings. Per member, the counters
 (``learning_starts``, ``train_freq``, ``gradient_steps``, ``target_update_interval``) count
 the member's own transitions, a minibatch is ``min(batch_size, stored)`` (members with equal
-sizes step together), and the random draws are the member's own, in a fixed order (act: one
-uniform, two when exploring; train: one ``integers`` minibatch draw), so a member's results do
-not depend on who else is in the stack except through float rounding (batched matrix
-products sum in another order than one network's).
+sizes step together), and the random draws are, in order: act, one uniform, two when
+exploring; train, one ``integers`` minibatch draw.
 """
-
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -34,12 +23,15 @@ from evorl_deap.learners._stacked import (
     state_row,
 )
 from evorl_deap.learners._torch import make_mlp
-from evorl_deap.learners.dqn import REPLAY_FIELDS, DQNLearner, check_replay, replay_keys
+from evorl_deap.learners.dqn import DQNLearner
 from evorl_deap.learners.schedule import linear_by_age, scheduled_value
 
 __all__ = ["StackedDQN"]
 
 _ADAM_EPS = 1e-8
+#: The replay buffer's arrays in a learned state, as ``"replay.<field>"`` (one row each).
+REPLAY_FIELDS = ("obs", "next_obs", "action", "reward", "discount", "terminated")
+REPLAY_KEYS = tuple(f"replay.{f}" for f in REPLAY_FIELDS)
 
 
 class StackedDQN(NetStack):
@@ -86,9 +78,9 @@ class StackedDQN(NetStack):
         """
         c = self.config
         optional = {"target": layer_shapes("target_net", self.shapes)} if c.inherit_target else {}
-        skip = replay_keys() if c.inherited_replay else []
+        skip = REPLAY_KEYS if c.inherited_replay else ()
         checked = self._check(state, optional, skip)
-        replay = check_replay(state, self.encoder.dim, self.n_actions) if skip else None
+        replay = self._replay(state) if skip else None
         self._set(member, checked)
         if "target_net.0.weight" in checked:
             self.target[member] = state_row(checked, [("target_net", len(self.shapes))])
@@ -97,6 +89,30 @@ class StackedDQN(NetStack):
         self.epsilon[member] = self._epsilon(member)
         if replay is not None:
             self._load_replay(member, replay)
+
+    def _replay(self, state: Mapping[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+        """The ``replay.*`` arrays of ``state`` by field (one row per transition, all alike);
+        ``None`` if it has none.
+
+        :raises ValueError: if only some are present, or their shapes or actions do not fit.
+        """
+        present = [k for k in REPLAY_KEYS if k in state]
+        if not present:
+            return None
+        if len(present) != len(REPLAY_KEYS):
+            raise ValueError(f"state has replay keys {present}; a replay buffer needs all of "
+                             f"{list(REPLAY_KEYS)}")
+        n = np.shape(state["replay.action"])[:1]
+        for key in REPLAY_KEYS:
+            want = (*n, self.encoder.dim) if key.endswith("obs") else n
+            if np.shape(state[key]) != want:
+                raise ValueError(f"state[{key!r}] has shape {np.shape(state[key])}; this learner "
+                                 f"expects {want}")
+        act = np.asarray(state["replay.action"])
+        if act.size and (act.min() < 0 or act.max() >= self.n_actions
+                         or not np.array_equal(act, np.round(act))):
+            raise ValueError(f"state['replay.action'] must hold actions in [0, {self.n_actions})")
+        return {f: np.asarray(state[f"replay.{f}"]) for f in REPLAY_FIELDS}
 
     def _load_replay(self, member: int, replay: Mapping[str, np.ndarray]) -> None:
         cap = self.config.buffer_size
@@ -112,16 +128,16 @@ class StackedDQN(NetStack):
         return self._obs, self._next, self._act, self._rew, self._disc, self._term
 
     # -- acting ------------------------------------------------------------------------------
-    def q_values(self, members: np.ndarray, x: np.ndarray, target: bool = False) -> torch.Tensor:
+    def q_values(self, members: np.ndarray, x: np.ndarray) -> torch.Tensor:
         """Q-values of each row's member for its encoded observation, shape ``(rows, actions)``."""
-        flat = self.target if target else self.flat
         members = np.asarray(members, dtype=np.int64)
         h = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
         with torch.no_grad():
             if members.size > 1 and (members == members[0]).all():  # one member's batch
                 one = int(members[0])
-                return _forward(self.layers(flat[one:one + 1]), h[None])[0]
-            h = _forward(self.layers(flat.index_select(0, torch.from_numpy(members))), h[:, None])
+                return _forward(self.layers(self.flat[one:one + 1]), h[None])[0]
+            rows = self.flat.index_select(0, torch.from_numpy(members))
+            h = _forward(self.layers(rows), h[:, None])
         return h[:, 0, :]
 
     def act(self, members: np.ndarray, obs: np.ndarray, explore: bool = True) -> np.ndarray:
@@ -186,12 +202,8 @@ class StackedDQN(NetStack):
         idx = np.stack([self.rngs[m].integers(0, self.size[m], size=bs)
                         for m in members.tolist()])
         rows = members[:, None]
-        obs = torch.from_numpy(self._obs[rows, idx])
-        nxt = torch.from_numpy(self._next[rows, idx])
-        act = torch.from_numpy(self._act[rows, idx])
-        rew = torch.from_numpy(self._rew[rows, idx])
-        disc = torch.from_numpy(self._disc[rows, idx])
-        term = torch.from_numpy(self._term[rows, idx])
+        obs, nxt, act, rew, disc, term = (torch.from_numpy(buf[rows, idx])
+                                          for buf in self._buffers())
         t_idx = torch.from_numpy(members)
         with torch.no_grad():
             next_q = _forward(self.layers(self.target.index_select(0, t_idx)), nxt)
@@ -218,9 +230,6 @@ class StackedDQN(NetStack):
         if self.config.epsilon_schedule != "steps":
             for m in np.asarray(members).tolist():
                 self.epsilon[m] = self._epsilon(m)
-
-    def finish(self, members: np.ndarray) -> None:
-        """Nothing is pending: DQN trains as it goes."""
 
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state: the online weights (``q_net.*``), ``age``, and

@@ -1,28 +1,21 @@
 """Proximal Policy Optimization, the one implementation: many PPO learners trained together.
 
-:class:`StackedPPO` keeps every member's actor and critic as one flat row of a tensor with a
-leading member axis (so each member's gradient-norm clip and Adam moments cover both
-networks), its rollout buffer as one slice of stacked numpy arrays, its own transition count,
-age, update count and ``np.random.default_rng(seed)``. One learner (``PPOLearner().build(...)``)
-is a stack of one seen through :class:`~evorl_deap.learners.member.StackMember`. See
-:mod:`evorl_deap.learners.ppo` for the algorithm and its settings.
+:class:`StackedPPO` keeps every member's actor and critic as one row (so each member's
+gradient-norm clip and Adam moments cover both networks), its rollout buffer, transition
+count, age, update count and generator, and trains the members together as ``_stacked.py``
+describes; :mod:`evorl_deap.learners.ppo` has the algorithm and its settings.
 
 Acting is one batched numpy forward of every member's actor (``np.matmul`` over a contiguous
 ``(members, in, out)`` copy of the actor weights, refreshed after each update and load). An
 update fires when a member's own buffer holds ``n_steps`` transitions; the members whose
-buffers fill in the same :meth:`StackedPPO.observe` call train together: per minibatch one
-forward (``torch.baddbmm``) and one backward of the *sum* of their losses (members share no
-parameters, so each gets the gradient of its own loss), then a per-member gradient-norm clip
-and Adam step on one ``(members, parameters)`` tensor whose views are the autograd leaves.
-
-Per member the random draws are its own, in a fixed order (act: one uniform when exploring;
-update: one ``permutation(n)`` per epoch), so a member's results do not depend on who else is
-in the stack except through float rounding (batched matrix products sum in another order).
+buffers fill in the same :meth:`StackedPPO.observe` call train together, on one
+``(members, parameters)`` tensor whose views are the autograd leaves. A member's random draws
+are, in order: act, one uniform when exploring; update, one ``permutation(n)`` per epoch.
 """
-
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -36,12 +29,56 @@ from evorl_deap.learners._stacked import (
     transposed_rows,
 )
 from evorl_deap.learners._torch import make_mlp
-from evorl_deap.learners.ppo import PPOLearner, Rollout, ppo_loss, sample_actions
+from evorl_deap.learners.ppo import PPOLearner
 from evorl_deap.learners.schedule import scheduled_value
 
 __all__ = ["StackedPPO"]
 
 _ADAM_EPS = 1e-5  # as Adam(eps=1e-5) of SB3's PPO
+
+
+def sample_actions(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Per row, the first action whose cumulative softmax weight of ``logits`` exceeds ``u``
+    times the total (all in float32; ``u`` one uniform per row)."""
+    p = np.exp(logits - logits.max(axis=1, keepdims=True))
+    cum = np.cumsum(p, axis=1)
+    actions = (cum <= (u * cum[:, -1])[:, None]).sum(axis=1)
+    return np.minimum(actions, logits.shape[1] - 1).astype(np.int64)
+
+
+class Rollout(NamedTuple):
+    """The tensors of one update that its minibatches index, ``(k, n, ...)`` each."""
+
+    obs: torch.Tensor
+    act: torch.Tensor
+    adv: torch.Tensor
+    returns: torch.Tensor
+    old_logp: torch.Tensor
+
+
+def ppo_loss(c: PPOLearner, batch: Rollout, mb: torch.Tensor, actor, critic,
+             clip: torch.Tensor, ent_t: torch.Tensor | None) -> torch.Tensor:
+    """Each of ``k`` members' PPO loss on its minibatch ``mb`` (``(k, b)`` transition
+    indices): the clipped policy loss, ``vf_coef`` times the value loss, minus ``ent_t``
+    times the entropy (``ent_t``: one coefficient per member, or ``None``). ``actor`` and
+    ``critic`` are the members' networks as ``tanh_forward`` takes them."""
+    rows = torch.arange(mb.shape[0])[:, None]
+    o_mb = batch.obs[rows, mb]
+    logp_all = torch.log_softmax(tanh_forward(actor, o_mb), dim=2)
+    logp = logp_all.gather(2, batch.act[rows, mb].unsqueeze(2)).squeeze(2)
+    a = batch.adv[rows, mb]
+    if c.normalize_advantage and mb.shape[1] > 1:
+        a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
+    ratio = torch.exp(logp - batch.old_logp[rows, mb])
+    clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
+    pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
+    v = tanh_forward(critic, o_mb).squeeze(2)
+    v_loss = (v - batch.returns[rows, mb]).pow(2).mean(dim=1)
+    loss = pg + c.vf_coef * v_loss
+    if ent_t is not None:
+        entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
+        loss = loss - ent_t * entropy
+    return loss
 
 
 class StackedPPO(NetStack):

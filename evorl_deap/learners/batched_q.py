@@ -1,13 +1,10 @@
 """Tabular Q-learning, the one implementation: many tables stacked into one array.
 
 :class:`StackedQ` holds every member's table as ``q[member, cell, action]`` and applies each
-row's semi-MDP update and epsilon-greedy action in a handful of numpy calls. One learner
-(``QLearner().build(...)``) is a stack of one seen through
-:class:`~evorl_deap.learners.member.StackMember`, so a population-batched infancy and a single
-learner run the same code. Each member draws from its own ``np.random.default_rng(seed)``
-through :class:`MemberUniforms` (one uniform to decide to explore, one more for the random
-action), so a member's result depends only on its own seed and history, never on who else is
-in the batch.
+row's semi-MDP update and epsilon-greedy action in a handful of numpy calls. Each member draws
+from its own ``np.random.default_rng(seed)`` through :class:`MemberUniforms` (one uniform to
+decide to explore, one more for the random action), so a member's result depends only on its
+own seed and history, never on who else is in the batch.
 """
 
 from __future__ import annotations
@@ -215,9 +212,6 @@ class StackedQ(Stack):
         self.age[members] += 1.0
         for i in np.asarray(members).tolist():
             self.epsilon[i] = self._schedule(float(self.age[i]))
-
-    def finish(self, members: np.ndarray) -> None:
-        """Nothing is pending: Q-learning updates as it goes."""
 
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state: ``q``, ``visits`` and the 0-d ``age``."""

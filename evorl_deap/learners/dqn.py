@@ -24,10 +24,7 @@ stack of one.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-
-import numpy as np
 
 from evorl_deap.learners._torch import INITS
 from evorl_deap.learners.base import (
@@ -39,11 +36,9 @@ from evorl_deap.learners.base import (
     check_network,
 )
 
-__all__ = ["DQNLearner", "REPLAY_FIELDS"]
+__all__ = ["DQNLearner"]
 
 DQN_SCHEDULES = ("constant", "age", "steps")
-#: The replay buffer's arrays in a learned state, as ``"replay.<field>"`` (one row each).
-REPLAY_FIELDS = ("obs", "next_obs", "action", "reward", "discount", "terminated")
 
 
 @dataclass(frozen=True)
@@ -136,44 +131,3 @@ class DQNLearner(LearnerConfig):
         from evorl_deap.learners.batched_nets import StackedDQN
 
         return StackedDQN
-
-
-def replay_keys() -> list[str]:
-    """The learned-state keys of an inherited replay buffer."""
-    return [f"replay.{f}" for f in REPLAY_FIELDS]
-
-
-def check_replay(state: Mapping[str, np.ndarray], dim: int, n_actions: int
-                 ) -> dict[str, np.ndarray] | None:
-    """The ``replay.*`` arrays of ``state`` checked (one row per transition, all alike) and
-    cast to the buffer's dtypes; ``None`` if ``state`` has none.
-
-    :raises ValueError: if only some are present, or their shapes or actions do not fit.
-    """
-    keys = replay_keys()
-    present = [k for k in keys if k in state]
-    if not present:
-        return None
-    if len(present) != len(keys):
-        raise ValueError(f"state has replay keys {present}; a replay buffer needs all of {keys}")
-    n = np.shape(state["replay.action"])[:1]
-    shapes = {"replay.obs": (*n, dim), "replay.next_obs": (*n, dim)}
-    out = {}
-    for key in keys:
-        arr = np.asarray(state[key])
-        want = shapes.get(key, n)
-        if arr.shape != want:
-            raise ValueError(f"state[{key!r}] has shape {arr.shape}; this learner expects {want}")
-        out[key] = arr
-    act = out["replay.action"]
-    if act.size and (act.min() < 0 or act.max() >= n_actions
-                     or not np.array_equal(act, np.round(act))):
-        raise ValueError(f"state['replay.action'] must hold actions in [0, {n_actions})")
-    return {
-        "obs": out["replay.obs"].astype(np.float32),
-        "next_obs": out["replay.next_obs"].astype(np.float32),
-        "action": out["replay.action"].astype(np.int64),
-        "reward": out["replay.reward"].astype(np.float32),
-        "discount": out["replay.discount"].astype(np.float32),
-        "terminated": out["replay.terminated"].astype(np.float32),
-    }

@@ -72,6 +72,10 @@ class Stack:
                 stack.load(i, state)
         return stack
 
+    def finish(self, members: np.ndarray) -> None:
+        """The end of training (an infancy) for ``members``: nothing is pending unless the
+        algorithm trains on batches of transitions (PPO)."""
+
 
 class StackMember:
     """Member 0 of a stack of one learner, one observation at a time (the

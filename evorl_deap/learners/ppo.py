@@ -23,20 +23,15 @@ moments and step count (averaged by the mate like the weights; never perturbed).
 on-policy, so no transitions are inherited. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
 
-This module holds the config, the sampling of actions and the per-member loss of a minibatch
-(:func:`ppo_loss`); the algorithm is :class:`~evorl_deap.learners.batched_ppo.StackedPPO`,
-and a live learner (``build``) is a stack of one.
+This module holds the config; the algorithm is
+:class:`~evorl_deap.learners.batched_ppo.StackedPPO`, and a live learner (``build``) is a stack
+of one.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
-import numpy as np
-import torch
-
-from evorl_deap.learners._stacked import tanh_forward
 from evorl_deap.learners.base import (
     SCHEDULES,
     LearnerConfig,
@@ -127,47 +122,3 @@ class PPOLearner(LearnerConfig):
         from evorl_deap.learners.batched_ppo import StackedPPO
 
         return StackedPPO
-
-
-def sample_actions(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Per row, the first action whose cumulative softmax weight of ``logits`` exceeds ``u``
-    times the total (all in float32; ``u`` one uniform per row)."""
-    p = np.exp(logits - logits.max(axis=1, keepdims=True))
-    cum = np.cumsum(p, axis=1)
-    actions = (cum <= (u * cum[:, -1])[:, None]).sum(axis=1)
-    return np.minimum(actions, logits.shape[1] - 1).astype(np.int64)
-
-
-class Rollout(NamedTuple):
-    """The tensors of one update that its minibatches index, ``(k, n, ...)`` each."""
-
-    obs: torch.Tensor
-    act: torch.Tensor
-    adv: torch.Tensor
-    returns: torch.Tensor
-    old_logp: torch.Tensor
-
-
-def ppo_loss(c: PPOLearner, batch: Rollout, mb: torch.Tensor, actor, critic,
-             clip: torch.Tensor, ent_t: torch.Tensor | None) -> torch.Tensor:
-    """Each of ``k`` members' PPO loss on its minibatch ``mb`` (``(k, b)`` transition
-    indices): the clipped policy loss, ``vf_coef`` times the value loss, minus ``ent_t``
-    times the entropy (``ent_t``: one coefficient per member, or ``None``). ``actor`` and
-    ``critic`` are the members' networks as ``tanh_forward`` takes them."""
-    rows = torch.arange(mb.shape[0])[:, None]
-    o_mb = batch.obs[rows, mb]
-    logp_all = torch.log_softmax(tanh_forward(actor, o_mb), dim=2)
-    logp = logp_all.gather(2, batch.act[rows, mb].unsqueeze(2)).squeeze(2)
-    a = batch.adv[rows, mb]
-    if c.normalize_advantage and mb.shape[1] > 1:
-        a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
-    ratio = torch.exp(logp - batch.old_logp[rows, mb])
-    clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
-    pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
-    v = tanh_forward(critic, o_mb).squeeze(2)
-    v_loss = (v - batch.returns[rows, mb]).pow(2).mean(dim=1)
-    loss = pg + c.vf_coef * v_loss
-    if ent_t is not None:
-        entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
-        loss = loss - ent_t * entropy
-    return loss

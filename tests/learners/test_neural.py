@@ -245,13 +245,15 @@ def test_dqn_weight_init_choices_are_seeded_and_bounded():
     ],
 )
 def test_obs_encoding_choice(space, encoding, expected):
-    from evorl_deap.learners.base import resolve_obs_encoding
+    def encoder():
+        live = DQNLearner(hidden=(4,), obs_encoding=encoding).build(space, spaces.Discrete(2))
+        return "one_hot" if live.stack.encoder.one_hot else "none"
 
     if isinstance(expected, str):
-        assert resolve_obs_encoding(space, encoding, "DQNLearner") == expected
+        assert encoder() == expected
     else:
         with pytest.raises(expected):
-            resolve_obs_encoding(space, encoding, "DQNLearner")
+            encoder()
 
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
