@@ -234,8 +234,8 @@ class NetStack(Stack):
             out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
         return out
 
-    def _check(self, state: Mapping[str, np.ndarray], optional: dict | None = None,
-               skip: Sequence[str] = ()) -> dict[str, np.ndarray]:
+    def _check(self, state: Mapping[str, np.ndarray], optional: dict | None = None
+               ) -> dict[str, np.ndarray]:
         """``state`` checked (:func:`~evorl_deap.learners.state.check_shapes`): the weights
         and age are required; Adam's moments, if the config inherits them, and each group of
         ``optional`` may be absent."""
@@ -246,7 +246,7 @@ class NetStack(Stack):
         if self.config.inherit_optimizer:
             optional["adam"] = adam_keys(expected)
         expected["age"] = ()
-        return check_shapes(state, expected, optional, skip)
+        return check_shapes(state, expected, optional)
 
     def _set(self, member: int, checked: Mapping[str, np.ndarray]) -> None:
         """Load the weights, age and (if present) Adam state of a state from :meth:`_check`

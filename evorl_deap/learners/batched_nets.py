@@ -78,48 +78,31 @@ class StackedDQN(NetStack):
         """
         c = self.config
         optional = {"target": layer_shapes("target_net", self.shapes)} if c.inherit_target else {}
-        skip = REPLAY_KEYS if c.inherited_replay else ()
-        checked = self._check(state, optional, skip)
-        replay = self._replay(state) if skip else None
+        if c.inherited_replay:
+            n = np.shape(state["replay.action"])[:1] if "replay.action" in state else ()
+            optional["replay"] = {k: (*n, self.encoder.dim) if k.endswith("obs") else n
+                                  for k in REPLAY_KEYS}
+        checked = self._check(state, optional)
+        act = checked.get("replay.action")
+        if act is not None and act.size and (act.min() < 0 or act.max() >= self.n_actions
+                                             or not np.array_equal(act, np.round(act))):
+            raise ValueError(f"state['replay.action'] must hold actions in [0, {self.n_actions})")
         self._set(member, checked)
         if "target_net.0.weight" in checked:
             self.target[member] = state_row(checked, [("target_net", len(self.shapes))])
         else:
             self.target[member] = self.flat[member]
         self.epsilon[member] = self._epsilon(member)
-        if replay is not None:
-            self._load_replay(member, replay)
+        if act is not None:
+            self._load_replay(member, checked)
 
-    def _replay(self, state: Mapping[str, np.ndarray]) -> dict[str, np.ndarray] | None:
-        """The ``replay.*`` arrays of ``state`` by field (one row per transition, all alike);
-        ``None`` if it has none.
-
-        :raises ValueError: if only some are present, or their shapes or actions do not fit.
-        """
-        present = [k for k in REPLAY_KEYS if k in state]
-        if not present:
-            return None
-        if len(present) != len(REPLAY_KEYS):
-            raise ValueError(f"state has replay keys {present}; a replay buffer needs all of "
-                             f"{list(REPLAY_KEYS)}")
-        n = np.shape(state["replay.action"])[:1]
-        for key in REPLAY_KEYS:
-            want = (*n, self.encoder.dim) if key.endswith("obs") else n
-            if np.shape(state[key]) != want:
-                raise ValueError(f"state[{key!r}] has shape {np.shape(state[key])}; this learner "
-                                 f"expects {want}")
-        act = np.asarray(state["replay.action"])
-        if act.size and (act.min() < 0 or act.max() >= self.n_actions
-                         or not np.array_equal(act, np.round(act))):
-            raise ValueError(f"state['replay.action'] must hold actions in [0, {self.n_actions})")
-        return {f: np.asarray(state[f"replay.{f}"]) for f in REPLAY_FIELDS}
-
-    def _load_replay(self, member: int, replay: Mapping[str, np.ndarray]) -> None:
+    def _load_replay(self, member: int, state: Mapping[str, np.ndarray]) -> None:
+        """The newest ``replay.*`` rows of a checked state, as many as the buffer holds."""
         cap = self.config.buffer_size
-        n = min(len(replay["action"]), cap)
-        sl = slice(len(replay["action"]) - n, None)
-        for buf, key in zip(self._buffers(), REPLAY_FIELDS):
-            buf[member, :n] = replay[key][sl]
+        n = min(len(state["replay.action"]), cap)
+        sl = slice(len(state["replay.action"]) - n, None)
+        for buf, field in zip(self._buffers(), REPLAY_FIELDS):
+            buf[member, :n] = state[f"replay.{field}"][sl]
         self.size[member] = n
         self._pos[member] = n % cap
 

@@ -167,12 +167,10 @@ def check_shapes(
     state: Mapping[str, np.ndarray],
     expected: Mapping[str, tuple[int, ...]],
     optional: Mapping[str, Mapping[str, tuple[int, ...]]] | None = None,
-    skip: Sequence[str] = (),
 ) -> dict[str, np.ndarray]:
     """Check that ``state`` has exactly the keys and shapes of ``expected``, and of each of
     the ``optional`` groups of keys (``{group: {key: shape}}``) that is present (a group is
-    wholly present or wholly absent); keys in ``skip`` are allowed and left out (the caller
-    checks them).
+    wholly present or wholly absent).
 
     :returns: a dict of arrays (copies; ``age``, ``q`` and ``visits`` as float64) of the
         checked keys, ``expected``'s first.
@@ -181,7 +179,7 @@ def check_shapes(
     """
     if not isinstance(state, Mapping):
         raise TypeError(f"state must be a mapping of arrays; got {type(state).__name__}")
-    want, allowed = dict(expected), set(skip)
+    want, allowed = dict(expected), set()
     for group, keys in (optional or {}).items():
         present = [k for k in keys if k in state]
         if present and len(present) != len(keys):

@@ -289,7 +289,7 @@ def test_bad_inherited_states_name_the_problem():
     partial = {k: v for k, v in state.items() if k != "adam_step"}
     with pytest.raises(ValueError, match=r"adam arrays are partly present.*adam_step"):
         agent.set_state(partial)
-    with pytest.raises(ValueError, match=r"replay keys .* needs all of"):
+    with pytest.raises(ValueError, match=r"replay arrays are partly present.*replay.reward"):
         agent.set_state({k: v for k, v in state.items() if k != "replay.reward"})
     bad = dict(state, **{"replay.action": np.full(12, 5, np.int64)})
     with pytest.raises(ValueError, match=r"replay.action'\] must hold actions in \[0, 2\)"):
