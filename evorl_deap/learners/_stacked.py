@@ -59,14 +59,6 @@ def state_row(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]],
     return torch.cat(parts)
 
 
-def adam_keys(weights: Mapping[str, tuple[int, ...]]) -> dict[str, tuple[int, ...]]:
-    """The keys and shapes of Adam's moments of ``weights`` (``adam_m.<key>``,
-    ``adam_v.<key>``) and of its step count ``adam_step``."""
-    out = {f"adam_{mv}.{k}": s for k, s in weights.items() for mv in ("m", "v")}
-    out["adam_step"] = ()
-    return out
-
-
 def adam_from_state(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]]
                     ) -> tuple[torch.Tensor, torch.Tensor, int] | None:
     """Inherited Adam moments as flat rows and the step count, or ``None`` if ``state`` has
@@ -243,8 +235,9 @@ class NetStack(Stack):
         for name, part in self._by_net(self.shapes):
             expected.update(layer_shapes(name, part))
         optional = dict(optional or {})
-        if self.config.inherit_optimizer:
-            optional["adam"] = adam_keys(expected)
+        if self.config.inherit_optimizer:  # Adam's moments of each weight, and its step count
+            adam = {f"adam_{mv}.{k}": s for k, s in expected.items() for mv in ("m", "v")}
+            optional["adam"] = {**adam, "adam_step": ()}
         expected["age"] = ()
         return check_shapes(state, expected, optional)
 
@@ -313,11 +306,13 @@ def flat_rows(leaves: Sequence[torch.Tensor]) -> torch.Tensor:
                       for i, t in enumerate(leaves)], dim=1)
 
 
-def tanh_forward(leaves: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-    """Batched tanh MLP: ``x`` (k, rows, in) through per-member ``[W.T, b, W.T, b, ...]``."""
+def mlp_forward(leaves: Sequence[torch.Tensor], x: torch.Tensor, activation=torch.tanh
+                ) -> torch.Tensor:
+    """Batched MLP: ``x`` (k, rows, in) through per-member ``[W.T, b, W.T, b, ...]``
+    (``W.T`` (k, in, out), ``b`` (k, 1, out)), ``activation`` between the layers."""
     last = len(leaves) // 2 - 1
     for i in range(last + 1):
         x = torch.baddbmm(leaves[2 * i + 1], x, leaves[2 * i])
         if i != last:
-            x = torch.tanh(x)
+            x = activation(x)
     return x

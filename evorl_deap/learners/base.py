@@ -1,10 +1,7 @@
-"""The learner protocol and the helpers every learner shares.
+"""The learner protocol, the config every learner's config derives from, and their checks.
 
-A learner is built from a small frozen config (``QLearner()``, ``DQNLearner()``,
-``PPOLearner()``) and an environment's spaces. It sees the world as a semi-MDP: one
-transition runs from a state where it acted to the next state where it acts again (the
-instinct's steps in between are part of the environment), so ``observe`` takes the discounted
-sum of the rewards in between and the discount ``gamma**k`` for the ``k`` env steps spanned.
+A learner is built from a small frozen config and an environment's spaces, and sees the world
+as a semi-MDP (:mod:`evorl_deap.learners.runner` explains the transitions ``observe`` takes).
 The learned behaviour is a flat ``dict`` of numpy arrays (plus a 0-d ``"age"``), which is
 what the mate averages and the mutation perturbs.
 """

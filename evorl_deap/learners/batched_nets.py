@@ -19,6 +19,7 @@ from evorl_deap.learners._stacked import (
     NetStack,
     clipped_adam_step,
     layer_shapes,
+    mlp_forward,
     row_state,
     state_row,
 )
@@ -231,10 +232,6 @@ class StackedDQN(NetStack):
 
 
 def _forward(layers, x: torch.Tensor) -> torch.Tensor:
-    """Batched MLP: ``x`` (k, rows, in) through per-member layers ``(w (k, out, in), b)``."""
-    last = len(layers) - 1
-    for i, (w, b) in enumerate(layers):
-        x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
-        if i != last:
-            x = torch.relu(x)
-    return x
+    """The ReLU Q-network: ``x`` (k, rows, in) through layers ``(w (k, out, in), b (k, out))``."""
+    leaves = [t for w, b in layers for t in (w.transpose(1, 2), b.unsqueeze(1))]
+    return mlp_forward(leaves, x, torch.relu)

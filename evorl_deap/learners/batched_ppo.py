@@ -25,7 +25,7 @@ from evorl_deap.learners._stacked import (
     check_members,
     clipped_adam_step,
     flat_rows,
-    tanh_forward,
+    mlp_forward,
     transposed_rows,
 )
 from evorl_deap.learners._torch import make_mlp
@@ -61,10 +61,10 @@ def ppo_loss(c: PPOLearner, batch: Rollout, mb: torch.Tensor, actor, critic,
     """Each of ``k`` members' PPO loss on its minibatch ``mb`` (``(k, b)`` transition
     indices): the clipped policy loss, ``vf_coef`` times the value loss, minus ``ent_t``
     times the entropy (``ent_t``: one coefficient per member, or ``None``). ``actor`` and
-    ``critic`` are the members' networks as ``tanh_forward`` takes them."""
+    ``critic`` are the members' networks as ``mlp_forward`` takes them."""
     rows = torch.arange(mb.shape[0])[:, None]
     o_mb = batch.obs[rows, mb]
-    logp_all = torch.log_softmax(tanh_forward(actor, o_mb), dim=2)
+    logp_all = torch.log_softmax(mlp_forward(actor, o_mb), dim=2)
     logp = logp_all.gather(2, batch.act[rows, mb].unsqueeze(2)).squeeze(2)
     a = batch.adv[rows, mb]
     if c.normalize_advantage and mb.shape[1] > 1:
@@ -72,7 +72,7 @@ def ppo_loss(c: PPOLearner, batch: Rollout, mb: torch.Tensor, actor, critic,
     ratio = torch.exp(logp - batch.old_logp[rows, mb])
     clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
     pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
-    v = tanh_forward(critic, o_mb).squeeze(2)
+    v = mlp_forward(critic, o_mb).squeeze(2)
     v_loss = (v - batch.returns[rows, mb]).pow(2).mean(dim=1)
     loss = pg + c.vf_coef * v_loss
     if ent_t is not None:
@@ -96,11 +96,10 @@ class StackedPPO(NetStack):
         #: Updates run by each member.
         self.updates = np.zeros(self.n, dtype=np.int64)
         self._brk = np.zeros(self._term.shape, dtype=bool)
-        self._aw: list[np.ndarray] = []
-        self._ab: list[np.ndarray] = []
-        for w, b in self.layers(self.flat)[:self.n_actor]:
-            self._aw.append(np.ascontiguousarray(w.transpose(1, 2).numpy()))
-            self._ab.append(np.ascontiguousarray(b.unsqueeze(1).numpy()))
+        actor = self.shapes[:self.n_actor]
+        self._aw = [np.empty((self.n, cols, rows), np.float32) for rows, cols in actor]
+        self._ab = [np.empty((self.n, 1, rows), np.float32) for rows, _ in actor]
+        self._refresh(np.arange(self.n))
 
     def draw(self, gen: torch.Generator) -> list[torch.nn.Module]:
         """One member's fresh actor and critic, their modules in one list."""
@@ -316,9 +315,9 @@ class StackedPPO(NetStack):
         nxt = torch.from_numpy(self._next[members, :n])
         act = torch.from_numpy(self._act[members, :n])
         with torch.no_grad():
-            values = tanh_forward(critic, obs).squeeze(2).numpy()
-            next_values = tanh_forward(critic, nxt).squeeze(2).numpy()
-            old_logp = torch.log_softmax(tanh_forward(actor, obs), dim=2)
+            values = mlp_forward(critic, obs).squeeze(2).numpy()
+            next_values = mlp_forward(critic, nxt).squeeze(2).numpy()
+            old_logp = torch.log_softmax(mlp_forward(actor, obs), dim=2)
             old_logp = old_logp.gather(2, act.unsqueeze(2)).squeeze(2)
         delta = rew + disc * (1.0 - term) * next_values - values
         link = disc * np.float32(self.config.gae_lambda) * (1.0 - brk)

@@ -1,13 +1,7 @@
-"""Stacks of learners, and one live learner as member 0 of a stack of one.
-
-Each learning algorithm is written once, as a :class:`Stack` of many learners
-(:class:`~evorl_deap.learners.batched_q.StackedQ`,
-:class:`~evorl_deap.learners.batched_nets.StackedDQN`,
-:class:`~evorl_deap.learners.batched_ppo.StackedPPO`), because a population-batched infancy
-trains many at once. ``config.build(observation_space, action_space, seed=...)`` builds a
-stack of one and returns it as a :class:`StackMember`: the scalar face that
-:func:`~evorl_deap.learners.run_episode`, RL-only runs and policies use (one observation, one
-transition at a time). So one learner and a member of a population follow the same update
+"""Stacks of learners (:class:`Stack`, the one implementation of each algorithm), and one live
+learner as member 0 of a stack of one (:class:`StackMember`: the scalar face that
+:func:`~evorl_deap.learners.run_episode`, RL-only runs and policies use, one observation and
+one transition at a time). So one learner and a member of a population follow the same update
 rules, schedules and random draws by construction.
 """
 
