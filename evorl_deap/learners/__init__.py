@@ -8,12 +8,12 @@ each algorithm is written once, as a stack of many learners (``StackedQ``, ``Sta
 ``train`` are the instinct boundary.
 """
 
-from evorl_deap.learners.base import Learner, LearnerConfig
+from evorl_deap.learners.base import LearnerConfig
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
 from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
 from evorl_deap.learners.dqn import DQNLearner
-from evorl_deap.learners.member import StackMember
+from evorl_deap.learners.member import Learner, StackMember
 from evorl_deap.learners.ppo import PPOLearner
 from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.runner import EpisodeStats, run_episode, train

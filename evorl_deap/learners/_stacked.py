@@ -11,9 +11,10 @@ and the Adam step (:func:`clipped_adam_step`, the arithmetic of ``clip_grad_norm
 own, in a fixed order, so its results do not depend on who else is in the stack except through
 float rounding (batched matrix products sum in another order than one network's).
 """
+
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -36,27 +37,19 @@ def initial_rows(nets: Sequence[torch.nn.Sequential]) -> tuple[torch.Tensor, lis
                       for t in (lin.weight, lin.bias)]), shapes
 
 
-def layer_shapes(prefix: str, shapes: Sequence[tuple[int, int]]) -> dict[str, tuple[int, ...]]:
-    """The learned-state keys and shapes of a network of ``(out, in)`` layer ``shapes``, as
-    :func:`row_state` names them."""
-    out: dict[str, tuple[int, ...]] = {}
-    for j, (rows, cols) in enumerate(shapes):
-        out[f"{prefix}.{2 * j}.weight"] = (rows, cols)
-        out[f"{prefix}.{2 * j}.bias"] = (rows,)
-    return out
+def row_keys(nets: Sequence[tuple[str, int]], prefix: str = "") -> list[str]:
+    """The learned-state keys of a row's arrays in row order: for each ``(name, layers)`` of
+    ``nets``, ``{prefix}{name}.{2j}.weight`` and ``.bias`` of each layer ``j`` (a
+    ``Sequential`` of Linear and activation modules names its Linear layers 0, 2, 4, ...)."""
+    return [f"{prefix}{name}.{2 * j}.{part}" for name, layers in nets for j in range(layers)
+            for part in ("weight", "bias")]
 
 
 def state_row(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]],
               prefix: str = "") -> torch.Tensor:
-    """One flat row from a checked state's arrays: for each ``(name, layers)`` of ``nets``,
-    the keys ``{prefix}{name}.{2j}.weight`` and ``.bias`` (float32)."""
-    parts = []
-    for name, layers in nets:
-        for j in range(layers):
-            for part in ("weight", "bias"):
-                arr = np.asarray(state[f"{prefix}{name}.{2 * j}.{part}"], dtype=np.float32)
-                parts.append(torch.from_numpy(np.ascontiguousarray(arr)).reshape(-1))
-    return torch.cat(parts)
+    """One flat row (float32) from a checked state's arrays :func:`row_keys` names."""
+    return torch.cat([torch.from_numpy(np.ascontiguousarray(state[key], dtype=np.float32))
+                      .reshape(-1) for key in row_keys(nets, prefix)])
 
 
 def adam_from_state(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]]
@@ -76,25 +69,11 @@ def adam_from_state(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, i
     m = state_row(state, nets, "adam_m.")
     if step == 0:
         return torch.zeros_like(m), torch.zeros_like(m), 0
-    for name, layers in nets:
-        for j in range(layers):
-            for part in ("weight", "bias"):
-                key = f"adam_v.{name}.{2 * j}.{part}"
-                v = np.asarray(state[key], dtype=np.float32)
-                if (v < 0).any() or not np.isfinite(v).all():
-                    raise ValueError(f"state['{key}'] must be finite and >= 0")
+    for key in row_keys(nets, "adam_v."):
+        v = np.asarray(state[key], dtype=np.float32)
+        if (v < 0).any() or not np.isfinite(v).all():
+            raise ValueError(f"state['{key}'] must be finite and >= 0")
     return m, state_row(state, nets, "adam_v."), step
-
-
-def row_state(layers: Sequence[tuple[torch.Tensor, torch.Tensor]], prefix: str
-              ) -> dict[str, np.ndarray]:
-    """``{prefix}.{2j}.weight`` / ``.bias`` copies of one row's layers (a ``Sequential`` of
-    Linear and activation modules names its Linear layers 0, 2, 4, ...)."""
-    out = {}
-    for j, (w, b) in enumerate(layers):
-        out[f"{prefix}.{2 * j}.weight"] = w[0].numpy().copy()
-        out[f"{prefix}.{2 * j}.bias"] = b[0].numpy().copy()
-    return out
 
 
 def layer_views(flat: torch.Tensor, shapes: Sequence[tuple[int, int]]
@@ -200,20 +179,18 @@ class NetStack(Stack):
         """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``."""
         return layer_views(flat, self.shapes)
 
-    def _by_net(self, per_layer: Sequence) -> Iterator[tuple[str, Sequence]]:
-        """``(name, its part of per_layer)`` for each network of ``nets()``."""
-        start = 0
-        for name, count in self.nets():
-            yield name, per_layer[start:start + count]
-            start += count
+    def _row_state(self, flat: torch.Tensor, member: int, nets: Sequence | None = None,
+                   prefix: str = "") -> dict[str, np.ndarray]:
+        """Copies of member ``member``'s row of ``flat`` as learned-state arrays, named by
+        :func:`row_keys` of ``nets`` (default: :meth:`nets`)."""
+        arrays = [t[0].numpy().copy() for w, b in self.layers(flat[member:member + 1])
+                  for t in (w, b)]
+        return dict(zip(row_keys(nets or self.nets(), prefix), arrays))
 
-    def _row_state(self, flat: torch.Tensor, member: int, prefix: str = ""
-                   ) -> dict[str, np.ndarray]:
-        layers = self.layers(flat[member:member + 1])
-        out = {}
-        for name, part in self._by_net(layers):
-            out.update(row_state(part, f"{prefix}{name}"))
-        return out
+    def _row_shapes(self, nets: Sequence | None = None) -> dict[str, tuple[int, ...]]:
+        """The keys :meth:`_row_state` gives a row, with their shapes."""
+        dims = [dim for rows, cols in self.shapes for dim in ((rows, cols), (rows,))]
+        return dict(zip(row_keys(nets or self.nets()), dims))
 
     def state(self, member: int) -> dict[str, np.ndarray]:
         """Member ``member``'s learned state: the weights of each network, ``age``, and with
@@ -221,8 +198,8 @@ class NetStack(Stack):
         out = self._row_state(self.flat, member)
         out["age"] = np.array(self.age[member], dtype=np.float64)
         if self.config.inherit_optimizer:
-            out.update(self._row_state(self._m, member, "adam_m."))
-            out.update(self._row_state(self._v, member, "adam_v."))
+            out.update(self._row_state(self._m, member, prefix="adam_m."))
+            out.update(self._row_state(self._v, member, prefix="adam_v."))
             out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
         return out
 
@@ -231,9 +208,7 @@ class NetStack(Stack):
         """``state`` checked (:func:`~evorl_deap.learners.state.check_shapes`): the weights
         and age are required; Adam's moments, if the config inherits them, and each group of
         ``optional`` may be absent."""
-        expected = {}
-        for name, part in self._by_net(self.shapes):
-            expected.update(layer_shapes(name, part))
+        expected = self._row_shapes()
         optional = dict(optional or {})
         if self.config.inherit_optimizer:  # Adam's moments of each weight, and its step count
             adam = {f"adam_{mv}.{k}": s for k, s in expected.items() for mv in ("m", "v")}

@@ -1,4 +1,4 @@
-"""The learner protocol, the config every learner's config derives from, and their checks.
+"""The config every learner's config derives from, and the checks of its fields.
 
 A learner is built from a small frozen config and an environment's spaces, and sees the world
 as a semi-MDP (:mod:`evorl_deap.learners.runner` explains the transitions ``observe`` takes).
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -19,58 +19,13 @@ from evorl_deap.envs.binning import Binning
 from evorl_deap.learners.member import StackMember
 from evorl_deap.learners.state import average_arrays, merge_replays
 
-__all__ = ["Learner", "LearnerConfig"]
+__all__ = ["LearnerConfig"]
 
 REWARDLESS_MODES = ("skip", "zero")
 SCHEDULES = ("constant", "age")
 #: ``obs_encoding`` values of the network learners: ``"auto"`` picks ``"one_hot"`` for a
 #: ``Discrete`` observation space and ``"none"`` (flatten) for a ``Box``.
 OBS_ENCODINGS = ("auto", "none", "one_hot")
-
-
-@runtime_checkable
-class Learner(Protocol):
-    """What the runner and the evolution loop need from a live learner."""
-
-    config: Any
-
-    def act(self, obs: Any, explore: bool = True) -> int:
-        """One action for ``obs``; exploratory if ``explore`` (infancy), else greedy."""
-        ...
-
-    def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
-        """Greedy actions for a batch of observations, int64 of shape ``(n,)``."""
-        ...
-
-    def observe(
-        self,
-        obs: Any,
-        action: int,
-        reward: float,
-        next_obs: Any,
-        discount: float,
-        terminated: bool,
-        feedback: bool = True,
-    ) -> None:
-        """One semi-MDP transition (see the module docstring); ``feedback=False`` if any of
-        its env steps landed in a rewardless state."""
-        ...
-
-    def end_episode(self) -> None:
-        """Called after each training episode: advances the age and the schedules."""
-        ...
-
-    def finish(self) -> None:
-        """Called at the end of training (an infancy): flush pending updates."""
-        ...
-
-    def get_state(self) -> dict[str, np.ndarray]:
-        """The inheritable learned state: plain CPU numpy arrays, including ``"age"``."""
-        ...
-
-    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
-        """Load a state from :meth:`get_state` (ValueError on wrong keys or shapes)."""
-        ...
 
 
 def check_choice(name: str, value: object, allowed: Sequence[str]) -> None:
@@ -187,13 +142,8 @@ class LearnerConfig:
         out.update(rows)
         return out
 
-    def perturb(
-        self,
-        state: Mapping[str, np.ndarray],
-        rng: np.random.Generator,
-        indpb: float,
-        sigma: float | None = None,
-    ) -> dict:
+    def perturb(self, state: Mapping[str, np.ndarray], rng: np.random.Generator, indpb: float,
+                sigma: float | None = None) -> dict:
         """A new state with N(0, sigma) noise on each element of the learnable arrays (keys
         starting with one of :attr:`LEARNABLE`) with probability ``indpb``; everything else
         (visits, age, moments, target network, replay) is copied unchanged. ``sigma``

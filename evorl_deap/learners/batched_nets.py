@@ -8,6 +8,7 @@ the member's own transitions, a minibatch is ``min(batch_size, stored)`` (member
 sizes step together), and the random draws are, in order: act, one uniform, two when
 exploring; train, one ``integers`` minibatch draw.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -18,9 +19,7 @@ import torch
 from evorl_deap.learners._stacked import (
     NetStack,
     clipped_adam_step,
-    layer_shapes,
     mlp_forward,
-    row_state,
     state_row,
 )
 from evorl_deap.learners._torch import make_mlp
@@ -60,6 +59,11 @@ class StackedDQN(NetStack):
         """The networks of a member's row, with their numbers of layers."""
         return [("q_net", len(self.shapes))]
 
+    @property
+    def _target_nets(self) -> list[tuple[str, int]]:
+        """:meth:`nets` of a row of the target network."""
+        return [("target_net", len(self.shapes))]
+
     def _epsilon(self, member: int) -> float:
         c = self.config
         if c.epsilon_schedule == "steps":
@@ -78,7 +82,7 @@ class StackedDQN(NetStack):
             invalid inherited value.
         """
         c = self.config
-        optional = {"target": layer_shapes("target_net", self.shapes)} if c.inherit_target else {}
+        optional = {"target": self._row_shapes(self._target_nets)} if c.inherit_target else {}
         if c.inherited_replay:
             n = np.shape(state["replay.action"])[:1] if "replay.action" in state else ()
             optional["replay"] = {k: (*n, self.encoder.dim) if k.endswith("obs") else n
@@ -90,7 +94,7 @@ class StackedDQN(NetStack):
             raise ValueError(f"state['replay.action'] must hold actions in [0, {self.n_actions})")
         self._set(member, checked)
         if "target_net.0.weight" in checked:
-            self.target[member] = state_row(checked, [("target_net", len(self.shapes))])
+            self.target[member] = state_row(checked, self._target_nets)
         else:
             self.target[member] = self.flat[member]
         self.epsilon[member] = self._epsilon(member)
@@ -136,17 +140,9 @@ class StackedDQN(NetStack):
         return actions
 
     # -- learning ----------------------------------------------------------------------------
-    def observe(
-        self,
-        members: np.ndarray,
-        obs: np.ndarray,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        next_obs: np.ndarray,
-        discounts: np.ndarray,
-        terminated: np.ndarray,
-        feedback: np.ndarray,
-    ) -> None:
+    def observe(self, members: np.ndarray, obs: np.ndarray, actions: np.ndarray,
+                rewards: np.ndarray, next_obs: np.ndarray, discounts: np.ndarray,
+                terminated: np.ndarray, feedback: np.ndarray) -> None:
         """One semi-MDP transition per row (stored unless it has no feedback under
         ``rewardless="skip"``), then the gradient steps and target updates the members'
         counters call for."""
@@ -222,7 +218,7 @@ class StackedDQN(NetStack):
         c = self.config
         out = super().state(member)
         if c.inherit_target:
-            out.update(row_state(self.layers(self.target[member:member + 1]), "target_net"))
+            out.update(self._row_state(self.target, member, self._target_nets))
         if c.inherited_replay:
             k = int(min(self.size[member], c.inherited_replay))
             idx = (self._pos[member] - k + np.arange(k)) % c.buffer_size

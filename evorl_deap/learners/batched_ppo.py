@@ -12,6 +12,7 @@ buffers fill in the same :meth:`StackedPPO.observe` call train together, on one
 ``(members, parameters)`` tensor whose views are the autograd leaves. A member's random draws
 are, in order: act, one uniform when exploring; update, one ``permutation(n)`` per epoch.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -191,17 +192,9 @@ class StackedPPO(NetStack):
         return int(sample_actions(logits, u)[0])
 
     # -- learning ----------------------------------------------------------------------------
-    def observe(
-        self,
-        members: np.ndarray,
-        obs: np.ndarray,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        next_obs: np.ndarray,
-        discounts: np.ndarray,
-        terminated: np.ndarray,
-        feedback: np.ndarray,
-    ) -> None:
+    def observe(self, members: np.ndarray, obs: np.ndarray, actions: np.ndarray,
+                rewards: np.ndarray, next_obs: np.ndarray, discounts: np.ndarray,
+                terminated: np.ndarray, feedback: np.ndarray) -> None:
         """One semi-MDP transition per row (buffered unless it has no feedback under
         ``rewardless="skip"``, which breaks the member's chain instead); the members whose
         buffers reach ``n_steps`` then train together."""

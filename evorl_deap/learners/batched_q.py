@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from evorl_deap.envs.binning import Binning
+from evorl_deap.learners.base import check_int
 from evorl_deap.learners.member import Stack
 from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.schedule import scheduled_value
@@ -33,8 +34,7 @@ class MemberUniforms:
     """
 
     def __init__(self, seeds: Sequence[int | None], block: int = 512) -> None:
-        if isinstance(block, bool) or not isinstance(block, int) or block < 1:
-            raise ValueError(f"block must be an int >= 1; got {block!r}")
+        check_int("block", block, 1)
         self.block = block
         self.rngs = [np.random.default_rng(s) for s in seeds]
         self._buf = np.empty((len(self.rngs), block))
@@ -163,17 +163,9 @@ class StackedQ(Stack):
             action = int(self._uniforms.take_one(member) * self.n_actions)
         return action
 
-    def observe(
-        self,
-        members: np.ndarray,
-        cells: np.ndarray,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        next_cells: np.ndarray,
-        discounts: np.ndarray,
-        terminated: np.ndarray,
-        feedback: np.ndarray,
-    ) -> None:
+    def observe(self, members: np.ndarray, cells: np.ndarray, actions: np.ndarray,
+                rewards: np.ndarray, next_cells: np.ndarray, discounts: np.ndarray,
+                terminated: np.ndarray, feedback: np.ndarray) -> None:
         """One semi-MDP transition per row: ``q[s, a] += lr * (r + discount * max(q[s']) -
         q[s, a])``, without the bootstrap after a termination; under ``rewardless="skip"`` a
         row without feedback changes nothing."""

@@ -17,9 +17,7 @@ learned state: a flat dict of arrays that the mate merges, the mutation perturbs
 weights only), and ``save_state`` writes. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
 
-This module holds the config; the algorithm is
-:class:`~evorl_deap.learners.batched_nets.StackedDQN`, and a live learner (``build``) is a
-stack of one.
+This module holds the config; the algorithm is :class:`~evorl_deap.learners.StackedDQN`.
 """
 
 from __future__ import annotations

@@ -1,20 +1,58 @@
-"""Stacks of learners (:class:`Stack`, the one implementation of each algorithm), and one live
-learner as member 0 of a stack of one (:class:`StackMember`: the scalar face that
-:func:`~evorl_deap.learners.run_episode`, RL-only runs and policies use, one observation and
-one transition at a time). So one learner and a member of a population follow the same update
-rules, schedules and random draws by construction.
+"""Live learners: the :class:`Learner` protocol, stacks of learners (:class:`Stack`, the one
+implementation of each algorithm), and one live learner as member 0 of a stack of one
+(:class:`StackMember`: the scalar face that :func:`~evorl_deap.learners.run_episode`, RL-only
+runs and policies use, one observation and one transition at a time). So one learner and a
+member of a population follow the same update rules, schedules and random draws by
+construction.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Stack", "StackMember"]
+__all__ = ["Learner", "Stack", "StackMember"]
 
 _ONE = np.zeros(1, dtype=np.int64)
+
+
+@runtime_checkable
+class Learner(Protocol):
+    """What the runner and the evolution loop need from a live learner."""
+
+    config: Any
+
+    def act(self, obs: Any, explore: bool = True) -> int:
+        """One action for ``obs``; exploratory if ``explore`` (infancy), else greedy."""
+        ...
+
+    def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
+        """Greedy actions for a batch of observations, int64 of shape ``(n,)``."""
+        ...
+
+    def observe(self, obs: Any, action: int, reward: float, next_obs: Any, discount: float,
+                terminated: bool, feedback: bool = True) -> None:
+        """One semi-MDP transition (see :mod:`evorl_deap.learners.runner`);
+        ``feedback=False`` if any of its env steps landed in a rewardless state."""
+        ...
+
+    def end_episode(self) -> None:
+        """Called after each training episode: advances the age and the schedules."""
+        ...
+
+    def finish(self) -> None:
+        """Called at the end of training (an infancy): flush pending updates."""
+        ...
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """The inheritable learned state: plain CPU numpy arrays, including ``"age"``."""
+        ...
+
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Load a state from :meth:`get_state` (ValueError on wrong keys or shapes)."""
+        ...
 
 
 class Stack:
@@ -31,17 +69,9 @@ class Stack:
     PER_MEMBER: ClassVar[dict[str, str]]
 
     @classmethod
-    def build(
-        cls,
-        config: Any,
-        observation_space,
-        action_space,
-        states: Sequence[Mapping[str, np.ndarray] | None],
-        seeds: Sequence[int | None],
-        *,
-        binning=None,
-        env_id: str | None = None,
-    ) -> Stack:
+    def build(cls, config: Any, observation_space, action_space,
+              states: Sequence[Mapping[str, np.ndarray] | None], seeds: Sequence[int | None], *,
+              binning=None, env_id: str | None = None) -> Stack:
         """Stack one learner per entry of ``states`` (``None``: a fresh one), member ``i``
         drawing its initial weights and its random numbers from ``seeds[i]``.
 
@@ -71,9 +101,9 @@ class Stack:
         algorithm trains on batches of transitions (PPO)."""
 
 
-class StackMember:
-    """Member 0 of a stack of one learner, one observation at a time (the
-    :class:`~evorl_deap.learners.Learner` protocol).
+class StackMember(Learner):
+    """Member 0 of a stack of one learner, one observation at a time (the :class:`Learner`
+    protocol, whose docstrings say what each method does).
 
     Besides ``config`` and the protocol's methods it reads out the member's entries of the
     stack's per-member arrays under the names the stack's ``PER_MEMBER`` lists (for example
@@ -115,33 +145,26 @@ class StackMember:
         return self._last_key
 
     def act(self, obs, explore: bool = True) -> int:
-        """One action for ``obs``: exploratory if ``explore`` (infancy), else greedy."""
         return self.stack.act_one(0, self._key(obs), explore)
 
     def act_batch(self, obs2d: np.ndarray) -> np.ndarray:
-        """Greedy actions for a batch of observations, int64 of shape ``(n,)``."""
         keys = self.stack.keys(obs2d)
         return self.stack.act(np.zeros(len(keys), dtype=np.int64), keys, False).astype(np.int64)
 
     def observe(self, obs, action, reward, next_obs, discount, terminated,
                 feedback=True) -> None:
-        """One semi-MDP transition (see :class:`~evorl_deap.learners.Learner`)."""
         self.stack.observe_one(0, self._key(obs), int(action), float(reward),
                                self._key(next_obs), float(discount), bool(terminated),
                                bool(feedback))
 
     def end_episode(self) -> None:
-        """Called after each training episode: advances the age and the schedules."""
         self.stack.end_episode(_ONE)
 
     def finish(self) -> None:
-        """Called at the end of training (an infancy): flush pending updates."""
         self.stack.finish(_ONE)
 
     def get_state(self) -> dict[str, np.ndarray]:
-        """The inheritable learned state: plain CPU numpy arrays, including ``"age"``."""
         return self.stack.state(0)
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
-        """Load a state from :meth:`get_state` (ValueError on wrong keys or shapes)."""
         self.stack.load(0, state)

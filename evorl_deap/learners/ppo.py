@@ -23,9 +23,7 @@ moments and step count (averaged by the mate like the weights; never perturbed).
 on-policy, so no transitions are inherited. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
 
-This module holds the config; the algorithm is
-:class:`~evorl_deap.learners.batched_ppo.StackedPPO`, and a live learner (``build``) is a stack
-of one.
+This module holds the config; the algorithm is :class:`~evorl_deap.learners.StackedPPO`.
 """
 
 from __future__ import annotations
@@ -111,10 +109,8 @@ class PPOLearner(LearnerConfig):
             check_positive(name, getattr(self, name), allow_zero=True)
         for name in ("n_steps", "batch_size", "n_epochs"):
             check_int(name, getattr(self, name), 1)
-        if self.anneal_steps is not None and (
-            not isinstance(self.anneal_steps, int) or self.anneal_steps < 1
-        ):
-            raise ValueError(f"anneal_steps must be None or an int >= 1; got {self.anneal_steps!r}")
+        if self.anneal_steps is not None:
+            check_int("anneal_steps", self.anneal_steps, 1)
         check_network(self)
 
     def stack_type(self) -> type:

@@ -5,8 +5,7 @@ cells are the environment's rewardless bins (same bins and ranges), the paper's 
 only pairing that reproduced its RL-only deterioration (see docs/design.rst). The update is the
 semi-MDP one-step rule ``q[s, a] += lr * (r + discount * max(q[s']) - q[s, a])`` (no bootstrap
 after a termination). This module holds the config; the algorithm is
-:class:`~evorl_deap.learners.batched_q.StackedQ`, many tables stacked into one array, and a live
-learner (:meth:`QLearner.build`) is a stack of one.
+:class:`~evorl_deap.learners.StackedQ`, many tables stacked into one array.
 
 Under ``rewardless="skip"`` (default) a transition without feedback changes nothing, so a
 move into a rewardless cell keeps ``q_init``: with CartPole's +1 rewards that is below a real
