@@ -1,7 +1,9 @@
 """A live learner is member 0 of a stack of one (``StackMember``): its one-row face, pickling,
 saved states and errors."""
 
+import inspect
 import pickle
+from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from hypothesis import strategies as st
 from evorl_deap.envs.binning import make_binning
 from evorl_deap.learners import (
     DQNLearner,
+    Learner,
     PPOLearner,
     QLearner,
     StackedDQN,
@@ -158,6 +161,45 @@ def test_bad_input_is_one_clear_error():
                                      if k != "age"})
     with pytest.raises(ValueError, match="members must be in \\[0, 1\\)"):
         build(CONFIGS[2]).stack.act(np.array([1]), np.zeros((1, 2), np.float32))
+
+
+def test_config_fields_keep_their_order():
+    """A run's checkpoint fingerprint is the ``repr`` of its settings, learner config
+    included, so the configs' fields keep their order (the shared ones first)."""
+    shared = ["gamma", "learning_rate", "rewardless", "perturb_sigma"]
+    epsilon = ["epsilon_schedule", "epsilon", "epsilon_start", "epsilon_end",
+               "epsilon_decay_episodes"]
+    assert [f.name for f in fields(QLearner)] == [
+        *shared, "q_init", *epsilon, "bins", "ranges", "max_table_entries"]
+    assert [f.name for f in fields(DQNLearner)] == [
+        *shared, "hidden", "weight_init", "batch_size", "buffer_size", "learning_starts",
+        "train_freq", "gradient_steps", "target_update_interval", "max_grad_norm", *epsilon,
+        "epsilon_decay_steps", "obs_encoding", "num_threads", "inherit_buffer",
+        "inherit_target", "inherit_optimizer"]
+    assert [f.name for f in fields(PPOLearner)] == [
+        *shared, "gae_lambda", "hidden", "n_steps", "batch_size", "n_epochs", "clip_range",
+        "vf_coef", "max_grad_norm", "normalize_advantage", "anneal_steps", "entropy_schedule",
+        "ent_coef", "ent_coef_start", "ent_coef_end", "ent_decay_episodes", "obs_encoding",
+        "num_threads", "inherit_optimizer"]
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_perturb_changes_the_learnable_arrays_only_and_needs_some(cfg):
+    state = build(cfg).get_state()
+    noisy = cfg.perturb(state, np.random.default_rng(0), 1.0)
+    changed = [k for k in state if not np.array_equal(noisy[k], state[k])]
+    assert changed and all(k.startswith(cfg.LEARNABLE) for k in changed)
+    with pytest.raises(ValueError, match=r"state has no key starting with \[.+\]; keys are "
+                                          r"\['age'\]"):
+        cfg.perturb({"age": np.array(1.0)}, np.random.default_rng(0), 0.5)
+
+
+def test_a_stack_member_is_a_learner_documented_by_the_protocol():
+    live = build(CONFIGS[0])
+    assert isinstance(live, Learner)
+    for name in ("act", "act_batch", "observe", "end_episode", "finish", "get_state",
+                 "set_state"):
+        assert inspect.getdoc(getattr(live, name)) == inspect.getdoc(getattr(Learner, name))
 
 
 def test_a_dqn_gradient_step_is_torch_adam_on_one_network():
