@@ -6,7 +6,9 @@ user can inspect it with ``numpy.load``. :func:`load_state` trusts nothing in th
 be a zip of ``.npy`` members whose headers declare numeric dtypes (checked, with the shapes
 against an expected state when one is given, before any array is read), and every value must
 be finite; each failure is one ``ValueError`` naming the file. ``average_states`` and
-``perturb_state`` dispatch to the learner config, which knows which arrays are learnable.
+``perturb_state`` dispatch to the learner config, which knows which arrays are learnable; the
+rules they and the stacks share (:func:`check_shapes`, :func:`average_arrays`,
+:func:`merge_replays`) are here too.
 """
 
 from __future__ import annotations
