@@ -1,9 +1,15 @@
-"""Pieces shared by the stacked network learners (:class:`StackedDQN`, :class:`StackedPPO`).
+"""What the stacked network learners (:class:`StackedDQN`, :class:`StackedPPO`) share.
 
 Each member's weights are one flat row of a ``(members, parameters)`` tensor (each Linear
-layer's weight ``(out, in)`` then bias, layer after layer); these helpers draw the rows, read
-and write them as learned-state arrays, view a row as layers, check members, and take each
-member's own clipped Adam step (the arithmetic of ``clip_grad_norm_`` and ``torch.optim.Adam``).
+layer's weight ``(out, in)`` then bias, layer after layer, network after network);
+:class:`NetStack` holds the rows, Adam's moments, the transition buffers, the random generators
+and the learned-state rules. A gradient step for the members that train at once is one batched
+forward (``torch.baddbmm``) and one backward of the *sum* of their losses: members share no
+parameters, so each member's gradient is exactly that of its own loss. The gradient-norm clip
+and the Adam step (:func:`clipped_adam_step`, the arithmetic of ``clip_grad_norm_`` and
+``torch.optim.Adam``) then run per member on the stacked rows. A member's random draws are its
+own, in a fixed order, so its results do not depend on who else is in the stack except through
+float rounding (batched matrix products sum in another order than one network's).
 """
 
 from __future__ import annotations
@@ -12,6 +18,11 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
+
+from evorl_deap.learners._torch import ObsEncoder, torch_generator
+from evorl_deap.learners.base import discrete_actions
+from evorl_deap.learners.member import Stack
+from evorl_deap.learners.state import check_shapes
 
 ADAM_BETAS = (0.9, 0.999)
 
@@ -26,35 +37,19 @@ def initial_rows(nets: Sequence[torch.nn.Sequential]) -> tuple[torch.Tensor, lis
                       for t in (lin.weight, lin.bias)]), shapes
 
 
-def layer_shapes(prefix: str, shapes: Sequence[tuple[int, int]]) -> dict[str, tuple[int, ...]]:
-    """The learned-state keys and shapes of a network of ``(out, in)`` layer ``shapes``, as
-    :func:`row_state` names them."""
-    out: dict[str, tuple[int, ...]] = {}
-    for j, (rows, cols) in enumerate(shapes):
-        out[f"{prefix}.{2 * j}.weight"] = (rows, cols)
-        out[f"{prefix}.{2 * j}.bias"] = (rows,)
-    return out
+def row_keys(nets: Sequence[tuple[str, int]], prefix: str = "") -> list[str]:
+    """The learned-state keys of a row's arrays in row order: for each ``(name, layers)`` of
+    ``nets``, ``{prefix}{name}.{2j}.weight`` and ``.bias`` of each layer ``j`` (a
+    ``Sequential`` of Linear and activation modules names its Linear layers 0, 2, 4, ...)."""
+    return [f"{prefix}{name}.{2 * j}.{part}" for name, layers in nets for j in range(layers)
+            for part in ("weight", "bias")]
 
 
 def state_row(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]],
               prefix: str = "") -> torch.Tensor:
-    """One flat row from a checked state's arrays: for each ``(name, layers)`` of ``nets``,
-    the keys ``{prefix}{name}.{2j}.weight`` and ``.bias`` (float32)."""
-    parts = []
-    for name, layers in nets:
-        for j in range(layers):
-            for part in ("weight", "bias"):
-                arr = np.asarray(state[f"{prefix}{name}.{2 * j}.{part}"], dtype=np.float32)
-                parts.append(torch.from_numpy(np.ascontiguousarray(arr)).reshape(-1))
-    return torch.cat(parts)
-
-
-def adam_keys(weights: Mapping[str, tuple[int, ...]]) -> dict[str, tuple[int, ...]]:
-    """The keys and shapes of Adam's moments of ``weights`` (``adam_m.<key>``,
-    ``adam_v.<key>``) and of its step count ``adam_step``."""
-    out = {f"adam_{mv}.{k}": s for k, s in weights.items() for mv in ("m", "v")}
-    out["adam_step"] = ()
-    return out
+    """One flat row (float32) from a checked state's arrays :func:`row_keys` names."""
+    return torch.cat([torch.from_numpy(np.ascontiguousarray(state[key], dtype=np.float32))
+                      .reshape(-1) for key in row_keys(nets, prefix)])
 
 
 def adam_from_state(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, int]]
@@ -74,25 +69,11 @@ def adam_from_state(state: Mapping[str, np.ndarray], nets: Sequence[tuple[str, i
     m = state_row(state, nets, "adam_m.")
     if step == 0:
         return torch.zeros_like(m), torch.zeros_like(m), 0
-    for name, layers in nets:
-        for j in range(layers):
-            for part in ("weight", "bias"):
-                key = f"adam_v.{name}.{2 * j}.{part}"
-                v = np.asarray(state[key], dtype=np.float32)
-                if (v < 0).any() or not np.isfinite(v).all():
-                    raise ValueError(f"state['{key}'] must be finite and >= 0")
+    for key in row_keys(nets, "adam_v."):
+        v = np.asarray(state[key], dtype=np.float32)
+        if (v < 0).any() or not np.isfinite(v).all():
+            raise ValueError(f"state['{key}'] must be finite and >= 0")
     return m, state_row(state, nets, "adam_v."), step
-
-
-def row_state(layers: Sequence[tuple[torch.Tensor, torch.Tensor]], prefix: str
-              ) -> dict[str, np.ndarray]:
-    """``{prefix}.{2j}.weight`` / ``.bias`` copies of one row's layers (a ``Sequential`` of
-    Linear and activation modules names its Linear layers 0, 2, 4, ...)."""
-    out = {}
-    for j, (w, b) in enumerate(layers):
-        out[f"{prefix}.{2 * j}.weight"] = w[0].numpy().copy()
-        out[f"{prefix}.{2 * j}.bias"] = b[0].numpy().copy()
-    return out
 
 
 def layer_views(flat: torch.Tensor, shapes: Sequence[tuple[int, int]]
@@ -146,16 +127,113 @@ def check_members(members, n: int) -> np.ndarray:
     return members
 
 
-def check_seeds(states: Sequence, seeds: Sequence) -> None:
-    """Raise ValueError unless ``states`` and ``seeds`` have one entry per member (>= 1)."""
-    if len(states) != len(seeds) or len(seeds) == 0:
-        raise ValueError(f"states and seeds must have one entry per member (>= 1); got "
-                         f"{len(states)} and {len(seeds)}")
+class NetStack(Stack):
+    """The weights, Adam moments, transition buffers and random generators of many network
+    learners, and their one-row face: ``act`` and ``observe`` take the observations themselves
+    (the tabular learner takes cells), so one row is a batch of one. A subclass draws one
+    member's networks (``draw``) and names them with their numbers of layers (``nets``)."""
 
+    def __init__(self, config, encoder: ObsEncoder, n_actions: int,
+                 seeds: Sequence[int | None], capacity: int) -> None:
+        torch.set_num_threads(config.num_threads)
+        self.config = config
+        self.gamma = float(config.gamma)
+        self.n_actions = n_actions
+        self.encoder = encoder
+        n = len(seeds)
+        self.n = n
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        rows = [initial_rows(self.draw(torch_generator(s, g))) for s, g in zip(seeds, self.rngs)]
+        #: ``(out, in)`` of each layer, network after network; a member is one row of
+        #: :attr:`flat`.
+        self.shapes = rows[0][1]
+        self.flat = torch.stack([r for r, _ in rows])
+        self._m = torch.zeros_like(self.flat)
+        self._v = torch.zeros_like(self.flat)
+        self._adam_steps = np.zeros(n, dtype=np.int64)
+        #: Gradient steps each member took since the stack was built.
+        self.grad_steps = np.zeros(n, dtype=np.int64)
+        self.age = np.zeros(n, dtype=np.float64)
+        #: Transitions observed by each member since the stack was built (skipped ones too).
+        self.steps = np.zeros(n, dtype=np.int64)
+        dim = encoder.dim
+        self._obs = np.zeros((n, capacity, dim), dtype=np.float32)
+        self._next = np.zeros((n, capacity, dim), dtype=np.float32)
+        self._act = np.zeros((n, capacity), dtype=np.int64)
+        self._rew = np.zeros((n, capacity), dtype=np.float32)
+        self._disc = np.zeros((n, capacity), dtype=np.float32)
+        self._term = np.zeros((n, capacity), dtype=np.float32)
+        #: Transitions in each member's buffer.
+        self.size = np.zeros(n, dtype=np.int64)
 
-class ObservationRows:
-    """The one-row face of the network learners, whose ``act`` and ``observe`` take the
-    observations themselves (the tabular learner takes cells): one row is a batch of one."""
+    @classmethod
+    def layout(cls, config, observation_space, action_space, binning, env_id
+               ) -> tuple[ObsEncoder, int]:
+        """The observation encoder and the number of actions (``binning`` and ``env_id`` are
+        not used)."""
+        name = cls.CONFIG.__name__
+        n_actions = discrete_actions(action_space, name)
+        return ObsEncoder(observation_space, config.obs_encoding, name), n_actions
+
+    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``."""
+        return layer_views(flat, self.shapes)
+
+    def _row_state(self, flat: torch.Tensor, member: int, nets: Sequence | None = None,
+                   prefix: str = "") -> dict[str, np.ndarray]:
+        """Copies of member ``member``'s row of ``flat`` as learned-state arrays, named by
+        :func:`row_keys` of ``nets`` (default: :meth:`nets`)."""
+        arrays = [t[0].numpy().copy() for w, b in self.layers(flat[member:member + 1])
+                  for t in (w, b)]
+        return dict(zip(row_keys(nets or self.nets(), prefix), arrays))
+
+    def _row_shapes(self, nets: Sequence | None = None) -> dict[str, tuple[int, ...]]:
+        """The keys :meth:`_row_state` gives a row, with their shapes."""
+        dims = [dim for rows, cols in self.shapes for dim in ((rows, cols), (rows,))]
+        return dict(zip(row_keys(nets or self.nets()), dims))
+
+    def state(self, member: int) -> dict[str, np.ndarray]:
+        """Member ``member``'s learned state: the weights of each network, ``age``, and with
+        ``inherit_optimizer`` Adam's ``adam_m.*`` / ``adam_v.*`` / ``adam_step``."""
+        out = self._row_state(self.flat, member)
+        out["age"] = np.array(self.age[member], dtype=np.float64)
+        if self.config.inherit_optimizer:
+            out.update(self._row_state(self._m, member, prefix="adam_m."))
+            out.update(self._row_state(self._v, member, prefix="adam_v."))
+            out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
+        return out
+
+    def _check(self, state: Mapping[str, np.ndarray], optional: dict | None = None
+               ) -> dict[str, np.ndarray]:
+        """``state`` checked (:func:`~evorl_deap.learners.state.check_shapes`): the weights
+        and age are required; Adam's moments, if the config inherits them, and each group of
+        ``optional`` may be absent."""
+        expected = self._row_shapes()
+        optional = dict(optional or {})
+        if self.config.inherit_optimizer:  # Adam's moments of each weight, and its step count
+            adam = {f"adam_{mv}.{k}": s for k, s in expected.items() for mv in ("m", "v")}
+            optional["adam"] = {**adam, "adam_step": ()}
+        expected["age"] = ()
+        return check_shapes(state, expected, optional)
+
+    def _set(self, member: int, checked: Mapping[str, np.ndarray]) -> None:
+        """Load the weights, age and (if present) Adam state of a state from :meth:`_check`
+        (moments and step count stay as they are where the state has none)."""
+        adam = adam_from_state(checked, self.nets())
+        self.flat[member] = state_row(checked, self.nets())
+        if adam is not None:
+            self._m[member], self._v[member], self._adam_steps[member] = adam
+        self.age[member] = float(checked["age"])
+
+    def _store(self, ms: np.ndarray, pos: np.ndarray, store: np.ndarray, obs, next_obs,
+               actions, rewards, discounts, terminated) -> None:
+        """Write the ``store`` rows of a transition batch at ``pos`` of members ``ms``."""
+        self._obs[ms, pos] = self.encoder.encode_batch(np.asarray(obs)[store])
+        self._next[ms, pos] = self.encoder.encode_batch(np.asarray(next_obs)[store])
+        self._act[ms, pos] = np.asarray(actions)[store]
+        self._rew[ms, pos] = np.asarray(rewards)[store]
+        self._disc[ms, pos] = np.asarray(discounts)[store]
+        self._term[ms, pos] = np.asarray(terminated, dtype=bool)[store]
 
     def keys(self, obs: np.ndarray) -> np.ndarray:
         """A batch of observations as ``act`` and ``observe`` take them (itself)."""
@@ -203,11 +281,13 @@ def flat_rows(leaves: Sequence[torch.Tensor]) -> torch.Tensor:
                       for i, t in enumerate(leaves)], dim=1)
 
 
-def tanh_forward(leaves: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-    """Batched tanh MLP: ``x`` (k, rows, in) through per-member ``[W.T, b, W.T, b, ...]``."""
+def mlp_forward(leaves: Sequence[torch.Tensor], x: torch.Tensor, activation=torch.tanh
+                ) -> torch.Tensor:
+    """Batched MLP: ``x`` (k, rows, in) through per-member ``[W.T, b, W.T, b, ...]``
+    (``W.T`` (k, in, out), ``b`` (k, 1, out)), ``activation`` between the layers."""
     last = len(leaves) // 2 - 1
     for i in range(last + 1):
         x = torch.baddbmm(leaves[2 * i + 1], x, leaves[2 * i])
         if i != last:
-            x = torch.tanh(x)
+            x = activation(x)
     return x

@@ -1,51 +1,36 @@
 """Proximal Policy Optimization, the one implementation: many PPO learners trained together.
 
-:class:`StackedPPO` keeps every member's actor and critic as one flat row of a tensor with a
-leading member axis (so each member's gradient-norm clip and Adam moments cover both
-networks), its rollout buffer as one slice of stacked numpy arrays, its own transition count,
-age, update count and ``np.random.default_rng(seed)``. One learner (``PPOLearner().build(...)``)
-is a stack of one seen through :class:`~evorl_deap.learners.member.StackMember`. See
-:mod:`evorl_deap.learners.ppo` for the algorithm and its settings.
+:class:`StackedPPO` keeps every member's actor and critic as one row (so each member's
+gradient-norm clip and Adam moments cover both networks), its rollout buffer, transition
+count, age, update count and generator, and trains the members together as ``_stacked.py``
+describes; :mod:`evorl_deap.learners.ppo` has the algorithm and its settings.
 
 Acting is one batched numpy forward of every member's actor (``np.matmul`` over a contiguous
 ``(members, in, out)`` copy of the actor weights, refreshed after each update and load). An
 update fires when a member's own buffer holds ``n_steps`` transitions; the members whose
-buffers fill in the same :meth:`StackedPPO.observe` call train together: per minibatch one
-forward (``torch.baddbmm``) and one backward of the *sum* of their losses (members share no
-parameters, so each gets the gradient of its own loss), then a per-member gradient-norm clip
-and Adam step on one ``(members, parameters)`` tensor whose views are the autograd leaves.
-
-Per member the random draws are its own, in a fixed order (act: one uniform when exploring;
-update: one ``permutation(n)`` per epoch), so a member's results do not depend on who else is
-in the stack except through float rounding (batched matrix products sum in another order).
+buffers fill in the same :meth:`StackedPPO.observe` call train together, on one
+``(members, parameters)`` tensor whose views are the autograd leaves. A member's random draws
+are, in order: act, one uniform when exploring; update, one ``permutation(n)`` per epoch.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
-    ObservationRows,
-    adam_from_state,
-    adam_keys,
+    NetStack,
     check_members,
-    check_seeds,
     clipped_adam_step,
     flat_rows,
-    initial_rows,
-    layer_shapes,
-    layer_views,
-    row_state,
-    state_row,
-    tanh_forward,
+    mlp_forward,
     transposed_rows,
 )
-from evorl_deap.learners._torch import ObsEncoder, make_mlp, torch_generator
-from evorl_deap.learners.base import discrete_actions, split_optional
-from evorl_deap.learners.ppo import PPOLearner, Rollout, ppo_loss, sample_actions
+from evorl_deap.learners._torch import make_mlp
+from evorl_deap.learners.ppo import PPOLearner
 from evorl_deap.learners.schedule import scheduled_value
 
 __all__ = ["StackedPPO"]
@@ -53,92 +38,79 @@ __all__ = ["StackedPPO"]
 _ADAM_EPS = 1e-5  # as Adam(eps=1e-5) of SB3's PPO
 
 
-class StackedPPO(ObservationRows):
-    """The networks, rollout buffers, optimizers and random streams of many PPO learners.
+def sample_actions(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Per row, the first action whose cumulative softmax weight of ``logits`` exceeds ``u``
+    times the total (all in float32; ``u`` one uniform per row)."""
+    p = np.exp(logits - logits.max(axis=1, keepdims=True))
+    cum = np.cumsum(p, axis=1)
+    actions = (cum <= (u * cum[:, -1])[:, None]).sum(axis=1)
+    return np.minimum(actions, logits.shape[1] - 1).astype(np.int64)
 
-    Build with :meth:`build`. Methods take ``members``, an int array of member indices (one
-    per row; distinct except in greedy :meth:`act`), and per-row arrays aligned with it.
-    """
 
-    #: What :class:`~evorl_deap.learners.member.StackMember` reads of its member: its name
-    #: there and the per-member array (or method of the member) here.
+class Rollout(NamedTuple):
+    """The tensors of one update that its minibatches index, ``(k, n, ...)`` each."""
+
+    obs: torch.Tensor
+    act: torch.Tensor
+    adv: torch.Tensor
+    returns: torch.Tensor
+    old_logp: torch.Tensor
+
+
+def ppo_loss(c: PPOLearner, batch: Rollout, mb: torch.Tensor, actor, critic,
+             clip: torch.Tensor, ent_t: torch.Tensor | None) -> torch.Tensor:
+    """Each of ``k`` members' PPO loss on its minibatch ``mb`` (``(k, b)`` transition
+    indices): the clipped policy loss, ``vf_coef`` times the value loss, minus ``ent_t``
+    times the entropy (``ent_t``: one coefficient per member, or ``None``). ``actor`` and
+    ``critic`` are the members' networks as ``mlp_forward`` takes them."""
+    rows = torch.arange(mb.shape[0])[:, None]
+    o_mb = batch.obs[rows, mb]
+    logp_all = torch.log_softmax(mlp_forward(actor, o_mb), dim=2)
+    logp = logp_all.gather(2, batch.act[rows, mb].unsqueeze(2)).squeeze(2)
+    a = batch.adv[rows, mb]
+    if c.normalize_advantage and mb.shape[1] > 1:
+        a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
+    ratio = torch.exp(logp - batch.old_logp[rows, mb])
+    clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
+    pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
+    v = mlp_forward(critic, o_mb).squeeze(2)
+    v_loss = (v - batch.returns[rows, mb]).pow(2).mean(dim=1)
+    loss = pg + c.vf_coef * v_loss
+    if ent_t is not None:
+        entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
+        loss = loss - ent_t * entropy
+    return loss
+
+
+class StackedPPO(NetStack):
+    """The networks, rollout buffers, optimizers and random streams of many PPO learners
+    (build with :meth:`~evorl_deap.learners.member.Stack.build`)."""
+
+    CONFIG = PPOLearner
     PER_MEMBER = {"age": "age", "transitions": "steps", "grad_steps": "grad_steps",
                   "updates": "updates", "ent_coef": "ent_coef", "buffered": "size"}
 
-    def __init__(self, config: PPOLearner, encoder: ObsEncoder, n_actions: int,
+    def __init__(self, config: PPOLearner, encoder, n_actions: int,
                  seeds: Sequence[int | None]) -> None:
-        torch.set_num_threads(config.num_threads)
-        self.config = config
-        self.gamma = float(config.gamma)
-        self.n_actions = n_actions
-        self.encoder = encoder
-        n = len(seeds)
-        self.n = n
-        self.rngs = [np.random.default_rng(s) for s in seeds]
-        rows = []
-        for s, g in zip(seeds, self.rngs):
-            gen = torch_generator(s, g)
-            actor = make_mlp(encoder.dim, config.hidden, n_actions, "tanh", gen, 0.01)
-            critic = make_mlp(encoder.dim, config.hidden, 1, "tanh", gen, 1.0)
-            rows.append(initial_rows([*actor, *critic]))
-        #: ``(out, in)`` of each layer, actor layers first; a member is one row of :attr:`flat`.
-        self.shapes = rows[0][1]
+        super().__init__(config, encoder, n_actions, seeds, config.n_steps)
         self.n_actor = len(self.shapes) // 2
-        self.flat = torch.stack([r for r, _ in rows])
-        self._m = torch.zeros_like(self.flat)
-        self._v = torch.zeros_like(self.flat)
-        self._adam_steps = np.zeros(n, dtype=np.int64)
-        self.age = np.zeros(n, dtype=np.float64)
-        #: Transitions observed by each member (the annealing clock).
-        self.steps = np.zeros(n, dtype=np.int64)
         #: Updates run by each member.
-        self.updates = np.zeros(n, dtype=np.int64)
-        #: Gradient (minibatch) steps each member took since the stack was built.
-        self.grad_steps = np.zeros(n, dtype=np.int64)
-        cap, dim = config.n_steps, encoder.dim
-        self._obs = np.zeros((n, cap, dim), dtype=np.float32)
-        self._next = np.zeros((n, cap, dim), dtype=np.float32)
-        self._act = np.zeros((n, cap), dtype=np.int64)
-        self._rew = np.zeros((n, cap), dtype=np.float32)
-        self._disc = np.zeros((n, cap), dtype=np.float32)
-        self._term = np.zeros((n, cap), dtype=np.float32)
-        self._brk = np.zeros((n, cap), dtype=bool)
-        #: Transitions in each member's buffer.
-        self.size = np.zeros(n, dtype=np.int64)
-        self._aw: list[np.ndarray] = []
-        self._ab: list[np.ndarray] = []
-        for w, b in self.layers(self.flat)[:self.n_actor]:
-            self._aw.append(np.ascontiguousarray(w.transpose(1, 2).numpy()))
-            self._ab.append(np.ascontiguousarray(b.unsqueeze(1).numpy()))
+        self.updates = np.zeros(self.n, dtype=np.int64)
+        self._brk = np.zeros(self._term.shape, dtype=bool)
+        actor = self.shapes[:self.n_actor]
+        self._aw = [np.empty((self.n, cols, rows), np.float32) for rows, cols in actor]
+        self._ab = [np.empty((self.n, 1, rows), np.float32) for rows, _ in actor]
+        self._refresh(np.arange(self.n))
 
-    @classmethod
-    def build(
-        cls,
-        config: PPOLearner,
-        observation_space,
-        action_space,
-        states: Sequence[Mapping[str, np.ndarray] | None],
-        seeds: Sequence[int | None],
-    ) -> StackedPPO:
-        """Stack one learner per entry of ``states`` (``None``: fresh weights), member ``i``
-        drawing its initial weights and its random numbers from ``seeds[i]``.
+    def draw(self, gen: torch.Generator) -> list[torch.nn.Module]:
+        """One member's fresh actor and critic, their modules in one list."""
+        c = self.config
+        actor = make_mlp(self.encoder.dim, c.hidden, self.n_actions, "tanh", gen, 0.01)
+        critic = make_mlp(self.encoder.dim, c.hidden, 1, "tanh", gen, 1.0)
+        return [*actor, *critic]
 
-        :raises TypeError: if ``config`` is not a :class:`~evorl_deap.learners.PPOLearner`.
-        :raises ValueError: if the lengths differ or are 0, or a state does not fit the
-            networks (see :meth:`load`).
-        """
-        if not isinstance(config, PPOLearner):
-            raise TypeError(f"config must be a PPOLearner; got {type(config).__name__}")
-        check_seeds(states, seeds)
-        n_actions = discrete_actions(action_space, "PPOLearner")
-        encoder = ObsEncoder(observation_space, config.obs_encoding, "PPOLearner")
-        stack = cls(config, encoder, n_actions, seeds)
-        for i, state in enumerate(states):
-            if state is not None:
-                stack.load(i, state)
-        return stack
-
-    def _nets(self) -> list[tuple[str, int]]:
+    def nets(self) -> list[tuple[str, int]]:
+        """The networks of a member's row, with their numbers of layers."""
         return [("actor", self.n_actor), ("critic", len(self.shapes) - self.n_actor)]
 
     def load(self, member: int, state: Mapping[str, np.ndarray]) -> None:
@@ -149,16 +121,7 @@ class StackedPPO(ObservationRows):
         :raises ValueError: naming missing or unexpected keys, a key and both shapes, or an
             invalid inherited value.
         """
-        expected = layer_shapes("actor", self.shapes[:self.n_actor])
-        expected.update(layer_shapes("critic", self.shapes[self.n_actor:]))
-        optional = {"adam": adam_keys(expected)} if self.config.inherit_optimizer else {}
-        expected["age"] = ()
-        checked = split_optional(state, expected, optional)
-        adam = adam_from_state(checked, self._nets())
-        self.flat[member] = state_row(checked, self._nets())
-        if adam is not None:
-            self._m[member], self._v[member], self._adam_steps[member] = adam
-        self.age[member] = float(checked["age"])
+        self._set(member, self._check(state))
         self._refresh(np.array([member]))
 
     def ent_coef(self, member: int) -> float:
@@ -168,11 +131,6 @@ class StackedPPO(ObservationRows):
                                c.ent_coef_start, c.ent_coef_end, c.ent_decay_episodes)
 
     # -- weights -----------------------------------------------------------------------------
-    def layers(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """``(weight (k, out, in), bias (k, out))`` views of each layer of flat rows ``flat``
-        (actor layers, then critic layers)."""
-        return layer_views(flat, self.shapes)
-
     def _refresh(self, members: np.ndarray) -> None:
         """Copy the actor weights of ``members`` into the acting arrays."""
         idx = torch.from_numpy(members)
@@ -234,17 +192,9 @@ class StackedPPO(ObservationRows):
         return int(sample_actions(logits, u)[0])
 
     # -- learning ----------------------------------------------------------------------------
-    def observe(
-        self,
-        members: np.ndarray,
-        obs: np.ndarray,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        next_obs: np.ndarray,
-        discounts: np.ndarray,
-        terminated: np.ndarray,
-        feedback: np.ndarray,
-    ) -> None:
+    def observe(self, members: np.ndarray, obs: np.ndarray, actions: np.ndarray,
+                rewards: np.ndarray, next_obs: np.ndarray, discounts: np.ndarray,
+                terminated: np.ndarray, feedback: np.ndarray) -> None:
         """One semi-MDP transition per row (buffered unless it has no feedback under
         ``rewardless="skip"``, which breaks the member's chain instead); the members whose
         buffers reach ``n_steps`` then train together."""
@@ -267,14 +217,8 @@ class StackedPPO(ObservationRows):
             return
         ms = members[store]
         pos = self.size[ms]
-        self._obs[ms, pos] = self.encoder.encode_batch(np.asarray(obs)[store])
-        self._next[ms, pos] = self.encoder.encode_batch(np.asarray(next_obs)[store])
-        self._act[ms, pos] = np.asarray(actions)[store]
-        self._rew[ms, pos] = np.asarray(rewards)[store]
-        self._disc[ms, pos] = np.asarray(discounts)[store]
-        term = np.asarray(terminated, dtype=bool)[store]
-        self._term[ms, pos] = term
-        self._brk[ms, pos] = term
+        self._store(ms, pos, store, obs, next_obs, actions, rewards, discounts, terminated)
+        self._brk[ms, pos] = np.asarray(terminated, dtype=bool)[store]
         self.size[ms] = pos + 1
         full = ms[self.size[ms] >= self.config.n_steps]
         if full.size:
@@ -364,9 +308,9 @@ class StackedPPO(ObservationRows):
         nxt = torch.from_numpy(self._next[members, :n])
         act = torch.from_numpy(self._act[members, :n])
         with torch.no_grad():
-            values = tanh_forward(critic, obs).squeeze(2).numpy()
-            next_values = tanh_forward(critic, nxt).squeeze(2).numpy()
-            old_logp = torch.log_softmax(tanh_forward(actor, obs), dim=2)
+            values = mlp_forward(critic, obs).squeeze(2).numpy()
+            next_values = mlp_forward(critic, nxt).squeeze(2).numpy()
+            old_logp = torch.log_softmax(mlp_forward(actor, obs), dim=2)
             old_logp = old_logp.gather(2, act.unsqueeze(2)).squeeze(2)
         delta = rew + disc * (1.0 - term) * next_values - values
         link = disc * np.float32(self.config.gae_lambda) * (1.0 - brk)
@@ -379,20 +323,3 @@ class StackedPPO(ObservationRows):
             adv_rows[t] = running
         adv = np.ascontiguousarray(adv_rows.T)
         return torch.from_numpy(adv), torch.from_numpy(adv + values), old_logp
-
-    def state(self, member: int) -> dict[str, np.ndarray]:
-        """Member ``member``'s learned state: ``actor.*``, ``critic.*``, ``age``, and with
-        ``inherit_optimizer`` Adam's ``adam_m.*`` / ``adam_v.*`` / ``adam_step``."""
-        out = self._row_state(self.flat, member, "")
-        out["age"] = np.array(self.age[member], dtype=np.float64)
-        if self.config.inherit_optimizer:
-            out.update(self._row_state(self._m, member, "adam_m."))
-            out.update(self._row_state(self._v, member, "adam_v."))
-            out["adam_step"] = np.array(float(self._adam_steps[member]), dtype=np.float64)
-        return out
-
-    def _row_state(self, flat: torch.Tensor, member: int, prefix: str) -> dict[str, np.ndarray]:
-        layers = self.layers(flat[member:member + 1])
-        out = row_state(layers[:self.n_actor], f"{prefix}actor")
-        out.update(row_state(layers[self.n_actor:], f"{prefix}critic"))
-        return out

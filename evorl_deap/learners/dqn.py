@@ -17,42 +17,30 @@ learned state: a flat dict of arrays that the mate merges, the mutation perturbs
 weights only), and ``save_state`` writes. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
 
-This module holds the config; the algorithm is
-:class:`~evorl_deap.learners.batched_nets.StackedDQN`, and a live learner (``build``) is a
-stack of one.
+This module holds the config; the algorithm is :class:`~evorl_deap.learners.StackedDQN`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 
-import numpy as np
-from gymnasium import spaces
-
-from evorl_deap.envs.binning import Binning
 from evorl_deap.learners._torch import INITS
 from evorl_deap.learners.base import (
     LearnerConfig,
-    NetStateMerging,
     check_bool,
     check_choice,
     check_epsilon,
-    check_hidden,
     check_int,
-    check_positive,
+    check_network,
 )
-from evorl_deap.learners.member import StackMember
 
-__all__ = ["DQNLearner", "REPLAY_FIELDS"]
+__all__ = ["DQNLearner"]
 
 DQN_SCHEDULES = ("constant", "age", "steps")
-#: The replay buffer's arrays in a learned state, as ``"replay.<field>"`` (one row each).
-REPLAY_FIELDS = ("obs", "next_obs", "action", "reward", "discount", "terminated")
 
 
 @dataclass(frozen=True)
-class DQNLearner(LearnerConfig, NetStateMerging):
+class DQNLearner(LearnerConfig):
     """Configuration of a DQN learner (build a live one with :meth:`build`).
 
     The defaults fit an Evo-RL infancy (see the module docstring): gradient steps from the
@@ -67,7 +55,7 @@ class DQNLearner(LearnerConfig, NetStateMerging):
     inherit_optimizer=False)``.
     """
 
-    WEIGHT_PREFIXES = ("q_net.",)
+    LEARNABLE = ("q_net.",)
 
     #: Hidden layer sizes of the Q-network (ReLU).
     hidden: tuple[int, ...] = (64, 64)
@@ -123,77 +111,21 @@ class DQNLearner(LearnerConfig, NetStateMerging):
         super().__post_init__()
         check_epsilon(self, DQN_SCHEDULES)
         check_choice("weight_init", self.weight_init, INITS)
-        check_positive("max_grad_norm", self.max_grad_norm)
+        check_network(self)
         for name in ("batch_size", "buffer_size", "train_freq", "gradient_steps",
                      "target_update_interval"):
             check_int(name, getattr(self, name), 1)
         for name in ("learning_starts", "epsilon_decay_steps", "inherit_buffer"):
             check_int(name, getattr(self, name), 0)
-        for name in ("inherit_target", "inherit_optimizer"):
-            check_bool(name, getattr(self, name))
-        check_hidden(self.hidden)
+        check_bool("inherit_target", self.inherit_target)
 
     @property
     def inherited_replay(self) -> int:
         """How many transitions a learned state carries at most."""
         return min(self.inherit_buffer, self.buffer_size)
 
-    def build(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        *,
-        seed: int | None = None,
-        binning: Binning | None = None,
-        env_id: str | None = None,
-    ) -> StackMember:
-        """A live learner for these spaces: a :class:`~evorl_deap.learners.StackedDQN` of one
-        (``binning`` and ``env_id`` are accepted and unused).
-
-        :param seed: seeds the learner's numpy and torch generators.
-        """
+    def stack_type(self) -> type:
+        """The algorithm: :class:`~evorl_deap.learners.StackedDQN`."""
         from evorl_deap.learners.batched_nets import StackedDQN
 
-        return StackMember(StackedDQN.build(self, observation_space, action_space, [None],
-                                            [seed]))
-
-
-def replay_keys() -> list[str]:
-    """The learned-state keys of an inherited replay buffer."""
-    return [f"replay.{f}" for f in REPLAY_FIELDS]
-
-
-def check_replay(state: Mapping[str, np.ndarray], dim: int, n_actions: int
-                 ) -> dict[str, np.ndarray] | None:
-    """The ``replay.*`` arrays of ``state`` checked (one row per transition, all alike) and
-    cast to the buffer's dtypes; ``None`` if ``state`` has none.
-
-    :raises ValueError: if only some are present, or their shapes or actions do not fit.
-    """
-    keys = replay_keys()
-    present = [k for k in keys if k in state]
-    if not present:
-        return None
-    if len(present) != len(keys):
-        raise ValueError(f"state has replay keys {present}; a replay buffer needs all of {keys}")
-    n = np.shape(state["replay.action"])[:1]
-    shapes = {"replay.obs": (*n, dim), "replay.next_obs": (*n, dim)}
-    out = {}
-    for key in keys:
-        arr = np.asarray(state[key])
-        want = shapes.get(key, n)
-        if arr.shape != want:
-            raise ValueError(f"state[{key!r}] has shape {arr.shape}; this learner expects {want}")
-        out[key] = arr
-    act = out["replay.action"]
-    if act.size and (act.min() < 0 or act.max() >= n_actions
-                     or not np.array_equal(act, np.round(act))):
-        raise ValueError(f"state['replay.action'] must hold actions in [0, {n_actions})")
-    return {
-        "obs": out["replay.obs"].astype(np.float32),
-        "next_obs": out["replay.next_obs"].astype(np.float32),
-        "action": out["replay.action"].astype(np.int64),
-        "reward": out["replay.reward"].astype(np.float32),
-        "discount": out["replay.discount"].astype(np.float32),
-        "terminated": out["replay.terminated"].astype(np.float32),
-    }
+        return StackedDQN

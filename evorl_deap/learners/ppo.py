@@ -23,40 +23,28 @@ moments and step count (averaged by the mate like the weights; never perturbed).
 on-policy, so no transitions are inherited. ``docs/rl-settings.rst`` gives each setting's
 reason and measurements.
 
-This module holds the config, the sampling of actions and the per-member loss of a minibatch
-(:func:`ppo_loss`); the algorithm is :class:`~evorl_deap.learners.batched_ppo.StackedPPO`,
-and a live learner (``build``) is a stack of one.
+This module holds the config; the algorithm is :class:`~evorl_deap.learners.StackedPPO`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
-import numpy as np
-import torch
-from gymnasium import spaces
-
-from evorl_deap.envs.binning import Binning
-from evorl_deap.learners._stacked import tanh_forward
 from evorl_deap.learners.base import (
     SCHEDULES,
     LearnerConfig,
-    NetStateMerging,
-    check_bool,
     check_choice,
-    check_hidden,
     check_int,
+    check_network,
     check_positive,
     check_unit,
 )
-from evorl_deap.learners.member import StackMember
 
 __all__ = ["PPOLearner"]
 
 
 @dataclass(frozen=True)
-class PPOLearner(LearnerConfig, NetStateMerging):
+class PPOLearner(LearnerConfig):
     """Configuration of a PPO learner (build a live one with :meth:`build`).
 
     The defaults are the rl-zoo CartPole-v1 settings except the rollout: 128 transitions,
@@ -67,9 +55,8 @@ class PPOLearner(LearnerConfig, NetStateMerging):
     ``grad_steps`` counts a live learner's gradient steps.
     """
 
-    WEIGHT_PREFIXES = ("actor.", "critic.")
-    #: PPO learns on-policy: no transitions are inherited.
-    inherited_replay = 0
+    #: PPO learns on-policy: no transitions are inherited (``inherited_replay`` is 0).
+    LEARNABLE = ("actor.", "critic.")
 
     #: Discount per environment step.
     gamma: float = 0.98
@@ -117,78 +104,17 @@ class PPOLearner(LearnerConfig, NetStateMerging):
         check_unit("gae_lambda", self.gae_lambda)
         check_positive("clip_range", self.clip_range)
         check_positive("vf_coef", self.vf_coef, allow_zero=True)
-        check_positive("max_grad_norm", self.max_grad_norm)
         check_choice("entropy_schedule", self.entropy_schedule, SCHEDULES)
         for name in ("ent_coef", "ent_coef_start", "ent_coef_end", "ent_decay_episodes"):
             check_positive(name, getattr(self, name), allow_zero=True)
         for name in ("n_steps", "batch_size", "n_epochs"):
             check_int(name, getattr(self, name), 1)
-        if self.anneal_steps is not None and (
-            not isinstance(self.anneal_steps, int) or self.anneal_steps < 1
-        ):
-            raise ValueError(f"anneal_steps must be None or an int >= 1; got {self.anneal_steps!r}")
-        check_bool("inherit_optimizer", self.inherit_optimizer)
-        check_hidden(self.hidden)
+        if self.anneal_steps is not None:
+            check_int("anneal_steps", self.anneal_steps, 1)
+        check_network(self)
 
-    def build(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        *,
-        seed: int | None = None,
-        binning: Binning | None = None,
-        env_id: str | None = None,
-    ) -> StackMember:
-        """A live learner for these spaces: a :class:`~evorl_deap.learners.StackedPPO` of one
-        (``binning`` and ``env_id`` are accepted and unused).
-
-        :param seed: seeds the learner's numpy and torch generators.
-        """
+    def stack_type(self) -> type:
+        """The algorithm: :class:`~evorl_deap.learners.StackedPPO`."""
         from evorl_deap.learners.batched_ppo import StackedPPO
 
-        return StackMember(StackedPPO.build(self, observation_space, action_space, [None],
-                                            [seed]))
-
-
-def sample_actions(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Per row, the first action whose cumulative softmax weight of ``logits`` exceeds ``u``
-    times the total (all in float32; ``u`` one uniform per row)."""
-    p = np.exp(logits - logits.max(axis=1, keepdims=True))
-    cum = np.cumsum(p, axis=1)
-    actions = (cum <= (u * cum[:, -1])[:, None]).sum(axis=1)
-    return np.minimum(actions, logits.shape[1] - 1).astype(np.int64)
-
-
-class Rollout(NamedTuple):
-    """The tensors of one update that its minibatches index, ``(k, n, ...)`` each."""
-
-    obs: torch.Tensor
-    act: torch.Tensor
-    adv: torch.Tensor
-    returns: torch.Tensor
-    old_logp: torch.Tensor
-
-
-def ppo_loss(c: PPOLearner, batch: Rollout, mb: torch.Tensor, actor, critic,
-             clip: torch.Tensor, ent_t: torch.Tensor | None) -> torch.Tensor:
-    """Each of ``k`` members' PPO loss on its minibatch ``mb`` (``(k, b)`` transition
-    indices): the clipped policy loss, ``vf_coef`` times the value loss, minus ``ent_t``
-    times the entropy (``ent_t``: one coefficient per member, or ``None``). ``actor`` and
-    ``critic`` are the members' networks as ``tanh_forward`` takes them."""
-    rows = torch.arange(mb.shape[0])[:, None]
-    o_mb = batch.obs[rows, mb]
-    logp_all = torch.log_softmax(tanh_forward(actor, o_mb), dim=2)
-    logp = logp_all.gather(2, batch.act[rows, mb].unsqueeze(2)).squeeze(2)
-    a = batch.adv[rows, mb]
-    if c.normalize_advantage and mb.shape[1] > 1:
-        a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
-    ratio = torch.exp(logp - batch.old_logp[rows, mb])
-    clipped = torch.minimum(torch.maximum(ratio, 1 - clip), 1 + clip)
-    pg = -torch.min(ratio * a, clipped * a).mean(dim=1)
-    v = tanh_forward(critic, o_mb).squeeze(2)
-    v_loss = (v - batch.returns[rows, mb]).pow(2).mean(dim=1)
-    loss = pg + c.vf_coef * v_loss
-    if ent_t is not None:
-        entropy = -(logp_all.exp() * logp_all).sum(dim=2).mean(dim=1)
-        loss = loss - ent_t * entropy
-    return loss
+        return StackedPPO

@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 
 from evorl_deap.evolution.operators import merge_learned
 from evorl_deap.learners import DQNLearner, PPOLearner, load_state, save_state
-from evorl_deap.learners.base import merge_replays
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
+from evorl_deap.learners.state import merge_replays
 
 OBS = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
 ACT = spaces.Discrete(2)
@@ -164,7 +164,7 @@ def test_mate_averages_perturb_leaves_all_but_weights_and_files_round_trip(cfg, 
     noisy = cfg.perturb(merged, np.random.default_rng(0), 1.0)
     for k in merged:
         changed = not np.array_equal(noisy[k], merged[k])
-        assert changed == k.startswith(cfg.WEIGHT_PREFIXES), k
+        assert changed == k.startswith(cfg.LEARNABLE), k
     path = tmp_path / "child.npz"
     save_state(path, noisy)
     loaded = load_state(path)
@@ -289,7 +289,7 @@ def test_bad_inherited_states_name_the_problem():
     partial = {k: v for k, v in state.items() if k != "adam_step"}
     with pytest.raises(ValueError, match=r"adam arrays are partly present.*adam_step"):
         agent.set_state(partial)
-    with pytest.raises(ValueError, match=r"replay keys .* needs all of"):
+    with pytest.raises(ValueError, match=r"replay arrays are partly present.*replay.reward"):
         agent.set_state({k: v for k, v in state.items() if k != "replay.reward"})
     bad = dict(state, **{"replay.action": np.full(12, 5, np.int64)})
     with pytest.raises(ValueError, match=r"replay.action'\] must hold actions in \[0, 2\)"):

@@ -59,7 +59,7 @@ def test_perturb_changes_about_indpb_of_weights(cfg):
     big = type(cfg)(hidden=(64, 64))
     state = build(big).get_state()
     out = big.perturb(state, np.random.default_rng(0), 0.1)
-    weights = [k for k in state if k.startswith(big.WEIGHT_PREFIXES)]
+    weights = [k for k in state if k.startswith(big.LEARNABLE)]
     changed = sum(np.sum(out[k] != state[k]) for k in weights)
     total = sum(state[k].size for k in weights)
     assert 0.09 < changed / total < 0.11
@@ -245,13 +245,15 @@ def test_dqn_weight_init_choices_are_seeded_and_bounded():
     ],
 )
 def test_obs_encoding_choice(space, encoding, expected):
-    from evorl_deap.learners.base import resolve_obs_encoding
+    def encoder():
+        live = DQNLearner(hidden=(4,), obs_encoding=encoding).build(space, spaces.Discrete(2))
+        return "one_hot" if live.stack.encoder.one_hot else "none"
 
     if isinstance(expected, str):
-        assert resolve_obs_encoding(space, encoding, "DQNLearner") == expected
+        assert encoder() == expected
     else:
         with pytest.raises(expected):
-            resolve_obs_encoding(space, encoding, "DQNLearner")
+            encoder()
 
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
