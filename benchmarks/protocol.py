@@ -4,7 +4,9 @@ The grid is ``experiments/grid.json`` (3 envs, every rewardless share, 7 methods
 60,000 training episodes a run; EA-only runs once per env, at share 0, since it never sees the
 masked reward). For every env and method this script times one short seeded run at the paper's
 preset (``run_one`` into a temporary folder, 30% rewardless where the grid has it) and
-extrapolates its seconds per training episode to the full budget. Where ``--runs`` names
+extrapolates its seconds per training episode to the full budget (RL-only: divided by the
+speed-up its learner measures in lockstep below, since ``reproduce`` trains a cell's RL-only
+runs together). Where ``--runs`` names
 folders of finished full-budget runs (``reproduce --out``), their measured ``wall_seconds``
 replace the extrapolation for those cells: an early generation is not a typical one (CartPole
 agents that have learned to balance play 200-step episodes, Acrobot agents that have learned
@@ -126,6 +128,9 @@ def lockstep_throughput(env_id: str, learner: str, members: int, budget: int, al
     """
     shares = load_grid()["envs"][env_id]
     runs = [(shares[i % len(shares)], i) for i in range(members)]
+    # Warm up: the compiled kernels' first call in a process loads them (a fixed cost that
+    # would otherwise land on whichever side is timed first).
+    rl_only_lockstep(env_id, learner, runs[:2], 1, eval_episodes=1)
     t0 = time.perf_counter()
     group = rl_only_lockstep(env_id, learner, runs, budget, eval_episodes=eval_episodes)
     t_group = time.perf_counter() - t0
@@ -169,40 +174,46 @@ def trial_batching(env_id: str, population: int, trials: int, ngen: int,
             "speedup": round(cost[1] / cost[trials], 2)}
 
 
-def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
-            verbose: bool = True) -> dict:
-    """Every figure of the benchmark (see the module docstring) as one dict."""
-    say = print if verbose else (lambda *a, **k: None)
-    grid = load_grid()
+def cell_rows(grid: dict, envs, methods, quick: bool, measured: dict, lockstep: dict,
+              say) -> tuple[list[dict], dict]:
+    """Seconds per run of every env and method: the mean of its finished full-budget runs
+    where ``measured`` has them, else the timed short run extrapolated to the budget; an
+    RL-only run trains in lockstep with its cell, so its extrapolation is divided by the
+    lockstep speed-up measured for its learner (``lockstep``)."""
     budget = int(grid["budget"])
-    envs = envs or (["CartPole-v0"] if quick else list(grid["envs"]))
-    methods = methods or list(grid["methods"])
-    measured = finished_costs(list(runs), budget) if runs else {}
     per_run, rows = {}, []
     for env_id in envs:
         for method in methods:
             full, small = BUDGETS[FAMILY[method]]
             run = timed_run(env_id, method, small if quick else full, SHARE, quick)
             extrapolated = run["s_per_episode"] * budget
+            speedup = lockstep.get(method, 1.0)
             done = measured.get((env_id, method), [])
-            seconds = sum(done) / len(done) if done else extrapolated
+            seconds = sum(done) / len(done) if done else extrapolated / speedup
+            source = "finished runs" if done else (
+                f"extrapolated / lockstep {speedup}x" if method in lockstep else "extrapolated")
             per_run[(env_id, method)] = seconds
             row = {"env": env_id, "method": method, "timed_episodes": run["episodes"],
                    "timed_seconds": run["seconds"],
                    "extrapolated_run_s": round(extrapolated, 1),
-                   "finished_runs": len(done),
-                   "run_s": round(seconds, 1),
-                   "source": "finished runs" if done else "extrapolated",
+                   "finished_runs": len(done), "run_s": round(seconds, 1), "source": source,
                    "core_hours": round(seconds * cells_of(grid, method, env_id) / 3600, 2)}
             rows.append(row)
             say(f"{env_id:15s} {method:5s} {row['timed_episodes']:6d} episodes in "
                 f"{row['timed_seconds']:7.1f} s -> {row['run_s']:9.1f} s a run "
                 f"({row['source']}), {row['core_hours']:7.2f} core-h for its cells",
                 flush=True)
-    tables = project(grid, per_run, workers)
-    for name, t in tables.items():
-        say(f"{name}: {t['core_hours']} core-hours, {t['wall_hours']} h on {workers} "
-            f"workers (target {TARGET_HOURS[name]} h)")
+    return rows, per_run
+
+
+def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
+            verbose: bool = True) -> dict:
+    """Every figure of the benchmark (see the module docstring) as one dict."""
+    say = print if verbose else (lambda *a, **k: None)
+    grid = load_grid()
+    envs = envs or (["CartPole-v0"] if quick else list(grid["envs"]))
+    methods = methods or list(grid["methods"])
+    measured = finished_costs(list(runs), int(grid["budget"])) if runs else {}
     lock = []
     for learner in ("q", "dqn", "ppo"):
         members = 6 if quick else 60
@@ -213,6 +224,12 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
         say(f"RL-only {learner} on CartPole-v0: {members} runs in lockstep "
             f"{row['lockstep_steps_per_s']:.0f} env steps/s against "
             f"{row['alone_steps_per_s']:.0f} one at a time: {row['speedup']}x", flush=True)
+    rows, per_run = cell_rows(grid, envs, methods, quick, measured,
+                              {r["learner"]: r["speedup"] for r in lock}, say)
+    tables = project(grid, per_run, workers)
+    for name, t in tables.items():
+        say(f"{name}: {t['core_hours']} core-hours, {t['wall_hours']} h on {workers} "
+            f"workers (target {TARGET_HOURS[name]} h)")
     batching = []
     for env_id in envs:
         row = trial_batching(env_id, 4 if quick else 30, 10, 2 if quick else 10,
@@ -224,7 +241,7 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
     dqn = next(r["speedup"] for r in lock if r["learner"] == "dqn")
     return {
         "benchmark": "protocol", "quick": quick, "workers": workers,
-        "budget": budget, "trials": grid["trials"], "cells": rows, "tables": tables,
+        "budget": grid["budget"], "trials": grid["trials"], "cells": rows, "tables": tables,
         "rl_only_lockstep": lock, "trial_batching": batching, "targets_hours": TARGET_HOURS,
         "met": {**{name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
                 "dqn_lockstep_10x": dqn >= 10.0},
