@@ -146,3 +146,8 @@ class DecisionTable:
     def claims_everything(self) -> bool:
         """True if every bit pattern gives an action: the learner is never asked."""
         return bool((self.table >= 0).all())
+
+    @property
+    def claims_nothing(self) -> bool:
+        """True if no bit pattern gives an action: the learner decides every step."""
+        return bool((self.table < 0).all())

@@ -66,6 +66,8 @@ class PopulationInstinct:
         self.offset = np.zeros(n, dtype=np.int64)
         #: Members whose tree claims every step (the learner is never asked).
         self.total = np.zeros(n, dtype=bool)
+        #: Members whose tree claims no step (the learner decides everywhere, e.g. ``learn``).
+        self.silent = np.zeros(n, dtype=bool)
         tables = []
         start = 0
         for i in own:
@@ -78,6 +80,7 @@ class PopulationInstinct:
                 self.sign[t][i, :m] = d.signs[t]
                 self.bound[t][i, :m] = d.bounds[t]
             self.total[i] = d.claims_everything
+            self.silent[i] = d.claims_nothing
             tables.append(d.table)
             self.offset[i] = start
             start += len(d.table)

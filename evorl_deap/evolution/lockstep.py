@@ -177,7 +177,7 @@ class _Lockstep:
         self.mask_row = own if world.mask.ndim == 2 else np.zeros_like(own)
         self.left = counts[own].copy()
         self.cols, self.obs = self._reset(own)
-        silent = not pinst.alone.any() and bool((pinst.table < 0).all())
+        silent = bool(pinst.silent[own].all())
         self.ticker = None if silent else pinst.ticker(own, self.obs.shape[1])
         self.cells = key_of(self.obs, self.env_index(self.obs))
         self.ep_t = np.zeros(n, dtype=np.int64)
@@ -200,7 +200,8 @@ class _Lockstep:
         gamma, max_steps, check = self.stacked.gamma, self.max_steps, self.check
         while self.own.size:
             if self.ticker is None:
-                actions = self._learner_acts_everywhere()
+                actions = np.empty(self.own.size, dtype=np.int64)
+                self._learner_acts(np.arange(self.own.size), actions)
             else:
                 actions = self.ticker.decide(self.obs)
                 claimed = actions >= 0
@@ -232,20 +233,6 @@ class _Lockstep:
         self.acc[silent] = 0.0
         self.disc[silent] = 1.0
         self.tainted[silent] = False
-
-    def _learner_acts_everywhere(self) -> np.ndarray:
-        """:meth:`_learner_acts` of every row, in whole-array operations."""
-        ps = np.flatnonzero(self.pending)
-        if ps.size:
-            self._close(ps, self.not_terminal[:ps.size])
-        actions = self.stacked.act(self.own, self.cells, explore=True)
-        self.pending.fill(True)
-        self.p_cell[...] = self.cells
-        self.p_act[...] = actions
-        self.acc.fill(0.0)
-        self.disc.fill(1.0)
-        self.tainted.fill(False)
-        return actions
 
     def _close(self, rows: np.ndarray, terminated: np.ndarray) -> None:
         """Hand the pending transitions of ``rows`` to the learner."""

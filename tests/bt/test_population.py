@@ -11,7 +11,7 @@ from deap import gp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from evorl_deap.bt import PopulationInstinct, compile_bt, gen_bt
+from evorl_deap.bt import PopulationInstinct, compile_bt, gen_bt, parse_bt
 
 from .test_compile import random_obs
 
@@ -35,10 +35,28 @@ def test_population_instinct_equals_each_instinct(request, seed, which, dtype):
         assert claimed[rows].tolist() == want_c.tolist()
     tables = [i.decision_table() for i in instincts]
     assert pop.total.tolist() == [t is not None and t.claims_everything for t in tables]
+    assert pop.silent.tolist() == [t is not None and t.claims_nothing for t in tables]
+    for m in np.flatnonzero(pop.silent):
+        assert not claimed[members == m].any()
     keep = rng.random(40) < 0.5
     ticker = pop.ticker(members, obs.shape[1]).select(keep)
     assert ticker.members.tolist() == members[keep].tolist()
     assert ticker.decide(obs[keep]).tolist() == actions[keep].tolist()
+
+
+@pytest.mark.parametrize("text, total, silent", [
+    ("learn", False, True),
+    ("selector(sequence(le(x2, 0.0), learn), learn)", False, True),
+    ("selector(sequence(le(x2, 0.0), a0), learn)", False, False),
+    ("a1", True, False),
+])
+def test_which_trees_claim_every_step_and_which_none(cart_pset, text, total, silent):
+    pop = PopulationInstinct([compile_bt(parse_bt(text, cart_pset), cart_pset)])
+    assert (bool(pop.total[0]), bool(pop.silent[0])) == (total, silent)
+    obs = random_obs(cart_pset, np.random.default_rng(0), 200)
+    _, claimed = pop.batch(obs, np.zeros(200, dtype=np.int64))
+    assert claimed.all() if total else not claimed.all()
+    assert not claimed.any() if silent else claimed.any()
 
 
 def test_discrete_observations(discrete_pset):
