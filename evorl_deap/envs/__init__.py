@@ -22,7 +22,7 @@ from evorl_deap.envs.factory import (
     make_vec_env,
     row_physics,
 )
-from evorl_deap.envs.gymnasium_rows import GymRows, gym_rows
+from evorl_deap.envs.gymnasium_rows import GymRows, env_rows, gym_rows
 from evorl_deap.envs.mountaincar import MountainCarPhysics, MountainCarVectorEnv
 from evorl_deap.envs.plot import plot_rewardless_mask
 from evorl_deap.envs.rewardless import (
@@ -59,6 +59,7 @@ __all__ = [
     "default_ranges",
     "env_spec",
     "gym_kwargs_for",
+    "env_rows",
     "gym_rows",
     "make_binning",
     "make_env",

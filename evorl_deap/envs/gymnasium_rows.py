@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from evorl_deap.envs.factory import make_env
+from evorl_deap.envs.factory import BATCHED_ENV_IDS, env_spec, make_env, row_physics
 
 __all__ = ["GymRows", "gym_rows"]
 
@@ -163,3 +163,15 @@ def gym_rows(env_id: str, rewardless: float = 0.0, *, mask_seed: Any = 0, bins=N
                         **gym_kwargs)
 
     return GymRows(make)
+
+
+def env_rows(env_id: str, env_kwargs: dict | None = None, **rows_kwargs: Any):
+    """``(rows, max_steps, check)``: what the evaluation's loops step for ``env_id``. Its
+    :class:`~evorl_deap.envs.RowPhysics` where it has them and no ``gym.make`` keyword is given
+    (no observation check needed), else ``gym_rows(env_id, **rows_kwargs, **env_kwargs)`` with
+    its episode limit and, for a ``Box`` observation space, its :meth:`GymRows.check`.
+    """
+    if env_id in BATCHED_ENV_IDS and not env_kwargs:
+        return row_physics(env_id), int(env_spec(env_id).max_episode_steps), None
+    rows = gym_rows(env_id, **rows_kwargs, **(env_kwargs or {}))
+    return rows, rows.max_steps, None if rows.discrete else rows.check

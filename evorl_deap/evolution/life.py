@@ -32,7 +32,7 @@ import numpy as np
 from gymnasium import spaces
 
 from evorl_deap.bt import PopulationInstinct, compile_bt
-from evorl_deap.envs import BATCHED_ENV_IDS, env_spec, gym_rows, make_env, row_physics
+from evorl_deap.envs import RowPhysics, env_rows, env_spec, make_env
 from evorl_deap.envs.rewardless import check_fraction
 from evorl_deap.evolution.lockstep import (
     DefaultAction,
@@ -186,22 +186,19 @@ def _tag(exc: BaseException, member: int) -> BaseException:
 def _world(env_id: str, s: LifeSettings, infancy: bool):
     """``(world, observation_space, action_space)`` of ``env_id``; the world's binning and
     mask are the infancy env's (given only for an ``infancy``)."""
-    if env_id in BATCHED_ENV_IDS and not s.env_kwargs:
-        max_steps = int(env_spec(env_id).max_episode_steps)
-        if not infancy:
-            return World(row_physics(env_id), max_steps), None, None
-        env = make_env(env_id, s.rewardless, mask_seed=s.mask_seed, bins=s.bins,
-                       ranges=s.ranges)
-        try:
-            return (World(row_physics(env_id), max_steps, env.binning, env.mask),
-                    env.observation_space, env.action_space)
-        finally:
-            env.close()
-    rows = gym_rows(env_id, s.rewardless, mask_seed=s.mask_seed, bins=s.bins, ranges=s.ranges,
-                    **(s.env_kwargs or {}))
-    check = None if rows.discrete else rows.check
-    return (World(rows, rows.max_steps, rows.binning, rows.mask, check),
-            rows.observation_space, rows.action_space)
+    rows, max_steps, check = env_rows(env_id, s.env_kwargs, rewardless=s.rewardless,
+                                      mask_seed=s.mask_seed, bins=s.bins, ranges=s.ranges)
+    if not isinstance(rows, RowPhysics):
+        return (World(rows, max_steps, rows.binning, rows.mask, check),
+                rows.observation_space, rows.action_space)
+    if not infancy:
+        return World(rows, max_steps), None, None
+    env = make_env(env_id, s.rewardless, mask_seed=s.mask_seed, bins=s.bins, ranges=s.ranges)
+    try:
+        world = World(rows, max_steps, env.binning, env.mask)
+        return world, env.observation_space, env.action_space
+    finally:
+        env.close()
 
 
 def lives(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset, env_id: str,

@@ -38,14 +38,7 @@ import numpy as np
 from deap import tools
 
 from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset, parse_bt
-from evorl_deap.envs import (
-    BATCHED_ENV_IDS,
-    env_spec,
-    gym_kwargs_for,
-    gym_rows,
-    make_env,
-    row_physics,
-)
+from evorl_deap.envs import env_rows, env_spec, gym_kwargs_for, make_env
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
 from evorl_deap.evolution.life import _count, _state_key, greedy_of, stack_learners
 from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop, maturity_loop
@@ -144,14 +137,11 @@ def _evaluate(group: _Group, world: World, pinst, runs, members: np.ndarray,
 
 
 def _world(env_id: str, group: _Group, bins, ranges, env_kwargs: dict) -> World:
-    """The env's rows: its row physics where it has them (and no ``gym.make`` keyword), else
-    gymnasium instances. Rewards come back true; the members' own masks take them away."""
-    if env_id in BATCHED_ENV_IDS and not env_kwargs:
-        return World(row_physics(env_id), int(env_spec(env_id).max_episode_steps),
-                     group.binning, group.masks)
-    rows = gym_rows(env_id, 0.0, bins=bins, ranges=ranges, **env_kwargs)
-    return World(rows, rows.max_steps, group.binning, group.masks,
-                 None if rows.discrete else rows.check)
+    """The env's rows (see :func:`~evorl_deap.envs.env_rows`). Rewards come back
+    true; the members' own masks take them away."""
+    rows, max_steps, check = env_rows(env_id, env_kwargs, rewardless=0.0, bins=bins,
+                                      ranges=ranges)
+    return World(rows, max_steps, group.binning, group.masks, check)
 
 
 def _silent_instincts(env_id: str, env_kwargs: dict, n: int) -> PopulationInstinct:

@@ -5,7 +5,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from evorl_deap.envs import GymRows, gym_rows, make_env, make_vec_env
+from evorl_deap.envs import (
+    CartPolePhysics,
+    GymRows,
+    env_rows,
+    gym_rows,
+    make_env,
+    make_vec_env,
+)
 
 CASES = {  # env id, gym.make keywords, episodes played back to back
     "FrozenLake-v1": ({"is_slippery": True}, 3),
@@ -123,3 +130,21 @@ def test_shapes_spaces_and_the_observation_check():
     lake = gym_rows("FrozenLake-v1")
     assert lake.discrete and lake.reset([np.random.default_rng(3)])[1].shape == (1, 1)
     lake.close()
+
+
+@pytest.mark.parametrize("env_id, env_kwargs, kind, max_steps, checked", [
+    ("CartPole-v0", None, CartPolePhysics, 200, False),  # row physics: nothing to check
+    ("CartPole-v0", {"max_episode_steps": 50}, GymRows, 50, True),  # a gym.make keyword
+    ("FrozenLake-v1", {"is_slippery": False}, GymRows, 100, False),  # Discrete observations
+    ("LunarLander-v3", None, GymRows, 1000, True),  # no row physics
+])
+def test_env_rows_chooses_row_physics_or_gymnasium(env_id, env_kwargs, kind, max_steps,
+                                                   checked):
+    rows, steps, check = env_rows(env_id, env_kwargs, rewardless=0.3, mask_seed=1)
+    try:
+        assert isinstance(rows, kind) and steps == max_steps and (check is not None) == checked
+        if isinstance(rows, GymRows):
+            assert rows.mask.mean() == pytest.approx(0.3, abs=0.05)
+    finally:
+        if hasattr(rows, "close"):
+            rows.close()
