@@ -58,6 +58,12 @@ def test_report_command(finished_run, tmp_path, capsys):
     assert code == 0
     assert str(tmp_path / "rep" / "report.md") in out
     assert (tmp_path / "rep" / "table1.csv").exists()
+    assert not (tmp_path / "rep" / "table2.md").exists()
+    code, out, _ = run_cli(capsys, "report", finished_run, "--out", tmp_path / "all",
+                           "--complete", "paper")
+    assert code == 0
+    table2 = (tmp_path / "all" / "table2.md").read_text()
+    assert "| paper | MountainCar-v0 | 30% | not run |" in table2
 
 
 def test_force_replaces_and_resume_of_finished_is_a_no_op(finished_run, tmp_path, capsys):
@@ -91,6 +97,7 @@ BAD = [
     (["reproduce", "--scale", "0.00001"], "cannot fit one generation"),
     (["reproduce", "--spec", "/nonexistent/grid.json"], "cannot read grid spec"),
     (["report", "/nonexistent/run"], "no such run folder"),
+    (["report", "/nonexistent/run", "--complete", "papr"], "complete must name presets"),
     (["show", "/nonexistent/run"], "not a run folder"),
 ]
 

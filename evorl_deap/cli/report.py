@@ -13,6 +13,9 @@ def add_parser(sub) -> None:
     report.add_argument("runs", nargs="+", metavar="RUN",
                              help="run folders, or folders holding them")
     report.add_argument("--out", default="report", help="report folder (default report)")
+    report.add_argument("--complete", nargs="+", default=[], metavar="PRESET",
+                        help="give these presets a table row for every env and share of the "
+                             "paper's grid, 'not run' where no run is finished")
 
 
 def command(args) -> int:
@@ -20,7 +23,7 @@ def command(args) -> int:
     from evorl_deap.experiments.report import write_report
 
     check_paths(args)
-    written = write_report(args.runs, args.out)
+    written = write_report(args.runs, args.out, complete=args.complete)
     for name in sorted(written):
         print(written[name])
     return 0

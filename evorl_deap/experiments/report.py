@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.rescoring import RESCORE_EPISODES
 from evorl_deap.experiments.results import Run, load_runs, pool
 from evorl_deap.experiments.spec import METHOD_LABELS
-from evorl_deap.experiments.tables import write_tables
+from evorl_deap.experiments.tables import check_complete, write_tables
 
 __all__ = ["write_report"]
 
@@ -106,8 +107,12 @@ def _scale_lines(runs: list[Run], cells: dict) -> list[str]:
 
 
 def write_report(paths: list[str | Path], out: str | Path,
-                 grid: dict[str, Any] | None = None) -> dict[str, Path]:
+                 grid: dict[str, Any] | None = None,
+                 complete: Sequence[str] = ()) -> dict[str, Path]:
     """Read every finished run at or below ``paths`` and write the report into ``out``.
+
+    ``complete`` names presets (e.g. ``["paper"]``) whose tables get a row for every env and
+    share of ``grid`` (default: the paper's), so cells not yet run read ``not run``.
 
     Every input is read and checked (the runs, the showcased agents' files) before anything is
     written. The report is then written into a temporary folder beside ``out`` and moved into
@@ -116,7 +121,9 @@ def write_report(paths: list[str | Path], out: str | Path,
     :returns: ``{file name: path}`` of everything written.
     :raises FolderError: if no finished run is found, a run's files are not valid, or ``out``
         cannot be written.
+    :raises ValueError: naming a ``complete`` entry that is not a preset.
     """
+    complete = check_complete(complete)
     runs = load_runs(paths)
     cells = pool(runs)
     envs = sorted({k[1] for k in cells})
@@ -131,7 +138,7 @@ def write_report(paths: list[str | Path], out: str | Path,
         raise fs.FolderError(f"cannot create report folder {out}: "
                              f"{exc.strerror or exc}") from None
     try:
-        written = _write(runs, cells, shows, agents, stage, grid)
+        written = _write(runs, cells, shows, agents, stage, grid, complete)
         try:
             out.mkdir(exist_ok=True)
         except OSError as exc:
@@ -145,10 +152,10 @@ def write_report(paths: list[str | Path], out: str | Path,
 
 
 def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
-           grid: dict[str, Any] | None) -> dict[str, Path]:
+           grid: dict[str, Any] | None, complete: tuple[str, ...]) -> dict[str, Path]:
     presets = sorted({k[0] for k in cells})
     envs = sorted({k[1] for k in cells})
-    written = write_tables(cells, out, grid)
+    written = write_tables(cells, out, grid, complete)
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:

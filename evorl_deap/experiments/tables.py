@@ -28,6 +28,7 @@ import csv
 import io
 import json
 import math
+from collections.abc import Sequence
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -35,11 +36,12 @@ from typing import Any
 
 from scipy import stats
 
+from evorl_deap.evolution import PRESETS
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
 
-__all__ = ["LEGEND", "format_cell", "format_paper", "format_rescored", "paper_cell",
-           "rank_biserial", "row_keys", "significance", "table_rows", "write_tables"]
+__all__ = ["LEGEND", "check_complete", "format_cell", "format_paper", "format_rescored",
+           "paper_cell", "rank_biserial", "row_keys", "significance", "table_rows", "write_tables"]
 
 #: The line under every table that says what its numbers are.
 LEGEND = (
@@ -118,13 +120,32 @@ def _values_label(*cells: Cell) -> str:
     return f"re-scored ({missing} of {total} trials: last generation)"
 
 
-def row_keys(cells: dict[tuple, Cell]) -> list[tuple[str, str, float]]:
+def check_complete(complete: Sequence[str]) -> tuple[str, ...]:
+    """``complete`` as a tuple of preset names.
+
+    :raises ValueError: naming an entry that is not a preset.
+    """
+    complete = tuple(complete)
+    for preset in complete:
+        if preset not in PRESETS:
+            raise ValueError(f"complete must name presets ({', '.join(sorted(PRESETS))}); "
+                             f"got {preset!r}")
+    return complete
+
+
+def row_keys(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
+             complete: Sequence[str] = ()) -> list[tuple[str, str, float]]:
     """The table rows ``(preset, env_id, rewardless)``: every share any learner ran at
-    (only share 0 where EA-only ran alone)."""
+    (only share 0 where EA-only ran alone), and for each preset in ``complete`` every env and
+    share of ``grid`` (default: the paper's), run or not."""
     keys = {(p, e, r) for (p, e, m, r) in cells if m != "ea"}
     for p, e, m, r in cells:
         if m == "ea" and not any(k[0] == p and k[1] == e for k in keys):
             keys.add((p, e, r))
+    if complete:
+        envs = (load_grid() if grid is None else grid)["envs"]
+        keys |= {(p, e, float(r)) for p in complete for e, shares in envs.items()
+                 for r in shares}
     return sorted(keys)
 
 
@@ -137,10 +158,12 @@ def lookup(cells: dict[tuple, Cell], preset: str, env_id: str, method: str,
     return cells.get((preset, env_id, method, rewardless))
 
 
-def table_rows(cells: dict[tuple, Cell], methods: list[str]) -> list[dict[str, Any]]:
-    """Long-format rows of one table: one per (preset, env, share, method)."""
+def table_rows(cells: dict[tuple, Cell], methods: list[str], grid: dict[str, Any] | None = None,
+               complete: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """Long-format rows of one table: one per (preset, env, share, method) of
+    :func:`row_keys`."""
     rows = []
-    for preset, env_id, share in row_keys(cells):
+    for preset, env_id, share in row_keys(cells, grid, complete):
         for method in methods:
             cell = lookup(cells, preset, env_id, method, share)
             rows.append({
@@ -255,8 +278,13 @@ def _p_text(row: dict[str, Any]) -> str:
 
 
 def write_tables(cells: dict[tuple, Cell], out: str | Path,
-                 grid: dict[str, Any] | None = None) -> dict[str, Path]:
+                 grid: dict[str, Any] | None = None,
+                 complete: Sequence[str] = ()) -> dict[str, Path]:
     """Write every table of the grid spec that has runs, and the significance table.
+
+    With presets named in ``complete``, every table of the grid is written with a row for
+    each of its envs and shares under each of those presets, so a cell nobody has run yet
+    reads ``not run`` beside the paper's.
 
     Each table is written three ways: ``<name>.md`` (Markdown), ``<name>.csv`` (one row per
     cell, with the numbers) and ``<name>_display.csv`` (the Markdown's grid, for e.g. a
@@ -264,6 +292,7 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
 
     :returns: ``{name: path}`` of the files written (``table1.md``, ``table1.csv``, ...).
     """
+    complete = check_complete(complete)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     grid = load_grid() if grid is None else grid
@@ -271,9 +300,9 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
     written: dict[str, Path] = {}
     for spec in grid.get("tables", []):
         methods = list(spec["methods"])
-        if not present & set(methods):
+        if not complete and not present & set(methods):
             continue
-        rows = table_rows(cells, methods)
+        rows = table_rows(cells, methods, grid, complete)
         display = _display(rows, methods)
         files = {f"{spec['name']}.md": _markdown(spec["title"], display, LEGEND),
                  f"{spec['name']}.csv": _csv(rows),

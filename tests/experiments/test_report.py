@@ -280,3 +280,37 @@ def test_evo_rl_meets_the_rl_only_cells_of_every_preset(two_cell_runs):
     b = cells[("default", "CartPole-v0", "q", 0.3)].rescored
     want = stats.mannwhitneyu(a, b, alternative="two-sided").pvalue
     assert math.isclose(rows[("paper", 0.3, "eq vs q", "default")]["p"], want, abs_tol=1e-6)
+
+
+def test_complete_gives_every_grid_cell_a_row(two_cell_runs, tmp_path):
+    """``complete``: each named preset gets a row for every env and share of the grid, in
+    every table; a cell without finished runs reads ``not run`` beside the paper's value."""
+    grid = {"envs": {"CartPole-v0": [0.0, 0.3], "MountainCar-v0": [0.0, 0.1]},
+            "tables": [{"name": "table1", "title": "T1", "methods": ["ea", "q", "eq"]},
+                       {"name": "table2", "title": "T2", "methods": ["dqn", "edqn"]}]}
+    written = write_report([two_cell_runs], tmp_path / "rep", grid=grid, complete=["default"])
+    assert {"table1.md", "table2.md"} <= set(written)
+    with open(tmp_path / "rep" / "table1.csv") as f:
+        rows = list(csv.DictReader(f))
+    keys = {(r["env_id"], float(r["rewardless"])) for r in rows}
+    assert keys == {("CartPole-v0", 0.0), ("CartPole-v0", 0.3), ("MountainCar-v0", 0.0),
+                    ("MountainCar-v0", 0.1)}
+    mc = [r for r in rows if r["env_id"] == "MountainCar-v0"]
+    assert mc and all(r["n"] == "0" and r["mean"] == "" for r in mc)
+    with open(tmp_path / "rep" / "table1_display.csv") as f:
+        shown = [r for r in csv.reader(f) if r[1] == "MountainCar-v0"]
+    assert len(shown) == 2 and all(r[3::2] == ["not run"] * 3 for r in shown)
+    run = [r for r in rows if r["env_id"] == "CartPole-v0" and r["method"] == "eq"]
+    assert all(int(r["n"]) == 2 for r in run)
+    with open(tmp_path / "rep" / "table2.csv") as f:
+        assert all(r["n"] == "0" for r in csv.DictReader(f))
+    assert "not run" in (tmp_path / "rep" / "table2.md").read_text()
+    # Without it the report holds only what ran.
+    plain = write_report([two_cell_runs], tmp_path / "plain", grid=grid)
+    assert "table2.md" not in plain
+
+
+def test_complete_names_presets(two_cell_runs, tmp_path):
+    with pytest.raises(ValueError, match=r"complete must name presets .*got 'papr'"):
+        write_report([two_cell_runs], tmp_path / "rep", complete=["papr"])
+    assert not (tmp_path / "rep").exists()
