@@ -139,8 +139,10 @@ def test_reproduce_skips_finished_runs(tmp_path, capsys):
     assert code == 0
     assert "reproduce: 4 run, 0 skipped as finished" in out
     runs = sorted(p.name for p in (tmp_path / "grid").iterdir() if p.name != "report")
-    assert runs == ["CartPole-v0-eq-r00-default-s0", "CartPole-v0-eq-r30-default-s0",
-                    "CartPole-v0-q-r00-default-s0", "CartPole-v0-q-r30-default-s0"]
+    # the paper's grid ends each run when solved, and the folder names say so
+    assert runs == ["CartPole-v0-eq-r00-default-s0-stop", "CartPole-v0-eq-r30-default-s0-stop",
+                    "CartPole-v0-q-r00-default-s0-stop", "CartPole-v0-q-r30-default-s0-stop"]
+    assert fs.read_config(tmp_path / "grid" / runs[0]).stop_when_solved
     stamp = (tmp_path / "grid" / runs[0] / fs.SUMMARY).stat().st_mtime_ns
     code, out, _ = run_cli(capsys, *argv)
     assert code == 0

@@ -43,6 +43,9 @@ def add_parser(sub) -> None:
     rep.add_argument("--status", action="store_true",
                      help="say which cells are finished, running or left, and the time left; "
                      "runs nothing")
+    rep.add_argument("--full-budget", action="store_true",
+                     help="every run trains its whole budget (default: the grid's rule; the "
+                     "paper's grid ends a run when it is solved, as the paper did)")
     rep.add_argument("--no-lockstep", action="store_true",
                      help="run RL-only runs one after another (default: the runs of one env "
                      "and learner train together, each with the results it has alone)")
@@ -62,6 +65,7 @@ def command(args) -> int:
         grid, scale=args.scale, trials=args.trials, envs=args.envs, methods=args.methods,
         fractions=args.fractions, preset=args.preset, population_size=args.population,
         infancy_episodes=args.infancy, eval_episodes=args.eval_episodes,
+        stop_when_solved=False if args.full_budget else None,
     )
     root = Path(args.out)
     if args.status:
@@ -72,7 +76,8 @@ def command(args) -> int:
         return 0
     if not args.quiet:
         print(f"reproduce: {len(configs)} runs of {configs[0].budget:,} training episodes "
-              f"(scale {args.scale:g}, preset {args.preset}) -> {root}")
+              f"(scale {args.scale:g}, preset {args.preset}"
+              f"{', each ending when solved' if configs[0].stop_when_solved else ''}) -> {root}")
     results = _run(args, configs, root)
     if results is None:
         return 130

@@ -57,6 +57,9 @@ def add_parser(sub) -> None:
     run.add_argument("--preset", default="default", choices=sorted(PRESETS),
                      help="paper: the paper's settings; default: ours, with the measured "
                      "improvements (default)")
+    run.add_argument("--stop-when-solved", action="store_true",
+                     help="end the run at its first solved evaluation, as the paper's runs "
+                     "ended (default: train the whole budget)")
     run.add_argument("--out", default=None, help="run folder (default runs/<run name>)")
     run.add_argument("--resume", action="store_true", help="continue an unfinished run")
     run.add_argument("--force", action="store_true", help="replace the run in --out")
@@ -110,6 +113,7 @@ def _config(args):
         budget=args.budget, population_size=args.population, infancy_episodes=args.infancy,
         eval_episodes=args.eval_episodes, preset=args.preset, generations=args.generations,
         env_kwargs=dict(args.env_kwargs), bins=args.bins, learner_kwargs=learner_kwargs,
+        stop_when_solved=args.stop_when_solved,
     )
 
 

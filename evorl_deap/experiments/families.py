@@ -104,6 +104,7 @@ def run_evolution(config: RunConfig, folder: Path, resume: bool, progress: Progr
             toolbox, ngen=config.ngen, budget=config.budget, verbose=False,
             checkpoint=folder / fs.CHECKPOINT, resume=resume, trust_checkpoint=trust,
             on_generation=progress.on_generation, tensorboard=tensorboard,
+            stop_when_solved=config.stop_when_solved,
         )
     best = hof[0]
     (folder / fs.TREE).write_text(str(best) + "\n")
@@ -154,7 +155,7 @@ def run_rl(config: RunConfig, folder: Path, resume: bool, progress: Progress,
             eval_every=config.eval_every, eval_episodes=config.eval_episodes,
             exploration=PRESETS[config.preset].exploration, checkpoint=folder / fs.CHECKPOINT,
             checkpoint_every=per_checkpoint, resume=resume, trust_checkpoint=trust,
-            on_eval=on_eval, **config.toolbox_kwargs,
+            on_eval=on_eval, stop_when_solved=config.stop_when_solved, **config.toolbox_kwargs,
         )
     finally:
         if board is not None:

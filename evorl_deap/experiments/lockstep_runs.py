@@ -50,7 +50,7 @@ def group_key(config: RunConfig) -> tuple | None:
     bins = tuple(config.bins) if isinstance(config.bins, (list, tuple)) else config.bins
     return (config.env_id, config.method, config.preset, config.budget, config.eval_episodes,
             config.eval_every, config.generation_cost, bins,
-            tuple(sorted(config.learner_kwargs.items())))
+            tuple(sorted(config.learner_kwargs.items())), config.stop_when_solved)
 
 
 def lockstep_groups(configs: Sequence[RunConfig], workers: int = 1) -> list[list[RunConfig]]:
@@ -102,7 +102,7 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
     keys = {group_key(c) for c in configs}
     if len(keys) != 1 or None in keys:
         raise ValueError("run_lockstep needs RL-only runs that share env, learner, preset, "
-                         "budget and evaluation settings")
+                         "budget, evaluation settings and stopping rule")
     root = fs.check_output(root)
     check_runnable(configs[0])
     folders = [root / c.name for c in configs]
@@ -125,7 +125,8 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
             first.env_id, first.learner, [(c.rewardless, c.seed) for c in configs],
             first.budget, eval_every=first.eval_every, eval_episodes=first.eval_episodes,
             exploration=PRESETS[first.preset].exploration, bins=first.bins,
-            learner_kwargs=dict(first.learner_kwargs) or None, checkpoint=ckpt,
+            learner_kwargs=dict(first.learner_kwargs) or None,
+            stop_when_solved=first.stop_when_solved, checkpoint=ckpt,
             checkpoint_every=max(first.generation_cost // first.eval_every, 1),
             resume=ckpt.exists(), trust_checkpoint=trust_checkpoint,
             on_eval=lambda m, point, logbook: bars[m].on_eval(point, logbook),

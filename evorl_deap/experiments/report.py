@@ -96,6 +96,9 @@ def _scale_lines(runs: list[Run], cells: dict) -> list[str]:
         f"{', '.join(map(str, trials))}",
         f"* budget per run (training episodes): {', '.join(f'{b:,}' for b in budgets)} "
         f"(the paper: 60,000)",
+        "* a run ends at its first solved evaluation, as the paper's did"
+        if runs[0].config.stop_when_solved else
+        "* every run trains its whole budget (the paper ended a run once solved)",
         *[f"* preset {p}: {PRESET_LINES.get(p, 'not one of the shipped presets')}"
           for p in presets],
     ]

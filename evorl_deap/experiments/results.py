@@ -119,11 +119,15 @@ class Cell:
         return self.runs[0].summary.get("reward_threshold")
 
     def curve(self, column: str = "fitness_max") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(episodes, mean, sem)`` over trials, per logbook row (cut to the shortest run)."""
-        length = min(len(r.rows) for r in self.runs)
-        values = np.array([[row.get(column) or 0.0 for row in r.rows[:length]]
+        """``(episodes, mean, sem)`` over trials, per logbook row of the longest run. A run that
+        stopped when solved holds its last value from then on (its final value, as the
+        paper's tables take it)."""
+        longest = max(self.runs, key=lambda r: len(r.rows))
+        length = len(longest.rows)
+        values = np.array([[row.get(column) or 0.0 for row in r.rows]
+                           + [r.rows[-1].get(column) or 0.0] * (length - len(r.rows))
                            for r in self.runs], dtype=np.float64)
-        episodes = np.array([row["episodes"] for row in self.runs[0].rows[:length]])
+        episodes = np.array([row["episodes"] for row in longest.rows])
         n = values.shape[0]
         spread = values.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.zeros(length)
         return episodes, values.mean(axis=0), spread
@@ -144,7 +148,16 @@ class Cell:
 
 
 def pool(runs: list[Run]) -> dict[tuple[str, str, str, float], Cell]:
-    """Cells keyed by ``(preset, env_id, method, rewardless)``, trials sorted by seed."""
+    """Cells keyed by ``(preset, env_id, method, rewardless)``, trials sorted by seed.
+
+    :raises ValueError: if some runs stop when solved and others train their whole budget:
+        their final values mean different things, so they are reported separately.
+    """
+    stopping = {r.config.stop_when_solved for r in runs}
+    if len(stopping) > 1:
+        full = sum(not r.config.stop_when_solved for r in runs)
+        raise ValueError(f"{len(runs) - full} runs stop when solved and {full} train their "
+                         f"whole budget; report the two kinds separately")
     cells: dict[tuple, Cell] = {}
     grouped: dict[tuple, list[Run]] = defaultdict(list)
     for r in runs:

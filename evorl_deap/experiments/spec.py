@@ -112,6 +112,9 @@ class RunConfig:
         (``None``: the defaults, see :func:`~evorl_deap.envs.make_binning`).
     :param learner_kwargs: fields of the learner config (JSON values), e.g.
         ``{"obs_encoding": "one_hot"}`` or ``{"hidden": [32, 32]}``.
+    :param stop_when_solved: end the run at its first solved evaluation (the generation's best
+        individual, or RL-only's greedy policy, reaching the env's reward threshold), as the
+        paper ends its experiments; ``False``: train the whole budget.
 
     ``env_id`` may be ``"module:Id-v0"``: the module is imported (registering the id) wherever
     the run is recreated (``--resume``, ``show``, ``report``, worker processes).
@@ -130,6 +133,7 @@ class RunConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     bins: int | tuple[int, ...] | None = None
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
+    stop_when_solved: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -161,6 +165,9 @@ class RunConfig:
             _check_int("generations", self.generations, 0)
         if self.preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {self.preset!r}")
+        if not isinstance(self.stop_when_solved, bool):
+            raise ValueError(f"stop_when_solved must be true or false; got "
+                             f"{self.stop_when_solved!r}")
         if self.budget < self.generation_cost:
             raise ValueError(
                 f"budget {self.budget} cannot fit one generation of method {self.method} "
@@ -201,7 +208,8 @@ class RunConfig:
     @property
     def name(self) -> str:
         """A folder name that identifies the run within a grid; runs with ``env_kwargs``,
-        ``bins`` or ``learner_kwargs`` end in ``-k`` and a digest of them."""
+        ``bins`` or ``learner_kwargs`` end in ``-k`` and a digest of them, runs that stop when
+        solved in ``-stop``."""
         env = self.env_id.replace("/", "_").replace(":", "_")
         name = f"{env}-{self.method}-r{round(self.rewardless * 100):02d}-{self.preset}-s{self.seed}"
         extra = {k: v for k, v in (("env_kwargs", self.env_kwargs), ("bins", self.bins),
@@ -209,7 +217,7 @@ class RunConfig:
         if extra:
             text = json.dumps(extra, sort_keys=True)
             name += "-k" + hashlib.sha256(text.encode()).hexdigest()[:6]
-        return name
+        return name + ("-stop" if self.stop_when_solved else "")
 
     @property
     def toolbox_kwargs(self) -> dict[str, Any]:
@@ -271,6 +279,7 @@ def expand_grid(
     population_size: int | None = None,
     infancy_episodes: int | None = None,
     eval_episodes: int | None = None,
+    stop_when_solved: bool | None = None,
 ) -> list[RunConfig]:
     """The runs of a grid, in a fixed order (env, fraction, method, trial).
 
@@ -281,6 +290,8 @@ def expand_grid(
     :param trials: trials per cell (default: the grid's); trial ``t`` uses seed ``t``.
     :param envs: keep only these env ids; ``methods`` and ``fractions`` likewise.
     :param fractions: rewardless shares to keep (each env keeps those it has).
+    :param stop_when_solved: whether runs end when solved (default: the grid's
+        ``stop_when_solved``, ``true`` in the paper's grid; absent: ``False``).
     """
     spec = load_grid() if spec is None else spec
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
@@ -298,6 +309,8 @@ def expand_grid(
         "infancy_episodes": infancy_episodes or spec.get("infancy_episodes", 10),
         "eval_episodes": eval_episodes or spec.get("eval_episodes", 100),
     }
+    if stop_when_solved is None:
+        stop_when_solved = spec.get("stop_when_solved", False)
     budget = max(int(round(spec["budget"] * scale)), 1)
     runs: list[RunConfig] = []
     for env_id in env_ids:
@@ -311,7 +324,8 @@ def expand_grid(
                 for t in range(trials):
                     runs.append(RunConfig(
                         env_id=env_id, method=method, rewardless=0.0 if method == "ea" else share,
-                        seed=t, budget=budget, preset=preset, **sizes,
+                        seed=t, budget=budget, preset=preset, stop_when_solved=stop_when_solved,
+                        **sizes,
                     ))
     if not runs:
         raise ValueError("the grid selection holds no runs; check --envs, --methods, --fractions")
