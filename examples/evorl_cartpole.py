@@ -1,12 +1,12 @@
 """Evo-RL on CartPole-v0 with 30% rewardless states: evolved instinct + tabular Q-learning.
 
-The paper's eQ setting with the library's default preset (exploration by lineage age and the
-visit-weighted Q merge, both ours; ``--preset paper`` for the paper's exact settings). Each
+The paper's eQ setting with its preset (the library's default; ``--preset lineage`` adds our
+exploration by lineage age and the visit-weighted Q merge). Each
 generation every agent lives a whole life: 10 infancy episodes of Q-learning on the rewardless
 environment wherever its behaviour tree is silent, then 100 greedy episodes on the true reward
 that make its fitness. One line per generation; a few minutes on 2 cores.
 
-    python examples/evorl_cartpole.py [--quick] [--workers 2] [--preset paper] [--seed 0]
+    python examples/evorl_cartpole.py [--quick] [--workers 2] [--preset lineage] [--seed 0]
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true", help="a tiny run (seconds)")
     ap.add_argument("--generations", type=int, default=40)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--preset", choices=["default", "paper"], default="default")
+    ap.add_argument("--preset", choices=["lineage", "paper"], default="paper")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 

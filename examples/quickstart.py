@@ -1,9 +1,9 @@
 """Quickstart: the default ``evorl-deap run`` from Python, then its report and its agent.
 
-eQ-learning on CartPole-v0 with 30% rewardless states (the library's default preset), for the
-paper's budget of 60,000 training episodes: about 2 minutes on 2 cores. The run folder gets
-the config, the logbook, the best agent and a report with tables and figures; the agent then
-loads back into a policy and plays a few episodes.
+eQ-learning on CartPole-v0 with 30% rewardless states (the paper's preset, the library's
+default), for the paper's budget of 60,000 training episodes: about 2 minutes on 2 cores. The
+run folder gets the config, the logbook, the best agent and a report with tables and figures;
+the agent then loads back into a policy and plays a few episodes.
 
     python examples/quickstart.py [--quick] [--out runs/quickstart] [--workers 2]
 """

@@ -39,7 +39,7 @@ def test_run_writes_folder_and_report(finished_run):
     assert (summary["env_id"], summary["method"], summary["rewardless"]) == \
         ("CartPole-v0", "eq", 0.3)
     report = finished_run / "report"
-    assert {"report.md", "table1.md", "table1.csv", "convergence_default_CartPole-v0.png",
+    assert {"report.md", "table1.md", "table1.csv", "convergence_paper_CartPole-v0.png",
             "coverage_CartPole-v0.png", "mask_CartPole-v0.png"} <= {p.name for p in
                                                                    report.iterdir()}
 
@@ -133,15 +133,15 @@ def test_show_of_unfinished_run(tmp_path, capsys):
 def test_reproduce_skips_finished_runs(tmp_path, capsys):
     argv = ["reproduce", "--envs", "CartPole-v0", "--methods", "eq", "q", "--fractions", "0",
             "0.3", "--trials", "1", "--scale", "0.0002", "--population", "4", "--infancy", "1",
-            "--eval-episodes", "2", "--preset", "default", "--out", tmp_path / "grid",
+            "--eval-episodes", "2", "--preset", "lineage", "--out", tmp_path / "grid",
             "--quiet"]
     code, out, _ = run_cli(capsys, *argv)
     assert code == 0
     assert "reproduce: 4 run, 0 skipped as finished" in out
     runs = sorted(p.name for p in (tmp_path / "grid").iterdir() if p.name != "report")
     # the paper's grid ends each run when solved, and the folder names say so
-    assert runs == ["CartPole-v0-eq-r00-default-s0-stop", "CartPole-v0-eq-r30-default-s0-stop",
-                    "CartPole-v0-q-r00-default-s0-stop", "CartPole-v0-q-r30-default-s0-stop"]
+    assert runs == ["CartPole-v0-eq-r00-lineage-s0-stop", "CartPole-v0-eq-r30-lineage-s0-stop",
+                    "CartPole-v0-q-r00-lineage-s0-stop", "CartPole-v0-q-r30-lineage-s0-stop"]
     assert fs.read_config(tmp_path / "grid" / runs[0]).stop_when_solved
     stamp = (tmp_path / "grid" / runs[0] / fs.SUMMARY).stat().st_mtime_ns
     code, out, _ = run_cli(capsys, *argv)

@@ -31,7 +31,7 @@ def add_parser(sub) -> None:
     rep.add_argument("--fractions", nargs="+", type=fraction, default=None,
                      metavar="FRACTION")
     rep.add_argument("--preset", default="paper", choices=sorted(PRESETS),
-                     help="paper (default) or default")
+                     help="paper (default) or lineage")
     rep.add_argument("--population", type=positive, default=None)
     rep.add_argument("--infancy", type=positive, default=None)
     rep.add_argument("--eval-episodes", type=positive, default=None)

@@ -54,9 +54,9 @@ def add_parser(sub) -> None:
                      help="training episodes per individual and generation (10)")
     run.add_argument("--eval-episodes", type=positive, default=100,
                      help="greedy maturity episodes per fitness (100)")
-    run.add_argument("--preset", default="default", choices=sorted(PRESETS),
-                     help="paper: the paper's settings; default: ours, with the measured "
-                     "improvements (default)")
+    run.add_argument("--preset", default="paper", choices=sorted(PRESETS),
+                     help="paper: the paper's evolutionary settings (default); lineage: plus "
+                     "exploration by lineage age and the visit-weighted Q merge")
     run.add_argument("--stop-when-solved", action="store_true",
                      help="end the run at its first solved evaluation, as the paper's runs "
                      "ended (default: train the whole budget)")

@@ -4,13 +4,17 @@ A DEAP user composes a ``base.Toolbox`` by hand; this module does the same with 
 users who would rather not. ``preset="paper"`` is the paper's evolutionary settings (its
 Section 5) exactly plus our RL settings: the paper gives no RL hyperparameter at all (no
 epsilon, learning rate, network, replay or target setting), so the learner configs'
-documented defaults are ours, as is the constant exploration schedule. ``preset="default"``
-adds improvements we measured, each one switchable:
+documented defaults are ours, as is the constant exploration schedule. It is the default.
+``preset="lineage"`` adds two changes of ours, each one also switchable on its own:
 
 * ``exploration="age"`` (ours): the learner's exploration decays with its lineage's age, the
   number of infancy episodes its ancestors trained, instead of a constant epsilon;
 * ``merge="visits"`` (ours, tabular Q only): the mate's Q-table merge weights each parent's
   entry by its visit count instead of the paper's plain mean.
+
+At the paper's full budget (CartPole-v0, eQ-learning, 10 trials at each of six rewardless
+shares) the two presets measured level, so the paper's is the default; the numbers are on
+the results page of the documentation.
 """
 
 from __future__ import annotations
@@ -81,12 +85,12 @@ class Preset:
     max_size: int = 48
 
 
-#: ``"paper"``: the paper's evolutionary settings exactly plus our RL settings (constant
-#: exploration, the learner configs' defaults); ``"default"``: ``"paper"`` with exploration by
-#: lineage age and, for tabular Q, the visit-weighted merge.
+#: ``"paper"`` (the default): the paper's evolutionary settings exactly plus our RL settings
+#: (constant exploration, the learner configs' defaults); ``"lineage"``: ``"paper"`` with
+#: exploration by lineage age and, for tabular Q, the visit-weighted merge.
 PRESETS: dict[str, Preset] = {
     "paper": Preset(),
-    "default": Preset(exploration="age", merge="visits"),
+    "lineage": Preset(exploration="age", merge="visits"),
 }
 
 
@@ -178,7 +182,7 @@ def make_toolbox(
     rewardless: float = 0.0,
     seed: int | None = None,
     *,
-    preset: str = "default",
+    preset: str = "paper",
     workers: int | None = 1,
     ray_address: str | None = None,
     start_method: str | None = None,
@@ -199,7 +203,7 @@ def make_toolbox(
         trees without the ``learn`` node, silent ticks take the pset's default action).
     :param rewardless: share of rewardless state bins during infancy.
     :param seed: the run seed; also chooses the rewardless bins (the same for every individual).
-    :param preset: ``"paper"`` or ``"default"`` (see the module docstring).
+    :param preset: ``"paper"`` (default) or ``"lineage"`` (see the module docstring).
     :param workers: processes for ``toolbox.map`` (1: the builtin ``map``).
     :param ray_address: evaluate as Ray tasks on this cluster (``"auto"``; ``"local"``: here).
     :param batched: also register ``evaluate_population`` (the population-batched

@@ -59,7 +59,7 @@ PRESET_LINES = {
              "the paper states no RL hyperparameter (no epsilon, learning rate, network, "
              "replay or target setting), so the learner configs' defaults and the constant "
              "exploration are ours",
-    "default": "the paper preset plus our measured changes: exploration decaying with the "
+    "lineage": "the paper preset plus two changes of ours: exploration decaying with the "
                "lineage's age and, for Q-tables, the visit-weighted merge",
 }
 

@@ -57,6 +57,9 @@ DEFAULT_BUDGET = 60_000
 #: by side).
 RL_EVAL_EVERY = 10
 
+#: Presets by their former names, for run folders written before the rename.
+RENAMED_PRESETS = {"default": "lineage"}
+
 
 def _check_int(name: str, value: Any, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -104,7 +107,8 @@ class RunConfig:
     :param population_size: individuals per generation (Evo-RL and EA-only).
     :param infancy_episodes: training episodes per individual and generation (Evo-RL).
     :param eval_episodes: greedy episodes on the true reward that make a fitness.
-    :param preset: ``"paper"`` or ``"default"`` (see :data:`evorl_deap.PRESETS`).
+    :param preset: ``"paper"`` or ``"lineage"`` (see :data:`evorl_deap.PRESETS`); run folders
+        written before the rename say ``"default"`` for ``"lineage"`` and are read as such.
     :param generations: cap on generations after generation 0 (``None``: the budget decides).
     :param env_kwargs: keyword arguments for ``gym.make`` (JSON values), e.g.
         ``{"is_slippery": False, "max_episode_steps": 50}``.
@@ -128,7 +132,7 @@ class RunConfig:
     population_size: int = 30
     infancy_episodes: int = 10
     eval_episodes: int = 100
-    preset: str = "default"
+    preset: str = "paper"
     generations: int | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     bins: int | tuple[int, ...] | None = None
@@ -164,7 +168,10 @@ class RunConfig:
         if self.generations is not None:
             _check_int("generations", self.generations, 0)
         if self.preset not in PRESETS:
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {self.preset!r}")
+            hint = (f" (the preset {self.preset!r} is now called "
+                    f"{RENAMED_PRESETS[self.preset]!r})" if self.preset in RENAMED_PRESETS else "")
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got "
+                             f"{self.preset!r}{hint}")
         if not isinstance(self.stop_when_solved, bool):
             raise ValueError(f"stop_when_solved must be true or false; got "
                              f"{self.stop_when_solved!r}")
@@ -236,6 +243,9 @@ class RunConfig:
         unknown = sorted(set(data) - names)
         if unknown:
             raise ValueError(f"unknown run config key(s) {unknown}; allowed: {sorted(names)}")
+        data = dict(data)
+        if data.get("preset") in RENAMED_PRESETS:
+            data["preset"] = RENAMED_PRESETS[data["preset"]]
         return cls(**data)
 
 

@@ -44,7 +44,7 @@ def test_two_generations_with_report(env_id, extra, method, tmp_path, capsys):
     report = out / "report"
     names = {p.name for p in report.iterdir()}
     safe = env_id.replace(":", "_")
-    assert {"report.md", f"convergence_default_{safe}.png", f"mask_{safe}.png",
+    assert {"report.md", f"convergence_paper_{safe}.png", f"mask_{safe}.png",
             f"coverage_{safe}.png", f"tree_{safe}.txt"} <= names
     assert not [p for p in tmp_path.rglob(".report-*")]
     # The run folder recreates the same env: show rolls the agent out, report redraws.

@@ -45,8 +45,12 @@ def test_evolve_passes_the_presets_learned_mutpb(monkeypatch):
     assert (seen["cxpb"], seen["mutpb"], seen["learned_mutpb"]) == (0.5, 0.15, 0.35)
 
 
-def test_default_preset_adds_our_improvements():
-    tb = make_toolbox("CartPole-v0", "q")
+def test_the_paper_preset_is_the_default():
+    assert make_toolbox("CartPole-v0", "q").settings.params == PRESETS["paper"]
+
+
+def test_lineage_preset_adds_our_changes():
+    tb = make_toolbox("CartPole-v0", "q", preset="lineage")
     assert tb.settings.params.exploration == "age"
     assert tb.settings.params.merge == "visits"
     assert tb.settings.learner.epsilon_schedule == "age"

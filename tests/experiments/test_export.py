@@ -37,7 +37,7 @@ def test_export_keeps_what_a_report_needs_and_no_checkpoint_or_learned_state(
 def test_export_again_writes_nothing_and_leaves_unfinished_runs_out(two_cell_runs, tmp_path):
     src = tmp_path / "runs"
     shutil.copytree(two_cell_runs, src)
-    unfinished = src / "CartPole-v0-eq-r00-default-s0"
+    unfinished = src / "CartPole-v0-eq-r00-paper-s0"
     (unfinished / fs.SUMMARY).unlink()
     dest = tmp_path / "compact"
     first = export_runs([src], dest)

@@ -33,7 +33,7 @@ def report(two_cell_runs, tmp_path_factory):
 
 
 def _finals(root, method, share, key="final_best"):
-    return [fs.read_summary(root / f"CartPole-v0-{method}-r{share:02d}-default-s{s}")[key]
+    return [fs.read_summary(root / f"CartPole-v0-{method}-r{share:02d}-paper-s{s}")[key]
             for s in (0, 1)]
 
 
@@ -41,8 +41,8 @@ def test_every_file_is_written_and_pngs_decode(report):
     out, written = report
     expected = {"table1.md", "table1.csv", "table1_display.csv", "significance.md",
                 "significance.csv", "significance_display.csv", "report.md",
-                "convergence_default_CartPole-v0.png", "ea_only_default.png",
-                "instinct_ratio_default.png", "mask_CartPole-v0.png",
+                "convergence_paper_CartPole-v0.png", "ea_only_paper.png",
+                "instinct_ratio_paper.png", "mask_CartPole-v0.png",
                 "coverage_CartPole-v0.png", "tree_CartPole-v0.txt", "tree_CartPole-v0.png"}
     assert set(written) == expected
     for name in expected:
@@ -79,13 +79,13 @@ def test_table_cells_hold_mean_sem_and_solved(report, two_cell_runs):
     md = (out / "table1.md").read_text()
     assert "| EA-only | EA-only (paper) | Q-learning | Q-learning (paper) | eQ-learning | " \
         "eQ-learning (paper) |" in md
-    assert md.count("| default | CartPole-v0 |") == 2
+    assert md.count("| paper | CartPole-v0 |") == 2
     with open(out / "table1_display.csv") as f:
         display = list(csv.reader(f))
     assert display[0] == ["Preset", "Environment", "Rewardless", "EA-only", "EA-only (paper)",
                           "Q-learning", "Q-learning (paper)", "eQ-learning",
                           "eQ-learning (paper)"]
-    assert display[2][:3] == ["default", "CartPole-v0", "30%"]
+    assert display[2][:3] == ["paper", "CartPole-v0", "30%"]
     assert display[2][3::2] == [f"{r['cell']} (re-scored {r['rescored_cell']}; n = 2)"
                                 for r in rows[3:]]
     # The paper's CartPole-v0 30% cells: EA-only 155.1 ± 17.0, Q 63.9 ± 21.0, eQ 196.2 ± 0.4.
@@ -152,7 +152,8 @@ def test_report_states_its_scale(report):
     assert "10 finished runs in 5 cells; trials per cell: 2" in text
     assert "budget per run (training episodes): 12" in text
     assert "4 / 1 / 2" in text
-    assert "* preset default: the paper preset plus our measured changes" in text
+    assert "* preset paper: the paper's evolutionary settings (its Section 5) exactly" in text
+    assert "every run trains its whole budget" in text
     assert "on 100 fresh episodes whose seeds no training or selection used" in text
     assert "predate re-scoring" not in text
 
@@ -190,7 +191,7 @@ def test_old_run_folders_report_with_the_last_generation_labelled(two_cell_runs,
 
 def test_a_cell_with_some_old_trials_marks_its_rescored_value(two_cell_runs, tmp_path):
     cells = pool(load_runs([_without_rescored(two_cell_runs, tmp_path, keep_seeds=(1,))]))
-    cell = cells[("default", "CartPole-v0", "eq", 0.3)]
+    cell = cells[("paper", "CartPole-v0", "eq", 0.3)]
     assert cell.rescored_missing == 1
     by_seed = {r.config.seed: r.summary for r in cell.runs}
     np.testing.assert_array_equal(cell.rescored, [by_seed[0]["final_best"],
@@ -229,9 +230,9 @@ def test_report_without_finished_runs_is_an_error(tmp_path):
 
 
 def test_a_one_panel_figure_keeps_its_whole_title(two_cell_runs, tmp_path):
-    run = two_cell_runs / "CartPole-v0-eq-r00-default-s0"
+    run = two_cell_runs / "CartPole-v0-eq-r00-paper-s0"
     written = write_report([run], tmp_path)
-    pixels = image.imread(written["convergence_default_CartPole-v0.png"])
+    pixels = image.imread(written["convergence_paper_CartPole-v0.png"])
     ink = pixels[..., :3].mean(axis=2) < 0.5  # dark pixels: text and lines
     title = ink[: pixels.shape[0] // 8]  # the title band above the panel
     assert title.any()
@@ -268,18 +269,18 @@ def test_evo_rl_meets_the_rl_only_cells_of_every_preset(two_cell_runs):
     cells = pool(load_runs([two_cell_runs]))
     for (_, env_id, method, share), cell in list(cells.items()):
         if method in ("q", "eq"):
-            cells[("paper", env_id, method, share)] = Cell("paper", env_id, method, share,
-                                                           cell.runs)
+            cells[("lineage", env_id, method, share)] = Cell("lineage", env_id, method, share,
+                                                             cell.runs)
     rows = {(r["preset"], r["rewardless"], r["comparison"], r["b_preset"]): r
             for r in significance(cells)}
     assert set(rows) == {(p, s, c, b) for s in (0.0, 0.3) for p, c, b in [
-        ("default", "eq vs q", "default"), ("default", "eq vs q", "paper"),
-        ("default", "eq vs ea", "default"), ("paper", "eq vs q", "paper"),
-        ("paper", "eq vs q", "default"), ("paper", "eq vs ea", "default")]}
-    a = cells[("paper", "CartPole-v0", "eq", 0.3)].rescored
-    b = cells[("default", "CartPole-v0", "q", 0.3)].rescored
+        ("paper", "eq vs q", "paper"), ("paper", "eq vs q", "lineage"),
+        ("paper", "eq vs ea", "paper"), ("lineage", "eq vs q", "lineage"),
+        ("lineage", "eq vs q", "paper"), ("lineage", "eq vs ea", "paper")]}
+    a = cells[("lineage", "CartPole-v0", "eq", 0.3)].rescored
+    b = cells[("paper", "CartPole-v0", "q", 0.3)].rescored
     want = stats.mannwhitneyu(a, b, alternative="two-sided").pvalue
-    assert math.isclose(rows[("paper", 0.3, "eq vs q", "default")]["p"], want, abs_tol=1e-6)
+    assert math.isclose(rows[("lineage", 0.3, "eq vs q", "paper")]["p"], want, abs_tol=1e-6)
 
 
 def test_complete_gives_every_grid_cell_a_row(two_cell_runs, tmp_path):
@@ -288,7 +289,7 @@ def test_complete_gives_every_grid_cell_a_row(two_cell_runs, tmp_path):
     grid = {"envs": {"CartPole-v0": [0.0, 0.3], "MountainCar-v0": [0.0, 0.1]},
             "tables": [{"name": "table1", "title": "T1", "methods": ["ea", "q", "eq"]},
                        {"name": "table2", "title": "T2", "methods": ["dqn", "edqn"]}]}
-    written = write_report([two_cell_runs], tmp_path / "rep", grid=grid, complete=["default"])
+    written = write_report([two_cell_runs], tmp_path / "rep", grid=grid, complete=["paper"])
     assert {"table1.md", "table2.md"} <= set(written)
     with open(tmp_path / "rep" / "table1.csv") as f:
         rows = list(csv.DictReader(f))

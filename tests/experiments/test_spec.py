@@ -73,7 +73,7 @@ def test_paper_grid_size():
 
 def test_grid_selection_and_scale():
     runs = expand_grid(scale=0.1, trials=2, envs=["MountainCar-v0"], methods=["eq", "ea"],
-                       fractions=[0.0, 0.3, 0.5], preset="default")
+                       fractions=[0.0, 0.3, 0.5], preset="lineage")
     assert [(r.method, r.rewardless, r.seed) for r in runs] == [
         ("ea", 0.0, 0), ("ea", 0.0, 1), ("eq", 0.0, 0), ("eq", 0.0, 1),
         ("eq", 0.3, 0), ("eq", 0.3, 1),
@@ -148,7 +148,12 @@ def test_older_run_folders_without_the_new_keys_still_load():
     for key in ("env_kwargs", "bins", "learner_kwargs"):
         data.pop(key)
     assert RunConfig.from_dict(data) == RunConfig()
-    assert RunConfig().name == "CartPole-v0-eq-r30-default-s0"
+    assert RunConfig().name == "CartPole-v0-eq-r30-paper-s0"
+    # the preset "lineage" was called "default" before it stopped being the default
+    renamed = {**data, "preset": "default"}
+    assert RunConfig.from_dict(renamed) == RunConfig(preset="lineage")
+    with pytest.raises(ValueError, match="the preset 'default' is now called 'lineage'"):
+        RunConfig(preset="default")
 
 
 def test_settings_change_the_name_and_module_ids_make_folder_names():
@@ -157,7 +162,7 @@ def test_settings_change_the_name_and_module_ids_make_folder_names():
              RunConfig(env_id="FrozenLake-v1", env_kwargs={"is_slippery": False}).name,
              RunConfig(env_id="FrozenLake-v1", env_kwargs={"is_slippery": True}).name,
              RunConfig(env_id="FrozenLake-v1", bins=3).name}
-    assert len(names) == 4 and all(n.startswith("FrozenLake-v1-eq-r30-default-s0") for n in names)
+    assert len(names) == 4 and all(n.startswith("FrozenLake-v1-eq-r30-paper-s0") for n in names)
     custom = RunConfig(env_id="tests.envs_beyond.gridworld:GridWorld-v0")
     assert ":" not in custom.name and "/" not in custom.name
 

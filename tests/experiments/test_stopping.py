@@ -25,7 +25,7 @@ SOLVING = {
 
 def lake(stop: bool, **kwargs) -> RunConfig:
     return RunConfig(env_id="FrozenLake-v1", env_kwargs={"is_slippery": False}, rewardless=0.0,
-                     eval_episodes=3, stop_when_solved=stop, **kwargs)
+                     eval_episodes=3, stop_when_solved=stop, preset="lineage", **kwargs)
 
 
 @pytest.mark.parametrize("method", sorted(SOLVING))
