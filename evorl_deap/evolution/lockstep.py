@@ -216,6 +216,9 @@ class _Lockstep:
             done = _account(reward, self.masks, self.mask_row, ecells, terminated, self.ep_t,
                             self.ep_ret, self.acc, self.disc, self.tainted, gamma, max_steps)
             self.cells = self.key_of(self.obs, ecells)
+            if self.ticker is None:  # every row's learner acts at every step: close them all
+                self._close(np.arange(self.own.size), terminated)
+                self.pending[:] = False
             if done.size:
                 self._end_episodes(done, terminated)
 

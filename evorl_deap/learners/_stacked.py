@@ -94,22 +94,49 @@ def clipped_adam_step(grad: torch.Tensor, m: torch.Tensor, v: torch.Tensor, step
     """Each row's gradient-norm clip and Adam step, as ``clip_grad_norm_`` and ``torch.optim.Adam``
     take them for one network.
 
-    :param grad: ``(k, P)`` gradients, one member per row.
+    :param grad: ``(k, P)`` gradients, one member per row; overwritten (it comes back as the
+        update).
     :param m: ``(k, P)`` first moments, updated in place.
     :param v: ``(k, P)`` second moments, updated in place.
     :param steps: each row's Adam step count, this step included (float64).
     :param lr: the step size, one for all rows or one per row.
-    :returns: the ``(k, P)`` update to subtract from the parameters.
+    :returns: the ``(k, P)`` update to subtract from the parameters (in ``grad``'s memory).
     """
+    # In place where an elementwise op is exactly rounded either way (the fused lerp and
+    # addcmul stay the calls they were), so no (k, P) temporary is allocated.
     norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
-    grad = grad * torch.clamp(max_grad_norm / (norm + 1e-6), max=1.0)
+    grad.mul_(torch.clamp(max_grad_norm / (norm + 1e-6), max=1.0))
     b1, b2 = ADAM_BETAS
     step_size = torch.from_numpy(np.asarray(lr / (1.0 - b1 ** steps))).float()[:, None]
     bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - b2 ** steps)).float()[:, None]
     m.lerp_(grad, 1.0 - b1)
     v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
-    denom = (v.sqrt() / bc2_sqrt).add_(eps)
-    return step_size * (m / denom)
+    denom = torch.sqrt(v, out=grad).div_(bc2_sqrt).add_(eps)
+    return torch.div(m, denom, out=denom).mul_(step_size)
+
+
+class MemberRows:
+    """Rows ``members`` of ``(n, P)`` stacked tensors: a view where they are consecutive (the
+    common case: every member trains at once), else a copy (``index_select``) that
+    :meth:`put` writes back."""
+
+    def __init__(self, members: np.ndarray) -> None:
+        first, k = int(members[0]), int(members.size)
+        self.view = bool(members[-1] - first == k - 1 and (np.diff(members) == 1).all())
+        self.rows = slice(first, first + k)
+        self.index = None if self.view else torch.from_numpy(members)
+
+    def take(self, stacked: torch.Tensor) -> torch.Tensor:
+        """The rows: a view of ``stacked`` or a copy."""
+        return stacked[self.rows] if self.view else stacked.index_select(0, self.index)
+
+    def put(self, stacked: torch.Tensor, rows: torch.Tensor) -> None:
+        """Write ``rows`` into the member rows of ``stacked`` (nothing to do where ``rows`` is
+        the view :meth:`take` gave)."""
+        if self.index is not None:
+            stacked.index_copy_(0, self.index, rows)
+        elif rows.data_ptr() != stacked[self.rows].data_ptr():
+            stacked[self.rows] = rows
 
 
 def check_members(members, n: int) -> np.ndarray:

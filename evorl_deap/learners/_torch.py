@@ -3,7 +3,8 @@ the initial networks and their random generator."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -101,3 +102,21 @@ def torch_generator(seed: int | None, rng: np.random.Generator) -> torch.Generat
     gen = torch.Generator()
     gen.manual_seed(int(seed) if seed is not None else int(rng.integers(2**62)))
     return gen
+
+
+@contextmanager
+def subnormals_flushed() -> Iterator[None]:
+    """Float arithmetic inside reads and writes subnormal numbers (below 1.2e-38 in float32)
+    as zero (the x86 FTZ/DAZ flags); off again after.
+
+    A training step needs it for speed, not for its numbers: Adam's first moment of a
+    weight whose gradient has gone to zero decays through the subnormals, where each
+    elementwise op is ten to twenty times slower. Flushing them to zero changes the moment
+    by less than 1.2e-38 and the weight's update by less than ``lr * 1.2e-38 / eps``, below the
+    rounding of any weight larger than about 1e-25.
+    """
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)

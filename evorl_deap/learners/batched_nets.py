@@ -17,12 +17,13 @@ import numpy as np
 import torch
 
 from evorl_deap.learners._stacked import (
+    MemberRows,
     NetStack,
     clipped_adam_step,
     mlp_forward,
     state_row,
 )
-from evorl_deap.learners._torch import make_mlp
+from evorl_deap.learners._torch import make_mlp, subnormals_flushed
 from evorl_deap.learners.dqn import DQNLearner
 from evorl_deap.learners.schedule import linear_by_age, scheduled_value
 
@@ -167,9 +168,10 @@ class StackedDQN(NetStack):
             # size; each member's draws are its own, so the grouping changes no result.
             sizes = np.minimum(self.size[train], c.batch_size)
             groups = [train[sizes == b] for b in np.unique(sizes).tolist()]
-            for _ in range(c.gradient_steps):
-                for group in groups:
-                    self._train_step(group)
+            with subnormals_flushed():
+                for _ in range(c.gradient_steps):
+                    for group in groups:
+                        self._train_step(group)
         sync = members[steps % c.target_update_interval == 0]
         if sync.size:
             idx = torch.from_numpy(sync)
@@ -184,24 +186,26 @@ class StackedDQN(NetStack):
         rows = members[:, None]
         obs, nxt, act, rew, disc, term = (torch.from_numpy(buf[rows, idx])
                                           for buf in self._buffers())
-        t_idx = torch.from_numpy(members)
+        pick = MemberRows(members)
         with torch.no_grad():
-            next_q = _forward(self.layers(self.target.index_select(0, t_idx)), nxt)
+            next_q = _forward(self.layers(pick.take(self.target)), nxt)
             target = rew + disc * (1.0 - term) * next_q.max(dim=2).values
-        params = self.flat.index_select(0, t_idx).requires_grad_()
-        q = _forward(self.layers(params), obs).gather(2, act.unsqueeze(2)).squeeze(2)
+        params = pick.take(self.flat)
+        # Each layer's weight and bias are the leaves: no slicing of the rows to walk back.
+        leaves = [t.detach().requires_grad_() for wb in self.layers(params) for t in wb]
+        q = _forward(zip(leaves[::2], leaves[1::2]), obs).gather(2, act.unsqueeze(2)).squeeze(2)
         # Sum over members of each member's mean Huber loss: per-member gradients.
         loss = torch.nn.functional.smooth_l1_loss(q, target, reduction="none").mean(dim=1).sum()
-        (grad,) = torch.autograd.grad(loss, params)
+        grads = torch.autograd.grad(loss, leaves)
         with torch.no_grad():
+            grad = torch.cat([g.reshape(members.size, -1) for g in grads], dim=1)
             self._adam_steps[members] += 1
-            m_k = self._m.index_select(0, t_idx)
-            v_k = self._v.index_select(0, t_idx)
+            m_k, v_k = pick.take(self._m), pick.take(self._v)
             update = clipped_adam_step(grad, m_k, v_k, self._adam_steps[members].astype(np.float64),
                                        c.learning_rate, c.max_grad_norm, _ADAM_EPS)
-            self._m.index_copy_(0, t_idx, m_k)
-            self._v.index_copy_(0, t_idx, v_k)
-            self.flat.index_copy_(0, t_idx, params.detach() - update)
+            pick.put(self._m, m_k)
+            pick.put(self._v, v_k)
+            pick.put(self.flat, params.detach().sub_(update) if pick.view else params - update)
         self.grad_steps[members] += 1
 
     def end_episode(self, members: np.ndarray) -> None:
