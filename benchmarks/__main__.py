@@ -368,7 +368,8 @@ def main(argv=None) -> None:
               f"(projected from short runs)", flush=True)
     for row in proto["rl_only_lockstep"]:
         print(f"RL-only {row['learner']} in lockstep ({row['members']} runs): "
-              f"{row['speedup']}x the env steps/s of one at a time", flush=True)
+              f"{row['speedup']}x the env steps/s of one at a time in one process, "
+              f"{row['speedup_workers']}x in {row['workers']} workers", flush=True)
     eq = figures["generation"]["CartPole-v0/eq"]
     measured = {
         "eq_generation_vs_reference": eq["ratio_to_reference"],

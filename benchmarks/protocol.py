@@ -12,7 +12,8 @@ replace the extrapolation for those cells: an early generation is not a typical 
 agents that have learned to balance play 200-step episodes, Acrobot agents that have learned
 to swing up play short ones), so the measured runs are the better evidence.
 
-Also measured, side by side in the same run: RL-only throughput per run in lockstep against
+Also measured, side by side in the same run: RL-only throughput per run in lockstep (one
+process, and split over ``--workers`` worker processes as ``reproduce`` runs it) against
 one at a time, and whether a generation of several EA-only trials evaluated as one larger
 population-batched call costs less per individual than each trial's own (it would pay only
 where a trial's own batch, ``population x eval_episodes`` maturity rows, is too narrow to fill
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import sys
 import tempfile
@@ -117,35 +119,85 @@ def project(grid: dict, per_run: dict[tuple[str, str], float], workers: int) -> 
     return tables
 
 
+def _timed_group(env_id: str, learner: str, runs, budget: int, eval_episodes: int,
+                 barrier=None) -> tuple[int, float, float]:
+    """``(env steps summed over the runs, start, end)`` of one lockstep group (``time.monotonic``,
+    comparable across processes), after a warm-up (the compiled kernels' first call in a
+    process loads them, a fixed cost that would otherwise land on whichever side is timed
+    first) and, with a ``barrier``, once every worker has warmed up."""
+    rl_only_lockstep(env_id, learner, runs[:2], 1, eval_episodes=1)
+    if barrier is not None:
+        barrier.wait()
+    start = time.monotonic()
+    group = rl_only_lockstep(env_id, learner, runs, budget, eval_episodes=eval_episodes)
+    return sum(int(log[-1]["steps"]) for _, log in group), start, time.monotonic()
+
+
+def _group_worker(args: tuple) -> None:
+    *job, barrier, queue = args
+    queue.put(_timed_group(*job, barrier=barrier))
+
+
+def _alone_rate(env_id: str, learner: str, runs, budget: int, eval_episodes: int
+                ) -> tuple[int, float]:
+    """``(env steps, seconds)`` of ``runs`` trained one after another with ``rl_only``."""
+    seconds = steps = 0
+    for share, seed in runs:
+        t0 = time.perf_counter()
+        _, log = rl_only(env_id, learner, budget, share, seed, eval_episodes=eval_episodes)
+        seconds += time.perf_counter() - t0
+        steps += int(log[-1]["steps"])
+    return steps, seconds
+
+
+def _workers_rate(env_id: str, learner: str, runs, budget: int, eval_episodes: int,
+                  workers: int) -> float:
+    """Env steps/s of ``runs`` split as ``reproduce`` splits a cell's group
+    (``runs[i::workers]``, :func:`~evorl_deap.experiments.lockstep_runs.lockstep_groups`),
+    one part per worker process (forked, as ``reproduce``'s pool), all started together:
+    the steps summed over the parts over the wall time from the first start to the last end."""
+    ctx = multiprocessing.get_context("fork")
+    parts = [runs[i::workers] for i in range(workers)]
+    barrier, queue = ctx.Barrier(len(parts)), ctx.Queue()
+    procs = [ctx.Process(target=_group_worker,
+                         args=((env_id, learner, part, budget, eval_episodes, barrier, queue),))
+             for part in parts]
+    for proc in procs:
+        proc.start()
+    results = [queue.get() for _ in procs]
+    for proc in procs:
+        proc.join()
+    return sum(r[0] for r in results) / (max(r[2] for r in results) - min(r[1] for r in results))
+
+
 def lockstep_throughput(env_id: str, learner: str, members: int, budget: int, alone: int,
-                        eval_episodes: int = 100) -> dict:
+                        eval_episodes: int = 100, workers: int = 2) -> dict:
     """RL-only env steps/s of ``members`` runs in lockstep against runs one at a time.
 
-    The group is a cell's runs (seeds ``0..members-1``, the grid's shares in turn); ``alone``
-    of them also run one after another with ``rl_only`` in the same process. The speed-up is
-    the group's env steps per second (summed over its runs) over the runs' own rate alone:
-    how many times sooner a cell's runs finish in lockstep than one after another.
+    The group is a cell's runs (seeds ``0..members-1``, the grid's shares in turn), trained
+    twice: as one lockstep in this process, and as ``reproduce --workers {workers}`` trains
+    it, split into ``workers`` lockstep groups in as many worker processes at once. ``alone``
+    of the runs also train one at a time with ``rl_only`` in this process, half before the
+    groups and half after (the machine's load drifts). Each speed-up is the group's env
+    steps per second (summed over its runs) over a run's own rate alone: how many times
+    sooner a cell's runs finish than one after another. The issue's target ("10x on 2
+    cores") is judged on the ``workers`` one, which uses that many cores where a run alone
+    uses one.
     """
     shares = load_grid()["envs"][env_id]
     runs = [(shares[i % len(shares)], i) for i in range(members)]
-    # Warm up: the compiled kernels' first call in a process loads them (a fixed cost that
-    # would otherwise land on whichever side is timed first).
-    rl_only_lockstep(env_id, learner, runs[:2], 1, eval_episodes=1)
-    t0 = time.perf_counter()
-    group = rl_only_lockstep(env_id, learner, runs, budget, eval_episodes=eval_episodes)
-    t_group = time.perf_counter() - t0
-    group_steps = sum(int(log[-1]["steps"]) for _, log in group)
-    t_alone = alone_steps = 0
-    for share, seed in runs[:alone]:
-        t0 = time.perf_counter()
-        _, log = rl_only(env_id, learner, budget, share, seed, eval_episodes=eval_episodes)
-        t_alone += time.perf_counter() - t0
-        alone_steps += int(log[-1]["steps"])
-    lock_rate, alone_rate = group_steps / t_group, alone_steps / t_alone
+    before = _alone_rate(env_id, learner, runs[:(alone + 1) // 2], budget, eval_episodes)
+    steps, start, end = _timed_group(env_id, learner, runs, budget, eval_episodes)
+    lock_rate = steps / (end - start)
+    split_rate = _workers_rate(env_id, learner, runs, budget, eval_episodes, workers)
+    after = _alone_rate(env_id, learner, runs[(alone + 1) // 2:alone], budget, eval_episodes)
+    alone_rate = (before[0] + after[0]) / (before[1] + after[1])
     return {"env": env_id, "learner": learner, "members": members, "budget": budget,
             "lockstep_steps_per_s": round(lock_rate, 1),
             "alone_steps_per_s": round(alone_rate, 1),
-            "speedup": round(lock_rate / alone_rate, 2)}
+            "speedup": round(lock_rate / alone_rate, 2), "workers": workers,
+            "workers_steps_per_s": round(split_rate, 1),
+            "speedup_workers": round(split_rate / alone_rate, 2)}
 
 
 def trial_batching(env_id: str, population: int, trials: int, ngen: int,
@@ -219,11 +271,13 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
         members = 6 if quick else 60
         lock_budget = 10 if quick else (40 if learner == "dqn" else 200)
         row = lockstep_throughput("CartPole-v0", learner, members, lock_budget, alone=2,
-                                  eval_episodes=5 if quick else 100)
+                                  eval_episodes=5 if quick else 100, workers=workers)
         lock.append(row)
         say(f"RL-only {learner} on CartPole-v0: {members} runs in lockstep "
-            f"{row['lockstep_steps_per_s']:.0f} env steps/s against "
-            f"{row['alone_steps_per_s']:.0f} one at a time: {row['speedup']}x", flush=True)
+            f"{row['lockstep_steps_per_s']:.0f} env steps/s in one process, "
+            f"{row['workers_steps_per_s']:.0f} in {workers} workers, against "
+            f"{row['alone_steps_per_s']:.0f} one at a time: {row['speedup']}x, "
+            f"{row['speedup_workers']}x", flush=True)
     rows, per_run = cell_rows(grid, envs, methods, quick, measured,
                               {r["learner"]: r["speedup"] for r in lock}, say)
     tables = project(grid, per_run, workers)
@@ -238,7 +292,7 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
         say(f"EA-only on {env_id}: {row['trials']} trials' generations as one batch "
             f"{row['batched_ms_per_individual']} ms an individual against "
             f"{row['alone_ms_per_individual']} ms alone: {row['speedup']}x", flush=True)
-    dqn = next(r["speedup"] for r in lock if r["learner"] == "dqn")
+    dqn = next(r["speedup_workers"] for r in lock if r["learner"] == "dqn")
     return {
         "benchmark": "protocol", "quick": quick, "workers": workers,
         "budget": grid["budget"], "trials": grid["trials"], "cells": rows, "tables": tables,

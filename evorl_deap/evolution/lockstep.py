@@ -72,7 +72,7 @@ class InfancyStats:
 
 def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
                  rngs: Sequence[np.random.Generator], episodes, stats: InfancyStats, *,
-                 finish: bool = True) -> None:
+                 finish: bool = True, on_episodes: Callable | None = None) -> None:
     """All infancies at once, episodes truncated at ``world.max_steps``.
 
     ``stacked`` is a :class:`~evorl_deap.learners.StackedQ`,
@@ -87,6 +87,9 @@ def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
         (RL-only's blocks), so every member stays on the stack's numpy face, whose exploration
         stream a later call continues (the plain-float CartPole path takes a member's stream
         over for good).
+    :param on_episodes: called as ``on_episodes(members)`` once the members whose episodes
+        ended in a step have had their ``end_episode``; returns a bool per member: stop its
+        infancy here (lockstep rows only: not on the paths that need a tree's claims).
     """
     counts = np.broadcast_to(np.asarray(episodes, dtype=np.int64), (len(rngs),))
     if (counts < 0).any():
@@ -110,7 +113,7 @@ def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
                 rows, world.max_steps, pinst.instincts[m], stacked, m, world.binning, mask,
                 rngs[m], int(counts[m]))
         return
-    _Lockstep(world, pinst, stacked, key_of, own, rngs, counts, stats, finish).run()
+    _Lockstep(world, pinst, stacked, key_of, own, rngs, counts, stats, finish, on_episodes).run()
 
 
 def _claimed_infancies(world: World, pinst: PopulationInstinct, stacked, total: np.ndarray,
@@ -167,11 +170,11 @@ class _Lockstep:
                    "p_cell", "p_act", "acc", "disc", "tainted")
 
     def __init__(self, world: World, pinst, stacked, key_of, own, rngs, counts, stats,
-                 finish: bool) -> None:
+                 finish: bool, on_episodes=None) -> None:
         self.rows, self.max_steps, self.stacked = world.rows, world.max_steps, stacked
         self.key_of, self.env_index, self.check = key_of, world.binning.index_batch, world.check
         self.masks = world.mask.reshape(-1, world.mask.shape[-1])
-        self.rngs, self.stats, self.finish = rngs, stats, finish
+        self.rngs, self.stats, self.finish, self.on_episodes = rngs, stats, finish, on_episodes
         n = own.size
         self.own = own
         self.mask_row = own if world.mask.ndim == 2 else np.zeros_like(own)
@@ -256,6 +259,8 @@ class _Lockstep:
         stats.steps[members] += self.ep_t[d]
         self.left[d] -= 1
         finished = self.left[d] == 0
+        if self.on_episodes is not None:
+            finished |= self.on_episodes(members)
         any_finished = finished.any()
         if self.finish and any_finished:
             stacked.finish(members[finished])

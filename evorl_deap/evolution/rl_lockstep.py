@@ -3,8 +3,9 @@
 :func:`~evorl_deap.evolution.baselines.rl_only` trains one learner on one environment. The
 paper's grid runs it 10 trials x every rewardless share per env and learner, and each run
 steps one environment at a time. :func:`rl_only_lockstep` runs such a group as one stacked
-learner (a member per run) on the env's row physics (a row per run), and scores every member
-at each evaluation point in one batched maturity (``members x eval_episodes`` rows). It is
+learner (a member per run) on the env's row physics (a row per run), and scores the members
+that reach an evaluation point together in one batched maturity (``members x eval_episodes``
+rows). It is
 also how one RL-only run trains: ``rl_only`` is a lockstep of one. Envs without row physics
 (or with ``gym.make`` keywords) run on :class:`~evorl_deap.envs.GymRows`, and a learner config
 without a stacked form behind :class:`~evorl_deap.evolution.life.LiveLearners`, as in the
@@ -22,11 +23,15 @@ Training is the life loop's infancy (:func:`~evorl_deap.evolution.lockstep.infan
 with the tree ``learn`` for every member: silent everywhere, so every step is the learner's
 and each transition spans one env step (the state where the learner acted, its action, the
 reward, 0 in a rewardless state and then without feedback, the next state and ``gamma``). The
-loop runs once per block of ``eval_every`` episodes, on the members' own masks (one row of
-``World.mask`` per member) and generators (continued from block to block), without
-``finish``, which each member's learner gets once, at the end of its budget. The rows of
-members whose block is done leave the lockstep until every member's block is done, then all
-are evaluated together.
+loop runs on the members' own masks (one row of ``World.mask`` per member) and generators
+(continued from span to span), without ``finish``, which each member's learner gets once, at
+the end of its budget. A member is evaluated as soon as it has played its ``eval_every``
+episodes (the members that reach a point in the same step together), and trains on while
+the others finish theirs: members play episodes of very different lengths (a CartPole
+learner that balances plays 200 steps, one that does not 10 to 30), and a lockstep that
+waited for the slowest member at every point would spend most of its steps on a few rows.
+It waits only where the group is checkpointed (every ``checkpoint_every`` points), so that a
+checkpoint holds no episode in flight.
 """
 
 from __future__ import annotations
@@ -104,32 +109,84 @@ class _Group:
         self.active = np.ones(n, dtype=bool)
 
 
-def _train_block(group: _Group, world: World, pinst, counts: np.ndarray) -> None:
-    """``counts[i]`` training episodes of member ``i``: the life loop's infancy, each member's
-    stream and learner continued, ``finish`` left to the end of the budget."""
-    stats = InfancyStats(counts.size)
-    infancy_loop(world, pinst, group.stacked, _state_key(group.stacked, group.binning),
-                 group.rngs, counts, stats, finish=False)
-    group.steps += stats.steps
-    group.episodes += counts
+class _Span:
+    """One span of training: every active member's next episodes in one lockstep, each member
+    evaluated (``on_episodes`` of the infancy loop) as soon as it has played an evaluation
+    point's episodes, while the others train on; a member that reaches ``threshold`` stops
+    there. Its ``k``-th evaluation in the span is point ``group.point + k``, as if every
+    member had waited for the others at each point."""
+
+    def __init__(self, group: _Group, world: World, pinst, runs, eval_every: int,
+                 eval_episodes: int, budget: int, threshold, on_eval, points: int | None
+                 ) -> None:
+        self.group, self.world, self.pinst, self.runs = group, world, pinst, runs
+        self.eval_every, self.eval_episodes, self.budget = eval_every, eval_episodes, budget
+        self.threshold, self.on_eval, self.span_points = threshold, on_eval, points
+        n = len(runs)
+        self.stats = InfancyStats(n)
+        self.played = np.zeros(n, dtype=np.int64)
+        self.points = np.zeros(n, dtype=np.int64)
+        #: ``(point, member)`` of the evaluations whose ``on_eval`` waits for the checkpoint.
+        self.deferred: list[tuple[int, int]] = []
+
+    def train(self, counts: np.ndarray) -> None:
+        """``counts[i]`` training episodes of member ``i`` (fewer if it stops), each member's
+        stream and learner continued, ``finish`` left to the end of the budget."""
+        group = self.group
+        infancy_loop(self.world, self.pinst, group.stacked,
+                     _state_key(group.stacked, group.binning), group.rngs, counts, self.stats,
+                     finish=False, on_episodes=self)
+        group.steps += self.stats.steps
+        group.episodes += self.played
+        group.point += int(self.points.max())
+
+    def __call__(self, members: np.ndarray) -> np.ndarray:
+        group = self.group
+        self.played[members] += 1
+        episodes = group.episodes[members] + self.played[members]
+        stop = episodes >= self.budget
+        at = (episodes % self.eval_every == 0) | stop
+        if not at.any():
+            return stop
+        due = members[at]
+        if stop.any():
+            group.stacked.finish(members[stop])  # the end of training: PPO trains on the rest
+        points = group.point + self.points[due]
+        self.points[due] += 1
+        _evaluate(group, self.world, self.pinst, self.runs, due, points, episodes[at],
+                  group.steps[due] + self.stats.steps[due], self.eval_episodes)
+        if self.threshold is not None:
+            best = np.array([group.logbooks[m].chapters["fitness"][-1]["max"]
+                             for m in due.tolist()])
+            stop[at] |= best >= self.threshold
+        group.active[members[stop]] = False
+        # A member's last evaluation of a checkpointed span is reported after the checkpoint.
+        last = stop[at] | (self.points[due] == self.span_points)
+        for m, point, wait in zip(due.tolist(), points.tolist(), last.tolist()):
+            if wait and self.span_points is not None:
+                self.deferred.append((point, m))
+            elif self.on_eval is not None:
+                self.on_eval(m, point, group.logbooks[m])
+        return stop
 
 
-def _evaluate(group: _Group, world: World, pinst, runs, members: np.ndarray,
-              eval_episodes: int) -> None:
-    """Every member in ``members`` greedily on the true reward; one logbook row each."""
+def _evaluate(group: _Group, world: World, pinst, runs, members: np.ndarray, points,
+              episodes, steps, eval_episodes: int) -> None:
+    """Every member in ``members`` greedily on the true reward at its evaluation point,
+    having trained ``episodes`` episodes of ``steps`` env steps; one logbook row each."""
     policy = greedy_of(group.stacked, 0)
 
     def greedy(rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
         return policy(members[rows], obs)  # maturity row group i is member members[i]
 
-    seeds = [derive_seed(runs[m][1], 3, group.point) for m in members.tolist()]
-    returns, steps, _ = maturity_loop(world, pinst, greedy, seeds, eval_episodes)
+    seeds = [derive_seed(runs[m][1], 3, p) for m, p in zip(members.tolist(), points.tolist())]
+    returns, eval_steps, _ = maturity_loop(world, pinst, greedy, seeds, eval_episodes)
     for i, m in enumerate(members.tolist()):
-        group.eval_steps[m] += int(steps[i])
+        group.eval_steps[m] += int(eval_steps[i])
         mean = float(returns[i].mean())
         group.logbooks[m].record(
-            gen=group.point, nevals=1, episodes=int(group.episodes[m]),
-            steps=int(group.steps[m]), eval_steps=int(group.eval_steps[m]),
+            gen=int(points[i]), nevals=1, episodes=int(episodes[i]),
+            steps=int(steps[i]), eval_steps=int(group.eval_steps[m]),
             fitness={"avg": mean, "std": 0.0, "min": mean, "max": mean},
             instinct={"avg": 0.0, "min": 0.0, "max": 0.0},
             size={"avg": 0.0, "max": 0.0},
@@ -195,8 +252,8 @@ def rl_only_lockstep(
         does one not signed with this user's key).
     :param trust_checkpoint: resume from a checkpoint signed with another key.
     :param on_eval: called as ``on_eval(index, point, logbook)`` for each member evaluated,
-        after the point's checkpoint (an exception there stops the run, which can then
-        resume).
+        as it is evaluated, or after the checkpoint where the point has one (an exception
+        there stops the run, which can then resume).
     :returns: one ``(learned_state, logbook)`` per run, in order.
     :raises ValueError: for bad arguments, naming the argument.
     """
@@ -230,25 +287,20 @@ def rl_only_lockstep(
 
 def _train_and_evaluate(group: _Group, world: World, runs, budget: int, eval_every: int,
                         eval_episodes: int, pinst, threshold, saving, on_eval) -> None:
-    """Blocks of ``eval_every`` training episodes, each followed by an evaluation of every
-    active member, until each has trained ``budget`` episodes (or reached ``threshold``)."""
+    """Spans of training (:class:`_Span`), each member evaluated after every ``eval_every``
+    training episodes, until each has trained ``budget`` episodes (or reached ``threshold``).
+    With a checkpoint, a span is ``checkpoint_every`` evaluation points, after which the group
+    waits for its slowest member and is saved; without one, the whole budget is one span."""
     checkpoint, checkpoint_every, digest = saving
+    points = checkpoint_every if checkpoint is not None else None
     while group.active.any():
-        members = np.flatnonzero(group.active)
-        _train_block(group, world, pinst,
-                     np.where(group.active, np.minimum(eval_every, budget - group.episodes), 0))
-        ended = members[group.episodes[members] >= budget]
-        if ended.size:
-            group.stacked.finish(ended)  # the end of training: PPO trains on what is pending
-        _evaluate(group, world, pinst, runs, members, eval_episodes)
-        for m in members.tolist():
-            best = group.logbooks[m].chapters["fitness"][-1]["max"]
-            if group.episodes[m] >= budget or (threshold is not None and best >= threshold):
-                group.active[m] = False
-        group.point += 1
-        if checkpoint is not None and (group.point % checkpoint_every == 0
-                                       or not group.active.any()):
+        span = _Span(group, world, pinst, runs, eval_every, eval_episodes, budget, threshold,
+                     on_eval, points)
+        episodes = budget - group.episodes if points is None else np.minimum(
+            points * eval_every, budget - group.episodes)
+        span.train(np.where(group.active, episodes, 0))
+        if checkpoint is not None:
             save_checkpoint(checkpoint, {"group": group}, digest)
         if on_eval is not None:
-            for m in members.tolist():
-                on_eval(m, group.point - 1, group.logbooks[m])
+            for point, m in sorted(span.deferred):
+                on_eval(m, point, group.logbooks[m])
