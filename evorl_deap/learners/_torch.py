@@ -112,8 +112,10 @@ def subnormals_flushed() -> Iterator[None]:
     A training step needs it for speed, not for its numbers: Adam's first moment of a
     weight whose gradient has gone to zero decays through the subnormals, where each
     elementwise op is ten to twenty times slower. Flushing them to zero changes the moment
-    by less than 1.2e-38 and the weight's update by less than ``lr * 1.2e-38 / eps``, below the
-    rounding of any weight larger than about 1e-25.
+    by less than 1.2e-38 and the weight's update by less than ``10 * lr * 1.2e-38 / eps``
+    (Adam's bias-corrected step is at most ``10 * lr``): 1.2e-32 at our settings, below the
+    rounding of any weight larger than about 1e-24 in magnitude (a weight that is exactly 0
+    stays 0 instead of moving to a subnormal).
     """
     torch.set_flush_denormal(True)
     try:

@@ -17,6 +17,7 @@ from evorl_deap.learners import QLearner, StackedQ
 
 ENV = "CartPole-v0"
 SHARES = (0.0, 0.3, 0.5)
+CLAIMS_SOME = "selector(sequence(gt(x2, 0.0), a1), learn)"
 
 
 def cells_of(obs, env_cells):
@@ -73,7 +74,30 @@ def test_blocks_on_continued_generators_equal_one_block(blocks):
         assert_same_state(member_state(stacked, m), member_state(whole, m))
 
 
-CLAIMS_SOME = "selector(sequence(gt(x2, 0.0), a1), learn)"
+
+@pytest.mark.parametrize("trees", [("learn",), ("learn", CLAIMS_SOME)])
+def test_on_episodes_hears_every_episode_end_and_can_stop_a_member_there(trees):
+    """``on_episodes(members)`` after each step's episode ends, each member's end of an
+    episode once; a member it stops has played just those episodes, and its learner is that
+    of a member asked for that many (the others do not notice)."""
+    heard = np.zeros(3, dtype=np.int64)
+
+    def stop_member_1_after_2(members):
+        heard[members] += 1
+        return (members == 1) & (heard[members] == 2)
+
+    world, pinst, stacked, rngs = setup(3, trees)
+    stats = InfancyStats(3)
+    infancy_loop(world, pinst, stacked, cells_of, rngs, np.array([4, 5, 3]), stats,
+                 finish=False, on_episodes=stop_member_1_after_2)
+    assert heard.tolist() == [4, 2, 3] and [len(r) for r in stats.returns] == [4, 2, 3]
+    world, pinst, asked, rngs = setup(3, trees)
+    want = InfancyStats(3)
+    infancy_loop(world, pinst, asked, cells_of, rngs, np.array([4, 2, 3]), want, finish=False)
+    assert stats.returns == want.returns
+    for m in range(3):
+        assert_same_state(member_state(stacked, m), member_state(asked, m))
+
 
 
 @pytest.mark.parametrize("trees", [("learn",), ("learn", CLAIMS_SOME)])

@@ -145,6 +145,32 @@ def test_an_interrupted_group_resumes_to_the_same_result(tmp_path):
                          **kw)
 
 
+
+def test_checkpointed_spans_change_no_result_and_report_each_point_once(tmp_path):
+    """Members wait for each other only at checkpoints (here every 3 of 7 points): the
+    logbooks and states are those of a group that never waits; ``on_eval`` hears of every
+    member's every point once, in order, with the logbook up to it, a span's last point
+    after the span's checkpoint and the others as they happen."""
+    kw = dict(eval_every=2, eval_episodes=3)
+    expected = rl_only_lockstep("CartPole-v0", "dqn", RUNS, 14, **kw)
+    path = tmp_path / "group.pkl"
+    seen = []
+
+    def record(member, point, logbook):
+        seen.append((member, point, logbook[-1]["gen"], path.exists()))
+
+    got = rl_only_lockstep("CartPole-v0", "dqn", RUNS, 14, checkpoint=path, checkpoint_every=3,
+                           on_eval=record, **kw)
+    for (s, log), (gs, glog) in zip(expected, got):
+        assert rows(log) == rows(glog) and fitness(log) == fitness(glog)
+        assert max_state_diff(s, gs) == 0.0
+    for m in range(len(RUNS)):
+        assert [p for member, p, _, _ in seen if member == m] == list(range(7))
+    assert all(gen == p for _, p, gen, _ in seen)
+    assert all(saved for _, p, _, saved in seen if p in (2, 5, 6))
+    assert not any(saved for _, p, _, saved in seen if p in (0, 1))
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"runs": []}, "at least one"),
     ({"runs": [(0.3, 0), (0.3, 0)]}, "distinct"),

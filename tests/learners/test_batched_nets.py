@@ -116,3 +116,71 @@ def test_bad_input():
     with pytest.raises(ValueError, match="state keys"):
         StackedDQN.build(DQNLearner(**SMALL), OBS, ACT,
                          [{"q_net.0.weight": np.zeros((2, 2))}], [0])
+
+
+
+def transitions(rng, k, action=None):
+    """``k`` random transitions (one per row); ``action``: all of them take that action."""
+    return (rng.uniform(-1, 1, (k, 3)).astype(np.float32),
+            rng.integers(0, 2, k) if action is None else np.full(k, action),
+            rng.normal(size=k).astype(np.float32), rng.uniform(-1, 1, (k, 3)).astype(np.float32),
+            np.full(k, 0.9, np.float32), rng.random(k) < 0.2, rng.random(k) < 0.7)
+
+
+def test_members_train_bit_for_bit_as_alone_whichever_members_train_together():
+    """Consecutive members train on views of the stacked rows, others on copies written back:
+    either way each member's learned state is exactly that of a stack of one fed the same
+    transitions (minibatches of every size up to ``batch_size`` included)."""
+    cfg = DQNLearner(**SMALL)
+    seeds = [3, 4, 5, 6]
+    stacked = StackedDQN.build(cfg, OBS, ACT, [None] * 4, seeds)
+    alone = [StackedDQN.build(cfg, OBS, ACT, [None], [s]) for s in seeds]
+    rng = np.random.default_rng(2)
+    subsets = [[0, 1, 2, 3], [0, 2, 3], [1, 2], [3], [0, 3], [1, 2, 3]]
+    for step in range(60):
+        members = np.array(subsets[step % len(subsets)])
+        batch = transitions(rng, members.size)
+        stacked.observe(members, *batch)
+        for j, m in enumerate(members.tolist()):
+            alone[m].observe(np.array([0]), *(a[j:j + 1] for a in batch))
+    assert (stacked.grad_steps == [a.grad_steps[0] for a in alone]).all()
+    assert stacked.grad_steps.min() > cfg.batch_size  # past the growing minibatches
+    for m, one in enumerate(alone):
+        want, got = one.state(0), stacked.state(m)
+        for k in want:
+            assert np.array_equal(got[k], want[k]), k
+        assert np.array_equal(stacked.target[m].numpy(), one.target[0].numpy())
+
+
+def is_subnormal(x) -> np.ndarray:
+    x = np.abs(np.asarray(x, dtype=np.float32))
+    return (x > 0) & (x < np.finfo(np.float32).tiny)
+
+
+def test_gradient_steps_flush_subnormal_moments_and_leave_the_flag_off():
+    """A first moment that would decay into the subnormal floats (here: the inherited
+    moments, 1e-39, of the output row of an action no stored transition took, whose gradient
+    is exactly 0) becomes 0: the speed-up of flushing them. The row's weights are those of
+    an unflushed step: the flushed moment's share of their update is below their rounding.
+    The flag is off again after the step."""
+    import torch
+
+    cfg = DQNLearner(**dict(SMALL, learning_starts=0, gradient_steps=1))
+    stacked = StackedDQN.build(cfg, OBS, ACT, [None], [0])
+    state = stacked.state(0)
+    state.update({k: np.full_like(v, 1e-39) for k, v in state.items()
+                  if k.startswith("adam_m.")})
+    state.update({k: np.full_like(v, 1.0) for k, v in state.items()
+                  if k.startswith("adam_v.")})
+    state["adam_step"] = np.array(10.0)
+    assert is_subnormal(state["adam_m.q_net.4.bias"]).all()
+    stacked.load(0, state)
+    stacked.observe(np.array([0]), *transitions(np.random.default_rng(0), 1, action=0))
+    got = stacked.state(0)
+    # Action 1's output row (weights and bias) had a zero gradient: its moments are 0 now.
+    assert (got["adam_m.q_net.4.bias"][1] == 0.0) and (got["adam_m.q_net.4.weight"][1] == 0).all()
+    assert not any(is_subnormal(v).any() for k, v in got.items() if k.startswith("adam_m."))
+    # Unflushed, that row's update would be lr * 0.9e-39 / (1 - 0.9**11) / (sqrt(v) + eps):
+    # far below the rounding of the row's weights, which therefore did not move.
+    assert np.array_equal(got["q_net.4.weight"][1], state["q_net.4.weight"][1])
+    assert float(torch.tensor([1e-39]) * 1.0) != 0.0  # the flag is off again
