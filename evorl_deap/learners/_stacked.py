@@ -18,6 +18,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
+from numba import njit
 
 from evorl_deap.learners._torch import ObsEncoder, torch_generator
 from evorl_deap.learners.base import discrete_actions
@@ -89,30 +90,42 @@ def layer_views(flat: torch.Tensor, shapes: Sequence[tuple[int, int]]
     return out
 
 
-def clipped_adam_step(grad: torch.Tensor, m: torch.Tensor, v: torch.Tensor, steps: np.ndarray,
-                      lr, max_grad_norm: float, eps: float) -> torch.Tensor:
+def clipped_adam_step(params: torch.Tensor, grad: torch.Tensor, m: torch.Tensor,
+                      v: torch.Tensor, steps: np.ndarray, lr, max_grad_norm: float,
+                      eps: float) -> None:
     """Each row's gradient-norm clip and Adam step, as ``clip_grad_norm_`` and ``torch.optim.Adam``
-    take them for one network.
+    take them for one network, applied to ``params`` in place.
 
-    :param grad: ``(k, P)`` gradients, one member per row; overwritten (it comes back as the
-        update).
+    :param params: ``(k, P)`` parameters, one member per row (C-contiguous float32).
+    :param grad: ``(k, P)`` gradients; overwritten.
     :param m: ``(k, P)`` first moments, updated in place.
     :param v: ``(k, P)`` second moments, updated in place.
     :param steps: each row's Adam step count, this step included (float64).
     :param lr: the step size, one for all rows or one per row.
-    :returns: the ``(k, P)`` update to subtract from the parameters (in ``grad``'s memory).
     """
-    # In place where an elementwise op is exactly rounded either way (the fused lerp and
-    # addcmul stay the calls they were), so no (k, P) temporary is allocated.
+    # In place, so no (k, P) temporary is allocated. The fused lerp and addcmul and the sqrt
+    # (not exactly rounded) stay torch's; the exactly rounded rest is one pass (_adam_apply).
     norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
     grad.mul_(torch.clamp(max_grad_norm / (norm + 1e-6), max=1.0))
     b1, b2 = ADAM_BETAS
-    step_size = torch.from_numpy(np.asarray(lr / (1.0 - b1 ** steps))).float()[:, None]
-    bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - b2 ** steps)).float()[:, None]
+    step_size = np.asarray(lr / (1.0 - b1 ** steps)).astype(np.float32)
+    bc2_sqrt = np.sqrt(1.0 - b2 ** steps).astype(np.float32)
     m.lerp_(grad, 1.0 - b1)
     v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
-    denom = torch.sqrt(v, out=grad).div_(bc2_sqrt).add_(eps)
-    return torch.div(m, denom, out=denom).mul_(step_size)
+    root = torch.sqrt(v, out=grad)
+    _adam_apply(params.detach().numpy(), m.numpy(), root.numpy(),
+                np.broadcast_to(step_size, steps.shape), bc2_sqrt, np.float32(eps))
+
+
+@njit(cache=True, error_model="numpy")
+def _adam_apply(params, m, root, step_size, bc2_sqrt, eps):
+    # params -= step_size * (m / (root / bc2_sqrt + eps)) per row, root = sqrt(v), in float32:
+    # the torch expression's exactly rounded operations in its order (no fused multiply-add),
+    # so the same bits as it, in one pass instead of five.
+    for r in range(params.shape[0]):
+        s, b = step_size[r], bc2_sqrt[r]
+        for j in range(params.shape[1]):
+            params[r, j] -= s * (m[r, j] / (root[r, j] / b + eps))
 
 
 class MemberRows:

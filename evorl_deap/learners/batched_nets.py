@@ -201,11 +201,12 @@ class StackedDQN(NetStack):
             grad = torch.cat([g.reshape(members.size, -1) for g in grads], dim=1)
             self._adam_steps[members] += 1
             m_k, v_k = pick.take(self._m), pick.take(self._v)
-            update = clipped_adam_step(grad, m_k, v_k, self._adam_steps[members].astype(np.float64),
-                                       c.learning_rate, c.max_grad_norm, _ADAM_EPS)
+            params = params.detach()
+            clipped_adam_step(params, grad, m_k, v_k, self._adam_steps[members].astype(np.float64),
+                              c.learning_rate, c.max_grad_norm, _ADAM_EPS)
             pick.put(self._m, m_k)
             pick.put(self._v, v_k)
-            pick.put(self.flat, params.detach().sub_(update) if pick.view else params - update)
+            pick.put(self.flat, params)
         self.grad_steps[members] += 1
 
     def end_episode(self, members: np.ndarray) -> None:

@@ -286,8 +286,8 @@ class StackedPPO(NetStack):
                 with torch.no_grad():
                     grad = torch.cat([g.reshape(members.size, -1) for g in grads], dim=1)
                     steps += 1.0
-                    flat_p.sub_(clipped_adam_step(grad, m_k, v_k, steps, lr, c.max_grad_norm,
-                                                  _ADAM_EPS))
+                    clipped_adam_step(flat_p, grad, m_k, v_k, steps, lr, c.max_grad_norm,
+                                      _ADAM_EPS)
         self._adam_steps[members] = steps.astype(np.int64)
         self._m.index_copy_(0, idx, flat_rows(m_views))
         self._v.index_copy_(0, idx, flat_rows(v_views))

@@ -184,3 +184,67 @@ def test_gradient_steps_flush_subnormal_moments_and_leave_the_flag_off():
     # far below the rounding of the row's weights, which therefore did not move.
     assert np.array_equal(got["q_net.4.weight"][1], state["q_net.4.weight"][1])
     assert float(torch.tensor([1e-39]) * 1.0) != 0.0  # the flag is off again
+
+
+def test_a_gradient_step_is_the_torch_expression_bit_for_bit():
+    """The reference the training step's fused and in-place arithmetic must equal exactly:
+    the batched forward, the backward of the mean Huber loss, the norm clip and Adam as
+    plain torch expressions, on the minibatch the member's generator draws next."""
+    import copy
+
+    import torch
+
+    cfg = DQNLearner(**dict(SMALL, learning_starts=0, gradient_steps=1, max_grad_norm=0.05))
+    stacked = StackedDQN.build(cfg, OBS, ACT, [None], [9])
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        stacked.observe(np.array([0]), *transitions(rng, 1))
+    # Zero biases: their step is the update itself, whose last bits a weight's rounding hides.
+    state = {k: np.zeros_like(v) if k.endswith("bias") and k.startswith("q_net") else v
+             for k, v in stacked.state(0).items()}
+    stacked.load(0, state)
+    draws = copy.deepcopy(stacked.rngs[0])
+    target = stacked.target[0].clone()
+    stacked.observe(np.array([0]), *transitions(rng, 1))
+    got = stacked.state(0)  # its replay rows are the buffer the minibatch came from, in order
+    assert len(got["replay.action"]) < cfg.buffer_size
+
+    replay = [got[f"replay.{f}"] for f in ("obs", "next_obs", "action", "reward", "discount",
+                                           "terminated")]
+    idx = draws.integers(0, len(replay[2]), size=cfg.batch_size)
+    obs, nxt, act, rew, disc, term = (torch.from_numpy(np.ascontiguousarray(r[idx])[None])
+                                      for r in replay)
+    names = [n for j in (0, 2, 4) for n in (f"q_net.{j}.weight", f"q_net.{j}.bias")]
+
+    def forward(leaves, x):
+        for i in range(0, len(leaves), 2):
+            x = torch.baddbmm(leaves[i + 1].unsqueeze(1), x, leaves[i].transpose(1, 2))
+            x = torch.relu(x) if i < len(leaves) - 2 else x
+        return x
+
+    def rows(source, prefix=""):
+        return torch.from_numpy(np.concatenate([source[prefix + n].reshape(-1)
+                                                for n in names]))[None]
+
+    cut = np.cumsum([0] + [state[n].size for n in names])
+    t_leaves = [target[None, cut[i]:cut[i + 1]].reshape(1, *state[n].shape)
+                for i, n in enumerate(names)]
+    with torch.no_grad():
+        goal = rew + disc * (1.0 - term) * forward(t_leaves, nxt).max(dim=2).values
+    leaves = [torch.from_numpy(state[n].copy())[None].requires_grad_() for n in names]
+    q = forward(leaves, obs).gather(2, act.unsqueeze(2)).squeeze(2)
+    loss = torch.nn.functional.smooth_l1_loss(q, goal, reduction="none").mean(dim=1).sum()
+    grad = torch.cat([g.reshape(1, -1) for g in torch.autograd.grad(loss, leaves)], dim=1)
+    p, m, v = rows(state), rows(state, "adam_m."), rows(state, "adam_v.")
+    steps = np.array([float(state["adam_step"]) + 1])
+    clip = torch.clamp(cfg.max_grad_norm / (grad.pow(2).sum(dim=1, keepdim=True).sqrt() + 1e-6),
+                       max=1.0)
+    assert float(clip) < 1.0  # the clip is exercised
+    grad = grad * clip
+    step_size = torch.from_numpy(np.asarray(cfg.learning_rate / (1.0 - 0.9 ** steps))).float()
+    bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - 0.999 ** steps)).float()[:, None]
+    m.lerp_(grad, 0.1)
+    v.mul_(0.999).addcmul_(grad, grad, value=0.001)
+    want = p - step_size[:, None] * (m / (v.sqrt() / bc2_sqrt).add_(1e-8))
+    assert torch.equal(rows(got), want)
+    assert torch.equal(rows(got, "adam_m."), m) and torch.equal(rows(got, "adam_v."), v)
