@@ -26,6 +26,7 @@ from evorl_deap.learners.member import Stack
 from evorl_deap.learners.state import check_shapes
 
 ADAM_BETAS = (0.9, 0.999)
+_TINY = float(np.finfo(np.float32).tiny)
 
 
 def initial_rows(nets: Sequence[torch.nn.Sequential]) -> tuple[torch.Tensor, list]:
@@ -105,6 +106,8 @@ def clipped_adam_step(params: torch.Tensor, grad: torch.Tensor, m: torch.Tensor,
     """
     # In place, so no (k, P) temporary is allocated. The fused lerp and addcmul and the sqrt
     # (not exactly rounded) stay torch's; the exactly rounded rest is one pass (_adam_apply).
+    # torch's sqrt is an order of magnitude slower on zeros (the moments of weights that had
+    # no gradient yet), so it takes the smallest normal float there and _adam_apply the 0.
     norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
     grad.mul_(torch.clamp(max_grad_norm / (norm + 1e-6), max=1.0))
     b1, b2 = ADAM_BETAS
@@ -112,20 +115,21 @@ def clipped_adam_step(params: torch.Tensor, grad: torch.Tensor, m: torch.Tensor,
     bc2_sqrt = np.sqrt(1.0 - b2 ** steps).astype(np.float32)
     m.lerp_(grad, 1.0 - b1)
     v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
-    root = torch.sqrt(v, out=grad)
-    _adam_apply(params.detach().numpy(), m.numpy(), root.numpy(),
+    root = torch.clamp_min(v, _TINY, out=grad).sqrt_()
+    _adam_apply(params.detach().numpy(), m.numpy(), v.numpy(), root.numpy(),
                 np.broadcast_to(step_size, steps.shape), bc2_sqrt, np.float32(eps))
 
 
 @njit(cache=True, error_model="numpy")
-def _adam_apply(params, m, root, step_size, bc2_sqrt, eps):
-    # params -= step_size * (m / (root / bc2_sqrt + eps)) per row, root = sqrt(v), in float32:
-    # the torch expression's exactly rounded operations in its order (no fused multiply-add),
-    # so the same bits as it, in one pass instead of five.
+def _adam_apply(params, m, v, root, step_size, bc2_sqrt, eps):
+    # params -= step_size * (m / (sqrt(v) / bc2_sqrt + eps)) per row, root = sqrt(v) where v is
+    # not 0, in float32: the torch expression's exactly rounded operations in its order (no
+    # fused multiply-add), so the same bits as it, in one pass instead of five.
     for r in range(params.shape[0]):
         s, b = step_size[r], bc2_sqrt[r]
         for j in range(params.shape[1]):
-            params[r, j] -= s * (m[r, j] / (root[r, j] / b + eps))
+            sq = root[r, j] if v[r, j] != 0 else np.float32(0)
+            params[r, j] -= s * (m[r, j] / (sq / b + eps))
 
 
 class MemberRows:
