@@ -16,8 +16,8 @@ remains). An individual whose tree claims every step never asks its learner, so 
 (whose steps draw no randomness) its episodes run side by side as rows of their own.
 :func:`maturity_loop` then runs ``population x eval_episodes`` greedy rows in one batch.
 RL-only training is the same infancy: members whose tree is ``learn`` (nothing to tick), a mask
-per member, and blocks of episodes that continue each member's stream, ``finish`` left to the
-end of the budget.
+per member, calls that continue each member's stream, ``finish`` left to the end of the budget,
+and ``on_episodes`` to score (or stop) a member at its own evaluation points mid-call.
 
 A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
 number of steps is that of the longest infancy, so narrow batches (a population split over
