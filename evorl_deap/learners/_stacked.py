@@ -18,6 +18,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
+from numba import njit
 
 from evorl_deap.learners._torch import ObsEncoder, torch_generator
 from evorl_deap.learners.base import discrete_actions
@@ -25,6 +26,7 @@ from evorl_deap.learners.member import Stack
 from evorl_deap.learners.state import check_shapes
 
 ADAM_BETAS = (0.9, 0.999)
+_TINY = float(np.finfo(np.float32).tiny)
 
 
 def initial_rows(nets: Sequence[torch.nn.Sequential]) -> tuple[torch.Tensor, list]:
@@ -89,27 +91,69 @@ def layer_views(flat: torch.Tensor, shapes: Sequence[tuple[int, int]]
     return out
 
 
-def clipped_adam_step(grad: torch.Tensor, m: torch.Tensor, v: torch.Tensor, steps: np.ndarray,
-                      lr, max_grad_norm: float, eps: float) -> torch.Tensor:
+def clipped_adam_step(params: torch.Tensor, grad: torch.Tensor, m: torch.Tensor,
+                      v: torch.Tensor, steps: np.ndarray, lr, max_grad_norm: float,
+                      eps: float) -> None:
     """Each row's gradient-norm clip and Adam step, as ``clip_grad_norm_`` and ``torch.optim.Adam``
-    take them for one network.
+    take them for one network, applied to ``params`` in place.
 
-    :param grad: ``(k, P)`` gradients, one member per row.
+    :param params: ``(k, P)`` parameters, one member per row (C-contiguous float32).
+    :param grad: ``(k, P)`` gradients; overwritten.
     :param m: ``(k, P)`` first moments, updated in place.
     :param v: ``(k, P)`` second moments, updated in place.
     :param steps: each row's Adam step count, this step included (float64).
     :param lr: the step size, one for all rows or one per row.
-    :returns: the ``(k, P)`` update to subtract from the parameters.
     """
+    # In place, so no (k, P) temporary is allocated. The fused lerp and addcmul and the sqrt
+    # (not exactly rounded) stay torch's; the exactly rounded rest is one pass (_adam_apply).
+    # torch's sqrt is an order of magnitude slower on zeros (the moments of weights that had
+    # no gradient yet), so it takes the smallest normal float there and _adam_apply the 0.
     norm = grad.pow(2).sum(dim=1, keepdim=True).sqrt()
-    grad = grad * torch.clamp(max_grad_norm / (norm + 1e-6), max=1.0)
+    grad.mul_(torch.clamp(max_grad_norm / (norm + 1e-6), max=1.0))
     b1, b2 = ADAM_BETAS
-    step_size = torch.from_numpy(np.asarray(lr / (1.0 - b1 ** steps))).float()[:, None]
-    bc2_sqrt = torch.from_numpy(np.sqrt(1.0 - b2 ** steps)).float()[:, None]
+    step_size = np.asarray(lr / (1.0 - b1 ** steps)).astype(np.float32)
+    bc2_sqrt = np.sqrt(1.0 - b2 ** steps).astype(np.float32)
     m.lerp_(grad, 1.0 - b1)
     v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
-    denom = (v.sqrt() / bc2_sqrt).add_(eps)
-    return step_size * (m / denom)
+    root = torch.clamp_min(v, _TINY, out=grad).sqrt_()
+    _adam_apply(params.detach().numpy(), m.numpy(), v.numpy(), root.numpy(),
+                np.broadcast_to(step_size, steps.shape), bc2_sqrt, np.float32(eps))
+
+
+@njit(cache=True, error_model="numpy")
+def _adam_apply(params, m, v, root, step_size, bc2_sqrt, eps):
+    # params -= step_size * (m / (sqrt(v) / bc2_sqrt + eps)) per row, root = sqrt(v) where v is
+    # not 0, in float32: the torch expression's exactly rounded operations in its order (no
+    # fused multiply-add), so the same bits as it, in one pass instead of five.
+    for r in range(params.shape[0]):
+        s, b = step_size[r], bc2_sqrt[r]
+        for j in range(params.shape[1]):
+            sq = root[r, j] if v[r, j] != 0 else np.float32(0)
+            params[r, j] -= s * (m[r, j] / (sq / b + eps))
+
+
+class MemberRows:
+    """Rows ``members`` of ``(n, P)`` stacked tensors: a view where they are consecutive (the
+    common case: every member trains at once), else a copy (``index_select``) that
+    :meth:`put` writes back."""
+
+    def __init__(self, members: np.ndarray) -> None:
+        first, k = int(members[0]), int(members.size)
+        self.view = bool(members[-1] - first == k - 1 and (np.diff(members) == 1).all())
+        self.rows = slice(first, first + k)
+        self.index = None if self.view else torch.from_numpy(members)
+
+    def take(self, stacked: torch.Tensor) -> torch.Tensor:
+        """The rows: a view of ``stacked`` or a copy."""
+        return stacked[self.rows] if self.view else stacked.index_select(0, self.index)
+
+    def put(self, stacked: torch.Tensor, rows: torch.Tensor) -> None:
+        """Write ``rows`` into the member rows of ``stacked`` (nothing to do where ``rows`` is
+        the view :meth:`take` gave)."""
+        if self.index is not None:
+            stacked.index_copy_(0, self.index, rows)
+        elif rows.data_ptr() != stacked[self.rows].data_ptr():
+            stacked[self.rows] = rows
 
 
 def check_members(members, n: int) -> np.ndarray:
