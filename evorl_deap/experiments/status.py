@@ -6,7 +6,9 @@ process that runs it, removed when it stops), so a folder with a live lock is ru
 with a stale lock (a killed process) or none but a logbook was stopped part way. The estimate
 of the time left comes from the runs themselves: seconds per training episode of the finished
 runs of the same environment, method and preset (or, for a running run with none finished,
-its own pace since it started), times the episodes each unfinished run has left.
+its own pace since it started; the runs of one lockstep group share that time), times the
+episodes each unfinished run has left. A run that ends when solved may stop well before its
+budget, so for such a grid the estimate is an upper bound.
 """
 
 from __future__ import annotations
@@ -107,6 +109,8 @@ class RunStatus:
     #: The training episodes done before :attr:`seconds` began (a resumed run's earlier
     #: sessions; 0 for a run that ran in one go).
     episodes_at_start: int = 0
+    #: The running process, ``(host, pid)``: the runs of a lockstep group share it.
+    owner: tuple | None = None
 
     @property
     def left(self) -> int:
@@ -130,7 +134,8 @@ def _run_status(config: RunConfig, folder: Path, now: float) -> RunStatus:
     done = episodes_done(folder)
     if owner is not None:
         return RunStatus(config, "running", done, max(now - owner["started"], 0.0),
-                         min(owner["episodes"], done))
+                         min(owner["episodes"], done),
+                         (owner["host"], owner["pid"]))
     began = (folder / fs.CONFIG).exists() or done > 0
     return RunStatus(config, "stopped" if began else "left", done, None)
 
@@ -233,16 +238,18 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
         if r.state == "finished" and r.seconds and trained > 0:
             pace[key].append(r.seconds / trained)
     seconds, unestimated = 0.0, 0
+    # A running run's own pace: the runs of one process (a lockstep group) share its wall
+    # time, so the group's time left is that of its slowest member, counted once.
+    by_owner: dict[tuple, float] = {}
     for r in runs:
         if r.state == "finished":
             continue
         key = (r.config.env_id, r.config.method, r.config.preset)
         if pace[key]:
-            per_episode = sum(pace[key]) / len(pace[key])
+            seconds += sum(pace[key]) / len(pace[key]) * r.left
         elif r.state == "running" and r.episodes > r.episodes_at_start and r.seconds:
-            per_episode = r.seconds / (r.episodes - r.episodes_at_start)
+            own = r.seconds / (r.episodes - r.episodes_at_start) * r.left
+            by_owner[r.owner] = max(by_owner.get(r.owner, 0.0), own)
         else:
             unestimated += 1
-            continue
-        seconds += per_episode * r.left
-    return GridStatus(runs, seconds, unestimated)
+    return GridStatus(runs, seconds + sum(by_owner.values()), unestimated)

@@ -92,6 +92,19 @@ def test_a_running_run_alone_is_estimated_from_its_own_pace(grid):
     assert "at least: 2 runs have no estimate yet" in text
 
 
+def test_the_running_members_of_one_lockstep_group_count_its_time_once(grid):
+    """Runs whose lock one process holds train together: the group's time left is that of its
+    slowest member, not the sum over members."""
+    root, configs = grid
+    # The stopped run joins the running one's process, as a member that has done 4 episodes.
+    _write_lock(root / configs[1].name, os.getppid(), started=1000.0, episodes=4)
+    status = grid_status(configs[1:3], root, now=1100.0)
+    assert [r.state for r in status.runs] == ["running", "running"]
+    # 8 episodes done, 4 of them in the 100 s since the lock: 25 s per episode, 12 left each
+    assert status.seconds_left == pytest.approx(25.0 * 12)
+    assert status.unestimated == 0
+
+
 def test_a_stale_lock_is_a_stopped_run(grid):
     root, configs = grid
     _write_lock(root / configs[2].name, _dead_pid(), started=1000.0)
