@@ -10,7 +10,10 @@ runs together). Where ``--runs`` names
 folders of finished full-budget runs (``reproduce --out``), their measured ``wall_seconds``
 replace the extrapolation for those cells: an early generation is not a typical one (CartPole
 agents that have learned to balance play 200-step episodes, Acrobot agents that have learned
-to swing up play short ones), so the measured runs are the better evidence.
+to swing up play short ones), so the measured runs are the better evidence. The paper's grid
+ends each run when solved: a finished run's wall time is what it actually took (however early
+it stopped), while an extrapolated cell assumes every run trains its whole budget, an upper
+bound.
 
 Also measured, side by side in the same run: RL-only throughput per run in lockstep (one
 process, and split over ``--workers`` worker processes as ``reproduce`` runs it) against
