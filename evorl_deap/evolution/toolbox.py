@@ -37,8 +37,8 @@ from evorl_deap.evolution.parallel import make_map
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner
 
 __all__ = [
-    "PRESETS", "EvoRLFitness", "EvoRLIndividual", "Preset", "Settings", "evolve", "make_toolbox",
-    "resolve_learner",
+    "PRESETS", "RENAMED_PRESETS", "EvoRLFitness", "EvoRLIndividual", "Preset", "Settings",
+    "check_preset", "evolve", "make_toolbox", "resolve_learner",
 ]
 
 LEARNERS = {"q": QLearner, "dqn": DQNLearner, "ppo": PPOLearner}
@@ -92,6 +92,22 @@ PRESETS: dict[str, Preset] = {
     "paper": Preset(),
     "lineage": Preset(exploration="age", merge="visits"),
 }
+
+#: Presets by their former names (``"lineage"`` was ``"default"`` until the paper's preset
+#: became the default); run folders that use an old name are read with the new one.
+RENAMED_PRESETS = {"default": "lineage"}
+
+
+def check_preset(preset: str) -> str:
+    """``preset`` if it names a preset.
+
+    :raises ValueError: naming the presets, and the new name of a renamed one.
+    """
+    if preset not in PRESETS:
+        hint = (f" (the preset {preset!r} is now called {RENAMED_PRESETS[preset]!r})"
+                if preset in RENAMED_PRESETS else "")
+        raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {preset!r}{hint}")
+    return preset
 
 
 @dataclass(frozen=True)
@@ -262,8 +278,7 @@ def _resolve(env_id, learner, rewardless, preset, batched, learner_kwargs, env_k
     env_kwargs, method)``; one clear error for a bad one."""
     if not isinstance(batched, bool):
         raise TypeError(f"batched must be True or False; got {batched!r}")
-    if preset not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}; got {preset!r}")
+    check_preset(preset)
     unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(Preset)})
     if unknown:
         raise TypeError(f"unknown make_toolbox option(s) {unknown}; Preset fields are allowed")

@@ -18,8 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from evorl_deap.envs import env_spec, gym_kwargs_for
-from evorl_deap.evolution import PRESETS
-from evorl_deap.evolution.toolbox import resolve_learner
+from evorl_deap.evolution.toolbox import RENAMED_PRESETS, check_preset, resolve_learner
 
 __all__ = [
     "DEFAULT_BUDGET",
@@ -56,9 +55,6 @@ DEFAULT_BUDGET = 60_000
 #: that often. Each evaluation is the batched maturity (``eval_episodes`` greedy episodes side
 #: by side).
 RL_EVAL_EVERY = 10
-
-#: Presets by their former names, for run folders written before the rename.
-RENAMED_PRESETS = {"default": "lineage"}
 
 
 def _check_int(name: str, value: Any, low: int) -> int:
@@ -167,11 +163,7 @@ class RunConfig:
         _check_int("eval episodes", self.eval_episodes, 1)
         if self.generations is not None:
             _check_int("generations", self.generations, 0)
-        if self.preset not in PRESETS:
-            hint = (f" (the preset {self.preset!r} is now called "
-                    f"{RENAMED_PRESETS[self.preset]!r})" if self.preset in RENAMED_PRESETS else "")
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got "
-                             f"{self.preset!r}{hint}")
+        check_preset(self.preset)
         if not isinstance(self.stop_when_solved, bool):
             raise ValueError(f"stop_when_solved must be true or false; got "
                              f"{self.stop_when_solved!r}")

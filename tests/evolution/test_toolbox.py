@@ -57,6 +57,11 @@ def test_lineage_preset_adds_our_changes():
     assert tb.mate.keywords["merge"] == "visits"
 
 
+def test_the_renamed_preset_is_refused_with_its_new_name():
+    with pytest.raises(ValueError, match="the preset 'default' is now called 'lineage'"):
+        make_toolbox("CartPole-v0", "q", preset="default")
+
+
 def test_paper_preset_learner_explores_constantly():
     tb = make_toolbox("CartPole-v0", "q", preset="paper")
     assert tb.settings.learner.epsilon_schedule == "constant"
