@@ -9,6 +9,11 @@ the workers, so the choice of map never changes a run's results.
 ``multiprocessing.Pool``: when a worker dies (``kill -9``, out of memory) the executor marks
 itself broken and every waiting call fails at once, where a ``Pool`` replaces the worker and
 waits forever for the task it lost. The failure reaches the caller as :class:`WorkerError`.
+
+One case the executor misses: a worker killed while it writes a large result leaves half a
+message in the result pipe, and the executor's manager thread waits for the rest forever. So
+a call also watches the workers itself, and after a death the pool is torn down in a way that
+lets that thread (and the interpreter) finish.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import multiprocessing as mp
 import pickle
 import signal
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 
@@ -47,6 +52,9 @@ class ProcessMap:
     :raises WorkerError: from a call during which a worker process died.
     """
 
+    #: Seconds between checks that every worker is alive while a call waits.
+    POLL = 0.2
+
     def __init__(self, workers: int, start_method: str | None = None):
         if int(workers) != workers or workers < 1:
             raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
@@ -61,14 +69,31 @@ class ProcessMap:
         futures = []
         try:
             futures = [self._pool.submit(call, item) for item in items]
-            return write_back(items, [f.result() for f in futures])
+            return write_back(items, self._results(futures))
         except BrokenProcessPool as exc:
+            self.terminate()
             raise WorkerError(
                 f"a worker process died before returning its result ({exc})"
             ) from None
         finally:
             for f in futures:
                 f.cancel()
+
+    def _results(self, futures: list) -> list:
+        """The futures' results in order; :class:`BrokenProcessPool` as soon as a worker has
+        died, even when the executor itself has not noticed."""
+        pending = futures
+        while pending:
+            done, pending = wait(pending, timeout=self.POLL, return_when=FIRST_EXCEPTION)
+            if any(f.exception() is not None for f in done):
+                break
+            if pending and self._a_worker_died():
+                raise BrokenProcessPool("a worker process exited while tasks were pending")
+        return [f.result() for f in futures]
+
+    def _a_worker_died(self) -> bool:
+        procs = getattr(self._pool, "_processes", None) or {}
+        return any(p.exitcode is not None for p in list(procs.values()))
 
     def check(self, fn: Callable, what: str = "the evaluation") -> None:
         """Raise ``TypeError`` now, not in the middle of a run, if ``fn`` cannot be sent to
@@ -84,8 +109,9 @@ class ProcessMap:
                 f"define it at the top level of an importable module, or use workers=1"
             ) from None
         try:
-            self._pool.submit(_load, payload).result()
+            self._results([self._pool.submit(_load, payload)])
         except BrokenProcessPool as exc:
+            self.terminate()
             raise WorkerError(f"a worker process died while loading {what} ({exc})") from None
         except Exception as exc:
             raise TypeError(
@@ -102,10 +128,13 @@ class ProcessMap:
 
         The executor's call queue is told not to join its feeder thread at exit: after a worker
         died, that thread can be blocked writing a large batch into a pipe nobody reads any
-        more, and joining it would keep the process from exiting.
+        more, and joining it would keep the process from exiting. Once the workers are gone,
+        this process's end of the result pipe is closed too: a manager thread waiting for the
+        rest of a message a dying worker began then reads end-of-file and stops.
         """
         procs = list((getattr(self._pool, "_processes", None) or {}).values())
         queue = getattr(self._pool, "_call_queue", None)
+        results = getattr(self._pool, "_result_queue", None)
         if queue is not None:
             queue.cancel_join_thread()
         self._pool.shutdown(wait=False, cancel_futures=True)
@@ -114,6 +143,9 @@ class ProcessMap:
                 proc.terminate()
         for proc in procs:
             proc.join(timeout=5)
+        writer = getattr(results, "_writer", None)
+        if writer is not None and not writer.closed:
+            writer.close()
 
     def __enter__(self):
         return self

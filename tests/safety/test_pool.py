@@ -46,6 +46,46 @@ def test_process_map_raises_when_a_worker_dies(deadline):
             pmap(die, range(4))
 
 
+def die_halfway_through_a_result(x):
+    """Die the way a worker killed while writing a large result dies: holding the result
+    queue's write lock, with a header promising a megabyte and only part of it written."""
+    import gc
+    import struct
+    from multiprocessing.queues import SimpleQueue
+
+    queue = next(q for q in gc.get_objects() if isinstance(q, SimpleQueue)
+                 and getattr(q, "_writer", None) is not None and not q._writer.closed
+                 and q._writer.writable)
+    queue._wlock.acquire()
+    os.write(queue._writer.fileno(), struct.pack("!i", 1 << 20) + b"\x80" * 1000)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_a_worker_killed_mid_result_is_an_error_not_a_hang():
+    """The executor's own thread waits forever for the rest of a half-written result; the
+    map notices the dead worker, raises, and the process still exits."""
+    script = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {ROOT!r}); sys.path.insert(0, {os.path.dirname(__file__)!r})
+        from test_pool import die_halfway_through_a_result
+        from evorl_deap.evolution import WorkerError
+        from evorl_deap.evolution.parallel import ProcessMap
+
+        pmap = ProcessMap(2, "fork")
+        start = time.monotonic()
+        try:
+            pmap(die_halfway_through_a_result, range(2))
+        except WorkerError as exc:
+            print(f"{{time.monotonic() - start:.1f}}", exc)
+        pmap.close()
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=60,
+                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    assert done.returncode == 0, done.stderr.decode()
+    seconds, message = done.stdout.decode().split(" ", 1)
+    assert "a worker process died" in message and float(seconds) < 10
+
+
 def test_killed_worker_ends_the_run_with_the_generation_and_an_intact_checkpoint(tmp_path,
                                                                                 deadline):
     flag, ckpt = tmp_path / "kill", tmp_path / "ckpt.pkl"
