@@ -22,7 +22,9 @@ def add_parser(sub) -> None:
     rep = sub.add_parser("reproduce", help="the paper's grid (Tables 1-2)",
                          description="Run the paper's grid of envs x rewardless shares x "
                          "methods x trials; finished runs are skipped, unfinished resumed.")
-    rep.add_argument("--spec", default=None, help="grid spec JSON (default: the paper's)")
+    rep.add_argument("--spec", default=None,
+                     help="grid spec JSON, or a shipped grid: paper (default) or zoo (RL-only "
+                          "DQN and PPO with rl-baselines3-zoo settings)")
     rep.add_argument("--scale", type=scale, default=1.0,
                      help="fraction of the paper's 60,000-episode budget (default 1)")
     rep.add_argument("--trials", type=positive, default=None, help="trials per cell (10)")

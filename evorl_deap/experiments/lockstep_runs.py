@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -50,7 +51,7 @@ def group_key(config: RunConfig) -> tuple | None:
     bins = tuple(config.bins) if isinstance(config.bins, (list, tuple)) else config.bins
     return (config.env_id, config.method, config.preset, config.budget, config.eval_episodes,
             config.eval_every, config.generation_cost, bins,
-            tuple(sorted(config.learner_kwargs.items())), config.stop_when_solved)
+            json.dumps(config.learner_kwargs, sort_keys=True), config.stop_when_solved)
 
 
 def lockstep_groups(configs: Sequence[RunConfig], workers: int = 1) -> list[list[RunConfig]]:

@@ -101,6 +101,9 @@ def _scale_lines(runs: list[Run], cells: dict) -> list[str]:
         "* every run trains its whole budget (the paper ended a run once solved)",
         *[f"* preset {p}: {PRESET_LINES.get(p, 'not one of the shipped presets')}"
           for p in presets],
+        *[f"* settings {name}: the {name.split('/')[0]} preset with settings of the runs' own "
+          f"(each run's config.json holds them), shown as rows of their own"
+          for name in sorted({r.config.settings_name for r in runs} - set(presets))],
     ]
     if sizes:
         lines.append("* population / infancy / maturity episodes: "
@@ -169,11 +172,11 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     for preset in presets:
         for env_id in envs:
             add(f"Convergence on {env_id} ({preset})", figures.plot_convergence(
-                cells, preset, env_id, out / f"convergence_{preset}_{_safe(env_id)}.png"))
+                cells, preset, env_id, out / f"convergence_{_safe(preset)}_{_safe(env_id)}.png"))
         add(f"EA-only ({preset})",
-            figures.plot_ea_only(cells, preset, out / f"ea_only_{preset}.png"))
+            figures.plot_ea_only(cells, preset, out / f"ea_only_{_safe(preset)}.png"))
         add(f"Instinct ratio vs rewardless share ({preset})",
-            figures.plot_instinct_ratio(cells, preset, out / f"instinct_ratio_{preset}.png"))
+            figures.plot_instinct_ratio(cells, preset, out / f"instinct_ratio_{_safe(preset)}.png"))
     trees: list[str] = []
     for env_id in envs:
         show = shows[env_id]

@@ -64,7 +64,8 @@ def sem(values) -> float:
 
 @dataclass
 class Cell:
-    """The trials of one (preset, env, method, rewardless share)."""
+    """The trials of one (preset, env, method, rewardless share); ``preset`` is the runs'
+    settings name (``"paper"``, or ``"paper/zoo"`` for runs with settings of their own)."""
 
     preset: str
     env_id: str
@@ -148,7 +149,10 @@ class Cell:
 
 
 def pool(runs: list[Run]) -> dict[tuple[str, str, str, float], Cell]:
-    """Cells keyed by ``(preset, env_id, method, rewardless)``, trials sorted by seed.
+    """Cells keyed by ``(settings, env_id, method, rewardless)``, trials sorted by seed;
+    ``settings`` is each run's :attr:`~evorl_deap.experiments.RunConfig.settings_name` (its
+    preset, then ``/`` and a name for runs with settings of their own), so such runs form
+    cells of their own and meet the preset's cells as one more baseline.
 
     :raises ValueError: if some runs stop when solved and others train their whole budget:
         their final values mean different things, so they are reported separately.
@@ -162,7 +166,7 @@ def pool(runs: list[Run]) -> dict[tuple[str, str, str, float], Cell]:
     grouped: dict[tuple, list[Run]] = defaultdict(list)
     for r in runs:
         c = r.config
-        grouped[(c.preset, c.env_id, c.method, round(c.rewardless, 6))].append(r)
+        grouped[(c.settings_name, c.env_id, c.method, round(c.rewardless, 6))].append(r)
     for key, members in sorted(grouped.items()):
         cells[key] = Cell(*key, runs=sorted(members, key=lambda r: r.config.seed))
     return cells

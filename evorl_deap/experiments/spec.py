@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -23,6 +24,7 @@ from evorl_deap.evolution.toolbox import RENAMED_PRESETS, check_preset, resolve_
 __all__ = [
     "DEFAULT_BUDGET",
     "EVO_METHODS",
+    "GRIDS",
     "METHODS",
     "METHOD_LABELS",
     "RL_EVAL_EVERY",
@@ -115,6 +117,10 @@ class RunConfig:
     :param stop_when_solved: end the run at its first solved evaluation (the generation's best
         individual, or RL-only's greedy policy, reaching the env's reward threshold), as the
         paper ends its experiments; ``False``: train the whole budget.
+    :param variant: a name for the run's own settings (``env_kwargs``, ``bins``,
+        ``learner_kwargs``), e.g. ``"zoo"``: reports key cells by :attr:`settings_name`, so
+        runs with other settings never pool with the preset's own. Lower-case letters, digits
+        and ``-``; empty: the digest of the settings names them.
 
     ``env_id`` may be ``"module:Id-v0"``: the module is imported (registering the id) wherever
     the run is recreated (``--resume``, ``show``, ``report``, worker processes).
@@ -134,6 +140,7 @@ class RunConfig:
     bins: int | tuple[int, ...] | None = None
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
     stop_when_solved: bool = False
+    variant: str = ""
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -167,6 +174,12 @@ class RunConfig:
         if not isinstance(self.stop_when_solved, bool):
             raise ValueError(f"stop_when_solved must be true or false; got "
                              f"{self.stop_when_solved!r}")
+        if not isinstance(self.variant, str) or not re.fullmatch(r"[a-z0-9-]*", self.variant):
+            raise ValueError(f"variant must be lower-case letters, digits and '-'; got "
+                             f"{self.variant!r}")
+        if self.variant and not self._own_settings():
+            raise ValueError(f"variant {self.variant!r} names settings, but the run has none of "
+                             f"its own (env_kwargs, bins or learner_kwargs)")
         if self.budget < self.generation_cost:
             raise ValueError(
                 f"budget {self.budget} cannot fit one generation of method {self.method} "
@@ -204,19 +217,34 @@ class RunConfig:
         n = self.budget // self.generation_cost - 1
         return n if self.generations is None else min(n, self.generations)
 
+    def _own_settings(self) -> dict[str, Any]:
+        return {k: v for k, v in (("env_kwargs", self.env_kwargs), ("bins", self.bins),
+                                  ("learner_kwargs", self.learner_kwargs)) if v}
+
+    def _digest(self) -> str:
+        extra = self._own_settings()
+        if self.variant:
+            extra["variant"] = self.variant
+        return hashlib.sha256(json.dumps(extra, sort_keys=True).encode()).hexdigest()[:6]
+
     @property
     def name(self) -> str:
         """A folder name that identifies the run within a grid; runs with ``env_kwargs``,
-        ``bins`` or ``learner_kwargs`` end in ``-k`` and a digest of them, runs that stop when
-        solved in ``-stop``."""
+        ``bins`` or ``learner_kwargs`` end in ``-k`` and a digest of them (and of the
+        ``variant``), runs that stop when solved in ``-stop``."""
         env = self.env_id.replace("/", "_").replace(":", "_")
         name = f"{env}-{self.method}-r{round(self.rewardless * 100):02d}-{self.preset}-s{self.seed}"
-        extra = {k: v for k, v in (("env_kwargs", self.env_kwargs), ("bins", self.bins),
-                                   ("learner_kwargs", self.learner_kwargs)) if v}
-        if extra:
-            text = json.dumps(extra, sort_keys=True)
-            name += "-k" + hashlib.sha256(text.encode()).hexdigest()[:6]
+        if self._own_settings():
+            name += "-k" + self._digest()
         return name + ("-stop" if self.stop_when_solved else "")
+
+    @property
+    def settings_name(self) -> str:
+        """The name reports give this run's settings: the preset, then ``/`` and the
+        ``variant`` (or ``k`` and the settings' digest) for a run with settings of its own."""
+        if not self._own_settings():
+            return self.preset
+        return f"{self.preset}/{self.variant or 'k' + self._digest()}"
 
     @property
     def toolbox_kwargs(self) -> dict[str, Any]:
@@ -241,15 +269,22 @@ class RunConfig:
         return cls(**data)
 
 
+#: The grids this package ships, by the name ``load_grid`` (and ``reproduce --spec``) takes.
+GRIDS = {"paper": "grid.json", "zoo": "zoo_grid.json"}
+
+
 def load_grid(path: str | Path | None = None) -> dict[str, Any]:
-    """The grid spec: the shipped paper grid, or a JSON file of the same shape."""
-    if path is None:
-        text = resources.files("evorl_deap.experiments").joinpath("grid.json").read_text()
+    """The grid spec: a shipped grid by name (:data:`GRIDS`; ``None``: the paper's), or a
+    JSON file of the same shape."""
+    if path is None or path in GRIDS:
+        name = GRIDS[path or "paper"]
+        text = resources.files("evorl_deap.experiments").joinpath(name).read_text()
     else:
         try:
             text = Path(path).read_text()
         except OSError as exc:
-            raise ValueError(f"cannot read grid spec {path}: {exc.strerror}") from None
+            raise ValueError(f"cannot read grid spec {path}: {exc.strerror} (shipped grids: "
+                             f"{', '.join(GRIDS)})") from None
     try:
         spec = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -257,7 +292,25 @@ def load_grid(path: str | Path | None = None) -> dict[str, Any]:
     for key in ("budget", "trials", "methods", "envs"):
         if key not in spec:
             raise ValueError(f"grid spec {path or 'grid.json'} lacks the key {key!r}")
+    _check_settings(spec)
     return spec
+
+
+def _check_settings(spec: dict[str, Any]) -> None:
+    """A grid's ``learner_kwargs`` map env ids to methods to learner config fields; each env
+    and method must be the grid's own, and each method one with a learner."""
+    table = spec.get("learner_kwargs", {})
+    if not isinstance(table, dict):
+        raise ValueError("grid spec learner_kwargs must map env ids to methods to fields")
+    for env_id, by_method in table.items():
+        if env_id not in spec["envs"] or not isinstance(by_method, dict):
+            raise ValueError(f"grid spec learner_kwargs names env {env_id!r}, which the grid "
+                             f"does not run (its envs: {', '.join(spec['envs'])})")
+        for method, kwargs in by_method.items():
+            if method not in spec["methods"] or method == "ea" or not isinstance(kwargs, dict):
+                raise ValueError(f"grid spec learner_kwargs[{env_id!r}] names method "
+                                 f"{method!r}; it needs one of the grid's learner methods "
+                                 f"and a dict of fields")
 
 
 def _pick(name: str, wanted: list | None, allowed: list) -> list:
@@ -294,6 +347,9 @@ def expand_grid(
     :param fractions: rewardless shares to keep (each env keeps those it has).
     :param stop_when_solved: whether runs end when solved (default: the grid's
         ``stop_when_solved``, ``true`` in the paper's grid; absent: ``False``).
+
+    A grid may give learner settings per env and method (``"learner_kwargs": {env: {method:
+    {field: value}}}``) and name them (``"variant"``); its runs carry both.
     """
     spec = load_grid() if spec is None else spec
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
@@ -314,6 +370,7 @@ def expand_grid(
     if stop_when_solved is None:
         stop_when_solved = spec.get("stop_when_solved", False)
     budget = max(int(round(spec["budget"] * scale)), 1)
+    settings = spec.get("learner_kwargs", {})
     runs: list[RunConfig] = []
     for env_id in env_ids:
         shares = [float(f) for f in spec["envs"][env_id]]
@@ -323,10 +380,12 @@ def expand_grid(
             for method in chosen:
                 if method == "ea" and share != shares[0]:
                     continue
+                own = settings.get(env_id, {}).get(method, {})
                 for t in range(trials):
                     runs.append(RunConfig(
                         env_id=env_id, method=method, rewardless=0.0 if method == "ea" else share,
                         seed=t, budget=budget, preset=preset, stop_when_solved=stop_when_solved,
+                        learner_kwargs=own, variant=spec.get("variant", "") if own else "",
                         **sizes,
                     ))
     if not runs:

@@ -142,7 +142,8 @@ def _run_status(config: RunConfig, folder: Path, now: float) -> RunStatus:
 
 @dataclass(frozen=True)
 class CellStatus:
-    """The runs of one table cell (environment, method, rewardless share, preset)."""
+    """The runs of one table cell (environment, method, rewardless share, settings name:
+    the preset, or ``preset/variant`` for runs with settings of their own)."""
 
     env_id: str
     method: str
@@ -180,7 +181,7 @@ class GridStatus:
         groups: dict[tuple, list[RunStatus]] = defaultdict(list)
         for r in self.runs:
             c = r.config
-            groups[(c.env_id, c.method, c.rewardless, c.preset)].append(r)
+            groups[(c.env_id, c.method, c.rewardless, c.settings_name)].append(r)
         return [CellStatus(*key, runs=tuple(rs)) for key, rs in groups.items()]
 
     def count(self, state: str) -> int:
@@ -233,7 +234,7 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
     runs = tuple(_run_status(c, root / c.name, now) for c in configs)
     pace: dict[tuple, list[float]] = defaultdict(list)
     for r in runs:
-        key = (r.config.env_id, r.config.method, r.config.preset)
+        key = (r.config.env_id, r.config.method, r.config.settings_name)
         trained = r.episodes - r.episodes_at_start
         if r.state == "finished" and r.seconds and trained > 0:
             pace[key].append(r.seconds / trained)
@@ -244,7 +245,7 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
     for r in runs:
         if r.state == "finished":
             continue
-        key = (r.config.env_id, r.config.method, r.config.preset)
+        key = (r.config.env_id, r.config.method, r.config.settings_name)
         if pace[key]:
             seconds += sum(pace[key]) / len(pace[key]) * r.left
         elif r.state == "running" and r.episodes > r.episodes_at_start and r.seconds:
