@@ -103,7 +103,7 @@ def _scale_lines(runs: list[Run], cells: dict) -> list[str]:
           for p in presets],
         *[f"* settings {name}: the {name.split('/')[0]} preset with settings of the runs' own "
           f"(each run's config.json holds them), shown as rows of their own"
-          for name in sorted({r.config.settings_name for r in runs} - set(presets))],
+          for name in sorted({k[0] for k in cells} - set(presets))],
     ]
     if sizes:
         lines.append("* population / infancy / maturity episodes: "

@@ -149,10 +149,13 @@ class Cell:
 
 
 def pool(runs: list[Run]) -> dict[tuple[str, str, str, float], Cell]:
-    """Cells keyed by ``(settings, env_id, method, rewardless)``, trials sorted by seed;
-    ``settings`` is each run's :attr:`~evorl_deap.experiments.RunConfig.settings_name` (its
-    preset, then ``/`` and a name for runs with settings of their own), so such runs form
-    cells of their own and meet the preset's cells as one more baseline.
+    """Cells keyed by ``(settings, env_id, method, rewardless)``, trials sorted by seed.
+
+    ``settings`` is the runs' preset, and for runs with settings of their own (a named
+    ``variant``, or unnamed settings that differ between runs of one preset) their
+    :attr:`~evorl_deap.experiments.RunConfig.settings_name` (``paper/zoo``): such runs form
+    cells of their own and meet the preset's cells as one more baseline. Runs whose settings
+    are all one unnamed set (a single ``run`` with ``--env-kwargs``) keep the preset's name.
 
     :raises ValueError: if some runs stop when solved and others train their whole budget:
         their final values mean different things, so they are reported separately.
@@ -162,11 +165,15 @@ def pool(runs: list[Run]) -> dict[tuple[str, str, str, float], Cell]:
         full = sum(not r.config.stop_when_solved for r in runs)
         raise ValueError(f"{len(runs) - full} runs stop when solved and {full} train their "
                          f"whole budget; report the two kinds separately")
-    cells: dict[tuple, Cell] = {}
+    unnamed: dict[str, set[str]] = defaultdict(set)
+    for r in runs:
+        if not r.config.variant:
+            unnamed[r.config.preset].add(r.config.settings_name)
     grouped: dict[tuple, list[Run]] = defaultdict(list)
     for r in runs:
         c = r.config
-        grouped[(c.settings_name, c.env_id, c.method, round(c.rewardless, 6))].append(r)
-    for key, members in sorted(grouped.items()):
-        cells[key] = Cell(*key, runs=sorted(members, key=lambda r: r.config.seed))
-    return cells
+        split = c.variant or len(unnamed[c.preset]) > 1
+        name = c.settings_name if split else c.preset
+        grouped[(name, c.env_id, c.method, round(c.rewardless, 6))].append(r)
+    return {key: Cell(*key, runs=sorted(members, key=lambda r: r.config.seed))
+            for key, members in sorted(grouped.items())}

@@ -142,3 +142,17 @@ def test_reproduce_status_of_the_zoo_grid(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "CartPole-v0 dqn 0% paper/zoo" in done.stdout
     assert "240 runs in 24 cells" in done.stdout
+
+
+def test_one_unnamed_settings_set_keeps_the_presets_name(tmp_path):
+    """A report of runs that all share one unnamed set of settings (one ``run`` with
+    ``--learner-kwargs``) names its cells by the preset; two such sets are told apart."""
+    small = [tiny(method="q", seed=s, learner_kwargs={"epsilon": 0.2}) for s in (0, 1)]
+    for config in small:
+        run_one(config, tmp_path / "a" / config.name, progress=False)
+    assert sorted(pool(load_runs([tmp_path / "a"]))) == [("paper", "CartPole-v0", "q", 0.3)]
+    other = tiny(method="q", seed=0, learner_kwargs={"epsilon": 0.3})
+    run_one(other, tmp_path / "b" / other.name, progress=False)
+    keys = sorted(k[0] for k in pool(load_runs([tmp_path])))
+    assert keys == sorted([small[0].settings_name, other.settings_name])
+    assert all(k.startswith("paper/k") for k in keys)
