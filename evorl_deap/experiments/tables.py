@@ -268,7 +268,9 @@ def _display_csv(grid: list[list[str]]) -> str:
 
 def _comparison_text(a: str, b: str, preset: str, b_preset: str) -> str:
     text = f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}"
-    return text if b_preset == preset else f"{text} ({b_preset} preset)"
+    if b_preset == preset:
+        return text
+    return f"{text} ({b_preset})" if "/" in b_preset else f"{text} ({b_preset} preset)"
 
 
 def _p_text(row: dict[str, Any]) -> str:

@@ -133,6 +133,8 @@ def test_runs_with_own_settings_are_a_cell_and_one_more_baseline(variant_runs, t
     assert "* settings paper/greedy: the paper preset with settings of the runs' own" in text
     assert "| paper/greedy | CartPole-v0 | 30% |" in text
     assert (tmp_path / "report" / "convergence_paper_greedy_CartPole-v0.png").exists()
+    display = (tmp_path / "report" / "significance_display.csv").read_text()
+    assert "eQ-learning vs Q-learning (paper/greedy)," in display
 
 
 def test_reproduce_status_of_the_zoo_grid(tmp_path):
