@@ -85,8 +85,9 @@ class ProcessMap:
         pending = futures
         while pending:
             done, pending = wait(pending, timeout=self.POLL, return_when=FIRST_EXCEPTION)
-            if any(f.exception() is not None for f in done):
-                break
+            failed = [f for f in futures if f in done and f.exception() is not None]
+            if failed:
+                raise failed[0].exception()
             if pending and self._a_worker_died():
                 raise BrokenProcessPool("a worker process exited while tasks were pending")
         return [f.result() for f in futures]
