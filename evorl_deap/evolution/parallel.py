@@ -92,9 +92,12 @@ class ProcessMap:
                 raise BrokenProcessPool("a worker process exited while tasks were pending")
         return [f.result() for f in futures]
 
+    def _workers(self) -> list:
+        """The executor's worker processes (none once it has shut down)."""
+        return list((getattr(self._pool, "_processes", None) or {}).values())
+
     def _a_worker_died(self) -> bool:
-        procs = getattr(self._pool, "_processes", None) or {}
-        return any(p.exitcode is not None for p in list(procs.values()))
+        return any(p.exitcode is not None for p in self._workers())
 
     def check(self, fn: Callable, what: str = "the evaluation") -> None:
         """Raise ``TypeError`` now, not in the middle of a run, if ``fn`` cannot be sent to
@@ -133,7 +136,7 @@ class ProcessMap:
         this process's end of the result pipe is closed too: a manager thread waiting for the
         rest of a message a dying worker began then reads end-of-file and stops.
         """
-        procs = list((getattr(self._pool, "_processes", None) or {}).values())
+        procs = self._workers()
         queue = getattr(self._pool, "_call_queue", None)
         results = getattr(self._pool, "_result_queue", None)
         if queue is not None:
