@@ -18,6 +18,13 @@ remains). An individual whose tree claims every step never asks its learner, so 
 RL-only training is the same infancy: members whose tree is ``learn`` (nothing to tick), a mask
 per member, calls that continue each member's stream, ``finish`` left to the end of the budget,
 and ``on_episodes`` to score (or stop) a member at its own evaluation points mid-call.
+
+A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
+number of steps is that of the longest infancy, so narrow batches (a population split over
+workers, a population of one) gain little from it. Tabular CartPole infancies that end with
+``finish`` therefore run as plain-float loops, one member after another, on the member's slice
+of the stack (same arithmetic, same draws; :mod:`~evorl_deap.evolution.cartpole_q`): the loop's
+narrow-width strategy, not a second life.
 """
 
 from __future__ import annotations
@@ -30,7 +37,8 @@ import numpy as np
 from numba import njit
 
 from evorl_deap.bt import PopulationInstinct
-from evorl_deap.envs import Binning, RowPhysics
+from evorl_deap.envs import Binning, CartPolePhysics, RowPhysics
+from evorl_deap.evolution.cartpole_q import cartpole_q_infancy
 from evorl_deap.learners import StackedQ
 
 __all__ = ["DefaultAction", "InfancyStats", "StackedGreedy", "TableGreedy", "World",
@@ -76,7 +84,9 @@ def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
 
     :param finish: call a member's ``finish`` after its last episode's ``end_episode``, as
         ``train`` does (at once for no episodes). ``False``: training goes on after this call
-        (RL-only's blocks); a later call continues each member's streams.
+        (RL-only's blocks), so every member stays on the stack's numpy face, whose exploration
+        stream a later call continues (the plain-float CartPole path takes a member's stream
+        over for good).
     :param on_episodes: called as ``on_episodes(members)`` once the members whose episodes
         ended in a step have had their ``end_episode``; returns a bool per member: stop its
         infancy here (lockstep rows only: not on the paths that need a tree's claims).
@@ -94,6 +104,14 @@ def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
         _claimed_infancies(world, pinst, stacked, total, rngs, counts[total], stats, finish)
     own = np.flatnonzero(~idle & ~claims)
     if own.size == 0:
+        return
+    if (finish and isinstance(stacked, StackedQ) and isinstance(rows, CartPolePhysics)
+            and not rows.sutton_barto_reward):
+        for m in own.tolist():
+            mask = world.mask if world.mask.ndim == 1 else world.mask[m]
+            stats.returns[m], stats.steps[m], stats.instinct_steps[m] = cartpole_q_infancy(
+                rows, world.max_steps, pinst.instincts[m], stacked, m, world.binning, mask,
+                rngs[m], int(counts[m]))
         return
     _Lockstep(world, pinst, stacked, key_of, own, rngs, counts, stats, finish, on_episodes).run()
 

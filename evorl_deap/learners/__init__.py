@@ -11,7 +11,7 @@ each algorithm is written once, as a stack of many learners (``StackedQ``, ``Sta
 from evorl_deap.learners.base import LearnerConfig
 from evorl_deap.learners.batched_nets import StackedDQN
 from evorl_deap.learners.batched_ppo import StackedPPO
-from evorl_deap.learners.batched_q import MemberUniforms, StackedQ
+from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
 from evorl_deap.learners.dqn import DQNLearner
 from evorl_deap.learners.member import Learner, StackMember
 from evorl_deap.learners.ppo import PPOLearner
@@ -31,6 +31,7 @@ __all__ = [
     "EpisodeStats",
     "Learner",
     "LearnerConfig",
+    "MemberStream",
     "MemberUniforms",
     "PPOLearner",
     "QLearner",

@@ -20,7 +20,7 @@ from evorl_deap.learners.qlearning import QLearner
 from evorl_deap.learners.schedule import scheduled_value
 from evorl_deap.learners.state import check_shapes
 
-__all__ = ["MemberUniforms", "StackedQ", "td_update"]
+__all__ = ["MemberStream", "MemberUniforms", "StackedQ", "td_update"]
 
 
 class MemberUniforms:
@@ -61,6 +61,26 @@ class MemberUniforms:
             pos = 0
         self._pos[member] = pos + 1
         return float(self._buf[member, pos])
+
+
+class MemberStream:
+    """Member ``i``'s uniforms one at a time, as plain floats (a scalar loop's view of
+    :class:`MemberUniforms`): the numbers :meth:`MemberUniforms.take` would have given next.
+    Once a stream is made, read the member's numbers only through it."""
+
+    def __init__(self, uniforms: MemberUniforms, member: int) -> None:
+        self._rng = uniforms.rngs[member]
+        self._block = uniforms.block
+        pos = int(uniforms._pos[member])
+        self._values = uniforms._buf[member, pos:].tolist()
+        self._values.reverse()
+        uniforms._pos[member] = uniforms.block  # the buffer is now the stream's
+
+    def __call__(self) -> float:
+        values = self._values
+        if not values:
+            values.extend(reversed(self._rng.random(self._block).tolist()))
+        return values.pop()
 
 
 def td_update(old, reward, discount, best, live, lr):
@@ -174,6 +194,10 @@ class StackedQ(Stack):
         q[cell, action] = td_update(float(q[cell, action]), reward, discount, best,
                                     0.0 if terminated else 1.0, self._lr)
         self.visits[member, cell, action] += 1.0
+
+    def stream(self, member: int) -> MemberStream:
+        """Member ``member``'s exploration draws for a scalar loop (see :class:`MemberStream`)."""
+        return MemberStream(self._uniforms, member)
 
     def end_episode(self, members: np.ndarray) -> None:
         """One more episode of age for each member in ``members``; exploration follows."""

@@ -3,7 +3,7 @@
 Blocks of episodes on continued generators, per-member episode counts, a mask per member,
 ``finish`` as an option, and the silent-everywhere lockstep (no ticker) against the ticked
 one. Each member's result is compared with the same member trained some other way: in one
-block, alone, or with ``finish`` left to the caller.
+block, alone, or on the plain-float CartPole path.
 """
 
 import numpy as np
@@ -125,9 +125,9 @@ def spaces():
     return env.observation_space, env.action_space
 
 
-def test_finish_changes_no_table_with_a_mask_per_member():
-    """``finish=True`` and ``finish=False`` give the same tables, returns and steps (a
-    table has nothing pending at the end of an infancy)."""
+def test_the_plain_float_path_equals_the_lockstep_with_a_mask_per_member():
+    """``finish=True`` sends tabular CartPole to the plain-float loops, ``finish=False``
+    keeps the numpy lockstep: the same tables, returns and steps."""
     results = []
     for finish in (True, False):
         world, pinst, stacked, rngs = setup(3)
