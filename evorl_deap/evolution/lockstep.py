@@ -22,9 +22,10 @@ and ``on_episodes`` to score (or stop) a member at its own evaluation points mid
 A lockstep pays a fixed number of numpy calls per step however few rows it has, and the
 number of steps is that of the longest infancy, so narrow batches (a population split over
 workers, a population of one) gain little from it. Tabular CartPole infancies that end with
-``finish`` therefore run as plain-float loops, one member after another, on the member's slice
-of the stack (same arithmetic, same draws; :mod:`~evorl_deap.evolution.cartpole_q`): the loop's
-narrow-width strategy, not a second life.
+``finish`` therefore run as plain-float loops when fewer than :data:`PLAIN_FLOAT_ROWS` rows
+need a learner, one member after another, on the member's slice of the stack (same arithmetic,
+same draws; :mod:`~evorl_deap.evolution.cartpole_q`): the loop's narrow-width strategy, not a
+second life.
 """
 
 from __future__ import annotations
@@ -41,8 +42,11 @@ from evorl_deap.envs import Binning, CartPolePhysics, RowPhysics
 from evorl_deap.evolution.cartpole_q import cartpole_q_infancy
 from evorl_deap.learners import StackedQ
 
-__all__ = ["DefaultAction", "InfancyStats", "StackedGreedy", "TableGreedy", "World",
-           "infancy_loop", "maturity_loop"]
+__all__ = ["PLAIN_FLOAT_ROWS", "DefaultAction", "InfancyStats", "StackedGreedy", "TableGreedy",
+           "World", "infancy_loop", "maturity_loop"]
+
+#: Below this many rows, tabular CartPole infancies run as plain-float loops (docs/design.rst).
+PLAIN_FLOAT_ROWS = 20
 
 
 @dataclass(frozen=True)
@@ -105,8 +109,8 @@ def infancy_loop(world: World, pinst: PopulationInstinct, stacked, key_of,
     own = np.flatnonzero(~idle & ~claims)
     if own.size == 0:
         return
-    if (finish and isinstance(stacked, StackedQ) and isinstance(rows, CartPolePhysics)
-            and not rows.sutton_barto_reward):
+    if (own.size < PLAIN_FLOAT_ROWS and finish and isinstance(stacked, StackedQ)
+            and isinstance(rows, CartPolePhysics) and not rows.sutton_barto_reward):
         for m in own.tolist():
             mask = world.mask if world.mask.ndim == 1 else world.mask[m]
             stats.returns[m], stats.steps[m], stats.instinct_steps[m] = cartpole_q_infancy(

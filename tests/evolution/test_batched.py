@@ -27,6 +27,7 @@ from evorl_deap.evolution.evaluate import (
     evaluate_population,
     maturity,
 )
+from evorl_deap.evolution.lockstep import PLAIN_FLOAT_ROWS
 from evorl_deap.evolution.parallel import ProcessMap
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import DQNLearner, PPOLearner, QLearner, train
@@ -187,6 +188,28 @@ def test_results_do_not_depend_on_the_split():
         for k in a.learned:
             assert np.array_equal(a.learned[k], b.learned[k])
             assert np.array_equal(a.learned[k], c.learned[k])
+
+
+def test_a_wide_tabular_cartpole_batch_equals_its_narrow_parts():
+    """A batch of at least ``PLAIN_FLOAT_ROWS`` learning rows runs its infancies in the
+    lockstep, narrower ones as plain-float loops: the same results either way."""
+    env_id = "CartPole-v0"
+    pset = pset_of(env_id)
+    fn = partial(evaluate_population, pset=pset, env_id=env_id, learner=QLearner(),
+                 rewardless=0.3, infancy_episodes=3, eval_episodes=5)
+    n = PLAIN_FLOAT_ROWS + 2
+    ts = [gp.PrimitiveTree.from_string(t, pset) for t in ("learn", "sequence(learn, a0)")] * 2
+    ts += trees(env_id, n - len(ts), 5)
+    seeds = [derive_seed(8, 0, i) for i in range(n)]
+    whole = fn([Newborn(t) for t in ts], seeds)
+    half = n // 2
+    assert half < PLAIN_FLOAT_ROWS <= n
+    parts = fn([Newborn(t) for t in ts[:half]], seeds[:half])
+    parts += fn([Newborn(t) for t in ts[half:]], seeds[half:])
+    for a, b in zip(whole, parts):
+        assert a.fitness == b.fitness and a.stats == b.stats
+        for k in a.learned:
+            assert np.array_equal(a.learned[k], b.learned[k])
 
 
 def assert_close(result, stats, state):
