@@ -368,11 +368,12 @@ def maturity_loop(world: World, pinst: PopulationInstinct, greedy, seeds: Sequen
 
 
 class TableGreedy:
-    """Greedy actions of frozen Q-tables: one argmax per cell, computed once."""
+    """Greedy actions of frozen Q-tables: one argmax per cell, computed once (``members``:
+    of those tables only, each then called by its position there; ``None``: all)."""
 
-    def __init__(self, stacked: StackedQ) -> None:
+    def __init__(self, stacked: StackedQ, members: np.ndarray | None = None) -> None:
         self.index = stacked.binning.index_batch
-        self.best = stacked.q.argmax(axis=2)
+        self.best = (stacked.q if members is None else stacked.q[members]).argmax(axis=2)
 
     def __call__(self, members: np.ndarray, obs: np.ndarray) -> np.ndarray:
         return self.best[members, self.index(obs)]

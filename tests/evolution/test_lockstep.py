@@ -12,7 +12,7 @@ from deap import gp
 
 from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset
 from evorl_deap.envs import env_spec, make_env, row_physics
-from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop
+from evorl_deap.evolution.lockstep import InfancyStats, TableGreedy, World, infancy_loop
 from evorl_deap.learners import QLearner, StackedQ
 
 ENV = "CartPole-v0"
@@ -182,3 +182,17 @@ def test_a_negative_episode_count_is_refused_naming_the_argument():
     with pytest.raises(ValueError, match=r"episodes must be >= 0 for every member; got "):
         infancy_loop(world, pinst, stacked, cells_of, rngs, np.array([2, -1, 2]),
                      InfancyStats(3))
+
+
+def test_table_greedy_of_some_members_equals_theirs_in_the_whole_table():
+    """``TableGreedy(stacked, members)`` takes the argmax of those tables only, each called by
+    its position: the same actions as the whole table's for those members."""
+    obs_space, act_space = spaces()
+    stacked = StackedQ.build(QLearner(), obs_space, act_space, [None] * 5, list(range(5)),
+                             env_id=ENV)
+    stacked.q[...] = np.random.default_rng(0).normal(size=stacked.q.shape)
+    members = np.array([3, 0, 4])
+    obs = np.random.default_rng(1).uniform(-0.2, 0.2, size=(40, 4))
+    rows = np.repeat(np.arange(3), [10, 20, 10])
+    np.testing.assert_array_equal(TableGreedy(stacked, members)(rows, obs),
+                                  TableGreedy(stacked)(members[rows], obs))
