@@ -104,6 +104,7 @@ class Ticker:
     """:class:`PopulationInstinct` with each row's condition arrays gathered once.
 
     :ivar members: the member that ticks each row.
+    :ivar silent: no member of the rows claims any state (every action is the learner's).
     """
 
     def __init__(self, pop: PopulationInstinct, members: np.ndarray, n_features: int) -> None:
@@ -114,6 +115,7 @@ class Ticker:
         self._sign = {t: v[members] for t, v in pop.sign.items()}
         self._bound = {t: v[members] for t, v in pop.bound.items()}
         self._offset = pop.offset[members]
+        self.silent = bool(pop.silent[members].all())
         alone = pop.alone[members]
         self._alone = [(int(m), np.flatnonzero(members == m))
                        for m in np.unique(members[alone]).tolist()]

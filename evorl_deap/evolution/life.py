@@ -34,15 +34,8 @@ from gymnasium import spaces
 from evorl_deap.bt import PopulationInstinct, compile_bt
 from evorl_deap.envs import RowPhysics, env_rows, env_spec, make_env
 from evorl_deap.envs.rewardless import check_fraction
-from evorl_deap.evolution.lockstep import (
-    DefaultAction,
-    InfancyStats,
-    StackedGreedy,
-    TableGreedy,
-    World,
-    infancy_loop,
-    maturity_loop,
-)
+from evorl_deap.evolution.greedy import DefaultAction, StackedGreedy, TableGreedy
+from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.learners import (
     DQNLearner,

@@ -42,8 +42,7 @@ from evorl_deap.envs import Binning, CartPolePhysics, RowPhysics
 from evorl_deap.evolution.cartpole_q import cartpole_q_infancy
 from evorl_deap.learners import StackedQ
 
-__all__ = ["PLAIN_FLOAT_ROWS", "DefaultAction", "InfancyStats", "StackedGreedy", "TableGreedy",
-           "World", "infancy_loop", "maturity_loop"]
+__all__ = ["PLAIN_FLOAT_ROWS", "InfancyStats", "World", "infancy_loop", "maturity_loop"]
 
 #: Below this many rows, tabular CartPole infancies run as plain-float loops (docs/design.rst).
 PLAIN_FLOAT_ROWS = 20
@@ -314,11 +313,14 @@ def _rollout(world: World, pinst: PopulationInstinct, own: np.ndarray, cols: np.
     while True:
         if check is not None:
             check(obs[alive], "maturity")
-        actions = ticker.decide(obs)
-        claimed = actions >= 0
-        silent = np.flatnonzero(~claimed)
-        if silent.size:
-            actions[silent] = greedy(ticker.members[silent], obs[silent])
+        if ticker.silent:  # no instinct claims any state: the learner acts on every row
+            actions, claimed = greedy(ticker.members, obs), False
+        else:
+            actions = ticker.decide(obs)
+            claimed = actions >= 0
+            silent = np.flatnonzero(~claimed)
+            if silent.size:
+                actions[silent] = greedy(ticker.members[silent], obs[silent])
         steps += alive
         inst += claimed & alive
         cols, terminated, obs, reward = rows.step(cols, actions)
@@ -352,7 +354,7 @@ def maturity_loop(world: World, pinst: PopulationInstinct, greedy, seeds: Sequen
     draws it.
 
     :param greedy: ``greedy(members, obs) -> actions`` where the instinct is silent
-        (:class:`TableGreedy`, :class:`StackedGreedy`, :class:`DefaultAction`, or a live
+        (:mod:`~evorl_deap.evolution.greedy`'s policies, or a live
         learners' ``act_batch``).
     :returns: ``(returns, steps, instinct_steps)``: ``(n, episodes)`` true returns and the
         per-individual counts of live steps and instinct-decided live steps.
@@ -365,35 +367,3 @@ def maturity_loop(world: World, pinst: PopulationInstinct, greedy, seeds: Sequen
     returns, steps, inst = _rollout(world, pinst, own, cols, obs, greedy)
     return (returns.reshape(n, episodes), steps.reshape(n, episodes).sum(axis=1),
             inst.reshape(n, episodes).sum(axis=1))
-
-
-class TableGreedy:
-    """Greedy actions of frozen Q-tables: one argmax per cell, computed once (``members``:
-    of those tables only, each then called by its position there; ``None``: all)."""
-
-    def __init__(self, stacked: StackedQ, members: np.ndarray | None = None) -> None:
-        self.index = stacked.binning.index_batch
-        self.best = (stacked.q if members is None else stacked.q[members]).argmax(axis=2)
-
-    def __call__(self, members: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        return self.best[members, self.index(obs)]
-
-
-class StackedGreedy:
-    """Greedy actions of stacked networks."""
-
-    def __init__(self, stacked) -> None:
-        self.stacked = stacked
-
-    def __call__(self, members: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        return self.stacked.act(members, obs, explore=False)
-
-
-class DefaultAction:
-    """EA-only: silent ticks take the default action."""
-
-    def __init__(self, action: int) -> None:
-        self.action = int(action)
-
-    def __call__(self, members: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        return np.full(members.size, self.action, dtype=np.int64)

@@ -45,14 +45,9 @@ from deap import tools
 from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset, parse_bt
 from evorl_deap.envs import env_rows, env_spec, gym_kwargs_for, make_env
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from evorl_deap.evolution.greedy import TableGreedy
 from evorl_deap.evolution.life import _count, _state_key, greedy_of, stack_learners
-from evorl_deap.evolution.lockstep import (
-    InfancyStats,
-    TableGreedy,
-    World,
-    infancy_loop,
-    maturity_loop,
-)
+from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
 from evorl_deap.learners import StackedQ

@@ -12,7 +12,8 @@ from deap import gp
 
 from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset
 from evorl_deap.envs import env_spec, make_env, row_physics
-from evorl_deap.evolution.lockstep import InfancyStats, TableGreedy, World, infancy_loop
+from evorl_deap.evolution.greedy import TableGreedy
+from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop, maturity_loop
 from evorl_deap.learners import QLearner, StackedQ
 
 ENV = "CartPole-v0"
@@ -196,3 +197,19 @@ def test_table_greedy_of_some_members_equals_theirs_in_the_whole_table():
     rows = np.repeat(np.arange(3), [10, 20, 10])
     np.testing.assert_array_equal(TableGreedy(stacked, members)(rows, obs),
                                   TableGreedy(stacked)(members[rows], obs))
+
+
+def test_a_maturity_of_silent_trees_skips_the_ticks_and_changes_nothing():
+    """Rows whose trees claim no state are acted by the learner without ticking them; forced
+    through the ticks (``silent`` cleared), the same returns and steps."""
+    world, pinst, stacked, _ = setup(4, trees=("learn",))
+    stacked.q[...] = np.random.default_rng(3).normal(size=stacked.q.shape)
+    assert pinst.ticker(np.arange(4), 4).silent
+    skipped = maturity_loop(world, pinst, TableGreedy(stacked), [5, 6, 7, 8], 6)
+    pinst.silent[:] = False
+    assert not pinst.ticker(np.arange(4), 4).silent
+    ticked = maturity_loop(world, pinst, TableGreedy(stacked), [5, 6, 7, 8], 6)
+    for a, b in zip(skipped, ticked):
+        np.testing.assert_array_equal(a, b)
+    _, claiming, _, _ = setup(2, trees=("learn", CLAIMS_SOME))
+    assert not claiming.ticker(np.arange(2), 4).silent
