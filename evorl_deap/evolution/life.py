@@ -265,16 +265,22 @@ def lives(newborns: Sequence[Any], seeds: Sequence[int | None], *, pset, env_id:
     return out
 
 
-def greedy_of(stacked, default_action: int):
+def greedy_of(stacked, default_action: int, members: np.ndarray | None = None):
     """``greedy(members, obs)`` of the mature learners: frozen tables, stacked networks, live
-    learners, or (``stacked`` is ``None``: EA-only) the default action."""
+    learners, or (``stacked`` is ``None``: EA-only) the default action.
+
+    :param members: only these members are asked, row group ``i`` being ``members[i]`` (a
+        table's argmax is then taken for them alone); ``None``: every member, by its index.
+    """
     if isinstance(stacked, StackedQ):
-        return TableGreedy(stacked)
+        return TableGreedy(stacked, members)
     if isinstance(stacked, LiveLearners):
-        return stacked.act_batch
-    if stacked is not None:
-        return StackedGreedy(stacked)
-    return DefaultAction(default_action)
+        policy = stacked.act_batch
+    elif stacked is not None:
+        policy = StackedGreedy(stacked)
+    else:
+        policy = DefaultAction(default_action)
+    return policy if members is None else (lambda rows, obs: policy(members[rows], obs))
 
 
 def _learner_facts(stacked, i: int, stats: dict):

@@ -183,8 +183,8 @@ class _Lockstep:
         self.mask_row = own if world.mask.ndim == 2 else np.zeros_like(own)
         self.left = counts[own].copy()
         self.cols, self.obs = self._reset(own)
-        silent = bool(pinst.silent[own].all())
-        self.ticker = None if silent else pinst.ticker(own, self.obs.shape[1])
+        ticker = pinst.ticker(own, self.obs.shape[1])
+        self.ticker = None if ticker.silent else ticker
         self.cells = key_of(self.obs, self.env_index(self.obs))
         self.ep_t = np.zeros(n, dtype=np.int64)
         self.ep_ret = np.zeros(n)

@@ -45,12 +45,10 @@ from deap import tools
 from evorl_deap.bt import PopulationInstinct, compile_bt, make_pset, parse_bt
 from evorl_deap.envs import env_rows, env_spec, gym_kwargs_for, make_env
 from evorl_deap.evolution.checkpoint import fingerprint, load_checkpoint, save_checkpoint
-from evorl_deap.evolution.greedy import TableGreedy
 from evorl_deap.evolution.life import _count, _state_key, greedy_of, stack_learners
 from evorl_deap.evolution.lockstep import InfancyStats, World, infancy_loop, maturity_loop
 from evorl_deap.evolution.seeding import derive_seed
 from evorl_deap.evolution.toolbox import resolve_learner
-from evorl_deap.learners import StackedQ
 
 __all__ = ["rl_only_lockstep"]
 
@@ -176,15 +174,9 @@ def _evaluate(group: _Group, world: World, pinst, runs, members: np.ndarray, poi
               episodes, steps, eval_episodes: int) -> None:
     """Every member in ``members`` greedily on the true reward at its evaluation point,
     having trained ``episodes`` episodes of ``steps`` env steps; one logbook row each.
-    Maturity row group ``i`` is member ``members[i]``; a table's argmax is taken for these
-    members only (a table of every member can be large, and few members are due at once)."""
-    if isinstance(group.stacked, StackedQ):
-        greedy = TableGreedy(group.stacked, members)
-    else:
-        policy = greedy_of(group.stacked, 0)
-
-        def greedy(rows: np.ndarray, obs: np.ndarray) -> np.ndarray:
-            return policy(members[rows], obs)
+    Maturity row group ``i`` is member ``members[i]`` (a table of every member can be large,
+    and few members are due at once: the greedy policy is of these members only)."""
+    greedy = greedy_of(group.stacked, 0, members)
 
     seeds = [derive_seed(runs[m][1], 3, p) for m, p in zip(members.tolist(), points.tolist())]
     returns, eval_steps, _ = maturity_loop(world, pinst, greedy, seeds, eval_episodes)
