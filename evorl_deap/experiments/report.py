@@ -1,12 +1,12 @@
 """``write_report``: finished run folders in, the paper's tables and every figure out.
 
-The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``significance.md/.csv``, the
-figures (``convergence_<preset>_<env>.png``, ``ea_only_<preset>.png``,
-``instinct_ratio_<preset>.png``, ``mask_<env>.png``, ``coverage_<env>.png``,
-``tree_<env>.txt`` and ``tree_<env>.png``) and ``report.md``, which states the
-scale (budget, trials, sizes) the numbers come from, what each preset is (which settings are
-the paper's and which are ours), which final values the tables and tests use, and links
-everything.
+The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``significance.md/.csv``,
+``instinct.md/.csv`` (the third claim's trend test), the figures
+(``convergence_<preset>_<env>.png``, ``ea_only_<preset>.png``, ``instinct_ratio_<preset>.png``,
+``mask_<env>.png``, ``coverage_<env>.png``, ``tree_<env>.txt`` and ``tree_<env>.png``) and
+``report.md``, which states the scale (budget, trials, sizes) the numbers come from, what
+each preset is (which settings are the paper's and which are ours), which final values the
+tables and tests use, and links everything.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from typing import Any
 from evorl_deap.bt import render as render_tree
 from evorl_deap.experiments import figures
 from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.instinct import write_instinct_table
 from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.rescoring import RESCORE_EPISODES
 from evorl_deap.experiments.results import Run, load_runs, pool
@@ -162,6 +163,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     presets = sorted({k[0] for k in cells})
     envs = sorted({k[1] for k in cells})
     written = write_tables(cells, out, grid, complete)
+    written.update(write_instinct_table(cells, out))
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:
@@ -206,7 +208,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
 
     parts = ["# evorl-deap report", "", *_scale_lines(runs, cells), *_final_value_lines(runs),
              ""]
-    for name in ("table1.md", "table2.md", "significance.md"):
+    for name in ("table1.md", "table2.md", "significance.md", "instinct.md"):
         if name in written:
             parts += [written[name].read_text(), ""]
     parts += ["✓ solved (the mean last-generation value reaches the reward threshold), ✗ not "

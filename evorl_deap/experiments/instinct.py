@@ -1,0 +1,136 @@
+"""The paper's third claim as a table: does the instinct's share grow with the rewardless share?
+
+The paper (its Figure 7) reads the instinct ratio, the share of maturity steps whose action the
+behaviour tree chose, rising with the share of rewardless states. Per (preset, env, Evo-RL
+method) this table gives it two ways per share, each as mean over trials:
+
+* ``best``: the run's final best agent (hall of fame) in its own maturity, the agent the tables
+  score; ``0.00`` means the learner chose every action of the agent that solved.
+* ``population``: the last generation's population average (what the figure
+  ``instinct_ratio_<preset>.png`` plots).
+
+and a trend test for each over every trial of every share: Spearman's rank correlation of the
+instinct ratio with the share (``scipy.stats.spearmanr``; positive: the instinct takes more as
+rewards get scarcer), with its two-sided p. ``n/a`` where fewer than three trials or two shares
+are finished, or every ratio is equal.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from evorl_deap.experiments.results import Cell
+from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
+
+__all__ = ["instinct_trend", "write_instinct_table"]
+
+#: The two readings of a run's instinct ratio: ``(name, summary key)``.
+READINGS = (("best", "best_instinct_ratio"), ("population", "final_instinct_ratio"))
+
+
+def _ratios(cell: Cell, key: str) -> np.ndarray:
+    return np.array([float(r.summary.get(key) or 0.0) for r in cell.runs], dtype=np.float64)
+
+
+def _spearman(shares: np.ndarray, values: np.ndarray) -> tuple[float | None, float | None]:
+    if values.size < 3 or np.unique(shares).size < 2 or np.unique(values).size < 2:
+        return None, None
+    res = stats.spearmanr(shares, values)
+    rho, p = float(res.statistic), float(res.pvalue)
+    if math.isnan(rho):
+        return None, None
+    return round(rho, 4), round(p, 6)
+
+
+def instinct_trend(cells: dict[tuple, Cell]) -> list[dict[str, Any]]:
+    """One row per (preset, env, Evo-RL method) with finished cells: the shares, per share the
+    trial count and the mean ``best`` / ``population`` instinct ratios, and Spearman's rho and
+    p of each reading against the share over all trials (``None`` where not computable)."""
+    groups: dict[tuple[str, str, str], list[Cell]] = {}
+    for (preset, env_id, method, _), cell in sorted(cells.items()):
+        if method in EVO_METHODS:
+            groups.setdefault((preset, env_id, method), []).append(cell)
+    rows = []
+    for (preset, env_id, method), group in groups.items():
+        group.sort(key=lambda c: c.rewardless)
+        row: dict[str, Any] = {"preset": preset, "env_id": env_id, "method": method,
+                               "shares": [c.rewardless for c in group],
+                               "n": [c.n for c in group]}
+        shares = np.concatenate([np.full(c.n, c.rewardless) for c in group])
+        for name, key in READINGS:
+            per_cell = [_ratios(c, key) for c in group]
+            row[f"{name}_mean"] = [round(float(v.mean()), 4) for v in per_cell]
+            row[f"{name}_rho"], row[f"{name}_p"] = _spearman(shares, np.concatenate(per_cell))
+        rows.append(row)
+    return rows
+
+
+def _trend_text(rho: float | None, p: float | None) -> str:
+    if rho is None:
+        return "n/a"
+    return f"{rho:+.2f} (p = {p:.3f}{' *' if p < 0.05 else ''})"
+
+
+def _display(rows: list[dict[str, Any]]) -> list[list[str]]:
+    shares = sorted({s for r in rows for s in r["shares"]})
+    grid = [["Preset", "Environment", "Method", *[f"{s:.0%}" for s in shares],
+             "Spearman rho, best agent", "Spearman rho, population"]]
+    for r in rows:
+        by_share = {s: i for i, s in enumerate(r["shares"])}
+        cells = []
+        for s in shares:
+            i = by_share.get(s)
+            cells.append("not run" if i is None else
+                         f"{r['best_mean'][i]:.2f} / {r['population_mean'][i]:.2f} "
+                         f"(n = {r['n'][i]})")
+        grid.append([r["preset"], r["env_id"], METHOD_LABELS[r["method"]], *cells,
+                     _trend_text(r["best_rho"], r["best_p"]),
+                     _trend_text(r["population_rho"], r["population_p"])])
+    return grid
+
+
+def _csv_text(rows: list[list[Any]]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(rows)
+    return buf.getvalue()
+
+
+def write_instinct_table(cells: dict[tuple, Cell], out: str | Path) -> dict[str, Path]:
+    """Write ``instinct.md`` / ``instinct.csv`` / ``instinct_display.csv`` into ``out`` (nothing
+    where no Evo-RL cell has finished).
+
+    :returns: ``{name: path}`` of the files written.
+    """
+    rows = instinct_trend(cells)
+    if not rows:
+        return {}
+    out = Path(out)
+    display = _display(rows)
+    long = [["preset", "env_id", "method", "rewardless", "n", "best_mean", "population_mean",
+             "best_rho", "best_p", "population_rho", "population_p"]]
+    for r in rows:
+        for i, share in enumerate(r["shares"]):
+            long.append([r["preset"], r["env_id"], r["method"], share, r["n"][i],
+                         r["best_mean"][i], r["population_mean"][i], r["best_rho"],
+                         r["best_p"], r["population_rho"], r["population_p"]])
+    md = ["### Claim 3: the instinct ratio against the rewardless share", "",
+          "| " + " | ".join(display[0]) + " |", "|" + "---|" * len(display[0]),
+          *["| " + " | ".join(row) + " |" for row in display[1:]], "",
+          "Each share: the instinct ratio (share of maturity steps whose action the tree chose) "
+          "of the final best agent / of the last generation's population, mean over trials. "
+          "Spearman rho: every trial's ratio against its share (positive: the instinct takes "
+          "more as rewards get scarcer), two-sided p; * p < 0.05.", ""]
+    files = {"instinct.md": "\n".join(md), "instinct.csv": _csv_text(long),
+             "instinct_display.csv": _csv_text(display)}
+    written = {}
+    for name, text in files.items():
+        (out / name).write_text(text)
+        written[name] = out / name
+    return written

@@ -1,0 +1,103 @@
+"""The third claim's table (evorl_deap/experiments/instinct.py): trend per env and method."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import stats
+
+from evorl_deap.experiments.instinct import instinct_trend, write_instinct_table
+from evorl_deap.experiments.results import Cell, Run, load_runs, pool
+
+from .conftest import tiny
+
+
+def _cell(method: str, share: float, best: list[float], population: list[float],
+          env_id: str = "CartPole-v0") -> Cell:
+    runs = [Run(Path("."), tiny(method=method, rewardless=share, seed=i),
+                {"best_instinct_ratio": b, "final_instinct_ratio": p}, [])
+            for i, (b, p) in enumerate(zip(best, population))]
+    return Cell("paper", env_id, method, share, runs)
+
+
+def _cells(*cells: Cell) -> dict[tuple, Cell]:
+    return {(c.preset, c.env_id, c.method, c.rewardless): c for c in cells}
+
+
+def test_a_rising_instinct_has_a_positive_rho_and_a_falling_one_a_negative():
+    """Trials tie on their share, so a strictly ordered rise gives rho < 1 (0.956 here)."""
+    cells = _cells(_cell("eq", 0.0, [0.1, 0.2], [0.5, 0.6]),
+                   _cell("eq", 0.3, [0.3, 0.4], [0.3, 0.4]),
+                   _cell("eq", 0.5, [0.6, 0.7], [0.1, 0.2]))
+    [row] = instinct_trend(cells)
+    assert row["shares"] == [0.0, 0.3, 0.5] and row["n"] == [2, 2, 2]
+    assert row["best_mean"] == [0.15, 0.35, 0.65]
+    assert row["best_rho"] == pytest.approx(0.9562, abs=1e-4) and row["best_p"] < 0.05
+    assert row["population_rho"] == pytest.approx(-0.9562, abs=1e-4)
+
+
+def test_no_trend_is_computed_where_it_cannot_be():
+    """One share, fewer than three trials, or every ratio equal (the learner chose every
+    action): rho and p are None and the table says n/a."""
+    one_share = _cells(_cell("edqn", 0.3, [0.1, 0.2, 0.3], [0.1, 0.2, 0.3]))
+    two_trials = _cells(_cell("edqn", 0.0, [0.1], [0.1]), _cell("edqn", 0.3, [0.2], [0.2]))
+    all_zero = _cells(_cell("eppo", 0.0, [0.0, 0.0], [0.1, 0.2]),
+                      _cell("eppo", 0.5, [0.0, 0.0], [0.3, 0.4]))
+    for cells in (one_share, two_trials):
+        [row] = instinct_trend(cells)
+        assert row["best_rho"] is None and row["population_rho"] is None
+    [row] = instinct_trend(all_zero)
+    assert row["best_rho"] is None and row["population_rho"] == pytest.approx(0.8944, abs=1e-4)
+
+
+def test_only_evo_rl_cells_make_rows():
+    cells = _cells(_cell("ea", 0.0, [0.5, 0.6], [0.5, 0.6]), _cell("q", 0.0, [0.0], [0.0]),
+                   _cell("eq", 0.0, [0.2, 0.3], [0.2, 0.3]),
+                   _cell("eppo", 0.0, [0.2, 0.3], [0.2, 0.3], env_id="Acrobot-v1"))
+    assert [(r["env_id"], r["method"]) for r in instinct_trend(cells)] == [
+        ("Acrobot-v1", "eppo"), ("CartPole-v0", "eq")]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([0.0, 0.1, 0.3, 0.5]),
+                          st.floats(0, 1, allow_nan=False)), min_size=3, max_size=20))
+def test_rho_is_scipys_spearman_over_every_trial(trials):
+    by_share: dict[float, list[float]] = {}
+    for share, ratio in trials:
+        by_share.setdefault(share, []).append(ratio)
+    cells = _cells(*[_cell("eq", s, v, v) for s, v in sorted(by_share.items())])
+    [row] = instinct_trend(cells)
+    shares = np.array([s for s in sorted(by_share) for _ in by_share[s]])
+    values = np.array([x for s in sorted(by_share) for x in by_share[s]])
+    if len(by_share) < 2 or np.unique(values).size < 2:
+        assert row["best_rho"] is None
+    else:
+        want = stats.spearmanr(shares, values)
+        assert row["best_rho"] == pytest.approx(want.statistic, abs=1e-4)
+        assert row["best_p"] == pytest.approx(want.pvalue, abs=1e-5)
+
+
+def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
+    """Real tiny runs: the long CSV holds each share's trial means; the display grid one line
+    per (preset, env, method) with a column per share; no Evo-RL cell, no files."""
+    cells = pool(load_runs([two_cell_runs]))
+    written = write_instinct_table(cells, tmp_path)
+    assert set(written) == {"instinct.md", "instinct.csv", "instinct_display.csv"}
+    with open(tmp_path / "instinct.csv") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        cell = cells[("paper", "CartPole-v0", "eq", float(r["rewardless"]))]
+        want = np.mean([run.summary["best_instinct_ratio"] for run in cell.runs])
+        assert float(r["best_mean"]) == pytest.approx(want, abs=1e-4)
+    with open(tmp_path / "instinct_display.csv") as f:
+        grid = list(csv.reader(f))
+    assert grid[0][:5] == ["Preset", "Environment", "Method", "0%", "30%"]
+    assert len(grid) == 2 and grid[1][2] == "eQ-learning"
+    assert "Claim 3" in (tmp_path / "instinct.md").read_text()
+    rl_only = {k: c for k, c in cells.items() if k[2] != "eq"}
+    assert write_instinct_table(rl_only, tmp_path / "none") == {}
