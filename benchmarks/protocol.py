@@ -15,7 +15,9 @@ ends each run when solved: a finished run's wall time is what it actually took (
 it stopped), while an extrapolated cell assumes every run trains its whole budget, an upper
 bound.
 
-Also measured, side by side in the same run: RL-only throughput per run in lockstep (one
+Also measured, side by side in the same run: what writing a checkpoint after every generation
+costs an Acrobot-v1 eQ-learning run against ``reproduce``'s cadence (``CHECKPOINT_SECONDS``);
+RL-only throughput per run in lockstep (one
 process, and split over ``--workers`` worker processes as ``reproduce`` runs it) against
 one at a time, and whether a generation of several EA-only trials evaluated as one larger
 population-batched call costs less per individual than each trial's own (it would pay only
@@ -52,6 +54,7 @@ from evorl_deap.evolution import evaluate_generation  # noqa: E402
 from evorl_deap.evolution.baselines import rl_only  # noqa: E402
 from evorl_deap.evolution.rl_lockstep import rl_only_lockstep  # noqa: E402
 from evorl_deap.experiments import (  # noqa: E402
+    CHECKPOINT_SECONDS,
     FolderError,
     RunConfig,
     find_runs,
@@ -229,6 +232,31 @@ def trial_batching(env_id: str, population: int, trials: int, ngen: int,
             "speedup": round(cost[1] / cost[trials], 2)}
 
 
+def checkpoint_cadence(env_id: str, learner: str, ngen: int, population: int = 30,
+                       eval_episodes: int = 100, reps: int = 2) -> dict:
+    """One seeded Evo-RL run of ``ngen`` generations checkpointed after every generation
+    (``checkpoint_seconds=0``) against ``reproduce``'s cadence (at most every
+    ``CHECKPOINT_SECONDS``), alternating ``reps`` times each; the logbooks must agree."""
+    seconds: dict[float, list[float]] = {0.0: [], CHECKPOINT_SECONDS: []}
+    logs = {}
+    for _ in range(reps):
+        for wait in seconds:
+            tb = make_toolbox(env_id, learner, SHARE, seed=SEED, preset="paper",
+                              population_size=population, eval_episodes=eval_episodes)
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                _, log, _ = evolve(tb, ngen=ngen, verbose=False, checkpoint_seconds=wait,
+                                   checkpoint=Path(tmp) / "run.ckpt")
+                seconds[wait].append(time.perf_counter() - t0)
+            tb.close()
+            logs[wait] = str(log)
+    every, cadence = min(seconds[0.0]), min(seconds[CHECKPOINT_SECONDS])
+    return {"env": env_id, "learner": learner, "generations": ngen, "population": population,
+            "every_generation_s": round(every, 2), "cadence_s": round(cadence, 2),
+            "cadence_seconds": CHECKPOINT_SECONDS, "speedup": round(every / cadence, 2),
+            "same_logbook": len(set(logs.values())) == 1}
+
+
 def cell_rows(grid: dict, envs, methods, quick: bool, measured: dict, lockstep: dict,
               say) -> tuple[list[dict], dict]:
     """Seconds per run of every env and method: the mean of its finished full-budget runs
@@ -295,11 +323,18 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
         say(f"EA-only on {env_id}: {row['trials']} trials' generations as one batch "
             f"{row['batched_ms_per_individual']} ms an individual against "
             f"{row['alone_ms_per_individual']} ms alone: {row['speedup']}x", flush=True)
+    cadence = checkpoint_cadence("Acrobot-v1", "q", 2 if quick else 8, 10 if quick else 30,
+                                 5 if quick else 100)
+    say(f"Checkpoints, eQ-learning on Acrobot-v1, {cadence['generations']} generations of "
+        f"{cadence['population']}: {cadence['every_generation_s']} s written every generation, "
+        f"{cadence['cadence_s']} s at most every {CHECKPOINT_SECONDS:.0f} s: "
+        f"{cadence['speedup']}x (same logbook: {cadence['same_logbook']})", flush=True)
     dqn = next(r["speedup_workers"] for r in lock if r["learner"] == "dqn")
     return {
         "benchmark": "protocol", "quick": quick, "workers": workers,
         "budget": grid["budget"], "trials": grid["trials"], "cells": rows, "tables": tables,
-        "rl_only_lockstep": lock, "trial_batching": batching, "targets_hours": TARGET_HOURS,
+        "rl_only_lockstep": lock, "trial_batching": batching, "checkpoints": cadence,
+        "targets_hours": TARGET_HOURS,
         "met": {**{name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
                 "dqn_lockstep_10x": dqn >= 10.0},
     }

@@ -28,8 +28,8 @@ __all__ = ["INHERITANCE", "eaMuCommaLambda", "eaMuPlusLambda", "ea_evorl"]
 
 #: The keywords of :func:`ea_evorl` that both loops take, with its meaning.
 _RUN_OPTIONS = ("seed", "inheritance", "budget", "stop_when_solved", "checkpoint",
-                "checkpoint_every", "resume", "trust_checkpoint", "config", "on_generation",
-                "tensorboard")
+                "checkpoint_every", "checkpoint_seconds", "resume", "trust_checkpoint", "config",
+                "on_generation", "tensorboard")
 
 
 def _check(mu, lambda_, cxpb, mutpb, learned_mutpb, comma: bool, options: dict) -> None:
@@ -75,8 +75,8 @@ _OPTIONS_DOC = """
         toolbox has that step.
     :param options: :func:`ea_evorl`'s run keywords, with its meaning: ``seed`` (serial and
         parallel maps give one logbook), ``inheritance``, ``budget``, ``stop_when_solved``,
-        ``checkpoint``, ``checkpoint_every``, ``resume``, ``trust_checkpoint``, ``config``,
-        ``on_generation`` and ``tensorboard``.
+        ``checkpoint``, ``checkpoint_every``, ``checkpoint_seconds``, ``resume``,
+        ``trust_checkpoint``, ``config``, ``on_generation`` and ``tensorboard``.
     :returns: ``(population, logbook)``; the logbook has ``gen``, ``nevals`` (the offspring
         evaluated), cumulative training ``episodes`` and ``steps``, ``eval_steps`` and the
         statistics' chapters, as :func:`ea_evorl`'s.

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import random
+import time
 from functools import partial
 from pathlib import Path
 
@@ -128,7 +129,7 @@ def check_probabilities(**probabilities: float) -> None:
             raise ValueError(f"{name} must be in [0, 1]; got {p!r}")
 
 
-def _check_run(population, ngen, inheritance, budget, checkpoint_every) -> None:
+def _check_run(population, toolbox, ngen, inheritance, budget, checkpoint_every) -> None:
     if not population:
         raise ValueError("population must hold at least one individual; got an empty one")
     if int(ngen) != ngen or ngen < 0:
@@ -139,6 +140,7 @@ def _check_run(population, ngen, inheritance, budget, checkpoint_every) -> None:
         raise ValueError(f"budget must be >= 1 training episode or None; got {budget!r}")
     if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
         raise ValueError(f"checkpoint_every must be an integer >= 1; got {checkpoint_every!r}")
+    _check_sendable(toolbox)
 
 
 def run_generations(
@@ -159,6 +161,7 @@ def run_generations(
     stop_when_solved: bool = False,
     checkpoint: str | os.PathLike | None = None,
     checkpoint_every: int = 1,
+    checkpoint_seconds: float = 0.0,
     resume: bool = False,
     trust_checkpoint: bool = False,
     on_generation=None,
@@ -182,10 +185,9 @@ def run_generations(
         offspring replace the population).
     :returns: ``(population, logbook)`` as :func:`ea_evorl`.
     """
-    _check_run(population, ngen, inheritance, budget, checkpoint_every)
-    _check_sendable(toolbox)
+    _check_run(population, toolbox, ngen, inheritance, budget, checkpoint_every)
     run = _Run(population, toolbox, stats, halloffame, verbose, checkpoint,
-               _digest(identity, config, toolbox), seed)
+               _digest(identity, config, toolbox), seed, checkpoint_seconds)
     resumed = resume and checkpoint is not None and Path(checkpoint).exists()
     if resumed:
         run.resume(trust_checkpoint)
@@ -236,7 +238,7 @@ class _Run:
     cumulative counters and the last snapshot, which is what a checkpoint holds."""
 
     def __init__(self, population, toolbox, stats, halloffame, verbose, checkpoint, digest,
-                 seed):
+                 seed, checkpoint_seconds=0.0):
         self.population, self.toolbox, self.halloffame = population, toolbox, halloffame
         self.stats = default_stats() if stats is None else stats
         self.verbose, self.checkpoint, self.digest, self.seed = verbose, checkpoint, digest, seed
@@ -246,6 +248,12 @@ class _Run:
         self.counters = dict.fromkeys(_COUNTERS, 0)
         self.last = None
         self.hooks = []
+        if not 0.0 <= checkpoint_seconds < float("inf"):
+            raise ValueError(f"checkpoint_seconds must be a finite number >= 0; got "
+                             f"{checkpoint_seconds!r}")
+        self.checkpoint_seconds = checkpoint_seconds
+        #: The generation the checkpoint file holds and when it was written (monotonic).
+        self.saved_gen, self.saved_at = None, None
 
     def resume(self, trust: bool) -> None:
         state = load_checkpoint(self.checkpoint, self.digest, trust=trust)
@@ -258,6 +266,7 @@ class _Run:
         self.counters = {name: state[name] for name in _COUNTERS}
         restore_random_states(state["random"])
         self.last = self.snapshot(self.gen)
+        self.saved_gen, self.saved_at = self.gen, time.monotonic()
         if self.verbose:
             print(f"resumed from {self.checkpoint} at generation {self.gen}")
 
@@ -277,8 +286,10 @@ class _Run:
             print(self.logbook.stream, flush=True)
         self.gen = gen
         self.last = self.snapshot(gen)
-        if save and self.checkpoint is not None:
-            save_checkpoint(self.checkpoint, self.last, self.digest)
+        if save and self.checkpoint is not None and (
+                self.saved_at is None
+                or time.monotonic() - self.saved_at >= self.checkpoint_seconds):
+            self._write()
         for hook in self.hooks:
             hook(gen, self.population, self.logbook)
 
@@ -293,11 +304,17 @@ class _Run:
         }
 
     def save_last(self) -> bool:
-        """Write the last snapshot to the checkpoint, if there are both; whether it did."""
+        """Bring the checkpoint up to the last snapshot, if there are both (nothing to write
+        where it holds that generation already); whether the checkpoint holds it."""
         if self.checkpoint is None or self.last is None:
             return False
-        save_checkpoint(self.checkpoint, self.last, self.digest)
+        if self.saved_gen != self.last["gen"]:
+            self._write()
         return True
+
+    def _write(self) -> None:
+        save_checkpoint(self.checkpoint, self.last, self.digest)
+        self.saved_gen, self.saved_at = self.last["gen"], time.monotonic()
 
     def solved(self) -> bool:
         return any((getattr(ind, "stats", None) or {}).get("solved", False)

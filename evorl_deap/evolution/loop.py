@@ -79,6 +79,7 @@ def ea_evorl(population, toolbox, cxpb: float, mutpb: float, ngen: int, stats=No
              inheritance: str = "lamarckian", elitism: int = 0,
              budget: int | None = None, stop_when_solved: bool = False,
              checkpoint: str | os.PathLike | None = None, checkpoint_every: int = 1,
+             checkpoint_seconds: float = 0.0,
              resume: bool = False, trust_checkpoint: bool = False, config=None,
              on_generation=None, tensorboard: str | os.PathLike | None = None):
     """The Evo-RL loop, shaped like ``deap.algorithms.eaSimple``.
@@ -115,6 +116,11 @@ def ea_evorl(population, toolbox, cxpb: float, mutpb: float, ngen: int, stats=No
     :param stop_when_solved: stop after a generation whose best individual is ``solved``.
     :param checkpoint: a file written atomically every ``checkpoint_every`` generations, at the
         end, and on ``KeyboardInterrupt``.
+    :param checkpoint_seconds: write a due checkpoint only once this many seconds have passed
+        since the last one (0: every due one). The end and an interrupt still write the last
+        generation, and the results do not depend on it; only a killed process loses more.
+        A checkpoint holds every learned state (for Acrobot-v1's tabular learners, 2.2 MB an
+        individual), so writing one each generation can cost much of a run's time.
     :param resume: continue from ``checkpoint`` if it exists; the result equals that of an
         uninterrupted run. Refused if the checkpoint's configuration differs, or if it is not
         signed with this user's key (see :mod:`evorl_deap.evolution.checkpoint`).
@@ -139,6 +145,7 @@ def ea_evorl(population, toolbox, cxpb: float, mutpb: float, ngen: int, stats=No
         config=config,
         stats=stats, halloffame=halloffame, verbose=verbose, seed=seed,
         inheritance=inheritance, budget=budget, stop_when_solved=stop_when_solved,
-        checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume,
+        checkpoint=checkpoint, checkpoint_every=checkpoint_every,
+        checkpoint_seconds=checkpoint_seconds, resume=resume,
         trust_checkpoint=trust_checkpoint, on_generation=on_generation, tensorboard=tensorboard,
     )

@@ -13,6 +13,7 @@
 
 from evorl_deap.experiments.agent import Agent
 from evorl_deap.experiments.export import export_runs
+from evorl_deap.experiments.families import CHECKPOINT_SECONDS
 from evorl_deap.experiments.folder import FolderError, find_runs, read_logbook, read_summary
 from evorl_deap.experiments.policy import Policy, load_policy
 from evorl_deap.experiments.report import write_report
@@ -28,6 +29,7 @@ from evorl_deap.experiments.spec import (
 
 __all__ = [
     "Agent",
+    "CHECKPOINT_SECONDS",
     "DEFAULT_BUDGET",
     "FolderError",
     "METHODS",

@@ -1,11 +1,12 @@
 """How each family of methods runs in its run folder, and what it leaves there.
 
 Evo-RL (``eq``, ``edqn``, ``eppo``) and EA-only (``ea``) evolve a population through
-:func:`~evorl_deap.make_toolbox` and :func:`~evorl_deap.evolve`, checkpointed after every
-generation, and keep the best individual's tree (text, indented, dot, picture) and learned
-state. RL-only (``q``, ``dqn``, ``ppo``) trains one learner through
-:func:`~evorl_deap.rl_only`, evaluated every 10 training episodes and checkpointed once per
-generation's worth of episodes, and keeps its learned state. Either way the final agent is
+:func:`~evorl_deap.make_toolbox` and :func:`~evorl_deap.evolve`, checkpointed after a
+generation at most every ``CHECKPOINT_SECONDS`` (and at the end and on Ctrl-C), and keep
+the best individual's tree (text, indented, dot, picture) and learned state. RL-only (``q``,
+``dqn``, ``ppo``) trains one learner through :func:`~evorl_deap.rl_only`, evaluated every 10
+training episodes and checkpointed once per generation's worth of episodes, and keeps its
+learned state. Either way the final agent is
 re-scored on fresh episodes (:mod:`~evorl_deap.experiments.rescoring`); the two return the same
 ``(logbook, best)`` pair, ``best`` being the summary's fields about the final agent.
 """
@@ -60,6 +61,12 @@ def _env_kwargs(config: RunConfig) -> dict[str, Any]:
     return {"bins": config.bins, **gym_kwargs_for(config.env_id, dict(config.env_kwargs))}
 
 
+#: Seconds of an evolving run between two checkpoints at least. A checkpoint holds every
+#: individual's learned state, which for tabular learners on six-dimensional observations can
+#: take longer to write than a generation takes to run (docs/design.rst, "Checkpoints").
+CHECKPOINT_SECONDS = 30.0
+
+
 def check_runnable(config: RunConfig) -> None:
     """Build what the run needs from its environment (the primitive set, the learner) and
     discard it, so a configuration that cannot run fails before its folder is touched.
@@ -102,7 +109,8 @@ def run_evolution(config: RunConfig, folder: Path, resume: bool, progress: Progr
             stack.enter_context(pmap)  # a pool is terminated, not joined, on Ctrl-C
         pop, logbook, hof = evolve(
             toolbox, ngen=config.ngen, budget=config.budget, verbose=False,
-            checkpoint=folder / fs.CHECKPOINT, resume=resume, trust_checkpoint=trust,
+            checkpoint=folder / fs.CHECKPOINT, checkpoint_seconds=CHECKPOINT_SECONDS,
+            resume=resume, trust_checkpoint=trust,
             on_generation=progress.on_generation, tensorboard=tensorboard,
             stop_when_solved=config.stop_when_solved,
         )

@@ -1,0 +1,75 @@
+"""How often a run's checkpoint is written (``checkpoint_every``, ``checkpoint_seconds``)."""
+
+import random
+from functools import partial
+
+import pytest
+
+from evorl_deap import algorithms
+from evorl_deap.evolution import generations
+from evorl_deap.evolution.checkpoint import load_checkpoint
+
+from .test_loop import interrupt_at, run, same_populations
+
+
+@pytest.fixture
+def writes(monkeypatch):
+    """The generation of every checkpoint written, in order."""
+    seen = []
+    real = generations.save_checkpoint
+
+    def counting(path, payload, digest):
+        seen.append(payload["gen"])
+        real(path, payload, digest)
+
+    monkeypatch.setattr(generations, "save_checkpoint", counting)
+    return seen
+
+
+def test_every_generation_is_written_once(tiny_toolbox, tmp_path, writes):
+    """The end does not write again the generation the file already holds."""
+    run(tiny_toolbox(), ngen=3, checkpoint=tmp_path / "c.pkl")
+    assert writes == [0, 1, 2, 3]
+
+
+def test_a_long_wait_writes_generation_zero_and_the_end(tiny_toolbox, tmp_path, writes):
+    ckpt = tmp_path / "c.pkl"
+    held = []
+    pop, log = run(tiny_toolbox(), ngen=3, checkpoint=ckpt, checkpoint_seconds=3600,
+                   on_generation=lambda gen, p, lb: held.append(load_checkpoint(ckpt)["gen"]))
+    assert writes == [0, 3]
+    assert held == [0, 0, 0, 0]
+    full_pop, full_log = run(tiny_toolbox(), ngen=3)
+    assert log == full_log
+    same_populations(full_pop, pop)
+
+
+def test_an_interrupt_writes_the_last_generation_and_resumes_exactly(tiny_toolbox, tmp_path,
+                                                                    writes):
+    ckpt = tmp_path / "c.pkl"
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny_toolbox(), ngen=3, checkpoint=ckpt, checkpoint_seconds=3600,
+            on_generation=partial(interrupt_at, 2))
+    assert writes == [0, 2] and load_checkpoint(ckpt)["gen"] == 2
+    pop, log = run(tiny_toolbox(), ngen=3, checkpoint=ckpt, resume=True,
+                   checkpoint_seconds=3600)
+    full_pop, full_log = run(tiny_toolbox(), ngen=3)
+    assert log == full_log
+    same_populations(full_pop, pop)
+    assert writes == [0, 2, 3]  # the resumed run wrote only its end
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("inf"), float("nan")])
+def test_a_bad_wait_is_one_clear_line(tiny_toolbox, bad):
+    with pytest.raises(ValueError, match="checkpoint_seconds must be a finite number >= 0"):
+        run(tiny_toolbox(), ngen=1, checkpoint_seconds=bad)
+
+
+@pytest.mark.parametrize("algorithm", ["eaMuPlusLambda", "eaMuCommaLambda"])
+def test_deaps_loops_take_the_wait_too(tiny_toolbox, tmp_path, writes, algorithm):
+    tb = tiny_toolbox()
+    random.seed(0)
+    pop = tb.population(n=4)
+    getattr(algorithms, algorithm)(pop, tb, 4, 6, 0.5, 0.3, 3, verbose=False, seed=1,
+                                   checkpoint=tmp_path / "c.pkl", checkpoint_seconds=3600)
+    assert writes == [0, 3]
