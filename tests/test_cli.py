@@ -12,6 +12,7 @@ import time
 import pytest
 
 from evorl_deap.cli import main
+from evorl_deap.evolution.checkpoint import load_checkpoint
 from evorl_deap.experiments import folder as fs
 
 TINY = ["--population", "4", "--infancy", "1", "--eval-episodes", "2", "--budget", "12",
@@ -160,7 +161,15 @@ def test_reproduce_skips_finished_runs(tmp_path, capsys):
     assert code == 2 and "only reports" in err
 
 
-def test_ctrl_c_leaves_a_resumable_run(tmp_path):
+def _rows(out) -> list[dict]:
+    try:
+        return fs.read_logbook(out)
+    except fs.FolderError:
+        return []
+
+
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_or_sigterm_leaves_a_resumable_run(tmp_path, stop):
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "evorl_deap", "run", "--population", "4", "--infancy", "1",
             "--eval-episodes", "2", "--budget", "40000", "--workers", "2", "--quiet",
@@ -171,8 +180,13 @@ def test_ctrl_c_leaves_a_resumable_run(tmp_path):
     while not (out / fs.CHECKPOINT).exists() and time.monotonic() < deadline:
         time.sleep(0.1)
     assert (out / fs.CHECKPOINT).exists(), proc.communicate(timeout=5)
-    proc.send_signal(signal.SIGINT)
+    # A few generations later: the checkpoint still holds generation 0 (it is written at most
+    # every CHECKPOINT_SECONDS); stopping writes the last generation.
+    while len(_rows(out)) < 3 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    proc.send_signal(stop)
     stdout, stderr = proc.communicate(timeout=60)
+    assert load_checkpoint(out / fs.CHECKPOINT)["gen"] >= _rows(out)[-1]["gen"] >= 2
     assert proc.returncode == 130, stderr.decode()
     text = stderr.decode()
     assert "Traceback" not in text
@@ -263,3 +277,30 @@ def test_oversized_q_table_from_the_cli_names_bins(tmp_path, capsys):
     code, _, err = run_cli(capsys, "run", "--env", "LunarLander-v3", "--bins", "6",
                            *TINY, "--out", tmp_path / "ll")
     assert code == 2 and "exceeds max_table_entries" in err and "bins=" in err
+
+
+def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path):
+    """``reproduce --workers 2`` stopped by SIGTERM: each grid worker writes its run's last
+    generation before it ends, and the command says how to continue (status 130)."""
+    out = tmp_path / "grid"
+    argv = [sys.executable, "-m", "evorl_deap", "reproduce", "--envs", "CartPole-v0",
+            "--methods", "eq", "--fractions", "0", "0.3", "--trials", "1", "--scale", "0.5",
+            "--population", "4", "--infancy", "1", "--eval-episodes", "2", "--full-budget",
+            "--workers", "2", "--no-report", "--quiet", "--out", str(out)]
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    deadline = time.monotonic() + 90
+    folders = []
+    while time.monotonic() < deadline:
+        folders = [f for f in out.glob("CartPole-v0-eq-*") if len(_rows(f)) >= 3]
+        if len(folders) == 2:
+            break
+        time.sleep(0.2)
+    assert len(folders) == 2, proc.communicate(timeout=5)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=90)
+    assert proc.returncode == 130, stderr.decode()
+    assert "Traceback" not in stderr.decode() and "rerun the same command" in stderr.decode()
+    for folder in folders:
+        assert not fs.is_finished(folder)
+        assert load_checkpoint(folder / fs.CHECKPOINT)["gen"] >= _rows(folder)[-1]["gen"] >= 2

@@ -6,7 +6,8 @@ rewardless states for the paper's budget (about 2 minutes on 2 cores) and writes
 folders into tables and figures; ``show`` prints a run's summary and best instinct, and can
 roll the agent out. Bad input, an unreadable or unwritable file, a forged checkpoint or a
 dead worker gets one line on stderr and exit status 2, with nothing written before the inputs
-are checked; Ctrl-C leaves a run that ``--resume`` finishes (status 130).
+are checked; Ctrl-C, or SIGTERM (``kill``, a job scheduler), leaves a run that ``--resume``
+finishes (status 130).
 
 Each subcommand is one module of this package (:mod:`evorl_deap.cli.run`, ``reproduce``,
 ``report``, ``show``) with its ``add_parser`` and its ``command``; :func:`main` parses and
@@ -23,6 +24,7 @@ from collections.abc import Sequence
 from evorl_deap.cli import report, reproduce, run, show
 from evorl_deap.cli.options import PROG, Parser, UsageError
 from evorl_deap.cli.output import print_error
+from evorl_deap.experiments.parallel import terminate_as_interrupt
 from evorl_deap.experiments.spec import DEFAULT_BUDGET
 
 __all__ = ["DEFAULT_BUDGET", "EXIT_GRACE_SECONDS", "build_parser", "entry", "main"]
@@ -54,7 +56,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv or ["run"])
-        return _SUBCOMMANDS[args.command].command(args)
+        with terminate_as_interrupt():
+            return _SUBCOMMANDS[args.command].command(args)
     except SystemExit as exc:  # --help and --version
         return exc.code if isinstance(exc.code, int) else 0
     except (UsageError, FolderError, CheckpointError, WorkerError, ValueError,

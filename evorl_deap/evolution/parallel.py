@@ -37,8 +37,10 @@ class WorkerError(RuntimeError):
 
 def _ignore_sigint() -> None:
     """Worker initializer: Ctrl-C reaches only the main process, which checkpoints and stops
-    the pool (no worker tracebacks)."""
+    the pool (no worker tracebacks); SIGTERM ends the worker at once, whatever handler the
+    process it was forked from had (an evaluation worker holds nothing to save)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _load(payload: bytes) -> None:

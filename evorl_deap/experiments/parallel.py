@@ -4,8 +4,10 @@ as Ray tasks on a cluster.
 Each function takes the job to run (a picklable module-level function of one argument that
 returns a list of ``(name, status)``: one run, or the runs of a lockstep group), the jobs'
 arguments, and ``finish(name, status)``, called for each run as its job ends. Ctrl-C reaches
-only the main process (:func:`sigint_ignored`); it stops the pool's workers mid-run, which is
-safe because every run (and every lockstep group) checkpoints atomically.
+only the main process (:func:`sigint_ignored`), which then stops the pool's workers with
+SIGTERM. A grid worker takes SIGTERM as Ctrl-C (:func:`terminate_as_interrupt`): an evolving
+run writes its last generation before the worker ends; a lockstep group keeps its last
+checkpoint. Every checkpoint is written atomically, so a run stopped anywhere resumes.
 """
 
 from __future__ import annotations
@@ -18,7 +20,10 @@ from concurrent.futures.process import BrokenProcessPool
 
 from evorl_deap.evolution import WorkerError
 
-__all__ = ["run_in_pool", "run_on_ray", "sigint_ignored"]
+__all__ = ["run_in_pool", "run_on_ray", "sigint_ignored", "terminate_as_interrupt"]
+
+#: Seconds a stopped grid waits for its workers to write their checkpoints and end.
+STOP_GRACE_SECONDS = 60.0
 
 Job = Callable[[tuple], list[tuple[str, str]]]
 Finish = Callable[[str, str], None]
@@ -37,6 +42,33 @@ def sigint_ignored():
         yield
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """Inside this block SIGTERM (what ``kill`` and job schedulers send) stops the process as
+    Ctrl-C does: ``KeyboardInterrupt``, so a run writes its checkpoint and says how to resume.
+    Outside the main thread it changes nothing."""
+    try:
+        old = signal.signal(signal.SIGTERM, _interrupt)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _grid_worker() -> None:
+    """Grid worker initializer: Ctrl-C reaches only the main process; SIGTERM (the main
+    process stopping the pool) is Ctrl-C here, so the worker's run checkpoints first."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _interrupt)
 
 
 def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str) -> None:
@@ -63,7 +95,7 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -
         checkpoints when the grid runs again).
     """
     with sigint_ignored():
-        pool = ProcessPoolExecutor(max_workers=workers)
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_grid_worker)
     futures = [pool.submit(job, args) for args in jobs]
     try:
         try:
@@ -76,10 +108,12 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -
                 f"others resume from their checkpoints: run the same command again"
             ) from None
     except BaseException:
-        # Every generation is checkpointed atomically, so stopping workers mid-run is safe.
+        # A worker checkpoints its run on SIGTERM (_grid_worker) and then ends.
         procs = list(getattr(pool, "_processes", {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             proc.terminate()
+        for proc in procs:
+            proc.join(STOP_GRACE_SECONDS)
         raise
     pool.shutdown()
