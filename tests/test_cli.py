@@ -279,12 +279,14 @@ def test_oversized_q_table_from_the_cli_names_bins(tmp_path, capsys):
     assert code == 2 and "exceeds max_table_entries" in err and "bins=" in err
 
 
-def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path):
-    """``reproduce --workers 2`` stopped by SIGTERM: each grid worker writes its run's last
-    generation before it ends, and the command says how to continue (status 130)."""
+@pytest.mark.parametrize("fractions", [["0", "0.3"], ["0"]])
+def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractions):
+    """``reproduce --workers 2`` stopped by SIGTERM: each busy grid worker writes its run's
+    last generation before it ends, an idle one (one run for two workers) ends quietly, and
+    the command says how to continue (status 130)."""
     out = tmp_path / "grid"
     argv = [sys.executable, "-m", "evorl_deap", "reproduce", "--envs", "CartPole-v0",
-            "--methods", "eq", "--fractions", "0", "0.3", "--trials", "1", "--scale", "0.5",
+            "--methods", "eq", "--fractions", *fractions, "--trials", "1", "--scale", "0.5",
             "--population", "4", "--infancy", "1", "--eval-episodes", "2", "--full-budget",
             "--workers", "2", "--no-report", "--quiet", "--out", str(out)]
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
@@ -293,10 +295,10 @@ def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path):
     folders = []
     while time.monotonic() < deadline:
         folders = [f for f in out.glob("CartPole-v0-eq-*") if len(_rows(f)) >= 3]
-        if len(folders) == 2:
+        if len(folders) == len(fractions):
             break
         time.sleep(0.2)
-    assert len(folders) == 2, proc.communicate(timeout=5)
+    assert len(folders) == len(fractions), proc.communicate(timeout=5)
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=90)
     assert proc.returncode == 130, stderr.decode()

@@ -100,18 +100,31 @@ def _key() -> bytes:
 
 
 def _create_key(path: Path) -> None:
+    """Write a new key at ``path`` unless one exists. The key is written whole into a private
+    temporary file and then linked into place, so a process that finds the file (one racing
+    us to create it) never reads it half written; if another process linked its key first,
+    that key stands."""
     try:
         path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    except FileExistsError:
-        return  # another process created it first: read theirs
+        fd, tmp = tempfile.mkstemp(prefix=".checkpoint-key-", dir=path.parent)
     except OSError as exc:
         raise CheckpointError(
             f"cannot create the checkpoint key {path}: {exc.strerror or exc}; set "
             f"{KEY_ENV} to a writable path"
         ) from None
-    with os.fdopen(fd, "w", encoding="ascii") as f:
-        f.write(secrets.token_hex(_KEY_BYTES) + "\n")
+    try:  # mkstemp's file is the user's alone (0600)
+        with os.fdopen(fd, "w", encoding="ascii") as f:
+            f.write(secrets.token_hex(_KEY_BYTES) + "\n")
+        os.link(tmp, path)
+    except FileExistsError:
+        pass  # another process created it first: read theirs
+    except OSError as exc:
+        raise CheckpointError(
+            f"cannot create the checkpoint key {path}: {exc.strerror or exc}; set "
+            f"{KEY_ENV} to a writable path"
+        ) from None
+    finally:
+        os.unlink(tmp)
 
 
 def _mac(key: bytes, config_digest: bytes, body: bytes) -> bytes:

@@ -5,9 +5,9 @@ Each function takes the job to run (a picklable module-level function of one arg
 returns a list of ``(name, status)``: one run, or the runs of a lockstep group), the jobs'
 arguments, and ``finish(name, status)``, called for each run as its job ends. Ctrl-C reaches
 only the main process (:func:`sigint_ignored`), which then stops the pool's workers with
-SIGTERM. A grid worker takes SIGTERM as Ctrl-C (:func:`terminate_as_interrupt`): an evolving
-run writes its last generation before the worker ends; a lockstep group keeps its last
-checkpoint. Every checkpoint is written atomically, so a run stopped anywhere resumes.
+SIGTERM. A grid worker running a job takes SIGTERM as Ctrl-C (:func:`terminate_as_interrupt`):
+an evolving run writes its last generation before the worker ends; a lockstep group keeps its
+last checkpoint. Every checkpoint is written atomically, so a run stopped anywhere resumes.
 """
 
 from __future__ import annotations
@@ -65,10 +65,17 @@ def terminate_as_interrupt():
 
 
 def _grid_worker() -> None:
-    """Grid worker initializer: Ctrl-C reaches only the main process; SIGTERM (the main
-    process stopping the pool) is Ctrl-C here, so the worker's run checkpoints first."""
+    """Grid worker initializer: Ctrl-C reaches only the main process, and an idle worker ends
+    quietly on SIGTERM (whatever handler the process it was forked from had)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _stoppable(job: Job, args: tuple) -> list[tuple[str, str]]:
+    """``job(args)`` in a grid worker, taking SIGTERM (the main process stopping the pool) as
+    Ctrl-C, so that the job's run writes its checkpoint before the worker ends."""
+    with terminate_as_interrupt():
+        return job(args)
 
 
 def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str) -> None:
@@ -96,7 +103,7 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -
     """
     with sigint_ignored():
         pool = ProcessPoolExecutor(max_workers=workers, initializer=_grid_worker)
-    futures = [pool.submit(job, args) for args in jobs]
+    futures = [pool.submit(_stoppable, job, args) for args in jobs]
     try:
         try:
             for fut in as_completed(futures):
@@ -108,7 +115,7 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -
                 f"others resume from their checkpoints: run the same command again"
             ) from None
     except BaseException:
-        # A worker checkpoints its run on SIGTERM (_grid_worker) and then ends.
+        # A busy worker checkpoints its run on SIGTERM (_stoppable), an idle one just ends.
         procs = list(getattr(pool, "_processes", {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:

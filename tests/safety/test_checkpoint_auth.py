@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import multiprocessing as mp
 import os
 import pickle
 import stat
@@ -38,6 +39,28 @@ def test_key_is_created_0600_on_first_use(tmp_path, own_key):
     save_checkpoint(tmp_path / "run" / "ckpt.pkl", {"gen": 2}, "d")
     assert own_key.read_text() == first  # made once, then reused
     assert load_checkpoint(tmp_path / "run" / "ckpt.pkl", "d") == {"gen": 2}
+
+
+def _save_at_once(barrier, folder: str, i: int) -> None:
+    barrier.wait()
+    save_checkpoint(os.path.join(folder, f"{i}.pkl"), {"gen": i}, "d")
+
+
+def test_processes_that_race_to_create_the_key_share_one(tmp_path, own_key):
+    """Grid workers making their first checkpoints at once: none reads the key half written
+    (it is linked into place whole), and every checkpoint verifies under the one key."""
+    ctx = mp.get_context("fork")
+    barrier = ctx.Barrier(8)
+    procs = [ctx.Process(target=_save_at_once, args=(barrier, str(tmp_path), i))
+             for i in range(8)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+    assert [p.exitcode for p in procs] == [0] * 8
+    assert [load_checkpoint(tmp_path / f"{i}.pkl", "d") for i in range(8)] == \
+        [{"gen": i} for i in range(8)]
+    assert sorted(p.name for p in own_key.parent.iterdir()) == ["checkpoint.key"]
 
 
 def test_key_location_without_the_variable(tmp_path, monkeypatch):
