@@ -131,23 +131,28 @@ def plot_ea_only(cells: dict[tuple, Cell], preset: str, path: Path) -> Path | No
 
 
 def plot_instinct_ratio(cells: dict[tuple, Cell], preset: str, path: Path) -> Path | None:
-    """Final instinct ratio (population average) against the rewardless share, per env and
-    Evo-RL method, mean ± SEM over trials."""
+    """Final instinct ratio against the rewardless share, per env and Evo-RL method, mean ±
+    SEM over trials: the last generation's population average (solid) and the final best
+    agent's (dashed, the agent the tables score; 0 where its learner chose every action)."""
     keys = [k for k in cells if k[0] == preset and k[2] in EVO_METHODS]
     envs = sorted({k[1] for k in keys})
     if not envs:
         return None
     fig, axes = _figure(len(envs))
     for ax, env_id in zip(axes, envs):
-        for method in EVO_METHODS:
+        for i, method in enumerate(EVO_METHODS):
             group = sorted((c for k, c in cells.items() if k[:3] == (preset, env_id, method)),
                            key=lambda c: c.rewardless)
             if not group:
                 continue
             x = [c.rewardless for c in group]
-            y = [float(c.instinct.mean()) for c in group]
-            err = [sem(c.instinct) for c in group]
-            ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=METHOD_LABELS[method])
+            color = f"C{i}"
+            for values, style, label in (
+                    ([c.instinct for c in group], "-", "population"),
+                    ([c.best_instinct for c in group], "--", "best agent")):
+                ax.errorbar(x, [float(v.mean()) for v in values], yerr=[sem(v) for v in values],
+                            marker="o", capsize=3, color=color, linestyle=style,
+                            label=f"{METHOD_LABELS[method]}, {label}")
         ax.set_title(f"Instinct ratio ({env_id})")
         ax.set_xlabel("rewardless share")
         ax.set_ylabel("share of maturity steps by the instinct")

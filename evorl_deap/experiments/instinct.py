@@ -31,12 +31,8 @@ from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
 
 __all__ = ["instinct_trend", "write_instinct_table"]
 
-#: The two readings of a run's instinct ratio: ``(name, summary key)``.
-READINGS = (("best", "best_instinct_ratio"), ("population", "final_instinct_ratio"))
-
-
-def _ratios(cell: Cell, key: str) -> np.ndarray:
-    return np.array([float(r.summary.get(key) or 0.0) for r in cell.runs], dtype=np.float64)
+#: The two readings of a run's instinct ratio: ``(name, Cell property)``.
+READINGS = (("best", "best_instinct"), ("population", "instinct"))
 
 
 def _spearman(shares: np.ndarray, values: np.ndarray) -> tuple[float | None, float | None]:
@@ -65,7 +61,7 @@ def instinct_trend(cells: dict[tuple, Cell]) -> list[dict[str, Any]]:
                                "n": [c.n for c in group]}
         shares = np.concatenate([np.full(c.n, c.rewardless) for c in group])
         for name, key in READINGS:
-            per_cell = [_ratios(c, key) for c in group]
+            per_cell = [np.asarray(getattr(c, key), dtype=np.float64) for c in group]
             row[f"{name}_mean"] = [round(float(v.mean()), 4) for v in per_cell]
             row[f"{name}_rho"], row[f"{name}_p"] = _spearman(shares, np.concatenate(per_cell))
         rows.append(row)

@@ -108,6 +108,11 @@ class Cell:
         return np.array([r.summary.get("final_instinct_ratio") or 0.0 for r in self.runs])
 
     @property
+    def best_instinct(self) -> np.ndarray:
+        """The final best agent's instinct ratio per trial (in its own maturity)."""
+        return np.array([r.summary.get("best_instinct_ratio") or 0.0 for r in self.runs])
+
+    @property
     def mean(self) -> float:
         return float(self.finals.mean())
 
