@@ -12,7 +12,8 @@ group's time (the group's time over its members); ``lockstep_members`` and
 The group checkpoints into its first member's folder (``lockstep-<digest of the members'
 names>.pkl``), once per generation's worth of training episodes as a single RL-only run does,
 so an interrupted grid resumes the group where it stopped; while it runs, each member's
-logbook is rewritten at the same pace (``reproduce --status`` reads it). The checkpoint goes
+logbook is rewritten at the same pace, and when the run stops solved (``reproduce --status``
+reads it). The checkpoint goes
 once every member's folder is finished.
 """
 
@@ -32,7 +33,7 @@ from evorl_deap.experiments.families import check_runnable, resolved_config, rl_
 from evorl_deap.experiments.progress import Progress
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.experiments.status import LOCK, check_not_running, run_lock
-from evorl_deap.experiments.summary import finished_summary
+from evorl_deap.experiments.summary import finished_summary, reward_threshold
 
 __all__ = ["group_checkpoint", "group_key", "lockstep_groups", "run_lockstep"]
 
@@ -115,8 +116,9 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
         fs.claim(folder, *_OWN, LOCK)
     fs.claim(folders[0], ckpt.name)
     first = configs[0]
-    bars = [Progress(c.budget, c.name, enabled=False, folder=f, every=c.generation_cost)
-            for c, f in zip(configs, folders)]
+    stop_at = reward_threshold(first.env_id) if first.stop_when_solved else None
+    bars = [Progress(c.budget, c.name, enabled=False, folder=f, every=c.generation_cost,
+                     stop_at=stop_at) for c, f in zip(configs, folders)]
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         for folder, config in zip(folders, configs):

@@ -22,13 +22,16 @@ class Progress:
     :param folder: the run folder, whose logbook files are rewritten after every generation.
     :param every: RL-only: training episodes between printed lines and logbook writes (its
         evaluations come every 10 episodes; the logbook is rewritten at this coarser pace).
+    :param stop_at: RL-only runs that end when solved: the reward threshold, whose first
+        evaluation reaching it is the run's last, so it is written and printed too.
     """
 
     def __init__(self, total: int, label: str, enabled: bool = True, folder: Path | None = None,
-                 every: int = 1):
+                 every: int = 1, stop_at: float | None = None):
         self.enabled = enabled
         self.folder = folder
         self.total = total
+        self.stop_at = stop_at
         self.every = max(int(every), 1)
         self.bar = None
         self.out = sys.stdout
@@ -67,13 +70,15 @@ class Progress:
         logbook so far and print a line; move the bar."""
         row = logbook[-1]
         self.advance(int(row["episodes"]))
-        if row["episodes"] % self.every and row["episodes"] < self.total:
+        best = logbook.chapters["fitness"][-1]["max"]
+        last = row["episodes"] >= self.total or (self.stop_at is not None and best >= self.stop_at)
+        if row["episodes"] % self.every and not last:
             return
         if self.folder is not None:
             fs.write_logbook(self.folder, logbook)
         self.line(
             f"eval {point:>4d}  episodes {row['episodes']:>8,d}  steps {row['steps']:>10,d}  "
-            f"greedy return {logbook.chapters['fitness'][-1]['max']:>9.2f}"
+            f"greedy return {best:>9.2f}"
         )
 
     def close(self) -> None:

@@ -7,10 +7,11 @@ from typing import Any
 from evorl_deap.envs import env_spec
 from evorl_deap.experiments.spec import RunConfig
 
-__all__ = ["finished_summary", "solved_at"]
+__all__ = ["finished_summary", "reward_threshold", "solved_at"]
 
 
-def _threshold(env_id: str) -> float | None:
+def reward_threshold(env_id: str) -> float | None:
+    """The env's registered reward threshold (``None`` where it has none)."""
     value = env_spec(env_id).reward_threshold
     return None if value is None else float(value)
 
@@ -32,7 +33,7 @@ def finished_summary(config: RunConfig, rows: list[dict], best: dict[str, Any],
     ``session_episodes``: the episodes after ``episodes_before``), and ``best`` (the final
     agent's fields, :mod:`~evorl_deap.experiments.families`)."""
     last = rows[-1]
-    threshold = _threshold(config.env_id)
+    threshold = reward_threshold(config.env_id)
     final = last.get("fitness_max")
     return {
         "name": config.name,
