@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -161,6 +162,27 @@ def test_reproduce_skips_finished_runs(tmp_path, capsys):
     assert code == 2 and "only reports" in err
 
 
+@pytest.fixture
+def cli_process():
+    """``start(argv)``: the command in a process group of its own, killed with its workers
+    when the test ends, whether it passed or not (a failed wait must not leave a grid
+    running)."""
+    procs = []
+
+    def start(argv):
+        env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                                start_new_session=True)
+        procs.append(proc)
+        return proc
+
+    yield start
+    for proc in procs:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+
+
 def _rows(out) -> list[dict]:
     try:
         return fs.read_logbook(out)
@@ -169,13 +191,13 @@ def _rows(out) -> list[dict]:
 
 
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
-def test_ctrl_c_or_sigterm_leaves_a_resumable_run(tmp_path, stop):
+def test_ctrl_c_or_sigterm_leaves_a_resumable_run(tmp_path, stop, cli_process):
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "evorl_deap", "run", "--population", "4", "--infancy", "1",
             "--eval-episodes", "2", "--budget", "40000", "--workers", "2", "--quiet",
             "--out", str(out)]
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    proc = cli_process(argv)
     deadline = time.monotonic() + 60
     while not (out / fs.CHECKPOINT).exists() and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -280,7 +302,8 @@ def test_oversized_q_table_from_the_cli_names_bins(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("fractions", [["0", "0.3"], ["0"]])
-def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractions):
+def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractions,
+                                                               cli_process):
     """``reproduce --workers 2`` stopped by SIGTERM: each busy grid worker writes its run's
     last generation before it ends, an idle one (one run for two workers) ends quietly, and
     the command says how to continue (status 130)."""
@@ -289,8 +312,7 @@ def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractio
             "--methods", "eq", "--fractions", *fractions, "--trials", "1", "--scale", "0.5",
             "--population", "4", "--infancy", "1", "--eval-episodes", "2", "--full-budget",
             "--workers", "2", "--no-report", "--quiet", "--out", str(out)]
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    proc = cli_process(argv)
     deadline = time.monotonic() + 90
     folders = []
     while time.monotonic() < deadline:
