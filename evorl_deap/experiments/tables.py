@@ -161,9 +161,13 @@ def lookup(cells: dict[tuple, Cell], preset: str, env_id: str, method: str,
 def table_rows(cells: dict[tuple, Cell], methods: list[str], grid: dict[str, Any] | None = None,
                complete: Sequence[str] = ()) -> list[dict[str, Any]]:
     """Long-format rows of one table: one per (preset, env, share, method) of
-    :func:`row_keys`."""
+    :func:`row_keys`, for the presets named in ``complete`` and the settings that have a
+    cell of one of ``methods`` (the zoo's DQN and PPO make no rows of Table 1)."""
     rows = []
+    own = set(complete) | {k[0] for k in cells if k[2] in methods}
     for preset, env_id, share in row_keys(cells, grid, complete):
+        if preset not in own:
+            continue
         for method in methods:
             cell = lookup(cells, preset, env_id, method, share)
             rows.append({

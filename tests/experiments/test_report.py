@@ -316,3 +316,21 @@ def test_complete_names_presets(two_cell_runs, tmp_path):
     with pytest.raises(ValueError, match=r"complete must name presets .*got 'papr'"):
         write_report([two_cell_runs], tmp_path / "rep", complete=["papr"])
     assert not (tmp_path / "rep").exists()
+
+
+def test_settings_of_their_own_make_rows_only_in_their_own_table(two_cell_runs):
+    """The zoo's DQN / PPO cells (``paper/zoo``) are rows of Table 2, not of Table 1, which
+    they have no cell of; ``complete`` presets keep every row."""
+    from evorl_deap.experiments.results import Cell
+    from evorl_deap.experiments.tables import table_rows
+
+    cells = pool(load_runs([two_cell_runs]))
+    q = cells[("paper", "CartPole-v0", "q", 0.0)]
+    cells[("paper/zoo", "CartPole-v0", "dqn", 0.0)] = Cell("paper/zoo", "CartPole-v0", "dqn",
+                                                           0.0, q.runs)
+    table1 = {r["preset"] for r in table_rows(cells, ["ea", "q", "eq"])}
+    table2 = {r["preset"] for r in table_rows(cells, ["ppo", "eppo", "dqn", "edqn"])}
+    assert table1 == {"paper"} and table2 == {"paper/zoo"}
+    assert {r["preset"] for r in table_rows(cells, ["ea", "q", "eq"],
+                                            complete=["paper", "lineage"])} == {"paper",
+                                                                                "lineage"}
