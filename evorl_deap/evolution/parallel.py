@@ -28,17 +28,17 @@ from functools import partial
 
 from evorl_deap.evolution.carry import carry_call, write_back
 
-__all__ = ["ProcessMap", "RayMap", "WorkerError", "make_map"]
+__all__ = ["ProcessMap", "RayMap", "WorkerError", "make_map", "worker_signals"]
 
 
 class WorkerError(RuntimeError):
     """A worker process died (or its pool broke) before returning its task's result."""
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C reaches only the main process, which checkpoints and stops
-    the pool (no worker tracebacks); SIGTERM ends the worker at once, whatever handler the
-    process it was forked from had (an evaluation worker holds nothing to save)."""
+def worker_signals() -> None:
+    """Worker initializer of a process pool: Ctrl-C reaches only the main process, which
+    checkpoints and stops the pool (no worker tracebacks); SIGTERM ends an idle worker at once,
+    whatever handler the process it was forked from had."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
@@ -63,7 +63,7 @@ class ProcessMap:
         ctx = mp.get_context(start_method)
         self.workers = int(workers)
         self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
-                                         initializer=_ignore_sigint)
+                                         initializer=worker_signals)
 
     def __call__(self, fn: Callable, iterable: Iterable) -> list:
         items = list(iterable)

@@ -17,8 +17,6 @@ are finished, or every ratio is equal.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,7 @@ from scipy import stats
 
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
+from evorl_deap.experiments.tables import _display_csv, _markdown
 
 __all__ = ["instinct_trend", "write_instinct_table"]
 
@@ -92,12 +91,6 @@ def _display(rows: list[dict[str, Any]]) -> list[list[str]]:
     return grid
 
 
-def _csv_text(rows: list[list[Any]]) -> str:
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerows(rows)
-    return buf.getvalue()
-
-
 def write_instinct_table(cells: dict[tuple, Cell], out: str | Path) -> dict[str, Path]:
     """Write ``instinct.md`` / ``instinct.csv`` / ``instinct_display.csv`` into ``out`` (nothing
     where no Evo-RL cell has finished).
@@ -116,15 +109,13 @@ def write_instinct_table(cells: dict[tuple, Cell], out: str | Path) -> dict[str,
             long.append([r["preset"], r["env_id"], r["method"], share, r["n"][i],
                          r["best_mean"][i], r["population_mean"][i], r["best_rho"],
                          r["best_p"], r["population_rho"], r["population_p"]])
-    md = ["### Claim 3: the instinct ratio against the rewardless share", "",
-          "| " + " | ".join(display[0]) + " |", "|" + "---|" * len(display[0]),
-          *["| " + " | ".join(row) + " |" for row in display[1:]], "",
-          "Each share: the instinct ratio (share of maturity steps whose action the tree chose) "
-          "of the final best agent / of the last generation's population, mean over trials. "
-          "Spearman rho: every trial's ratio against its share (positive: the instinct takes "
-          "more as rewards get scarcer), two-sided p; * p < 0.05.", ""]
-    files = {"instinct.md": "\n".join(md), "instinct.csv": _csv_text(long),
-             "instinct_display.csv": _csv_text(display)}
+    legend = ("Each share: the instinct ratio (share of maturity steps whose action the tree "
+              "chose) of the final best agent / of the last generation's population, mean over "
+              "trials. Spearman rho: every trial's ratio against its share (positive: the "
+              "instinct takes more as rewards get scarcer), two-sided p; * p < 0.05.")
+    md = _markdown("Claim 3: the instinct ratio against the rewardless share", display, legend)
+    files = {"instinct.md": md, "instinct.csv": _display_csv(long),
+             "instinct_display.csv": _display_csv(display)}
     written = {}
     for name, text in files.items():
         (out / name).write_text(text)

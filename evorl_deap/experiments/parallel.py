@@ -19,6 +19,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 
 from evorl_deap.evolution import WorkerError
+from evorl_deap.evolution.parallel import worker_signals
 
 __all__ = ["run_in_pool", "run_on_ray", "sigint_ignored", "terminate_as_interrupt"]
 
@@ -64,13 +65,6 @@ def terminate_as_interrupt():
         signal.signal(signal.SIGTERM, old)
 
 
-def _grid_worker() -> None:
-    """Grid worker initializer: Ctrl-C reaches only the main process, and an idle worker ends
-    quietly on SIGTERM (whatever handler the process it was forked from had)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
 def _stoppable(job: Job, args: tuple) -> list[tuple[str, str]]:
     """``job(args)`` in a grid worker, taking SIGTERM (the main process stopping the pool) as
     Ctrl-C, so that the job's run writes its checkpoint before the worker ends."""
@@ -102,7 +96,7 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -
         checkpoints when the grid runs again).
     """
     with sigint_ignored():
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_grid_worker)
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_signals)
     futures = [pool.submit(_stoppable, job, args) for args in jobs]
     try:
         try:
