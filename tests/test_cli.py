@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -160,6 +161,53 @@ def test_reproduce_skips_finished_runs(tmp_path, capsys):
     code, _, err = run_cli(capsys, "report", tmp_path / "grid" / "report", "--out",
                            tmp_path / "none")
     assert code == 2 and "only reports" in err
+
+
+def test_an_export_copied_under_a_new_grid_folder_is_never_rerun(tmp_path, capsys):
+    # a grid moved to a fresh machine: only the committed compact files come along
+    argv = ["reproduce", "--envs", "CartPole-v0", "--methods", "ea", "q", "--fractions", "0",
+            "--trials", "2", "--scale", "0.0002", "--population", "4", "--infancy", "1",
+            "--eval-episodes", "2", "--no-report", "--quiet"]
+    assert run_cli(capsys, *argv, "--out", tmp_path / "grid")[0] == 0
+    code, out, err = run_cli(capsys, "export", tmp_path / "grid", "--out", tmp_path / "kept")
+    assert code == 0, err
+    assert out.splitlines()[-1].startswith("export: 4 run folders written")
+    kept = sorted((tmp_path / "kept").iterdir())
+    assert len(kept) == 4
+    assert not any(p.name in (fs.CHECKPOINT, fs.LEARNED) for k in kept for p in k.iterdir())
+    assert run_cli(capsys, "export", tmp_path / "grid", "--out", tmp_path / "kept")[1] \
+        .splitlines() == ["export: 0 run folders written to "
+                          f"{tmp_path / 'kept'} (finished runs only; those already there "
+                          "unchanged)"]
+    q_run = next(k for k in kept if "-q-" in k.name)
+    code, _, err = run_cli(capsys, "show", q_run, "--episodes", "1")
+    assert code == 2 and "no learned state" in err and len(err.strip().splitlines()) == 1
+    new = tmp_path / "elsewhere"
+    shutil.copytree(tmp_path / "kept", new)
+    code, out, _ = run_cli(capsys, *argv, "--out", new, "--status")
+    assert code == 0 and "runs 4 finished, 0 running, 0 stopped, 0 left" in out
+    code, out, _ = run_cli(capsys, *argv, "--out", new)
+    assert code == 0 and "reproduce: 0 run, 4 skipped as finished" in out
+    assert sorted(p.name for p in new.iterdir()) == [k.name for k in kept]
+    assert all(fs.read_logbook(new / k.name) == fs.read_logbook(tmp_path / "grid" / k.name)
+               for k in kept)
+
+
+@pytest.mark.parametrize("out, message", [
+    ("grid/compact", "is inside"),
+    ("", "--out must name a path"),
+])
+def test_export_bad_destination_is_one_line(tmp_path, capsys, out, message):
+    (tmp_path / "grid").mkdir()
+    code, _, err = run_cli(capsys, "export", tmp_path / "grid",
+                           "--out", tmp_path / out if out else "")
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_export_of_no_run_folder_is_one_line(tmp_path, capsys):
+    code, _, err = run_cli(capsys, "export", tmp_path / "nothing", "--out", tmp_path / "k")
+    assert code == 2 and "no such run folder" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "k").exists()
 
 
 @pytest.fixture

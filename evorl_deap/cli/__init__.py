@@ -1,17 +1,18 @@
-"""The ``evorl-deap`` command: ``run``, ``reproduce``, ``report`` and ``show``.
+"""The ``evorl-deap`` command: ``run``, ``reproduce``, ``report``, ``show`` and ``export``.
 
 ``evorl-deap run`` with no arguments evolves eQ-learning agents on CartPole-v0 with 30%
 rewardless states for the paper's budget (about 2 minutes on 2 cores) and writes a report;
 ``reproduce`` runs the paper's grid (Tables 1-2) at a chosen scale; ``report`` turns run
 folders into tables and figures; ``show`` prints a run's summary and best instinct, and can
-roll the agent out. Bad input, an unreadable or unwritable file, a forged checkpoint or a
-dead worker gets one line on stderr and exit status 2, with nothing written before the inputs
-are checked; Ctrl-C, or SIGTERM (``kill``, a job scheduler), leaves a run that ``--resume``
+roll the agent out; ``export`` copies finished runs' compact files (what a repository keeps
+of a grid). Bad input, an unreadable or unwritable file, a forged checkpoint or a dead worker
+gets one line on stderr and exit status 2, with nothing written before the inputs are
+checked; Ctrl-C, or SIGTERM (``kill``, a job scheduler), leaves a run that ``--resume``
 finishes (status 130).
 
 Each subcommand is one module of this package (:mod:`evorl_deap.cli.run`, ``reproduce``,
-``report``, ``show``) with its ``add_parser`` and its ``command``; :func:`main` parses and
-dispatches, and turns errors into exit statuses.
+``report``, ``show``, ``export``) with its ``add_parser`` and its ``command``; :func:`main`
+parses and dispatches, and turns errors into exit statuses.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from evorl_deap.cli import report, reproduce, run, show
+from evorl_deap.cli import export, report, reproduce, run, show
 from evorl_deap.cli.options import PROG, Parser, UsageError
 from evorl_deap.cli.output import print_error
 from evorl_deap.experiments.parallel import terminate_as_interrupt
@@ -30,7 +31,8 @@ from evorl_deap.experiments.spec import DEFAULT_BUDGET
 __all__ = ["DEFAULT_BUDGET", "EXIT_GRACE_SECONDS", "build_parser", "entry", "main"]
 
 #: The subcommands, in the order ``--help`` lists them.
-_SUBCOMMANDS = {"run": run, "reproduce": reproduce, "report": report, "show": show}
+_SUBCOMMANDS = {"run": run, "reproduce": reproduce, "report": report, "show": show,
+                "export": export}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -53,6 +53,10 @@ class Policy:
     :ivar instinct: the compiled instinct (never claims a state for RL-only).
     :ivar learner: the live greedy learner, or ``None`` for EA-only.
     :ivar learned: the learned state the learner was built from (``None`` without one).
+    :ivar cannot_act: ``None``, or why the agent cannot act: its run has a learner but no
+        learned state (an exported run's folder). Its instinct can still be drawn; acting
+        (:meth:`predict`, :meth:`decide`, :meth:`rollout`, :meth:`record_video`) raises
+        ``ValueError`` with this text.
     :ivar observation_space: the environment's observation space.
     :ivar action_space: the environment's action space.
     """
@@ -79,6 +83,14 @@ class Policy:
             self.pset = None
             self.instinct = SilentInstinct()
         self.learner = None
+        #: Why the agent cannot act (a run with a learner but no learned state, as an exported
+        #: run keeps it), or ``None``; its instinct can still be read and drawn.
+        self.cannot_act = None
+        if config.learner is not None and learned is None:
+            where = "this agent" if folder is None else str(folder)
+            self.cannot_act = (f"{where} has a {config.learner} learner but no learned state "
+                               f"({fs.LEARNED}), so it cannot act; an exported run keeps only "
+                               f"what the tables need: roll out the run's own folder")
         env = make_env(config.env_id, bins=config.bins, **config.env_kwargs)
         try:
             self.observation_space = env.observation_space
@@ -109,6 +121,7 @@ class Policy:
         :returns: ``(actions, state)``: an int64 array of shape ``()`` for one observation,
             ``(n,)`` for a batch of ``n``.
         """
+        self._check_can_act()
         obs = np.asarray(observation)
         single_ndim = max(len(self.observation_space.shape or ()), 0)
         if obs.ndim not in (single_ndim, single_ndim + 1):
@@ -130,12 +143,17 @@ class Policy:
 
     def decide(self, obs: Any) -> tuple[int, bool]:
         """``(action, by_instinct)`` for one observation."""
+        self._check_can_act()
         claim = self.instinct(obs)
         if claim is not None:
             return int(claim), True
         if self.learner is None:
             return self.default_action, False
         return int(self.learner.act(obs, explore=False)), False
+
+    def _check_can_act(self) -> None:
+        if self.cannot_act is not None:
+            raise ValueError(self.cannot_act)
 
     def __call__(self, obs: Any) -> int:
         return self.decide(obs)[0]
@@ -148,6 +166,7 @@ class Policy:
             returned, at most ``max_frames``).
         :returns: ``{"returns": [...], "instinct_ratio": float, "frames": [...]}``.
         """
+        self._check_can_act()
         if int(episodes) != episodes or episodes < 1:
             raise ValueError(f"episodes must be an integer >= 1; got {episodes!r}")
         if render_mode not in (None, "human", "rgb_array"):
@@ -172,6 +191,7 @@ class Policy:
 
         :returns: the roll-out's ``{"returns": [...], "instinct_ratio": float, "path": str}``.
         """
+        self._check_can_act()
         import shutil
         import tempfile
 

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import shutil
 
+import numpy as np
 import pytest
 
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments import run_files
 from evorl_deap.experiments.export import COMPACT_FILES, export_runs
+from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.report import write_report
 from evorl_deap.experiments.runner import run_one
 
@@ -67,3 +69,23 @@ def test_a_packed_logbook_that_unpacks_too_far_is_refused(two_cell_runs, tmp_pat
     monkeypatch.setattr(run_files, "MAX_LOGBOOK_BYTES", 2**20)
     with pytest.raises(fs.FolderError, match="cannot read the logbook"):
         fs.read_logbook(run)
+
+
+def test_an_exported_run_draws_its_instinct_but_refuses_to_act(two_cell_runs, tmp_path):
+    # without its learned state the agent would silently act with a fresh learner
+    name = "CartPole-v0-eq-r30-paper-s0"
+    export_runs([two_cell_runs / name], tmp_path)
+    policy = load_policy(tmp_path / name)
+    whole = load_policy(two_cell_runs / name)
+    assert policy.cannot_act is not None and whole.cannot_act is None
+    obs = np.zeros((5, 4), dtype=np.float32)
+    assert np.array_equal(policy.instinct.batch(obs)[1], whole.instinct.batch(obs)[1])
+    for act in (lambda: policy.rollout(1), lambda: policy.predict(obs[0]),
+                lambda: policy.decide(obs[0]), lambda: policy.record_video(tmp_path / "a.gif")):
+        with pytest.raises(ValueError, match="no learned state"):
+            act()
+    assert not (tmp_path / "a.gif").exists()
+    assert whole.rollout(1)["returns"]
+    ea = "CartPole-v0-ea-r00-paper-s0"
+    export_runs([two_cell_runs / ea], tmp_path)
+    assert load_policy(tmp_path / ea).rollout(1) == load_policy(two_cell_runs / ea).rollout(1)
