@@ -233,6 +233,13 @@ class StackedDQN(NetStack):
 
 
 def _forward(layers, x: torch.Tensor) -> torch.Tensor:
-    """The ReLU Q-network: ``x`` (k, rows, in) through layers ``(w (k, out, in), b (k, out))``."""
-    leaves = [t for w, b in layers for t in (w.transpose(1, 2), b.unsqueeze(1))]
+    """The ReLU Q-network: ``x`` (k, rows, in) through layers ``(w (k, out, in), b (k, out))``.
+
+    The layers are views of flat rows, ``k`` members apart in memory; they are made contiguous
+    first. A batched product of such strided matrices can round differently from the product
+    of contiguous ones (MKL on an AMD EPYC, one observation per member: the 64 x 64 layer
+    differed in the last bit), and a lone member's view counts as contiguous, so without the
+    copy a member's network would act and learn differently in a stack than alone."""
+    leaves = [t for w, b in layers
+              for t in (w.contiguous().transpose(1, 2), b.contiguous().unsqueeze(1))]
     return mlp_forward(leaves, x, torch.relu)
