@@ -1,10 +1,11 @@
 """Tabular Q-learning, the one implementation: many tables stacked into one array.
 
 :class:`StackedQ` holds every member's table as ``q[member, cell, action]`` and applies each
-row's semi-MDP update and epsilon-greedy action in a handful of numpy calls. Each member draws
-from its own ``np.random.default_rng(seed)`` through :class:`MemberUniforms` (one uniform to
-decide to explore, one more for the random action), so a member's result depends only on its
-own seed and history, never on who else is in the batch.
+row's semi-MDP update and epsilon-greedy action in one compiled pass over the rows (numba; the
+same IEEE operations as :func:`td_update` and ``argmax`` in numpy, so the same tables). Each
+member draws from its own ``np.random.default_rng(seed)`` through :class:`MemberUniforms` (one
+uniform to decide to explore, one more for the random action), so a member's result depends
+only on its own seed and history, never on who else is in the batch.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from numba import njit
 
 from evorl_deap.envs.binning import Binning
 from evorl_deap.learners.base import check_int
@@ -52,6 +54,31 @@ class MemberUniforms:
             pos[spent] = 0
         self._pos[members] = pos + 1
         return self._buf[members, pos]
+
+    def epsilon_greedy(self, q: np.ndarray, members: np.ndarray, cells: np.ndarray,
+                       epsilon: np.ndarray) -> np.ndarray:
+        """Each row's epsilon-greedy action from ``q[member, cell]`` (``q`` of shape
+        ``(members, cells, actions)``): the greedy action (the first of equal values, as
+        ``argmax``), replaced, if the member's next uniform is below ``epsilon[member]``, by
+        ``int(u * actions)`` for its uniform after that; rows of distinct members.
+
+        One compiled pass over the rows; a member whose buffer may run out in this call (fewer
+        than two uniforms left) is served by :meth:`take_one`, which refills it at the same
+        point of its stream as :meth:`take` would."""
+        members = np.asarray(members, dtype=np.int64)
+        cells = np.asarray(cells, dtype=np.int64)
+        actions = np.empty(members.size, dtype=np.int64)
+        deferred = np.empty(members.size, dtype=np.int64)
+        left = _epsilon_greedy(q, members, cells, epsilon, self._buf, self._pos, actions,
+                               deferred)
+        n_actions = q.shape[2]
+        for r in deferred[:left].tolist():
+            m = int(members[r])
+            action = int(q[m, cells[r]].argmax())
+            if self.take_one(m) < epsilon[m]:
+                action = int(self.take_one(m) * n_actions)
+            actions[r] = action
+        return actions
 
     def take_one(self, member: int) -> float:
         """The next uniform of member ``member``, as :meth:`take` would give it."""
@@ -143,17 +170,14 @@ class StackedQ(Stack):
         return self.binning.index(obs)
 
     def act(self, members: np.ndarray, cells: np.ndarray, explore: bool = True) -> np.ndarray:
-        """Epsilon-greedy (``explore``) or greedy actions of each row's member in its cell:
-        the greedy action (the first of equal values), replaced, if the member's next uniform
-        is below its epsilon, by ``int(u * n_actions)`` for its uniform after that."""
-        actions = self.q[members, cells].argmax(axis=1)
+        """Epsilon-greedy (``explore``; :meth:`MemberUniforms.epsilon_greedy`) or greedy
+        actions of each row's member in its cell: the greedy action (the first of equal
+        values), replaced, if the member's next uniform is below its epsilon, by
+        ``int(u * n_actions)`` for its uniform after that. Exploring rows are of distinct
+        members."""
         if explore:
-            coin = self._uniforms.take(members)
-            wild = coin < self.epsilon[members]
-            if wild.any():
-                pick = self._uniforms.take(members[wild])
-                actions[wild] = (pick * self.n_actions).astype(np.int64)
-        return actions
+            return self._uniforms.epsilon_greedy(self.q, members, cells, self.epsilon)
+        return self.q[members, cells].argmax(axis=1)
 
     def act_one(self, member: int, cell: int, explore: bool = True) -> int:
         """:meth:`act` of one row, in plain floats (a numpy call per row costs more than the
@@ -166,22 +190,14 @@ class StackedQ(Stack):
     def observe(self, members: np.ndarray, cells: np.ndarray, actions: np.ndarray,
                 rewards: np.ndarray, next_cells: np.ndarray, discounts: np.ndarray,
                 terminated: np.ndarray, feedback: np.ndarray) -> None:
-        """One semi-MDP transition per row: ``q[s, a] += lr * (r + discount * max(q[s']) -
-        q[s, a])``, without the bootstrap after a termination; under ``rewardless="skip"`` a
-        row without feedback changes nothing."""
-        if self._skip:
-            keep = feedback
-            if not keep.all():
-                members, cells, actions = members[keep], cells[keep], actions[keep]
-                rewards, next_cells = rewards[keep], next_cells[keep]
-                discounts, terminated = discounts[keep], terminated[keep]
-            if members.size == 0:
-                return
-        best = self.q[members, next_cells].max(axis=1)
-        old = self.q[members, cells, actions]
-        self.q[members, cells, actions] = td_update(old, rewards, discounts, best,
-                                                    1.0 - terminated, self._lr)
-        self.visits[members, cells, actions] += 1.0
+        """One semi-MDP transition per row of distinct members: ``q[s, a] += lr * (r +
+        discount * max(q[s']) - q[s, a])`` (:func:`td_update`), without the bootstrap after a
+        termination; under ``rewardless="skip"`` a row without feedback changes nothing."""
+        _observe(self.q, self.visits, np.asarray(members, dtype=np.int64),
+                 np.asarray(cells, dtype=np.int64), np.asarray(actions, dtype=np.int64),
+                 np.asarray(rewards, dtype=np.float64), np.asarray(next_cells, dtype=np.int64),
+                 np.asarray(discounts, dtype=np.float64), np.asarray(terminated, dtype=bool),
+                 np.asarray(feedback, dtype=bool), self._skip, self._lr)
 
     def observe_one(self, member: int, cell: int, action: int, reward: float, next_cell: int,
                     discount: float, terminated: bool, feedback: bool = True) -> None:
@@ -225,3 +241,57 @@ class StackedQ(Stack):
         self.visits[member] = checked["visits"]
         self.age[member] = float(checked["age"])
         self.epsilon[member] = self._schedule(self.age[member])
+
+
+@njit(cache=True)
+def _observe(q, visits, members, cells, actions, rewards, next_cells, discounts, terminated,
+             feedback, skip, lr):  # pragma: no cover - compiled
+    # StackedQ.observe row by row: max as numpy's (NaN propagates), then td_update's
+    # operations in its order (no fused multiply-add).
+    n_actions = q.shape[2]
+    for r in range(members.shape[0]):
+        if skip and not feedback[r]:
+            continue
+        m, nxt = members[r], next_cells[r]
+        best = q[m, nxt, 0]
+        for a in range(1, n_actions):
+            v = q[m, nxt, a]
+            if v > best or v != v:
+                best = v
+        c, a = cells[r], actions[r]
+        live = 0.0 if terminated[r] else 1.0
+        old = q[m, c, a]
+        q[m, c, a] = old + lr * (rewards[r] + discounts[r] * best * live - old)
+        visits[m, c, a] += 1.0
+
+
+@njit(cache=True)
+def _epsilon_greedy(q, members, cells, epsilon, buf, pos, actions, deferred
+                    ):  # pragma: no cover - compiled
+    # MemberUniforms.epsilon_greedy for the rows whose member has two uniforms left in its
+    # buffer; the others' row numbers go to ``deferred`` (their count is returned).
+    block, n_actions = buf.shape[1], q.shape[2]
+    left = 0
+    for r in range(members.shape[0]):
+        m = members[r]
+        p = pos[m]
+        if p + 2 > block:
+            deferred[left] = r
+            left += 1
+            continue
+        c = cells[r]
+        action, best = 0, q[m, c, 0]
+        if best == best:  # argmax: the first maximum, or the first NaN
+            for a in range(1, n_actions):
+                v = q[m, c, a]
+                if v != v:
+                    action = a
+                    break
+                if v > best:
+                    action, best = a, v
+        if buf[m, p] < epsilon[m]:
+            action = int(buf[m, p + 1] * n_actions)
+            p += 1
+        pos[m] = p + 1
+        actions[r] = action
+    return left
