@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from evorl_deap.envs.binning import make_binning
 from evorl_deap.learners import QLearner
-from evorl_deap.learners.batched_q import MemberUniforms, StackedQ
+from evorl_deap.learners.batched_q import MemberUniforms, StackedQ, td_update
 
 OBS = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 ACT = spaces.Discrete(3)
@@ -23,6 +23,52 @@ def test_member_uniforms_replay_each_generator_in_order():
         members = np.flatnonzero(rng.random(3) < 0.6)
         got = u.take(members)
         assert got.tolist() == [refs[m].random() for m in members.tolist()]
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32), block=st.integers(1, 5))
+def test_epsilon_greedy_is_its_definition_across_refills(seed, block):
+    """The compiled pass against its definition in numpy: argmax (first of ties, first NaN),
+    then one uniform to explore and one for the action, buffers refilled mid-call."""
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(4, 6, 3))
+    q[:, :2] = 0.0
+    q[1, 3, 1] = np.nan
+    q[2, 4, 0] = np.nan
+    eps = np.array([0.0, 0.5, 1.0, 0.3])
+    fast, ref = MemberUniforms(range(4), block), MemberUniforms(range(4), block)
+    for _ in range(50):
+        members = np.flatnonzero(rng.random(4) < 0.7)
+        cells = rng.integers(0, 6, members.size)
+        got = fast.epsilon_greedy(q, members, cells, eps)
+        want = q[members, cells].argmax(axis=1)
+        wild = ref.take(members) < eps[members]
+        if wild.any():
+            want[wild] = (ref.take(members[wild]) * 3).astype(np.int64)
+        assert got.tolist() == want.tolist()
+    assert [g.random() for g in fast.rngs] == [g.random() for g in ref.rngs]
+
+
+def test_observe_is_td_update_with_numpy_max():
+    """Bit for bit against td_update on numpy's max (NaN propagates), skipped rows untouched."""
+    config = QLearner(rewardless="skip")
+    stacked = StackedQ.build(config, OBS, ACT, [None] * 3, [0, 1, 2], binning=BINNING)
+    rng = np.random.default_rng(3)
+    stacked.q[:] = rng.normal(size=stacked.q.shape)
+    stacked.q[2, 5, 2] = np.nan
+    before = stacked.q.copy()
+    members, cells, actions = np.array([0, 1, 2]), np.array([1, 2, 3]), np.array([0, 2, 1])
+    rewards, nxt, disc = np.array([0.5, -1.0, 2.0]), np.array([4, 6, 5]), np.array([0.99, 0.9, 1.0])
+    term, fb = np.array([False, True, False]), np.array([True, False, True])
+    stacked.observe(members, cells, actions, rewards, nxt, disc, term, fb)
+    for r in (0, 2):
+        m = members[r]
+        want = td_update(before[m, cells[r], actions[r]], rewards[r], disc[r],
+                         before[m, nxt[r]].max(), 1.0 - term[r], config.learning_rate)
+        assert np.array_equal(stacked.q[m, cells[r], actions[r]], want, equal_nan=True)
+    assert np.isnan(stacked.q[2, 3, 1])
+    assert np.array_equal(stacked.q[1], before[1])
+    assert stacked.visits.sum() == 2.0
 
 
 def test_member_uniforms_bad_block():
