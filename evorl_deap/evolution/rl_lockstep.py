@@ -230,6 +230,7 @@ def rl_only_lockstep(
     resume: bool = False,
     trust_checkpoint: bool = False,
     on_eval: Callable | None = None,
+    on_finish: Callable | None = None,
 ) -> list[tuple[dict, tools.Logbook]]:
     """Train one learner per ``(rewardless, seed)`` of ``runs`` for ``budget`` episodes, all at
     once; each as :func:`~evorl_deap.evolution.baselines.rl_only` with the same arguments
@@ -253,6 +254,11 @@ def rl_only_lockstep(
     :param on_eval: called as ``on_eval(index, point, logbook)`` for each member evaluated,
         as it is evaluated, or after the checkpoint where the point has one (an exception
         there stops the run, which can then resume).
+    :param on_finish: called as ``on_finish(index, learned_state, logbook)`` once per member
+        as it stops (its budget trained, or solved), after the checkpoint that holds the stop
+        where there is one, so a caller can keep a finished run while the others train on; a
+        resumed group calls it first for every member its checkpoint holds stopped (the same
+        state and logbook again, if the caller kept them before).
     :returns: one ``(learned_state, logbook)`` per run, in order.
     :raises ValueError: for bad arguments, naming the argument.
     """
@@ -262,8 +268,9 @@ def rl_only_lockstep(
         raise ValueError("rl_only needs a learner; got None (use ea_only for EA-only)")
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
-    if on_eval is not None and not callable(on_eval):
-        raise TypeError(f"on_eval must be callable; got {on_eval!r}")
+    for name, hook in (("on_eval", on_eval), ("on_finish", on_finish)):
+        if hook is not None and not callable(hook):
+            raise TypeError(f"{name} must be callable; got {hook!r}")
     env_kwargs = gym_kwargs_for(env_id, env_kwargs)
     digest = fingerprint(("rl_only", env_id, config, int(budget), tuple(runs), int(eval_every),
                           int(eval_episodes), bins, ranges, stop_when_solved,
@@ -274,25 +281,35 @@ def rl_only_lockstep(
         group = _Group(env_id, config, runs, bins, ranges, env_kwargs)
     world = _world(env_id, group, bins, ranges, env_kwargs)
     try:
+        _report_finished(group, ~group.active, on_finish)
         _train_and_evaluate(group, world, runs, budget, eval_every, eval_episodes,
                             _silent_instincts(env_id, env_kwargs, len(runs)),
                             env_spec(env_id).reward_threshold if stop_when_solved else None,
-                            (checkpoint, checkpoint_every, digest), on_eval)
+                            (checkpoint, checkpoint_every, digest), (on_eval, on_finish))
     finally:
         if hasattr(world.rows, "close"):
             world.rows.close()
     return [(group.stacked.state(m), group.logbooks[m]) for m in range(len(runs))]
 
 
+def _report_finished(group: _Group, members: np.ndarray, on_finish) -> None:
+    """``on_finish`` for each member flagged in ``members``, with its state and logbook."""
+    if on_finish is not None:
+        for m in np.flatnonzero(members).tolist():
+            on_finish(m, group.stacked.state(m), group.logbooks[m])
+
+
 def _train_and_evaluate(group: _Group, world: World, runs, budget: int, eval_every: int,
-                        eval_episodes: int, pinst, threshold, saving, on_eval) -> None:
+                        eval_episodes: int, pinst, threshold, saving, hooks) -> None:
     """Spans of training (:class:`_Span`), each member evaluated after every ``eval_every``
     training episodes, until each has trained ``budget`` episodes (or reached ``threshold``).
     With a checkpoint, a span is ``checkpoint_every`` evaluation points, after which the group
     waits for its slowest member and is saved; without one, the whole budget is one span."""
     checkpoint, checkpoint_every, digest = saving
+    on_eval, on_finish = hooks
     points = checkpoint_every if checkpoint is not None else None
     while group.active.any():
+        active = group.active.copy()
         span = _Span(group, world, pinst, runs, eval_every, eval_episodes, budget, threshold,
                      on_eval, points)
         episodes = budget - group.episodes if points is None else np.minimum(
@@ -303,3 +320,4 @@ def _train_and_evaluate(group: _Group, world: World, runs, budget: int, eval_eve
         if on_eval is not None:
             for point, m in sorted(span.deferred):
                 on_eval(m, point, group.logbooks[m])
+        _report_finished(group, active & ~group.active, on_finish)

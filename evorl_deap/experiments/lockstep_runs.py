@@ -5,16 +5,18 @@ environment with row physics, a learner, a preset, a budget and the evaluation s
 :func:`run_lockstep`, which trains them as one :func:`~evorl_deap.rl_only_lockstep` (a member
 per run; each run's results equal running it alone) and then writes each run's folder as
 :func:`~evorl_deap.experiments.run_one` would: its configuration, logbook, learned state,
-re-scored final policy and summary. A summary's ``wall_seconds`` is the run's share of the
-group's time (the group's time over its members); ``lockstep_members`` and
-``lockstep_wall_seconds`` say how it was run.
+re-scored final policy and summary, each run as soon as it stops (solved, or its budget
+trained), so a group that is stopped, or whose folders are lost, keeps the runs it finished.
+A summary's ``wall_seconds`` is the run's share of the group's time until it stopped (that
+time over the group's members); ``lockstep_members`` and ``lockstep_wall_seconds`` say how it
+was run.
 
 The group checkpoints into its first member's folder (``lockstep-<digest of the members'
 names>.pkl``), once per generation's worth of training episodes as a single RL-only run does,
-so an interrupted grid resumes the group where it stopped; while it runs, each member's
-logbook is rewritten at the same pace, and when the run stops solved (``reproduce --status``
-reads it). The checkpoint goes
-once every member's folder is finished.
+so an interrupted grid resumes the group where it stopped (the members it finished
+included: :func:`~evorl_deap.experiments.run_grid` forms the group as it was); while it runs,
+each member's logbook is rewritten at the same pace (``reproduce --status`` reads it). The
+checkpoint goes once every member's folder is finished.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from evorl_deap.experiments.families import check_runnable, resolved_config, rl_
 from evorl_deap.experiments.progress import Progress
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.experiments.status import LOCK, check_not_running, run_lock
-from evorl_deap.experiments.summary import finished_summary, reward_threshold
+from evorl_deap.experiments.summary import finished_summary
 
 __all__ = ["group_checkpoint", "group_key", "lockstep_groups", "run_lockstep"]
 
@@ -95,10 +97,11 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
     """Train ``configs`` (one :func:`group_key`, distinct runs) together into
     ``root/<config.name>``; resume the group from its checkpoint if it has one.
 
-    :returns: ``{name: "finished"}`` for every member.
+    :returns: ``{name: "finished"}`` for every member this call finished (not for those an
+        earlier call of the group finished).
     :raises ValueError: if the runs do not share a group key.
-    :raises FolderError: if a member's folder holds another run or a finished one, or is run
-        by another process.
+    :raises FolderError: if a member's folder holds another run, or a finished one that the
+        group's checkpoint does not hold stopped, or is run by another process.
     """
     configs = list(configs)
     keys = {group_key(c) for c in configs}
@@ -109,19 +112,34 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
     check_runnable(configs[0])
     folders = [root / c.name for c in configs]
     ckpt = group_checkpoint(root, configs)
-    for config, folder in zip(configs, folders):
+    # Members the group finished before it was stopped: its checkpoint holds them stopped.
+    done = [ckpt.exists() and fs.is_finished(f, c) for c, f in zip(configs, folders)]
+    live = [(c, f) for c, f, d in zip(configs, folders, done) if not d]
+    for config, folder in live:
         check_not_running(folder)
         if not _interrupted(folder, config):
             fs.prepare_folder(folder, config, resume=False, force=False)
         fs.claim(folder, *_OWN, LOCK)
     fs.claim(folders[0], ckpt.name)
     first = configs[0]
-    stop_at = reward_threshold(first.env_id) if first.stop_when_solved else None
-    bars = [Progress(c.budget, c.name, enabled=False, folder=f, every=c.generation_cost,
-                     stop_at=stop_at) for c, f in zip(configs, folders)]
+    bars = [Progress(c.budget, c.name, enabled=False, folder=f, every=c.generation_cost)
+            for c, f in zip(configs, folders)]
     start = time.perf_counter()
+
+    def finish(m: int, state, logbook) -> None:
+        config, folder = configs[m], folders[m]
+        if fs.is_finished(folder, config):  # kept by an earlier sitting of this group
+            return
+        wall = time.perf_counter() - start
+        best = rl_final(config, folder, state, logbook)
+        fs.write_logbook(folder, logbook)
+        summary = finished_summary(config, fs.flatten_logbook(logbook), best,
+                                   wall / len(configs))
+        summary.update(lockstep_members=len(configs), lockstep_wall_seconds=round(wall, 3))
+        fs.write_json(folder / fs.SUMMARY, summary)
+
     with contextlib.ExitStack() as stack:
-        for folder, config in zip(folders, configs):
+        for config, folder in live:
             stack.enter_context(run_lock(folder))
             fs.write_json(folder / fs.CONFIG, resolved_config(config))
         results = rl_only_lockstep(
@@ -133,15 +151,9 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
             checkpoint_every=max(first.generation_cost // first.eval_every, 1),
             resume=ckpt.exists(), trust_checkpoint=trust_checkpoint,
             on_eval=lambda m, point, logbook: bars[m].on_eval(point, logbook),
+            on_finish=finish,
         )
-        wall = time.perf_counter() - start
-        for config, folder, (state, logbook) in zip(configs, folders, results):
-            best = rl_final(config, folder, state, logbook)
-            fs.write_logbook(folder, logbook)
-            summary = finished_summary(config, fs.flatten_logbook(logbook), best,
-                                          wall / len(configs))
-            summary.update(lockstep_members=len(configs),
-                           lockstep_wall_seconds=round(wall, 3))
-            fs.write_json(folder / fs.SUMMARY, summary)
+        for m, (state, logbook) in enumerate(results):
+            finish(m, state, logbook)
     ckpt.unlink(missing_ok=True)
-    return {c.name: "finished" for c in configs}
+    return {c.name: "finished" for c, _ in live}

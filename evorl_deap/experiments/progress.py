@@ -22,16 +22,13 @@ class Progress:
     :param folder: the run folder, whose logbook files are rewritten after every generation.
     :param every: RL-only: training episodes between printed lines and logbook writes (its
         evaluations come every 10 episodes; the logbook is rewritten at this coarser pace).
-    :param stop_at: RL-only runs that end when solved: the reward threshold, whose first
-        evaluation reaching it is the run's last, so it is written and printed too.
     """
 
     def __init__(self, total: int, label: str, enabled: bool = True, folder: Path | None = None,
-                 every: int = 1, stop_at: float | None = None):
+                 every: int = 1):
         self.enabled = enabled
         self.folder = folder
         self.total = total
-        self.stop_at = stop_at
         self.every = max(int(every), 1)
         self.bar = None
         self.out = sys.stdout
@@ -71,8 +68,7 @@ class Progress:
         row = logbook[-1]
         self.advance(int(row["episodes"]))
         best = logbook.chapters["fitness"][-1]["max"]
-        last = row["episodes"] >= self.total or (self.stop_at is not None and best >= self.stop_at)
-        if row["episodes"] % self.every and not last:
+        if row["episodes"] % self.every and row["episodes"] < self.total:
             return
         if self.folder is not None:
             fs.write_logbook(self.folder, logbook)

@@ -20,7 +20,12 @@ from evorl_deap.evolution import CheckpointError
 from evorl_deap.evolution.checkpoint import verify_checkpoint
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.families import check_runnable, run_evolution, run_rl
-from evorl_deap.experiments.lockstep_runs import group_key, lockstep_groups, run_lockstep
+from evorl_deap.experiments.lockstep_runs import (
+    group_checkpoint,
+    group_key,
+    lockstep_groups,
+    run_lockstep,
+)
 from evorl_deap.experiments.parallel import run_in_pool, run_on_ray
 from evorl_deap.experiments.progress import Progress
 from evorl_deap.experiments.spec import RunConfig
@@ -168,7 +173,8 @@ def run_grid(
         user's (naming the first such file).
     """
     root = fs.check_output(root)
-    finished, todo = _plan(list(configs), root, trust_checkpoint)
+    configs = list(configs)
+    finished, todo = _plan(configs, root, trust_checkpoint)
     root.mkdir(parents=True, exist_ok=True)
     done: dict[str, str] = {}
 
@@ -179,7 +185,7 @@ def run_grid(
 
     for name in finished:
         finish(name, "skipped (finished before)")
-    jobs = _jobs(todo, root, workers if ray_address is None else 1, lockstep)
+    jobs = _jobs(todo, root, workers if ray_address is None else 1, lockstep, configs)
     if ray_address is not None:
         run_on_ray(_job, jobs, finish, ray_address)
     elif workers > 1 and len(jobs) > 1:
@@ -191,13 +197,25 @@ def run_grid(
     return done
 
 
-def _jobs(todo: list[tuple], root: Path, workers: int, lockstep: bool) -> list[tuple]:
+def _jobs(todo: list[tuple], root: Path, workers: int, lockstep: bool,
+          grid: list[RunConfig]) -> list[tuple]:
     """The grid's jobs: fresh RL-only runs that can train together as lockstep groups (split
-    over the workers), every other run alone."""
+    over the workers), every other run alone.
+
+    A group finishes each member as it stops, so a stopped group may have finished some: the
+    groups are first formed as they were before any finished (of the whole ``grid`` in its
+    order, finished runs too, runs with a checkpoint of their own left out), and one whose
+    checkpoint exists resumes whole."""
     fresh = [job for job in todo if lockstep and not job[2] and group_key(job[0]) is not None]
     alone = [("run", job) for job in todo if job not in fresh]
-    groups = lockstep_groups([job[0] for job in fresh], workers)
     trust = todo[0][4] if todo else False
+    names = {job[0].name for job in fresh}
+    solo = {job[0].name for job in todo} - names
+    before = [c for c in grid if c.name not in solo and group_key(c) is not None]
+    groups = [g for g in lockstep_groups(before, workers)
+              if any(c.name in names for c in g) and group_checkpoint(root, g).exists()]
+    resumed = {c.name for g in groups for c in g}
+    groups += lockstep_groups([j[0] for j in fresh if j[0].name not in resumed], workers)
     return [("group", (group, root, trust)) for group in groups] + alone
 
 

@@ -186,3 +186,21 @@ def test_bad_arguments_are_one_clear_error(kwargs, message):
     args = {"env_id": "CartPole-v0", "learner": "q", "runs": RUNS, "budget": 4, **kwargs}
     with pytest.raises(ValueError, match=message):
         rl_only_lockstep(**args)
+
+
+def test_on_finish_reports_each_member_once_with_its_final_state(tmp_path):
+    seen = []
+    group = rl_only_lockstep("CartPole-v0", "q", RUNS, 12, eval_every=4, eval_episodes=2,
+                             checkpoint=tmp_path / "g.pkl",
+                             on_finish=lambda m, state, log: seen.append((m, state, len(log))))
+    assert sorted(m for m, _, _ in seen) == [0, 1, 2]
+    for m, state, n in seen:
+        assert max_state_diff(state, group[m][0]) == 0.0 and n == len(group[m][1]) == 3
+    # a group resumed from a checkpoint that holds every member stopped reports them again
+    again = []
+    rl_only_lockstep("CartPole-v0", "q", RUNS, 12, eval_every=4, eval_episodes=2,
+                     checkpoint=tmp_path / "g.pkl", resume=True,
+                     on_finish=lambda m, state, log: again.append(m))
+    assert sorted(again) == [0, 1, 2]
+    with pytest.raises(TypeError, match="on_finish must be callable"):
+        rl_only_lockstep("CartPole-v0", "q", RUNS, 12, on_finish=3)

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import shutil
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
+from evorl_deap.evolution import rl_lockstep
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments import lockstep_runs
 from evorl_deap.experiments.lockstep_runs import (
@@ -72,6 +76,62 @@ def test_an_interrupted_group_resumes_to_the_same_runs(tmp_path, monkeypatch):
     assert set(done.values()) == {"finished"}
     for config in configs:
         same_run(tmp_path / "alone" / config.name, tmp_path / "lock" / config.name)
+
+
+def _low_threshold(monkeypatch):
+    # CartPole-v0's greedy returns of these tiny Q-learners stay near 9: seed 1 at 30%
+    # reaches 10 at its fourth evaluation (episode 16), the others at their 7th or 13th
+    real = rl_lockstep.env_spec
+    monkeypatch.setattr(rl_lockstep, "env_spec", lambda env_id: SimpleNamespace(
+        **{**vars(real(env_id)), "reward_threshold": 10.0}))
+
+
+def test_a_member_that_stops_solved_is_kept_at_once_and_the_group_resumes_whole(
+        tmp_path, monkeypatch):
+    _low_threshold(monkeypatch)
+    configs = q_runs(budget=60, stop_when_solved=True)
+    early = configs[3]
+    run_grid(configs, tmp_path / "alone", lockstep=False)
+    assert len(fs.read_logbook(tmp_path / "alone" / early.name)) == 4
+    real = lockstep_runs.Progress.on_eval
+
+    def stop(self, point, logbook):
+        real(self, point, logbook)
+        if len(logbook) == 6:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(lockstep_runs.Progress, "on_eval", stop)
+    with pytest.raises(KeyboardInterrupt):
+        run_grid(configs, tmp_path / "lock")
+    lock = tmp_path / "lock"
+    assert [fs.is_finished(lock / c.name) for c in configs] == [False, False, False, True]
+    same_run(tmp_path / "alone" / early.name, lock / early.name)
+    kept = (lock / early.name / fs.SUMMARY).read_bytes()
+    monkeypatch.setattr(lockstep_runs.Progress, "on_eval", real)
+    done = run_grid(configs, lock)
+    assert done[early.name] == "skipped (finished before)"
+    assert {done[c.name] for c in configs if c != early} == {"finished"}
+    assert (lock / early.name / fs.SUMMARY).read_bytes() == kept
+    for config in configs:
+        same_run(tmp_path / "alone" / config.name, lock / config.name)
+        # resumed whole: a restart of the three left would have been a group of three
+        assert fs.read_summary(lock / config.name)["lockstep_members"] == 4
+    assert not list(lock.rglob("lockstep-*.pkl"))
+
+
+def test_without_its_checkpoint_a_group_starts_over_without_its_finished_members(
+        tmp_path, monkeypatch):
+    # the folders of a grid moved to another machine: its finished runs, no checkpoint
+    _low_threshold(monkeypatch)
+    configs = q_runs(budget=60, stop_when_solved=True)
+    run_grid(configs, tmp_path / "whole")
+    moved = tmp_path / "moved"
+    shutil.copytree(tmp_path / "whole" / configs[3].name, moved / configs[3].name)
+    done = run_grid(configs, moved)
+    assert done[configs[3].name] == "skipped (finished before)"
+    for config in configs:
+        same_run(tmp_path / "whole" / config.name, moved / config.name)
+    assert fs.read_summary(moved / configs[0].name)["lockstep_members"] == 3
 
 
 def test_groups_share_env_learner_preset_and_budget_and_split_over_workers():

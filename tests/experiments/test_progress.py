@@ -16,23 +16,21 @@ def _logbook(*rows: tuple[int, float]) -> tools.Logbook:
     return log
 
 
-def test_an_rl_only_logbook_is_written_every_generations_worth_and_when_solved(tmp_path):
-    """Evaluations come every 10 episodes, the logbook files every ``every``; with
-    ``stop_at`` the evaluation that reaches the threshold (the run's last under the stopping
-    rule) is written too, as is the budget's end."""
+def test_an_rl_only_logbook_is_written_every_generations_worth_and_at_the_budget(tmp_path):
+    """Evaluations come every 10 episodes, the logbook files every ``every`` and at the
+    budget's end (a lockstep run that stops solved is written whole as it stops:
+    test_lockstep_runs)."""
     cases = [
-        (dict(stop_at=None), [(10, 20.0), (20, 199.0)], False),
-        (dict(stop_at=195.0), [(10, 20.0)], False),
-        (dict(stop_at=195.0), [(10, 20.0), (20, 199.0)], True),
-        (dict(stop_at=None), [(300, 20.0)], True),  # every
-        (dict(stop_at=None), [(990, 20.0), (1000, 20.0)], True),  # the budget
+        ([(10, 20.0), (20, 199.0)], False),
+        ([(300, 20.0)], True),  # every
+        ([(990, 20.0), (1000, 20.0)], True),  # the budget
     ]
-    for i, (kwargs, rows, written) in enumerate(cases):
+    for i, (rows, written) in enumerate(cases):
         folder = tmp_path / str(i)
         folder.mkdir()
-        bar = Progress(1000, "run", enabled=False, folder=folder, every=300, **kwargs)
+        bar = Progress(1000, "run", enabled=False, folder=folder, every=300)
         log = _logbook(*rows)
         bar.on_eval(len(rows) - 1, log)
-        assert (folder / fs.LOGBOOK_CSV).exists() is written, (kwargs, rows)
+        assert (folder / fs.LOGBOOK_CSV).exists() is written, rows
         if written:
             assert [r["episodes"] for r in fs.read_logbook(folder)] == [e for e, _ in rows]
