@@ -218,7 +218,8 @@ def cli_process():
     procs = []
 
     def start(argv):
-        env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+        # faulthandler: SIGABRT makes a hung process print every thread's stack (_stopped).
+        env = {**os.environ, "PYTHONWARNINGS": "ignore", "PYTHONFAULTHANDLER": "1"}
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
                                 start_new_session=True)
         procs.append(proc)
@@ -229,6 +230,18 @@ def cli_process():
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
+
+
+def _stopped(proc, timeout: float) -> tuple[bytes, bytes]:
+    """``proc.communicate(timeout)``; a process still running then is made to print its
+    threads' stacks (SIGABRT under faulthandler) and the test fails showing them."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        _, stderr = proc.communicate(timeout=30)
+        pytest.fail(f"still running {timeout:g} s after the signal; its stacks:\n"
+                    + stderr.decode(errors="replace")[-6000:])
 
 
 def _rows(out) -> list[dict]:
@@ -255,7 +268,7 @@ def test_ctrl_c_or_sigterm_leaves_a_resumable_run(tmp_path, stop, cli_process):
     while len(_rows(out)) < 3 and time.monotonic() < deadline:
         time.sleep(0.1)
     proc.send_signal(stop)
-    stdout, stderr = proc.communicate(timeout=60)
+    stdout, stderr = _stopped(proc, 60)
     assert load_checkpoint(out / fs.CHECKPOINT)["gen"] >= _rows(out)[-1]["gen"] >= 2
     assert proc.returncode == 130, stderr.decode()
     text = stderr.decode()
@@ -370,7 +383,7 @@ def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractio
         time.sleep(0.2)
     assert len(folders) == len(fractions), proc.communicate(timeout=5)
     proc.send_signal(signal.SIGTERM)
-    _, stderr = proc.communicate(timeout=90)
+    _, stderr = _stopped(proc, 90)
     assert proc.returncode == 130, stderr.decode()
     assert "Traceback" not in stderr.decode() and "rerun the same command" in stderr.decode()
     for folder in folders:
