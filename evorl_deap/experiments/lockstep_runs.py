@@ -25,7 +25,7 @@ import contextlib
 import hashlib
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from evorl_deap.envs import BATCHED_ENV_IDS
@@ -93,10 +93,13 @@ def group_checkpoint(root: str | Path, configs: Sequence[RunConfig]) -> Path:
 
 
 def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
-                 trust_checkpoint: bool = False) -> dict[str, str]:
+                 trust_checkpoint: bool = False,
+                 on_done: Callable[[str, str], None] | None = None) -> dict[str, str]:
     """Train ``configs`` (one :func:`group_key`, distinct runs) together into
     ``root/<config.name>``; resume the group from its checkpoint if it has one.
 
+    :param on_done: called as ``on_done(name, "finished")`` as each member's folder is
+        written, while the others train on (a grid's progress bar counts it then).
     :returns: ``{name: "finished"}`` for every member this call finished (not for those an
         earlier call of the group finished).
     :raises ValueError: if the runs do not share a group key.
@@ -137,6 +140,8 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
                                    wall / len(configs))
         summary.update(lockstep_members=len(configs), lockstep_wall_seconds=round(wall, 3))
         fs.write_json(folder / fs.SUMMARY, summary)
+        if on_done is not None:
+            on_done(config.name, "finished")
 
     with contextlib.ExitStack() as stack:
         for config, folder in live:

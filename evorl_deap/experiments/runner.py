@@ -133,18 +133,21 @@ def _grid_job(args: tuple) -> list[tuple[str, str]]:
     return [(config.name, "finished")]
 
 
-def _group_job(args: tuple) -> list[tuple[str, str]]:
+def _group_job(args: tuple, on_done=None) -> list[tuple[str, str]]:
     configs, root, trust = args
     try:
-        return list(run_lockstep(configs, root, trust_checkpoint=trust).items())
+        return list(run_lockstep(configs, root, trust_checkpoint=trust,
+                                 on_done=on_done).items())
     except fs.FolderError as exc:
         return [(c.name, f"skipped: {exc}") for c in configs]
 
 
-def _job(args: tuple) -> list[tuple[str, str]]:
-    """One job of the grid: a run (``("run", ...)``) or a lockstep group (``("group", ...)``)."""
+def _job(args: tuple, on_done=None) -> list[tuple[str, str]]:
+    """One job of the grid: a run (``("run", ...)``) or a lockstep group (``("group", ...)``);
+    ``on_done`` hears of a group's members as they finish (where the job runs in this
+    process), and the job returns every status."""
     kind, rest = args
-    return _group_job(rest) if kind == "group" else _grid_job(rest)
+    return _group_job(rest, on_done) if kind == "group" else _grid_job(rest)
 
 
 def run_grid(
@@ -163,7 +166,9 @@ def run_grid(
 
     :param workers: runs side by side in a process pool (each run evaluates serially).
     :param ray_address: run each configuration as a Ray task on this cluster instead.
-    :param on_done: called as ``on_done(name, status)`` as each run ends.
+    :param on_done: called as ``on_done(name, status)`` as each run ends (a lockstep
+        group's members as each stops where the group runs in this process, at the group's
+        end in a pool or on Ray).
     :param trust_checkpoint: resume from checkpoints signed with another key.
     :param lockstep: train fresh RL-only runs that share an env with row physics, a learner,
         a preset and a budget together (:mod:`~evorl_deap.experiments.lockstep_runs`; each
@@ -192,8 +197,9 @@ def run_grid(
         run_in_pool(_job, jobs, finish, workers)
     else:
         for job in jobs:
-            for name, status in _job(job):
-                finish(name, status)
+            for name, status in _job(job, finish):
+                if name not in done:  # a group's members were reported as they finished
+                    finish(name, status)
     return done
 
 

@@ -119,6 +119,23 @@ def test_a_member_that_stops_solved_is_kept_at_once_and_the_group_resumes_whole(
     assert not list(lock.rglob("lockstep-*.pkl"))
 
 
+def test_a_grid_hears_of_each_member_as_it_stops_not_when_its_group_ends(
+        tmp_path, monkeypatch):
+    _low_threshold(monkeypatch)
+    configs = q_runs(budget=60, stop_when_solved=True)
+    heard = []
+
+    def on_done(name, status):
+        heard.append((name, status, [fs.is_finished(tmp_path / c.name) for c in configs]))
+
+    done = run_grid(configs, tmp_path, on_done=on_done)
+    assert set(done.values()) == {"finished"}
+    assert sorted(name for name, _, _ in heard) == sorted(c.name for c in configs)
+    name, status, finished = heard[0]
+    assert (name, status) == (configs[3].name, "finished")  # solved first, at episode 16
+    assert finished == [False, False, False, True]  # its folder whole, the others training
+
+
 def test_without_its_checkpoint_a_group_starts_over_without_its_finished_members(
         tmp_path, monkeypatch):
     # the folders of a grid moved to another machine: its finished runs, no checkpoint
