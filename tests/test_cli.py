@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -362,12 +363,13 @@ def test_oversized_q_table_from_the_cli_names_bins(tmp_path, capsys):
     assert code == 2 and "exceeds max_table_entries" in err and "bins=" in err
 
 
-@pytest.mark.parametrize("fractions", [["0", "0.3"], ["0"]])
+@pytest.mark.parametrize("fractions", [["0", "0.3"], ["0"], ["0", "0.3", "0.5"]])
 def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractions,
                                                                cli_process):
     """``reproduce --workers 2`` stopped by SIGTERM: each busy grid worker writes its run's
-    last generation before it ends, an idle one (one run for two workers) ends quietly, and
-    the command says how to continue (status 130)."""
+    last generation before it ends, an idle one (one run for two workers) ends quietly, a
+    run queued for a worker is not started, no process of the command is left, and the
+    command says how to continue (status 130)."""
     out = tmp_path / "grid"
     argv = [sys.executable, "-m", "evorl_deap", "reproduce", "--envs", "CartPole-v0",
             "--methods", "eq", "--fractions", *fractions, "--trials", "1", "--scale", "0.5",
@@ -378,10 +380,10 @@ def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractio
     folders = []
     while time.monotonic() < deadline:
         folders = [f for f in out.glob("CartPole-v0-eq-*") if len(_rows(f)) >= 3]
-        if len(folders) == len(fractions):
+        if len(folders) == min(len(fractions), 2):
             break
         time.sleep(0.2)
-    assert len(folders) == len(fractions), proc.communicate(timeout=5)
+    assert len(folders) == min(len(fractions), 2), proc.communicate(timeout=5)
     proc.send_signal(signal.SIGTERM)
     _, stderr = _stopped(proc, 90)
     assert proc.returncode == 130, stderr.decode()
@@ -389,3 +391,18 @@ def test_sigterm_stops_a_grid_and_its_workers_write_their_runs(tmp_path, fractio
     for folder in folders:
         assert not fs.is_finished(folder)
         assert load_checkpoint(folder / fs.CHECKPOINT)["gen"] >= _rows(folder)[-1]["gen"] >= 2
+    deadline = time.monotonic() + 10
+    while _alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(proc.pid), "a grid worker outlived the command"
+    assert len([f for f in out.glob("CartPole-v0-eq-*") if _rows(f)]) == len(folders)
+
+
+def _alive(group: int) -> bool:
+    """Whether a process of the process group ``group`` is running (zombies do not count)."""
+    pids = subprocess.run(["pgrep", "-g", str(group)], capture_output=True, text=True).stdout
+    for pid in pids.split():
+        with contextlib.suppress(OSError):
+            if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                return True
+    return False

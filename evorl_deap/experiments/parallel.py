@@ -13,7 +13,9 @@ last checkpoint. Every checkpoint is written atomically, so a run stopped anywhe
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -67,9 +69,16 @@ def terminate_as_interrupt():
 
 def _stoppable(job: Job, args: tuple) -> list[tuple[str, str]]:
     """``job(args)`` in a grid worker, taking SIGTERM (the main process stopping the pool) as
-    Ctrl-C, so that the job's run writes its checkpoint before the worker ends."""
+    Ctrl-C, so that the job's run writes its checkpoint; then the worker ends. It must not
+    return: the pool would hand it the next job already queued for it, which would start and
+    run on after the main process had gone."""
     with terminate_as_interrupt():
-        return job(args)
+        try:
+            return job(args)
+        except KeyboardInterrupt:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
 
 
 def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str) -> None:
