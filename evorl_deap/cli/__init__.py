@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from evorl_deap.cli import export, report, reproduce, run, show
 from evorl_deap.cli.options import PROG, Parser, UsageError
 from evorl_deap.cli.output import print_error
-from evorl_deap.experiments.parallel import terminate_as_interrupt
+from evorl_deap.experiments.parallel import exit_now, terminate_as_interrupt
 from evorl_deap.experiments.spec import DEFAULT_BUDGET
 
 __all__ = ["DEFAULT_BUDGET", "EXIT_GRACE_SECONDS", "build_parser", "entry", "main"]
@@ -82,12 +82,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 EXIT_GRACE_SECONDS = 10.0
 
 
-def _force_exit(code: int) -> None:
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
-
-
 def entry() -> None:
     """The console entry point (``evorl-deap``, ``python -m evorl_deap``): :func:`main`, then
     exit with its status. After a worker process was killed, the standard library's process
@@ -99,7 +93,7 @@ def entry() -> None:
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()
-    watchdog = threading.Timer(EXIT_GRACE_SECONDS, _force_exit, (code,))
+    watchdog = threading.Timer(EXIT_GRACE_SECONDS, exit_now, (code,))
     watchdog.daemon = True
     watchdog.start()
     sys.exit(code)

@@ -23,7 +23,7 @@ from concurrent.futures.process import BrokenProcessPool
 from evorl_deap.evolution import WorkerError
 from evorl_deap.evolution.parallel import worker_signals
 
-__all__ = ["run_in_pool", "run_on_ray", "sigint_ignored", "terminate_as_interrupt"]
+__all__ = ["exit_now", "run_in_pool", "run_on_ray", "sigint_ignored", "terminate_as_interrupt"]
 
 #: Seconds a stopped grid waits for its workers to write their checkpoints and end.
 STOP_GRACE_SECONDS = 60.0
@@ -67,6 +67,14 @@ def terminate_as_interrupt():
         signal.signal(signal.SIGTERM, old)
 
 
+def exit_now(code: int) -> None:
+    """End this process at once with status ``code``, its output flushed: no interpreter
+    shutdown, so no thread (a process pool's, say) can hold it up."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def _stoppable(job: Job, args: tuple) -> list[tuple[str, str]]:
     """``job(args)`` in a grid worker, taking SIGTERM (the main process stopping the pool) as
     Ctrl-C, so that the job's run writes its checkpoint; then the worker ends. It must not
@@ -76,9 +84,7 @@ def _stoppable(job: Job, args: tuple) -> list[tuple[str, str]]:
         try:
             return job(args)
         except KeyboardInterrupt:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(130)
+            exit_now(130)
 
 
 def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str) -> None:
