@@ -3,7 +3,9 @@ as Ray tasks on a cluster.
 
 Each function takes the job to run (a picklable module-level function of one argument that
 returns a list of ``(name, status)``: one run, or the runs of a lockstep group), the jobs'
-arguments, and ``finish(name, status)``, called for each run as its job ends. Ctrl-C reaches
+arguments, and ``finish(name, status)``, called for each run as its job ends, and optionally
+``poll()``, asked every :data:`POLL_SECONDS` while jobs run for runs that have finished before
+their job ends (a lockstep group's members, written as each stops). Ctrl-C reaches
 only the main process (:func:`sigint_ignored`), which then stops the pool's workers with
 SIGTERM. A grid worker running a job takes SIGTERM as Ctrl-C (:func:`terminate_as_interrupt`):
 an evolving run writes its last generation before the worker ends; a lockstep group keeps its
@@ -17,7 +19,7 @@ import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
 from evorl_deap.evolution import WorkerError
@@ -28,8 +30,17 @@ __all__ = ["exit_now", "run_in_pool", "run_on_ray", "sigint_ignored", "terminate
 #: Seconds a stopped grid waits for its workers to write their checkpoints and end.
 STOP_GRACE_SECONDS = 60.0
 
+#: Seconds between two ``poll()`` calls while a grid's jobs run.
+POLL_SECONDS = 5.0
+
 Job = Callable[[tuple], list[tuple[str, str]]]
 Finish = Callable[[str, str], None]
+Poll = Callable[[], list[tuple[str, str]]]
+
+
+def _finish_polled(poll: Poll | None, finish: Finish) -> None:
+    for name, status in poll() if poll is not None else ():
+        finish(name, status)
 
 
 @contextlib.contextmanager
@@ -87,9 +98,10 @@ def _stoppable(job: Job, args: tuple) -> list[tuple[str, str]]:
             exit_now(130)
 
 
-def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str) -> None:
+def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str,
+               poll: Poll | None = None) -> None:
     """Each of ``jobs`` as a Ray task on the cluster at ``address`` (``"local"``: start one
-    here), finished in the order they end."""
+    here), finished in the order they end, and what ``poll()`` finds in between."""
     import ray
 
     if not ray.is_initialized():
@@ -97,15 +109,18 @@ def run_on_ray(job: Job, jobs: Sequence[tuple], finish: Finish, address: str) ->
     remote = ray.remote(job)
     pending = {remote.remote(args): args for args in jobs}
     while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1)
+        ready, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_SECONDS)
         for ref in ready:
             pending.pop(ref)
             for name, status in ray.get(ref):
                 finish(name, status)
+        _finish_polled(poll, finish)
 
 
-def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -> None:
-    """Each of ``jobs`` in a pool of ``workers`` processes, finished in the order they end.
+def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int,
+                poll: Poll | None = None) -> None:
+    """Each of ``jobs`` in a pool of ``workers`` processes, finished in the order they end,
+    and what ``poll()`` finds in between.
 
     :raises WorkerError: if a worker process dies (the runs it had resume from their
         checkpoints when the grid runs again).
@@ -115,9 +130,14 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int) -
     futures = [pool.submit(_stoppable, job, args) for args in jobs]
     try:
         try:
-            for fut in as_completed(futures):
-                for name, status in fut.result():
-                    finish(name, status)
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, timeout=POLL_SECONDS,
+                                     return_when=FIRST_COMPLETED)
+                for fut in done:
+                    for name, status in fut.result():
+                        finish(name, status)
+                _finish_polled(poll, finish)
         except BrokenProcessPool as exc:
             raise WorkerError(
                 f"a grid worker process died ({exc}); finished runs are kept and the "

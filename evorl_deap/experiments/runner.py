@@ -166,9 +166,10 @@ def run_grid(
 
     :param workers: runs side by side in a process pool (each run evaluates serially).
     :param ray_address: run each configuration as a Ray task on this cluster instead.
-    :param on_done: called as ``on_done(name, status)`` as each run ends (a lockstep
-        group's members as each stops where the group runs in this process, at the group's
-        end in a pool or on Ray).
+    :param on_done: called as ``on_done(name, status)`` once per run as it ends (a lockstep
+        group's members as each stops: where the group runs in this process, as the member
+        does; in a pool or on Ray, within :data:`~evorl_deap.experiments.parallel.POLL_SECONDS`
+        of its folder being written).
     :param trust_checkpoint: resume from checkpoints signed with another key.
     :param lockstep: train fresh RL-only runs that share an env with row physics, a learner,
         a preset and a budget together (:mod:`~evorl_deap.experiments.lockstep_runs`; each
@@ -184,6 +185,8 @@ def run_grid(
     done: dict[str, str] = {}
 
     def finish(name: str, status: str) -> None:
+        if name in done:  # a group's member, reported as it stopped
+            return
         done[name] = status
         if on_done is not None:
             on_done(name, status)
@@ -191,16 +194,25 @@ def run_grid(
     for name in finished:
         finish(name, "skipped (finished before)")
     jobs = _jobs(todo, root, workers if ray_address is None else 1, lockstep, configs)
+    def poll() -> list[tuple[str, str]]:
+        return _stopped_members(jobs, root, done)
+
     if ray_address is not None:
-        run_on_ray(_job, jobs, finish, ray_address)
+        run_on_ray(_job, jobs, finish, ray_address, poll)
     elif workers > 1 and len(jobs) > 1:
-        run_in_pool(_job, jobs, finish, workers)
+        run_in_pool(_job, jobs, finish, workers, poll)
     else:
         for job in jobs:
             for name, status in _job(job, finish):
-                if name not in done:  # a group's members were reported as they finished
-                    finish(name, status)
+                finish(name, status)
     return done
+
+
+def _stopped_members(jobs: list[tuple], root: Path, done: dict) -> list[tuple[str, str]]:
+    """The members of the lockstep groups in ``jobs`` that are not in ``done`` but whose
+    folders are finished: written by their group, which trains on in another process."""
+    return [(c.name, "finished") for kind, rest in jobs if kind == "group" for c in rest[0]
+            if c.name not in done and fs.is_finished(root / c.name, c)]
 
 
 def _jobs(todo: list[tuple], root: Path, workers: int, lockstep: bool,

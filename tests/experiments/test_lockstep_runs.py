@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from evorl_deap.evolution import rl_lockstep
 from evorl_deap.experiments import folder as fs
-from evorl_deap.experiments import lockstep_runs
+from evorl_deap.experiments import lockstep_runs, parallel
 from evorl_deap.experiments.lockstep_runs import (
     group_checkpoint,
     group_key,
@@ -134,6 +135,30 @@ def test_a_grid_hears_of_each_member_as_it_stops_not_when_its_group_ends(
     name, status, finished = heard[0]
     assert (name, status) == (configs[3].name, "finished")  # solved first, at episode 16
     assert finished == [False, False, False, True]  # its folder whole, the others training
+
+
+def test_a_pooled_grid_hears_of_a_member_while_its_group_trains_on(tmp_path, monkeypatch):
+    # groups [0, 2] and [1, 3] in two workers (forked: the patches below reach them); each
+    # evaluation takes 0.1 s more, so member 1 trains on for 4-5 evaluations after 3 stops
+    _low_threshold(monkeypatch)
+    monkeypatch.setattr(parallel, "POLL_SECONDS", 0.05)
+    real = lockstep_runs.Progress.on_eval
+
+    def slow(self, point, logbook):
+        time.sleep(0.1)
+        real(self, point, logbook)
+
+    monkeypatch.setattr(lockstep_runs.Progress, "on_eval", slow)
+    configs = q_runs(budget=60, stop_when_solved=True)
+    heard = []
+
+    def on_done(name, status):
+        heard.append((name, status, fs.is_finished(tmp_path / configs[1].name)))
+
+    done = run_grid(configs, tmp_path, workers=2, on_done=on_done)
+    assert set(done.values()) == {"finished"}
+    assert sorted(name for name, _, _ in heard) == sorted(c.name for c in configs)  # once each
+    assert (configs[3].name, "finished", False) in heard  # heard while its group trained on
 
 
 def test_without_its_checkpoint_a_group_starts_over_without_its_finished_members(
