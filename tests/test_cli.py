@@ -221,8 +221,16 @@ def cli_process():
     def start(argv):
         # faulthandler: SIGABRT makes a hung process print every thread's stack (_stopped).
         env = {**os.environ, "PYTHONWARNINGS": "ignore", "PYTHONFAULTHANDLER": "1"}
-        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
-                                start_new_session=True)
+        # As a terminal starts a command: with Ctrl-C at its default. A suite run as a
+        # shell's background job (without job control) has SIGINT ignored; the command would
+        # inherit that, and Python keeps an inherited ignore, so Ctrl-C would do nothing.
+        # A handled signal is reset to its default across exec, so one is installed here.
+        old = signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    env=env, start_new_session=True)
+        finally:
+            signal.signal(signal.SIGINT, old)
         procs.append(proc)
         return proc
 
@@ -256,10 +264,7 @@ def _rows(out) -> list[dict]:
 
 
 @pytest.mark.parametrize("stop", [
-    pytest.param(signal.SIGINT, marks=pytest.mark.skip(
-        reason="open: in a fresh clone's full suite (not alone, not in 86 tries by hand) a "
-               "Ctrl-C'd `run --workers 2` did not exit within 60 s, twice; SIGTERM, which "
-               "takes the same path as Ctrl-C, is tested; CHANGELOG, Where work stands")),
+    signal.SIGINT,
     signal.SIGTERM])
 def test_ctrl_c_or_sigterm_leaves_a_resumable_run(tmp_path, stop, cli_process):
     out = tmp_path / "run"
