@@ -24,8 +24,9 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
 
     sizes, ngen = {}, args.generations
-    if args.quick:
-        sizes, ngen = dict(population_size=4, infancy_episodes=1, eval_episodes=2), 1
+    if args.quick:  # a few short episodes: Acrobot's own limit is 500 steps
+        sizes, ngen = dict(population_size=4, infancy_episodes=1, eval_episodes=2,
+                           env_kwargs={"max_episode_steps": 100}), 1
     toolbox = make_toolbox("Acrobot-v1", learner="dqn", rewardless=0.3, seed=0,
                            workers=1 if args.quick else args.workers, **sizes)
     try:

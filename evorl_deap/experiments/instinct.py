@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
@@ -37,6 +36,7 @@ READINGS = (("best", "best_instinct"), ("population", "instinct"))
 def _spearman(shares: np.ndarray, values: np.ndarray) -> tuple[float | None, float | None]:
     if values.size < 3 or np.unique(shares).size < 2 or np.unique(values).size < 2:
         return None, None
+    from scipy import stats  # imported on use: slow to import, only reports need it
     res = stats.spearmanr(shares, values)
     rho, p = float(res.statistic), float(res.pvalue)
     if math.isnan(rho):

@@ -194,6 +194,7 @@ def run_grid(
     for name in finished:
         finish(name, "skipped (finished before)")
     jobs = _jobs(todo, root, workers if ray_address is None else 1, lockstep, configs)
+
     def poll() -> list[tuple[str, str]]:
         return _stopped_members(jobs, root, done)
 

@@ -34,8 +34,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from scipy import stats
-
 from evorl_deap.evolution import PRESETS
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
@@ -194,6 +192,7 @@ def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
                            "mean_b": round(b.rescored_mean, 4), "n_a": a.n, "n_b": b.n,
                            "u": None, "p": None, "effect_r": None, "significant": None}
     if a.n >= 2 and b.n >= 2:
+        from scipy import stats  # imported on use: slow to import, only reports need it
         res = stats.mannwhitneyu(a.rescored, b.rescored, alternative="two-sided")
         p = float(res.pvalue)
         out.update(u=float(res.statistic), p=None if math.isnan(p) else round(p, 6),

@@ -17,6 +17,12 @@ TINY = ["--population", "4", "--infancy", "1", "--eval-episodes", "2", "--budget
         "--generations", "1", "--workers", "1", "--quiet"]
 NO_BOX2D = importlib.util.find_spec("Box2D") is None
 
+#: The ids below registered without a time limit. Q-learning runs them under the library's
+#: default episode cap; the network learners, which take a gradient step per env step, run
+#: them with a shorter cap passed through ``--env-kwargs`` to keep the suite quick.
+UNCAPPED = ("CliffWalking-v1", MODULE_ID)
+SHORT_CAP = ["--env-kwargs", "max_episode_steps=100"]
+
 ENVS = [
     pytest.param("FrozenLake-v1", [], id="FrozenLake-v1"),
     pytest.param("Taxi-v4" if "Taxi-v4" in gym.registry else "Taxi-v3", [], id="Taxi"),
@@ -34,6 +40,8 @@ ENVS = [
 @pytest.mark.parametrize("env_id, extra", ENVS)
 def test_two_generations_with_report(env_id, extra, method, tmp_path, capsys):
     out = tmp_path / "run"
+    if method != "eq" and env_id in UNCAPPED:
+        extra = [*extra, *SHORT_CAP]
     argv = ["run", "--env", env_id, "--method", method, *extra, *TINY, "--out", str(out)]
     if method != "eq":
         argv += ["--learner-kwargs", "hidden=[8]"]

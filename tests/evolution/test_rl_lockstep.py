@@ -145,7 +145,6 @@ def test_an_interrupted_group_resumes_to_the_same_result(tmp_path):
                          **kw)
 
 
-
 def test_checkpointed_spans_change_no_result_and_report_each_point_once(tmp_path):
     """Members wait for each other only at checkpoints (here every 3 of 7 points): the
     logbooks and states are those of a group that never waits; ``on_eval`` hears of every

@@ -18,7 +18,7 @@ from .conftest import tiny
 THRESHOLD = 0.7  # FrozenLake-v1's reward threshold
 #: Runs on the non-slippery lake that reach the threshold part way through their budget.
 SOLVING = {
-    "eq": dict(method="eq", seed=2, budget=2000, population_size=10, infancy_episodes=10),
+    "eq": dict(method="eq", seed=2, budget=800, population_size=10, infancy_episodes=10),
     "q": dict(method="q", seed=0, budget=400, population_size=6, infancy_episodes=5),
 }
 

@@ -167,8 +167,8 @@ def _greedy(env, agent, n=10):
     "cfg, episodes",
     [
         (DQNLearner(epsilon_decay_episodes=20, train_freq=2, learning_rate=2e-3,
-                    target_update_interval=100), 60),
-        (PPOLearner(), 200),
+                    target_update_interval=100), 40),
+        (PPOLearner(), 100),
     ],
     ids=IDS,
 )
