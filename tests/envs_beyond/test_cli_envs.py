@@ -40,11 +40,13 @@ ENVS = [
 @pytest.mark.parametrize("env_id, extra", ENVS)
 def test_two_generations_with_report(env_id, extra, method, tmp_path, capsys):
     out = tmp_path / "run"
-    if method != "eq" and env_id in UNCAPPED:
-        extra = [*extra, *SHORT_CAP]
-    argv = ["run", "--env", env_id, "--method", method, *extra, *TINY, "--out", str(out)]
-    if method != "eq":
-        argv += ["--learner-kwargs", "hidden=[8]"]
+    learner = []
+    if method != "eq":  # a network learner: a small net, and a short cap where none is registered
+        learner = ["--learner-kwargs", "hidden=[8]"]
+        if env_id in UNCAPPED:
+            extra = [*extra, *SHORT_CAP]
+    argv = ["run", "--env", env_id, "--method", method, *extra, *TINY, "--out", str(out),
+            *learner]
     code = main(argv)
     assert code == 0, capsys.readouterr().err
     summary = json.loads((out / fs.SUMMARY).read_text())
