@@ -18,7 +18,9 @@ generations (competent agents, so episodes run near the limit: an upper bound); 
 RSS of a 30-individual eDQN generation in a fresh process; and ``benchmarks/deep_infancy.py``
 (eDQN and ePPO gradient steps per infancy, final best with and without inheritance); and
 from ``benchmarks/physics.py``, the compiled Acrobot-v1 and MountainCar-v0 row physics'
-rows/s against gymnasium's sync vector env and the kernels' first-call cost.
+rows/s against gymnasium's sync vector env and the kernels' first-call cost; and from
+``benchmarks/startup.py``, a fresh process's import and ``--help`` against the same with
+PyTorch imported.
 
 The last line is one JSON object with every figure, the targets and whether each was met.
 """
@@ -43,6 +45,7 @@ from benchmarks.deep_infancy import measure as deep_infancy
 from benchmarks.generation import reference_generation
 from benchmarks.physics import first_call_s, rows_per_s
 from benchmarks.protocol import measure as protocol
+from benchmarks.startup import measure as startup
 from evorl_deap.bt import make_pset
 from evorl_deap.envs.acrobot import AcrobotVectorEnv
 from evorl_deap.envs.cartpole import CartPoleVectorEnv
@@ -360,6 +363,11 @@ def main(argv=None) -> None:
     fc = figures["physics"]["first_call_s"]
     print(f"row physics first call: {fc['cached']} s cached, {fc['empty_cache']} s compiling",
           flush=True)
+    figures["startup"] = startup(quick=True)
+    for name in ("import", "cli_help"):
+        r = figures["startup"][name]
+        print(f"fresh process {name}: {r['ours_wall_s']} s wall, {r['wall_ratio']}x quicker than "
+              f"with torch imported ({r['baseline_wall_s']} s)", flush=True)
     proto = protocol(quick=args.quick, verbose=False)
     figures["protocol"] = {"tables": proto["tables"], "rl_only_lockstep": proto["rl_only_lockstep"],
                            "met": proto["met"]}

@@ -2,15 +2,16 @@
 
 A checkpoint holds everything a resumed run needs to continue exactly: the population with
 fitness and learned states, the hall of fame, the logbook, the counters, and the random states
-of Python, numpy and torch. It is a pickle, and unpickling runs code, so the pickle sits behind
-a header with an HMAC-SHA256 of the configuration fingerprint and the payload under a secret
-key of this user (:func:`key_path`: created with mode 0600 on first use, outside any run
-folder). Nothing is unpickled unless the MAC matches: a forged, truncated or corrupt file, one
-written under another key, or one of another configuration, is refused with a
-:class:`CheckpointError` that names the file. A checkpoint you moved from another machine
-(another key) loads only with ``trust=True`` (the CLI's ``--trust-checkpoint``); its integrity
-is still checked with the plain SHA-256 in the header. Checkpoints are for resuming your own
-runs; share results as the run folder's text and npz files instead.
+of Python, numpy and (where the process imported it) torch. It is a pickle, and unpickling runs
+code, so the pickle sits behind a header with an HMAC-SHA256 of the configuration fingerprint
+and the payload under a secret key of this user (:func:`key_path`: created with mode 0600 on
+first use, outside any run folder). Nothing is unpickled unless the MAC matches: a forged,
+truncated or corrupt file, one written under another key, or one of another configuration, is
+refused with a :class:`CheckpointError` that names the file. A checkpoint you moved from
+another machine (another key) loads only with ``trust=True`` (the CLI's
+``--trust-checkpoint``); its integrity is still checked with the plain SHA-256 in the header.
+Checkpoints are for resuming your own runs; share results as the run folder's text and npz
+files instead.
 """
 
 from __future__ import annotations
@@ -21,12 +22,12 @@ import os
 import pickle
 import random
 import secrets
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 __all__ = ["CheckpointError", "KEY_ENV", "TRUST_HINT", "file_mode", "fingerprint", "key_path",
            "load_checkpoint", "save_checkpoint", "random_states", "restore_random_states",
@@ -51,18 +52,23 @@ def fingerprint(config: Any) -> str:
 
 
 def random_states() -> dict[str, Any]:
-    """The global random states a run depends on."""
-    return {
-        "python": random.getstate(),
-        "numpy": np.random.get_state(),
-        "torch": torch.get_rng_state(),
-    }
+    """The global random states a run depends on: Python's, numpy's, and torch's where the
+    process has imported torch (a process that has not cannot have drawn from it)."""
+    states = {"python": random.getstate(), "numpy": np.random.get_state()}
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        states["torch"] = torch.get_rng_state()
+    return states
 
 
 def restore_random_states(states: dict[str, Any]) -> None:
+    """Set the global random states :func:`random_states` returned."""
     random.setstate(states["python"])
     np.random.set_state(states["numpy"])
-    torch.set_rng_state(states["torch"])
+    if "torch" in states:
+        import torch
+
+        torch.set_rng_state(states["torch"])
 
 
 def key_path() -> Path:

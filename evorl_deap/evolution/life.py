@@ -41,8 +41,6 @@ from evorl_deap.learners import (
     DQNLearner,
     PPOLearner,
     QLearner,
-    StackedDQN,
-    StackedPPO,
     StackedQ,
 )
 
@@ -336,8 +334,7 @@ def stack_learners(learner, obs_space, act_space, binning, learned, seeds, space
         stack = StackedQ.build(learner, obs_space, act_space, fresh, seeds, binning=binning,
                                env_id=env_id)
     else:
-        stack_type = StackedPPO if isinstance(learner, PPOLearner) else StackedDQN
-        stack = stack_type.build(learner, obs_space, act_space, fresh, seeds)
+        stack = learner.stack_type().build(learner, obs_space, act_space, fresh, seeds)
     for i, state in enumerate(learned):
         if state is not None:
             try:

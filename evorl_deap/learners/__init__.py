@@ -6,11 +6,16 @@ each algorithm is written once, as a stack of many learners (``StackedQ``, ``Sta
 ``config.build(observation_space, action_space, seed=...)`` makes a stack of one seen through
 :class:`StackMember`, the live learner of the :class:`Learner` protocol. ``run_episode`` /
 ``train`` are the instinct boundary.
+
+The network stacks (``StackedDQN``, ``StackedPPO``) are imported from their modules on first
+use, so a process that trains no network (tabular Q, EA-only, the CLI's help) never loads
+PyTorch.
 """
 
+from importlib import import_module
+from typing import TYPE_CHECKING
+
 from evorl_deap.learners.base import LearnerConfig
-from evorl_deap.learners.batched_nets import StackedDQN
-from evorl_deap.learners.batched_ppo import StackedPPO
 from evorl_deap.learners.batched_q import MemberStream, MemberUniforms, StackedQ
 from evorl_deap.learners.dqn import DQNLearner
 from evorl_deap.learners.member import Learner, StackMember
@@ -48,3 +53,24 @@ __all__ = [
     "save_state",
     "train",
 ]
+
+if TYPE_CHECKING:
+    from evorl_deap.learners.batched_nets import StackedDQN
+    from evorl_deap.learners.batched_ppo import StackedPPO
+
+#: The names whose modules import PyTorch, and those modules.
+_TORCH_BACKED = {
+    "StackedDQN": "evorl_deap.learners.batched_nets",
+    "StackedPPO": "evorl_deap.learners.batched_ppo",
+}
+
+
+def __getattr__(name: str):
+    module = _TORCH_BACKED.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(module), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_TORCH_BACKED))

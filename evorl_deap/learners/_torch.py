@@ -58,8 +58,6 @@ class ObsEncoder:
         return obs.reshape(len(obs), self.dim)
 
 
-INITS = ("orthogonal", "uniform")
-
 
 def make_mlp(
     in_dim: int,

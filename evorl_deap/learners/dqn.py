@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from evorl_deap.learners._torch import INITS
 from evorl_deap.learners.base import (
     LearnerConfig,
     check_bool,
@@ -37,6 +36,8 @@ from evorl_deap.learners.base import (
 __all__ = ["DQNLearner"]
 
 DQN_SCHEDULES = ("constant", "age", "steps")
+#: The initial weights ``weight_init`` names (see ``make_mlp``).
+INITS = ("orthogonal", "uniform")
 
 
 @dataclass(frozen=True)

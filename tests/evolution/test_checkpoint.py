@@ -69,3 +69,15 @@ def test_random_states_restore_all_three():
     first = (random.random(), np.random.rand(), torch.rand(1).item())
     restore_random_states(states)
     assert (random.random(), np.random.rand(), torch.rand(1).item()) == first
+
+
+def test_random_states_without_torch_leave_its_generator_alone():
+    # A process that never imported torch saves no torch state; restoring it touches only
+    # Python's and numpy's generators.
+    states = {k: v for k, v in random_states().items() if k != "torch"}
+    first = (random.random(), np.random.rand())
+    torch.manual_seed(7)
+    expected = torch.rand(1).item()
+    torch.manual_seed(7)
+    restore_random_states(states)
+    assert (random.random(), np.random.rand(), torch.rand(1).item()) == (*first, expected)
