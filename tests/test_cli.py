@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from evorl_deap.cli import main
+from evorl_deap.cli.output import GridBar
 from evorl_deap.evolution.checkpoint import load_checkpoint
 from evorl_deap.experiments import folder as fs
 
@@ -132,6 +133,23 @@ def test_show_of_unfinished_run(tmp_path, capsys):
     fs.write_json(tmp_path / fs.CONFIG, {"run": RunConfig().to_dict()})
     code, _, err = run_cli(capsys, "show", tmp_path)
     assert code == 2 and "no finished run" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_grid_bar_shows_the_runs_in_progress_and_redraws_itself(capsys):
+    with GridBar({"a": 6000, "b": 6000, "c": 300}, redraw_seconds=0.02) as bar:
+        for name, episodes in (("a", 300), ("b", 1200), ("a", 600)):
+            bar.progress(name, episodes)
+        assert bar.postfix() == "2 in progress: 1,800 of 12,000 training episodes"
+        time.sleep(0.3)  # nothing but the bar's own redraws writes in the meantime
+        assert "2 in progress: 1,800 of 12,000 training episodes" in capsys.readouterr().err
+        bar.done("a", "finished")
+        assert bar.postfix() == "1 in progress: 1,200 of 6,000 training episodes"
+    out, err = capsys.readouterr()
+    assert out == "a: finished\n" and "1/3" in err
+    with GridBar({"a": 1}, enabled=False) as quiet:
+        quiet.progress("a", 1)
+        quiet.done("a", "finished")
+    assert capsys.readouterr() == ("", "")
 
 
 def test_reproduce_skips_finished_runs(tmp_path, capsys):

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from evorl_deap.cli.options import add_parallel, add_trust, check_paths, fraction, positive, scale
+from evorl_deap.cli.output import GridBar
 
 __all__ = ["add_parser", "command"]
 
@@ -101,24 +102,12 @@ def _run(args, configs, root: Path) -> dict[str, str] | None:
     ``None`` after Ctrl-C."""
     from evorl_deap.experiments.runner import run_grid
 
-    bar = None
-    if not args.quiet:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(configs), unit="run", file=sys.stderr, dynamic_ncols=True)
-
-    def on_done(name: str, status: str) -> None:
-        if bar is not None:
-            bar.write(f"{name}: {status}", file=sys.stdout)
-            bar.update(1)
-
     try:
-        return run_grid(configs, root, workers=args.workers, ray_address=args.ray_address,
-                        on_done=on_done, trust_checkpoint=args.trust_checkpoint,
-                        lockstep=not args.no_lockstep)
+        with GridBar({c.name: c.budget for c in configs}, enabled=not args.quiet) as bar:
+            return run_grid(configs, root, workers=args.workers, ray_address=args.ray_address,
+                            on_done=bar.done, on_progress=bar.progress,
+                            trust_checkpoint=args.trust_checkpoint,
+                            lockstep=not args.no_lockstep)
     except KeyboardInterrupt:
         print(f"\ninterrupted: rerun the same command to continue ({root})", file=sys.stderr)
         return None
-    finally:
-        if bar is not None:
-            bar.close()

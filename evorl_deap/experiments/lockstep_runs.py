@@ -26,6 +26,7 @@ import hashlib
 import json
 import time
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 from evorl_deap.envs import BATCHED_ENV_IDS
@@ -94,12 +95,15 @@ def group_checkpoint(root: str | Path, configs: Sequence[RunConfig]) -> Path:
 
 def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
                  trust_checkpoint: bool = False,
-                 on_done: Callable[[str, str], None] | None = None) -> dict[str, str]:
+                 on_done: Callable[[str, str], None] | None = None,
+                 on_progress: Callable[[str, int], None] | None = None) -> dict[str, str]:
     """Train ``configs`` (one :func:`group_key`, distinct runs) together into
     ``root/<config.name>``; resume the group from its checkpoint if it has one.
 
     :param on_done: called as ``on_done(name, "finished")`` as each member's folder is
         written, while the others train on (a grid's progress bar counts it then).
+    :param on_progress: called as ``on_progress(name, episodes)`` as each member reaches an
+        evaluation point.
     :returns: ``{name: "finished"}`` for every member this call finished (not for those an
         earlier call of the group finished).
     :raises ValueError: if the runs do not share a group key.
@@ -125,7 +129,8 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
         fs.claim(folder, *_OWN, LOCK)
     fs.claim(folders[0], ckpt.name)
     first = configs[0]
-    bars = [Progress(c.budget, c.name, enabled=False, folder=f, every=c.generation_cost)
+    bars = [Progress(c.budget, c.name, enabled=False, folder=f, every=c.generation_cost,
+                     report=None if on_progress is None else partial(on_progress, c.name))
             for c, f in zip(configs, folders)]
     start = time.perf_counter()
 

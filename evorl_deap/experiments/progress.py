@@ -6,6 +6,7 @@ generation (or per RL-only evaluation), and the logbook files rewritten as the r
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from evorl_deap.experiments import folder as fs
@@ -22,11 +23,15 @@ class Progress:
     :param folder: the run folder, whose logbook files are rewritten after every generation.
     :param every: RL-only: training episodes between printed lines and logbook writes (its
         evaluations come every 10 episodes; the logbook is rewritten at this coarser pace).
+    :param report: called with the training episodes reached, each time the run reaches a
+        generation or an evaluation point (a grid's bar sums them; see
+        :func:`~evorl_deap.experiments.run_grid`).
     """
 
     def __init__(self, total: int, label: str, enabled: bool = True, folder: Path | None = None,
-                 every: int = 1):
+                 every: int = 1, report: Callable[[int], None] | None = None):
         self.enabled = enabled
+        self.report = report
         self.folder = folder
         self.total = total
         self.every = max(int(every), 1)
@@ -39,6 +44,8 @@ class Progress:
                             file=sys.stderr, leave=False)
 
     def advance(self, episodes: int) -> None:
+        if self.report is not None:
+            self.report(episodes)
         if self.bar is not None:
             self.bar.update(max(episodes - self.bar.n, 0))
 

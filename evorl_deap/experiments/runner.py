@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +53,7 @@ def run_one(
     progress: bool = True,
     trust_checkpoint: bool = False,
     tensorboard: str | Path | None = None,
+    on_progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` into ``folder`` and return its summary (also ``summary.json``).
 
@@ -68,6 +70,8 @@ def run_one(
     :param progress: draw a progress bar and print one line per generation.
     :param tensorboard: also write each generation's statistics as TensorBoard events into
         this folder (per evaluation point for RL-only; needs the ``tensorboard`` extra).
+    :param on_progress: called with the training episodes reached after every generation (and
+        RL-only evaluation point), drawn bar or not.
     :raises FolderError: if ``folder`` holds another run, or this one without ``resume``.
     :raises CheckpointError: if the checkpoint to resume from is not this user's.
     :raises KeyboardInterrupt: after the checkpoint is written, on Ctrl-C.
@@ -88,7 +92,7 @@ def run_one(
         return fs.read_summary(folder)
     fs.claim(folder, *_OWN, LOCK)
     bar = Progress(config.budget, config.name, enabled=progress, folder=folder,
-                   every=config.generation_cost)
+                   every=config.generation_cost, report=on_progress)
     episodes_before = episodes_done(folder) if state == "resume" else 0
     start = time.perf_counter()
     try:
@@ -123,31 +127,34 @@ def _restart(folder: Path, config: RunConfig) -> bool:
         return False
 
 
-def _grid_job(args: tuple) -> list[tuple[str, str]]:
+def _grid_job(args: tuple, on_progress=None) -> list[tuple[str, str]]:
     config, folder, resume, force, trust = args
     try:
         run_one(config, folder, resume=resume, force=force, progress=False,
-                trust_checkpoint=trust)
+                trust_checkpoint=trust,
+                on_progress=None if on_progress is None else partial(on_progress, config.name))
     except fs.FolderError as exc:
         return [(config.name, f"skipped: {exc}")]
     return [(config.name, "finished")]
 
 
-def _group_job(args: tuple, on_done=None) -> list[tuple[str, str]]:
+def _group_job(args: tuple, on_done=None, on_progress=None) -> list[tuple[str, str]]:
     configs, root, trust = args
     try:
-        return list(run_lockstep(configs, root, trust_checkpoint=trust,
-                                 on_done=on_done).items())
+        return list(run_lockstep(configs, root, trust_checkpoint=trust, on_done=on_done,
+                                 on_progress=on_progress).items())
     except fs.FolderError as exc:
         return [(c.name, f"skipped: {exc}") for c in configs]
 
 
-def _job(args: tuple, on_done=None) -> list[tuple[str, str]]:
+def _job(args: tuple, on_done=None, on_progress=None) -> list[tuple[str, str]]:
     """One job of the grid: a run (``("run", ...)``) or a lockstep group (``("group", ...)``);
-    ``on_done`` hears of a group's members as they finish (where the job runs in this
-    process), and the job returns every status."""
+    where the job runs in this process, ``on_done`` hears of a group's members as they finish
+    and ``on_progress`` of every run's episodes as it trains; the job returns every status."""
     kind, rest = args
-    return _group_job(rest, on_done) if kind == "group" else _grid_job(rest)
+    if kind == "group":
+        return _group_job(rest, on_done, on_progress)
+    return _grid_job(rest, on_progress)
 
 
 def run_grid(
@@ -159,6 +166,7 @@ def run_grid(
     on_done: Callable[[str, str], None] | None = None,
     trust_checkpoint: bool = False,
     lockstep: bool = True,
+    on_progress: Callable[[str, int], None] | None = None,
 ) -> dict[str, str]:
     """Run every configuration into ``root/<config.name>``; finished runs are skipped and
     unfinished ones resumed from their checkpoints, which are all verified (this user's key)
@@ -174,6 +182,10 @@ def run_grid(
     :param lockstep: train fresh RL-only runs that share an env with row physics, a learner,
         a preset and a budget together (:mod:`~evorl_deap.experiments.lockstep_runs`; each
         run's results equal running it alone); ``False``: one after another.
+    :param on_progress: called as ``on_progress(name, episodes)`` with the training episodes
+        a run has reached, after each of its generations (RL-only: evaluation points), where
+        the grid runs in this process (``workers=1``, no Ray); a pool or Ray grid hears only
+        ``on_done``.
     :returns: ``{name: "finished" | "skipped (finished before)" | "skipped: ..."}``.
     :raises CheckpointError: before any run starts, if a checkpoint to resume is not this
         user's (naming the first such file).
@@ -204,7 +216,7 @@ def run_grid(
         run_in_pool(_job, jobs, finish, workers, poll)
     else:
         for job in jobs:
-            for name, status in _job(job, finish):
+            for name, status in _job(job, finish, on_progress):
                 finish(name, status)
     return done
 

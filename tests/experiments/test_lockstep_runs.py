@@ -137,6 +137,20 @@ def test_a_grid_hears_of_each_member_as_it_stops_not_when_its_group_ends(
     assert finished == [False, False, False, True]  # its folder whole, the others training
 
 
+def test_a_serial_grid_reports_each_runs_episodes_as_it_trains(tmp_path):
+    configs = q_runs() + [tiny(method="eq", rewardless=0.3, seed=0)]
+    heard: dict[str, list[int]] = {}
+    run_grid(configs, tmp_path, on_progress=lambda name, ep: heard.setdefault(name, []).append(ep))
+    assert set(heard) == {c.name for c in configs}
+    for config in configs:
+        episodes = heard[config.name]
+        final = fs.read_logbook(tmp_path / config.name)[-1]["episodes"]
+        assert episodes == sorted(episodes) and episodes[-1] == final == config.budget
+    # RL-only members at every evaluation point, Evo-RL at every generation
+    assert len(heard[configs[0].name]) == configs[0].budget // configs[0].eval_every
+    assert len(heard[configs[-1].name]) == configs[-1].budget // configs[-1].generation_cost
+
+
 def test_a_pooled_grid_hears_of_a_member_while_its_group_trains_on(tmp_path, monkeypatch):
     # groups [0, 2] and [1, 3] in two workers (forked: the patches below reach them); each
     # evaluation takes 0.1 s more, so member 1 trains on for 4-5 evaluations after 3 stops
