@@ -99,6 +99,7 @@ BAD = [
     (["reproduce", "--envs", "Pong-v5"], "envs ['Pong-v5'] not in the grid"),
     (["reproduce", "--methods", "sarsa"], "invalid choice: 'sarsa'"),
     (["reproduce", "--fractions", "2"], "must be in [0, 1]"),
+    (["reproduce", "--group-size", "0"], "argument --group-size: must be >= 1"),
     (["reproduce", "--scale", "0.00001"], "cannot fit one generation"),
     (["reproduce", "--spec", "/nonexistent/grid.json"], "cannot read grid spec"),
     (["report", "/nonexistent/run"], "no such run folder"),

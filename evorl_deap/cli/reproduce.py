@@ -52,6 +52,9 @@ def add_parser(sub) -> None:
     rep.add_argument("--no-lockstep", action="store_true",
                      help="run RL-only runs one after another (default: the runs of one env "
                      "and learner train together, each with the results it has alone)")
+    rep.add_argument("--group-size", type=positive, default=None, metavar="N",
+                     help="at most N runs per lockstep group, a cell's trials together "
+                     "(default: all the runs that can share a group, split over the workers)")
     add_trust(rep)
     add_parallel(rep, 1)
 
@@ -107,7 +110,7 @@ def _run(args, configs, root: Path) -> dict[str, str] | None:
             return run_grid(configs, root, workers=args.workers, ray_address=args.ray_address,
                             on_done=bar.done, on_progress=bar.progress,
                             trust_checkpoint=args.trust_checkpoint,
-                            lockstep=not args.no_lockstep)
+                            lockstep=not args.no_lockstep, group_size=args.group_size)
     except KeyboardInterrupt:
         print(f"\ninterrupted: rerun the same command to continue ({root})", file=sys.stderr)
         return None

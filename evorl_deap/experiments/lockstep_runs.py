@@ -38,7 +38,8 @@ from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.experiments.status import LOCK, check_not_running, run_lock
 from evorl_deap.experiments.summary import finished_summary
 
-__all__ = ["group_checkpoint", "group_key", "lockstep_groups", "run_lockstep"]
+__all__ = ["check_group_size", "group_checkpoint", "group_key", "lockstep_groups",
+           "run_lockstep"]
 
 #: Learners that run in lockstep (those with a stacked form).
 LOCKSTEP_METHODS = ("q", "dqn", "ppo")
@@ -58,9 +59,22 @@ def group_key(config: RunConfig) -> tuple | None:
             json.dumps(config.learner_kwargs, sort_keys=True), config.stop_when_solved)
 
 
-def lockstep_groups(configs: Sequence[RunConfig], workers: int = 1) -> list[list[RunConfig]]:
-    """``configs`` (all with a :func:`group_key`) in groups that share a key, each group split
-    into ``workers`` nearly equal parts (so a pool keeps every worker busy), in order."""
+def check_group_size(size) -> None:
+    """Raise ``ValueError`` unless ``size`` is ``None`` or an integer >= 1."""
+    if size is not None and (isinstance(size, bool) or not isinstance(size, int) or size < 1):
+        raise ValueError(f"group_size must be a positive integer or None; got {size!r}")
+
+
+def lockstep_groups(configs: Sequence[RunConfig], workers: int = 1,
+                    size: int | None = None) -> list[list[RunConfig]]:
+    """``configs`` (all with a :func:`group_key`) in groups that share a key, in order: each
+    group split into ``workers`` nearly equal parts (so a pool keeps every worker busy), or,
+    with ``size``, into consecutive parts of at most ``size`` runs (a grid's cells are
+    consecutive, so ``size`` = trials trains one cell at a time and finishes it whole).
+
+    :raises ValueError: for a config without a group key, or a ``size`` below 1.
+    """
+    check_group_size(size)
     by_key: dict[tuple, list[RunConfig]] = {}
     for config in configs:
         key = group_key(config)
@@ -70,6 +84,9 @@ def lockstep_groups(configs: Sequence[RunConfig], workers: int = 1) -> list[list
         by_key.setdefault(key, []).append(config)
     out = []
     for members in by_key.values():
+        if size is not None:
+            out += [members[i:i + size] for i in range(0, len(members), size)]
+            continue
         parts = max(1, min(int(workers), len(members)))
         out += [members[i::parts] for i in range(parts)]
     return out

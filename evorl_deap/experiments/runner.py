@@ -22,6 +22,7 @@ from evorl_deap.evolution.checkpoint import verify_checkpoint
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.families import check_runnable, run_evolution, run_rl
 from evorl_deap.experiments.lockstep_runs import (
+    check_group_size,
     group_checkpoint,
     group_key,
     lockstep_groups,
@@ -167,6 +168,7 @@ def run_grid(
     trust_checkpoint: bool = False,
     lockstep: bool = True,
     on_progress: Callable[[str, int], None] | None = None,
+    group_size: int | None = None,
 ) -> dict[str, str]:
     """Run every configuration into ``root/<config.name>``; finished runs are skipped and
     unfinished ones resumed from their checkpoints, which are all verified (this user's key)
@@ -182,6 +184,11 @@ def run_grid(
     :param lockstep: train fresh RL-only runs that share an env with row physics, a learner,
         a preset and a budget together (:mod:`~evorl_deap.experiments.lockstep_runs`; each
         run's results equal running it alone); ``False``: one after another.
+    :param group_size: at most this many runs per lockstep group, consecutive in the grid's
+        order (default: every run that can share a group, split over the workers); a group
+        finishes all its runs together when none is solved early, so ``group_size`` = trials
+        per cell finishes the grid a cell at a time. Resume with the same value: groups of
+        another size do not find the checkpoints of these.
     :param on_progress: called as ``on_progress(name, episodes)`` with the training episodes
         a run has reached, after each of its generations (RL-only: evaluation points), where
         the grid runs in this process (``workers=1``, no Ray); a pool or Ray grid hears only
@@ -191,6 +198,7 @@ def run_grid(
         user's (naming the first such file).
     """
     root = fs.check_output(root)
+    check_group_size(group_size)
     configs = list(configs)
     finished, todo = _plan(configs, root, trust_checkpoint)
     root.mkdir(parents=True, exist_ok=True)
@@ -205,7 +213,8 @@ def run_grid(
 
     for name in finished:
         finish(name, "skipped (finished before)")
-    jobs = _jobs(todo, root, workers if ray_address is None else 1, lockstep, configs)
+    jobs = _jobs(todo, root, workers if ray_address is None else 1, lockstep, configs,
+                 group_size)
 
     def poll() -> list[tuple[str, str]]:
         return _stopped_members(jobs, root, done)
@@ -229,7 +238,7 @@ def _stopped_members(jobs: list[tuple], root: Path, done: dict) -> list[tuple[st
 
 
 def _jobs(todo: list[tuple], root: Path, workers: int, lockstep: bool,
-          grid: list[RunConfig]) -> list[tuple]:
+          grid: list[RunConfig], size: int | None = None) -> list[tuple]:
     """The grid's jobs: fresh RL-only runs that can train together as lockstep groups (split
     over the workers), every other run alone.
 
@@ -243,10 +252,10 @@ def _jobs(todo: list[tuple], root: Path, workers: int, lockstep: bool,
     names = {job[0].name for job in fresh}
     solo = {job[0].name for job in todo} - names
     before = [c for c in grid if c.name not in solo and group_key(c) is not None]
-    groups = [g for g in lockstep_groups(before, workers)
+    groups = [g for g in lockstep_groups(before, workers, size)
               if any(c.name in names for c in g) and group_checkpoint(root, g).exists()]
     resumed = {c.name for g in groups for c in g}
-    groups += lockstep_groups([j[0] for j in fresh if j[0].name not in resumed], workers)
+    groups += lockstep_groups([j[0] for j in fresh if j[0].name not in resumed], workers, size)
     return [("group", (group, root, trust)) for group in groups] + alone
 
 

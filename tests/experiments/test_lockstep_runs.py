@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from evorl_deap.evolution import rl_lockstep
+from evorl_deap.evolution.checkpoint import load_checkpoint as real_load
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments import lockstep_runs, parallel
 from evorl_deap.experiments.lockstep_runs import (
@@ -173,6 +174,56 @@ def test_a_pooled_grid_hears_of_a_member_while_its_group_trains_on(tmp_path, mon
     assert set(done.values()) == {"finished"}
     assert sorted(name for name, _, _ in heard) == sorted(c.name for c in configs)  # once each
     assert (configs[3].name, "finished", False) in heard  # heard while its group trained on
+
+
+def test_a_grid_in_groups_of_one_cell_equals_one_run_after_another(tmp_path):
+    configs = q_runs()  # two cells (0% and 30%) of two trials, consecutive in grid order
+    assert [[c.name for c in g] for g in lockstep_groups(configs, workers=2, size=2)] == [
+        [configs[0].name, configs[1].name], [configs[2].name, configs[3].name]]
+    assert [len(g) for g in lockstep_groups(configs, size=3)] == [3, 1]
+    run_grid(configs, tmp_path / "alone", lockstep=False)
+    done = run_grid(configs, tmp_path / "cells", group_size=2)
+    assert set(done.values()) == {"finished"}
+    for config in configs:
+        same_run(tmp_path / "alone" / config.name, tmp_path / "cells" / config.name)
+        assert fs.read_summary(tmp_path / "cells" / config.name)["lockstep_members"] == 2
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="group_size must be a positive integer"):
+            run_grid(configs, tmp_path / "bad", group_size=bad)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_a_cell_begun_alone_resumes_inside_a_grid_of_one_cell_groups(tmp_path, monkeypatch):
+    # `reproduce --fractions 0.3` stopped part way, then `reproduce --group-size 2` over both
+    # shares: the 30% cell's group is the same group, so it resumes from its checkpoint
+    configs = q_runs(budget=24)
+    run_grid(configs, tmp_path / "alone", lockstep=False)
+    real = lockstep_runs.Progress.on_eval
+    calls = []
+
+    def stop(self, point, logbook):
+        calls.append(point)
+        real(self, point, logbook)
+        if len(calls) == 6:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(lockstep_runs.Progress, "on_eval", stop)
+    with pytest.raises(KeyboardInterrupt):
+        run_grid(configs[2:], tmp_path / "lock")
+    ckpt = group_checkpoint(tmp_path / "lock", configs[2:])
+    assert ckpt.exists()
+    monkeypatch.setattr(lockstep_runs.Progress, "on_eval", real)
+    resumed = []
+
+    def load(path, *args, **kwargs):
+        resumed.append(path)
+        return real_load(path, *args, **kwargs)
+
+    monkeypatch.setattr(rl_lockstep, "load_checkpoint", load)
+    done = run_grid(configs, tmp_path / "lock", group_size=2)
+    assert set(done.values()) == {"finished"} and resumed == [ckpt]
+    for config in configs:
+        same_run(tmp_path / "alone" / config.name, tmp_path / "lock" / config.name)
 
 
 def test_without_its_checkpoint_a_group_starts_over_without_its_finished_members(
