@@ -1,16 +1,26 @@
 """Fixtures shared by the test packages."""
 
+import signal
+
 import pytest
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def local_ray():
-    """A real local Ray instance with 2 CPUs, started for the tests that cover distribution
-    (skipped where Ray is not installed) and shut down at the end of the session."""
+    """A real local Ray instance with 2 CPUs, started for the tests of a module that cover
+    distribution (skipped where Ray is not installed) and shut down after them.
+
+    Not kept for the session: the later tests fork process pools, and a child forked from a
+    process that holds Ray's threads and its SIGTERM handler (``ray.init`` installs one that
+    calls ``sys.exit``) inherits the handler, so a pool's terminate may not end it (a CI run
+    hung there). The handler is restored with the shutdown.
+    """
     ray = pytest.importorskip("ray")
+    sigterm = signal.getsignal(signal.SIGTERM)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
+    signal.signal(signal.SIGTERM, sigterm)
 
 
 @pytest.fixture(scope="session", autouse=True)
