@@ -25,7 +25,7 @@ import numpy as np
 
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
-from evorl_deap.experiments.tables import _display_csv, _markdown
+from evorl_deap.experiments.tables import _display_csv, _markdown, _write_files
 
 __all__ = ["instinct_trend", "write_instinct_table"]
 
@@ -116,8 +116,4 @@ def write_instinct_table(cells: dict[tuple, Cell], out: str | Path) -> dict[str,
     md = _markdown("Claim 3: the instinct ratio against the rewardless share", display, legend)
     files = {"instinct.md": md, "instinct.csv": _display_csv(long),
              "instinct_display.csv": _display_csv(display)}
-    written = {}
-    for name, text in files.items():
-        (out / name).write_text(text)
-        written[name] = out / name
-    return written
+    return _write_files(out, files)

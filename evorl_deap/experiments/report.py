@@ -1,7 +1,8 @@
 """``write_report``: finished run folders in, the paper's tables and every figure out.
 
-The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``significance.md/.csv``,
-``instinct.md/.csv`` (the third claim's trend test), the figures
+The report folder gets ``table1.md/.csv``, ``table2.md/.csv``, ``claims.md/.csv`` (the paper's
+three claims as verdicts, share by share), ``significance.md/.csv``, ``instinct.md/.csv`` (the
+third claim's trend test), the figures
 (``convergence_<preset>_<env>.png``, ``ea_only_<preset>.png``, ``instinct_ratio_<preset>.png``,
 ``mask_<env>.png``, ``coverage_<env>.png``, ``tree_<env>.txt`` and ``tree_<env>.png``) and
 ``report.md``, which states the scale (budget, trials, sizes) the numbers come from, what
@@ -21,6 +22,7 @@ from typing import Any
 from evorl_deap.bt import render as render_tree
 from evorl_deap.experiments import figures
 from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.claims import write_claims_table
 from evorl_deap.experiments.instinct import write_instinct_table
 from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.rescoring import RESCORE_EPISODES
@@ -164,6 +166,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     envs = sorted({k[1] for k in cells})
     written = write_tables(cells, out, grid, complete)
     written.update(write_instinct_table(cells, out))
+    written.update(write_claims_table(cells, out, grid, complete))
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:
@@ -208,7 +211,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
 
     parts = ["# evorl-deap report", "", *_scale_lines(runs, cells), *_final_value_lines(runs),
              ""]
-    for name in ("table1.md", "table2.md", "significance.md", "instinct.md"):
+    for name in ("table1.md", "table2.md", "claims.md", "significance.md", "instinct.md"):
         if name in written:
             parts += [written[name].read_text(), ""]
     parts += ["✓ solved (the mean last-generation value reaches the reward threshold), ✗ not "

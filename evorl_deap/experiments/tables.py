@@ -269,6 +269,13 @@ def _display_csv(grid: list[list[str]]) -> str:
     return buf.getvalue()
 
 
+def _write_files(out: Path, files: dict[str, str]) -> dict[str, Path]:
+    """Write ``{name: text}`` into the folder ``out``; ``{name: path}`` of what was written."""
+    for name, text in files.items():
+        (out / name).write_text(text)
+    return {name: out / name for name in files}
+
+
 def _comparison_text(a: str, b: str, preset: str, b_preset: str) -> str:
     text = f"{METHOD_LABELS[a]} vs {METHOD_LABELS[b]}"
     if b_preset == preset:
@@ -312,9 +319,7 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
         files = {f"{spec['name']}.md": _markdown(spec["title"], display, LEGEND),
                  f"{spec['name']}.csv": _csv(rows),
                  f"{spec['name']}_display.csv": _display_csv(display)}
-        for name, text in files.items():
-            (out / name).write_text(text)
-            written[name] = out / name
+        written.update(_write_files(out, files))
     sig = significance(cells)
     display = [["Preset", "Environment", "Rewardless", "Comparison", "Values", "Mean A",
                 "Mean B", "n A / n B", "p", "Effect r"]]
@@ -330,7 +335,4 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
              "significance_display.csv": _display_csv(display)}
     if not sig:
         files["significance.md"] += "\nNo Evo-RL cell has an RL-only or EA-only counterpart.\n"
-    for name, text in files.items():
-        (out / name).write_text(text)
-        written[name] = out / name
-    return written
+    return {**written, **_write_files(out, files)}

@@ -1,0 +1,205 @@
+"""The paper's three claims as one table: where each holds, per env, Evo-RL method and baseline.
+
+The paper claims (1) that Evo-RL beats RL-only as rewardless states grow, (2) that it beats
+EA-only, and (3) that the instinct's share of an agent's actions grows with the rewardless share.
+The significance table (:func:`~evorl_deap.experiments.tables.significance`) and the instinct
+table (:func:`~evorl_deap.experiments.instinct.instinct_trend`) hold the tests. This table reads
+them as verdicts, so a reader need not: one row per (preset, env, Evo-RL method, claim,
+baseline) and a column per share of the grid.
+
+* Claims 1 and 2, per share: ``ahead`` (Evo-RL's re-scored values above the baseline's, two-sided
+  Mann-Whitney U p < 0.05, positive effect), ``behind`` (the same, negative effect), ``level``
+  (p >= 0.05), ``n < 2`` (too few trials to test) or ``not run`` (a cell with no finished run).
+  Claim 1 meets every RL-only baseline the runs hold (its own preset's and, e.g., the zoo's):
+  a claim should survive the strongest. The row's verdict is ``holds`` (ahead at every share
+  tested), ``holds at ...`` (ahead at some, behind at none), ``fails`` (level at every share
+  tested), ``reversed at ...`` (behind at some, ahead at none), ``mixed`` (both) or ``not
+  tested``.
+* Claim 3, per share: the mean instinct ratio of the final best agents / of the last
+  generation's population. Its verdict reads Spearman's rho of each against the share:
+  ``holds`` (rho > 0, p < 0.05), ``reversed`` (rho < 0, p < 0.05), ``fails`` (p >= 0.05) or
+  ``n/a`` (not computable).
+
+Every p is one test, uncorrected; the legend counts the tests, so a reader can see how many
+``ahead`` or ``behind`` verdicts chance alone would give (one in twenty).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from evorl_deap.experiments.instinct import instinct_trend
+from evorl_deap.experiments.results import Cell
+from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
+from evorl_deap.experiments.tables import (
+    _display_csv,
+    _markdown,
+    _write_files,
+    check_complete,
+    row_keys,
+    significance,
+)
+
+__all__ = ["CLAIMS", "claim_rows", "write_claims_table"]
+
+#: The claims, in the table's words.
+CLAIMS = {1: "1: beats RL-only", 2: "2: beats EA-only", 3: "3: instinct grows with the share"}
+
+ALPHA = 0.05
+
+
+def _outcome(test: dict[str, Any] | None) -> str:
+    if test is None:
+        return "not run"
+    if test["p"] is None:
+        return "level" if min(test["n_a"], test["n_b"]) >= 2 else "n < 2"
+    if not test["significant"]:
+        return "level"
+    return "ahead" if test["effect_r"] > 0 else "behind"
+
+
+def _shares_text(shares: list[float]) -> str:
+    return ", ".join(f"{s:.0%}" for s in shares)
+
+
+def _verdict(outcomes: dict[float, str]) -> str:
+    """The row's verdict over its shares' outcomes."""
+    ahead = [s for s, o in outcomes.items() if o == "ahead"]
+    behind = [s for s, o in outcomes.items() if o == "behind"]
+    tested = [s for s, o in outcomes.items() if o in ("ahead", "behind", "level")]
+    of = f"{len(tested)} of {len(outcomes)} shares tested"
+    if not tested:
+        return "not tested"
+    if ahead and behind:
+        return f"mixed: ahead at {_shares_text(ahead)}, behind at {_shares_text(behind)} ({of})"
+    if behind:
+        return f"reversed at {_shares_text(behind)} ({of})"
+    if len(ahead) == len(tested):
+        return f"holds ({of})"
+    if ahead:
+        return f"holds at {_shares_text(ahead)} ({of})"
+    return f"fails ({of})"
+
+
+def _trend_verdict(rho: float | None, p: float | None) -> str:
+    if rho is None:
+        return "n/a"
+    word = "fails" if p >= ALPHA else ("holds" if rho > 0 else "reversed")
+    return f"{word} (rho {rho:+.2f}, p = {p:.3f})"
+
+
+def _instinct_outcomes(trend: dict[str, Any] | None, shares: list[float]) -> dict[str, Any]:
+    """Claim 3's outcomes per share and verdict, from an :func:`instinct_trend` row."""
+    if trend is None:
+        return {"outcomes": ["not run"] * len(shares), "verdict": "n/a"}
+    ran = {s: (b, p) for s, b, p in zip(trend["shares"], trend["best_mean"],
+                                         trend["population_mean"])}
+    best = _trend_verdict(trend["best_rho"], trend["best_p"])
+    population = _trend_verdict(trend["population_rho"], trend["population_p"])
+    return {"outcomes": [f"{ran[s][0]:.2f} / {ran[s][1]:.2f}" if s in ran else "not run"
+                         for s in shares],
+            "verdict": f"best agent: {best}; population: {population}"}
+
+
+def _evo_methods(cells: dict[tuple, Cell], preset: str, env_id: str, grid: dict[str, Any],
+                 complete: Sequence[str]) -> list[str]:
+    present = {m for (p, e, m, _) in cells if (p, e) == (preset, env_id)}
+    if preset in complete:
+        present |= {m for spec in grid.get("tables", []) for m in spec["methods"]}
+    return [m for m in EVO_METHODS if m in present]
+
+
+def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
+               complete: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """One row per (preset, env, Evo-RL method, claim, baseline).
+
+    Each row holds ``preset``, ``env_id``, ``method``, ``claim`` (1, 2 or 3), ``against`` (the
+    baseline method; ``None`` for claim 3) and ``b_preset`` (the baseline's preset or
+    settings), ``shares`` and, per share, ``outcomes`` (claims 1-2: ``ahead`` / ``level`` /
+    ``behind`` / ``n < 2`` / ``not run``; claim 3: the best agents' and the population's mean
+    instinct ratio, or ``not run``), and the row's ``verdict``. The shares are every share a
+    cell of the (preset, env) ran at and, for presets in ``complete``, every share of ``grid``
+    (default: the paper's).
+    """
+    complete = check_complete(complete)
+    grid = load_grid() if grid is None else grid
+    tests = {(r["preset"], r["env_id"], r["rewardless"], r["comparison"], r["b_preset"]): r
+             for r in significance(cells)}
+    trends = {(r["preset"], r["env_id"], r["method"]): r for r in instinct_trend(cells)}
+    shares_of: dict[tuple[str, str], list[float]] = {}
+    for preset, env_id, share in row_keys(cells, grid, complete):
+        shares_of.setdefault((preset, env_id), []).append(share)
+    rows = []
+    for (preset, env_id), shares in shares_of.items():
+        for evo in _evo_methods(cells, preset, env_id, grid, complete):
+            rl = EVO_METHODS[evo]
+            others = sorted({p for (p, e, m, _) in cells if (e, m) == (env_id, rl)} - {preset})
+            ea = [p for p in [preset, *sorted({k[0] for k in cells})]
+                  if any(k[:3] == (p, env_id, "ea") for k in cells)]
+            base = {"preset": preset, "env_id": env_id, "method": evo, "shares": shares}
+            for claim, against, b_preset in ([(1, rl, p) for p in [preset, *others]]
+                                             + [(2, "ea", (ea or [preset])[0])]):
+                outcomes = {s: _outcome(tests.get((preset, env_id, s, f"{evo} vs {against}",
+                                                   b_preset))) for s in shares}
+                rows.append({**base, "claim": claim, "against": against, "b_preset": b_preset,
+                             "outcomes": [outcomes[s] for s in shares],
+                             "verdict": _verdict(outcomes)})
+            trend = trends.get((preset, env_id, evo))
+            rows.append({**base, "claim": 3, "against": None, "b_preset": None,
+                         **_instinct_outcomes(trend, shares)})
+    return rows
+
+
+def _against_text(row: dict[str, Any]) -> str:
+    if row["claim"] == 3:
+        return "the share"
+    text = METHOD_LABELS[row["against"]]
+    if row["b_preset"] == row["preset"]:
+        return text
+    return f"{text} ({row['b_preset']})" if "/" in row["b_preset"] else \
+        f"{text} ({row['b_preset']} preset)"
+
+
+def write_claims_table(cells: dict[tuple, Cell], out: str | Path,
+                       grid: dict[str, Any] | None = None,
+                       complete: Sequence[str] = ()) -> dict[str, Path]:
+    """Write ``claims.md`` / ``claims.csv`` / ``claims_display.csv`` into ``out`` (nothing where
+    no Evo-RL cell has finished and no preset is ``complete``).
+
+    ``claims.csv`` has one line per row and share: its outcome, and the row's verdict.
+
+    :returns: ``{name: path}`` of the files written.
+    """
+    rows = claim_rows(cells, grid, complete)
+    if not rows:
+        return {}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    shares = sorted({s for r in rows for s in r["shares"]})
+    display = [["Preset", "Environment", "Method", "Claim", "Against",
+                *[f"{s:.0%}" for s in shares], "Verdict"]]
+    long = [["preset", "env_id", "method", "claim", "against", "b_preset", "rewardless",
+             "outcome", "verdict"]]
+    for r in rows:
+        by_share = dict(zip(r["shares"], r["outcomes"]))
+        display.append([r["preset"], r["env_id"], METHOD_LABELS[r["method"]], CLAIMS[r["claim"]],
+                        _against_text(r), *[by_share.get(s, "n/a") for s in shares],
+                        r["verdict"]])
+        long += [[r["preset"], r["env_id"], r["method"], r["claim"], r["against"] or "",
+                  r["b_preset"] or "", s, o, r["verdict"]] for s, o in by_share.items()]
+    tests = sum(o in ("ahead", "behind", "level") for r in rows if r["claim"] != 3
+                for o in r["outcomes"])
+    legend = (f"Claims 1-2, per share: Evo-RL's re-scored final values against the baseline's, "
+              f"two-sided Mann-Whitney U: ahead / behind (p < {ALPHA}), level, `n < 2` (too few "
+              f"trials to test), `not run`, or `n/a` (not a share of the env's grid). Claim 3, "
+              f"per share: the instinct ratio of the final best agents / of the last "
+              f"generation's population (mean over trials); its verdict is Spearman's rho of "
+              f"each against the share over every trial. The {tests} tests of claims 1-2 here "
+              f"are uncorrected: if Evo-RL and its baselines did not differ anywhere, chance "
+              f"alone would make about {tests * ALPHA:.0f} of them read ahead or behind.")
+    md = _markdown("The paper's three claims, share by share", display, legend)
+    files = {"claims.md": md, "claims.csv": _display_csv(long),
+             "claims_display.csv": _display_csv(display)}
+    return _write_files(out, files)
