@@ -42,7 +42,7 @@ from evorl_deap.experiments.tables import (
     significance,
 )
 
-__all__ = ["CLAIMS", "claim_rows", "write_claims_table"]
+__all__ = ["CLAIMS", "against_text", "claim_rows", "write_claims_table"]
 
 #: The claims, in the table's words.
 CLAIMS = {1: "1: beats RL-only", 2: "2: beats EA-only", 3: "3: instinct grows with the share"}
@@ -93,13 +93,15 @@ def _trend_verdict(rho: float | None, p: float | None) -> str:
 def _instinct_outcomes(trend: dict[str, Any] | None, shares: list[float]) -> dict[str, Any]:
     """Claim 3's outcomes per share and verdict, from an :func:`instinct_trend` row."""
     if trend is None:
-        return {"outcomes": ["not run"] * len(shares), "verdict": "n/a"}
+        return {"outcomes": ["not run"] * len(shares), "p": [None] * len(shares),
+                "verdict": "n/a"}
     ran = {s: (b, p) for s, b, p in zip(trend["shares"], trend["best_mean"],
                                          trend["population_mean"])}
     best = _trend_verdict(trend["best_rho"], trend["best_p"])
     population = _trend_verdict(trend["population_rho"], trend["population_p"])
     return {"outcomes": [f"{ran[s][0]:.2f} / {ran[s][1]:.2f}" if s in ran else "not run"
                          for s in shares],
+            "p": [None] * len(shares),
             "verdict": f"best agent: {best}; population: {population}"}
 
 
@@ -119,7 +121,8 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
     baseline method; ``None`` for claim 3) and ``b_preset`` (the baseline's preset or
     settings), ``shares`` and, per share, ``outcomes`` (claims 1-2: ``ahead`` / ``level`` /
     ``behind`` / ``n < 2`` / ``not run``; claim 3: the best agents' and the population's mean
-    instinct ratio, or ``not run``), and the row's ``verdict``. The shares are every share a
+    instinct ratio, or ``not run``), ``p`` (claims 1-2: the test's two-sided p, ``None`` where
+    none was computed; claim 3: ``None``) and the row's ``verdict``. The shares are every share a
     cell of the (preset, env) ran at and, for presets in ``complete``, every share of ``grid``
     (default: the paper's).
     """
@@ -141,10 +144,12 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
             base = {"preset": preset, "env_id": env_id, "method": evo, "shares": shares}
             for claim, against, b_preset in ([(1, rl, p) for p in [preset, *others]]
                                              + [(2, "ea", (ea or [preset])[0])]):
-                outcomes = {s: _outcome(tests.get((preset, env_id, s, f"{evo} vs {against}",
-                                                   b_preset))) for s in shares}
+                found = [tests.get((preset, env_id, s, f"{evo} vs {against}", b_preset))
+                         for s in shares]
+                outcomes = {s: _outcome(test) for s, test in zip(shares, found)}
                 rows.append({**base, "claim": claim, "against": against, "b_preset": b_preset,
                              "outcomes": [outcomes[s] for s in shares],
+                             "p": [test and test["p"] for test in found],
                              "verdict": _verdict(outcomes)})
             trend = trends.get((preset, env_id, evo))
             rows.append({**base, "claim": 3, "against": None, "b_preset": None,
@@ -152,7 +157,9 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
     return rows
 
 
-def _against_text(row: dict[str, Any]) -> str:
+def against_text(row: dict[str, Any]) -> str:
+    """What a :func:`claim_rows` row is tested against, as the table names it: ``DQN``,
+    ``DQN (paper/zoo)``, ``EA-only (lineage preset)``, ``the share`` (claim 3)."""
     if row["claim"] == 3:
         return "the share"
     text = METHOD_LABELS[row["against"]]
@@ -181,14 +188,15 @@ def write_claims_table(cells: dict[tuple, Cell], out: str | Path,
     display = [["Preset", "Environment", "Method", "Claim", "Against",
                 *[f"{s:.0%}" for s in shares], "Verdict"]]
     long = [["preset", "env_id", "method", "claim", "against", "b_preset", "rewardless",
-             "outcome", "verdict"]]
+             "outcome", "p", "verdict"]]
     for r in rows:
         by_share = dict(zip(r["shares"], r["outcomes"]))
         display.append([r["preset"], r["env_id"], METHOD_LABELS[r["method"]], CLAIMS[r["claim"]],
-                        _against_text(r), *[by_share.get(s, "n/a") for s in shares],
+                        against_text(r), *[by_share.get(s, "n/a") for s in shares],
                         r["verdict"]])
         long += [[r["preset"], r["env_id"], r["method"], r["claim"], r["against"] or "",
-                  r["b_preset"] or "", s, o, r["verdict"]] for s, o in by_share.items()]
+                  r["b_preset"] or "", s, o, "" if p is None else p, r["verdict"]]
+                 for s, o, p in zip(r["shares"], r["outcomes"], r["p"])]
     tests = sum(o in ("ahead", "behind", "level") for r in rows if r["claim"] != 3
                 for o in r["outcomes"])
     legend = (f"Claims 1-2, per share: Evo-RL's re-scored final values against the baseline's, "

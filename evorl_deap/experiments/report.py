@@ -22,7 +22,7 @@ from typing import Any
 from evorl_deap.bt import render as render_tree
 from evorl_deap.experiments import figures
 from evorl_deap.experiments import folder as fs
-from evorl_deap.experiments.claims import write_claims_table
+from evorl_deap.experiments.claims import claim_rows, write_claims_table
 from evorl_deap.experiments.instinct import write_instinct_table
 from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.rescoring import RESCORE_EPISODES
@@ -167,6 +167,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     written = write_tables(cells, out, grid, complete)
     written.update(write_instinct_table(cells, out))
     written.update(write_claims_table(cells, out, grid, complete))
+    claims = claim_rows(cells, grid, complete)
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:
@@ -182,6 +183,8 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
             figures.plot_ea_only(cells, preset, out / f"ea_only_{_safe(preset)}.png"))
         add(f"Instinct ratio vs rewardless share ({preset})",
             figures.plot_instinct_ratio(cells, preset, out / f"instinct_ratio_{_safe(preset)}.png"))
+        add(f"Claims 1-2 share by share ({preset})",
+            figures.plot_claims(claims, preset, out / f"claims_{_safe(preset)}.png"))
     trees: list[str] = []
     for env_id in envs:
         show = shows[env_id]

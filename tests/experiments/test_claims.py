@@ -5,12 +5,15 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from matplotlib import colors, image
 from scipy import stats
 
 from evorl_deap.experiments.claims import claim_rows, write_claims_table
+from evorl_deap.experiments.figures import OUTCOME_COLORS, plot_claims
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
 
 from .conftest import tiny
@@ -155,3 +158,27 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
     assert "4 tests of claims 1-2" in text  # 2 shares x (RL-only, EA-only), 2 trials each
     rl_only = {k: c for k, c in cells.items() if k[2] != "eq"}
     assert write_claims_table(rl_only, tmp_path / "none") == {}
+
+
+def _share_of_colour(pixels: np.ndarray, colour: str) -> float:
+    want = np.array(colors.to_rgb(colour))
+    return float((np.abs(pixels[..., :3] - want).max(axis=-1) < 0.02).mean())
+
+
+def test_the_claims_figure_colours_each_square_by_its_outcome(tmp_path):
+    """Ahead and level squares make their colours; with nothing behind, red is only the
+    legend's patch (and likewise green); other presets' rows and claim 3 are not drawn; no
+    claim 1-2 row, no figure."""
+    cells = _cells(_cell("eq", 0.0, MIXED), _cell("q", 0.0, MIXED),
+                   _cell("eq", 0.1, HIGH), _cell("q", 0.1, LOW))
+    rows = claim_rows(cells, GRID)
+    pixels = image.imread(plot_claims(rows, "paper", tmp_path / "a.png"))
+    ahead, level, behind = (_share_of_colour(pixels, OUTCOME_COLORS[o])
+                            for o in ("ahead", "level", "behind"))
+    assert ahead > 0.02 and level > 0.02 and behind < ahead / 10
+    flipped = _cells(_cell("eq", 0.1, LOW), _cell("q", 0.1, HIGH))
+    pixels = image.imread(plot_claims(claim_rows(flipped, GRID), "paper", tmp_path / "b.png"))
+    ahead, behind = (_share_of_colour(pixels, OUTCOME_COLORS[o]) for o in ("ahead", "behind"))
+    assert behind > 0.02 and ahead < behind / 10
+    assert plot_claims(rows, "lineage", tmp_path / "c.png") is None
+    assert plot_claims([r for r in rows if r["claim"] == 3], "paper", tmp_path / "d.png") is None
