@@ -15,6 +15,10 @@ baseline) and a column per share of the grid.
   tested), ``holds at ...`` (ahead at some, behind at none), ``fails`` (level at every share
   tested), ``reversed at ...`` (behind at some, ahead at none), ``mixed`` (both) or ``not
   tested``.
+* Claims 1 and 2, over the shares: does Evo-RL's edge grow with the share? Spearman's rho of
+  the per-share effect size (the tests' rank-biserial r) against the share, with an exact
+  two-sided p (every ordering of the effects; a grid has 4-6 shares, too few for rho's usual
+  approximation). Claim 1's "as rewardless states grow" is an effect that ``rises``.
 * Claim 3, per share: the mean instinct ratio of the final best agents / of the last
   generation's population. Its verdict reads Spearman's rho of each against the share:
   ``holds`` (rho > 0, p < 0.05), ``reversed`` (rho < 0, p < 0.05), ``fails`` (p >= 0.05) or
@@ -26,9 +30,12 @@ Every p is one test, uncorrected; the legend counts the tests, so a reader can s
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from evorl_deap.experiments.instinct import instinct_trend
 from evorl_deap.experiments.results import Cell
@@ -42,7 +49,8 @@ from evorl_deap.experiments.tables import (
     significance,
 )
 
-__all__ = ["CLAIMS", "against_text", "claim_rows", "write_claims_table"]
+__all__ = ["CLAIMS", "EXACT_SHARES", "against_text", "claim_rows", "effect_trend",
+           "write_claims_table"]
 
 #: The claims, in the table's words.
 CLAIMS = {1: "1: beats RL-only", 2: "2: beats EA-only", 3: "3: instinct grows with the share"}
@@ -58,6 +66,46 @@ def _outcome(test: dict[str, Any] | None) -> str:
     if not test["significant"]:
         return "level"
     return "ahead" if test["effect_r"] > 0 else "behind"
+
+
+#: Up to this many shares, a trend's p is exact (every ordering of the effects enumerated).
+EXACT_SHARES = 8
+
+
+def effect_trend(shares: list[float], effects: list[float | None]
+                  ) -> tuple[float | None, float | None, int]:
+    """Spearman's rho of the per-share effect sizes against the share, its two-sided p and how
+    many shares it spans; ``(None, None, n)`` under three shares or with every effect equal.
+
+    With few shares (a grid has 4-6), scipy's t approximation of rho's p is far off (rho +0.94
+    at 6 shares: 0.005 where the exact p is 0.017), so up to :data:`EXACT_SHARES` shares the
+    p is exact: the share of the orderings of the effects whose rho is at least as far from 0.
+    """
+    from scipy import stats  # imported on use: slow to import, only reports need it
+
+    pairs = [(s, e) for s, e in zip(shares, effects) if e is not None]
+    n = len(pairs)
+    if n < 3 or len({e for _, e in pairs}) < 2:
+        return None, None, n
+    x, y = (np.array(v, dtype=np.float64) for v in zip(*pairs))
+    res = stats.spearmanr(x, y)
+    rho, p = float(res.statistic), float(res.pvalue)
+    if n <= EXACT_SHARES:
+        rx, ry = stats.rankdata(x), stats.rankdata(y)
+        orderings = ry[np.array(list(itertools.permutations(range(n))))]
+        cx = rx - rx.mean()
+        cy = orderings - orderings.mean(axis=1, keepdims=True)
+        rhos = cy @ cx / np.sqrt((cx @ cx) * (cy * cy).sum(axis=1))
+        p = float(np.mean(np.abs(rhos) >= abs(rho) - 1e-12))
+    return round(rho, 4), round(p, 6), n
+
+
+def _trend_text(rho: float | None, p: float | None, n: int) -> str:
+    if rho is None:
+        return "n/a" if n < 3 else f"none (one effect at {n} shares)"
+    word = "no trend" if p >= ALPHA else ("rises" if rho > 0 else "falls")
+    approx = "" if n <= EXACT_SHARES else ", asymptotic"
+    return f"{word} (rho {rho:+.2f}, p = {p:.3f}{approx}; {n} shares)"
 
 
 def _shares_text(shares: list[float]) -> str:
@@ -122,9 +170,13 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
     settings), ``shares`` and, per share, ``outcomes`` (claims 1-2: ``ahead`` / ``level`` /
     ``behind`` / ``n < 2`` / ``not run``; claim 3: the best agents' and the population's mean
     instinct ratio, or ``not run``), ``p`` (claims 1-2: the test's two-sided p, ``None`` where
-    none was computed; claim 3: ``None``) and the row's ``verdict``. The shares are every share a
-    cell of the (preset, env) ran at and, for presets in ``complete``, every share of ``grid``
-    (default: the paper's).
+    none was computed; claim 3: ``None``), the row's ``verdict`` and, for claims 1-2, the
+    effect's trend over the shares: ``trend_rho`` / ``trend_p``, Spearman's rho of the
+    per-share rank-biserial effect size against the share and its two-sided p (exact up to
+    :data:`EXACT_SHARES` shares), and ``trend`` in words (``rises`` / ``falls`` at p < 0.05,
+    else ``no trend``; claim 1's "as rewardless states grow" is a rising effect). The shares
+    are every share a cell of the (preset, env) ran at and, for presets in ``complete``, every
+    share of ``grid`` (default: the paper's).
     """
     complete = check_complete(complete)
     grid = load_grid() if grid is None else grid
@@ -147,12 +199,17 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
                 found = [tests.get((preset, env_id, s, f"{evo} vs {against}", b_preset))
                          for s in shares]
                 outcomes = {s: _outcome(test) for s, test in zip(shares, found)}
+                rho, p, spanned = effect_trend(shares, [test and test["effect_r"]
+                                                         for test in found])
                 rows.append({**base, "claim": claim, "against": against, "b_preset": b_preset,
                              "outcomes": [outcomes[s] for s in shares],
                              "p": [test and test["p"] for test in found],
+                             "trend_rho": rho, "trend_p": p,
+                             "trend": _trend_text(rho, p, spanned),
                              "verdict": _verdict(outcomes)})
             trend = trends.get((preset, env_id, evo))
             rows.append({**base, "claim": 3, "against": None, "b_preset": None,
+                         "trend_rho": None, "trend_p": None, "trend": "",
                          **_instinct_outcomes(trend, shares)})
     return rows
 
@@ -186,16 +243,18 @@ def write_claims_table(cells: dict[tuple, Cell], out: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     shares = sorted({s for r in rows for s in r["shares"]})
     display = [["Preset", "Environment", "Method", "Claim", "Against",
-                *[f"{s:.0%}" for s in shares], "Verdict"]]
+                *[f"{s:.0%}" for s in shares], "Verdict", "Effect vs share"]]
     long = [["preset", "env_id", "method", "claim", "against", "b_preset", "rewardless",
-             "outcome", "p", "verdict"]]
+             "outcome", "p", "verdict", "trend_rho", "trend_p"]]
     for r in rows:
         by_share = dict(zip(r["shares"], r["outcomes"]))
         display.append([r["preset"], r["env_id"], METHOD_LABELS[r["method"]], CLAIMS[r["claim"]],
                         against_text(r), *[by_share.get(s, "n/a") for s in shares],
-                        r["verdict"]])
+                        r["verdict"], r["trend"]])
         long += [[r["preset"], r["env_id"], r["method"], r["claim"], r["against"] or "",
-                  r["b_preset"] or "", s, o, "" if p is None else p, r["verdict"]]
+                  r["b_preset"] or "", s, o, "" if p is None else p, r["verdict"],
+                  "" if r["trend_rho"] is None else r["trend_rho"],
+                  "" if r["trend_p"] is None else r["trend_p"]]
                  for s, o, p in zip(r["shares"], r["outcomes"], r["p"])]
     tests = sum(o in ("ahead", "behind", "level") for r in rows if r["claim"] != 3
                 for o in r["outcomes"])
@@ -204,9 +263,12 @@ def write_claims_table(cells: dict[tuple, Cell], out: str | Path,
               f"trials to test), `not run`, or `n/a` (not a share of the env's grid). Claim 3, "
               f"per share: the instinct ratio of the final best agents / of the last "
               f"generation's population (mean over trials); its verdict is Spearman's rho of "
-              f"each against the share over every trial. The {tests} tests of claims 1-2 here "
-              f"are uncorrected: if Evo-RL and its baselines did not differ anywhere, chance "
-              f"alone would make about {tests * ALPHA:.0f} of them read ahead or behind.")
+              f"each against the share over every trial. Effect vs share: Spearman's rho of the "
+              f"per-share effect size (rank-biserial r) against the share, exact two-sided p; "
+              f"claim 1's \"as rewardless states grow\" is a rising effect. The {tests} tests "
+              f"of claims 1-2 here are uncorrected: if Evo-RL and its baselines did not differ "
+              f"anywhere, chance alone would make about {tests * ALPHA:.0f} of them read ahead "
+              f"or behind.")
     md = _markdown("The paper's three claims, share by share", display, legend)
     files = {"claims.md": md, "claims.csv": _display_csv(long),
              "claims_display.csv": _display_csv(display)}

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from matplotlib import colors, image
 from scipy import stats
 
-from evorl_deap.experiments.claims import claim_rows, write_claims_table
+from evorl_deap.experiments.claims import claim_rows, effect_trend, write_claims_table
 from evorl_deap.experiments.figures import OUTCOME_COLORS, plot_claims
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
 
@@ -145,10 +145,11 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
     with open(tmp_path / "claims" / "claims_display.csv") as f:
         grid = list(csv.reader(f))
     assert grid[0] == ["Preset", "Environment", "Method", "Claim", "Against", "0%", "30%",
-                       "Verdict"]
+                       "Verdict", "Effect vs share"]
     assert [line[3] for line in grid[1:]] == ["1: beats RL-only", "2: beats EA-only",
                                               "3: instinct grows with the share"]
-    assert [line[-1] for line in grid[1:]] == [r["verdict"] for r in rows]
+    assert [line[-2] for line in grid[1:]] == [r["verdict"] for r in rows]
+    assert [line[-1] for line in grid[1:]] == ["n/a", "n/a", ""]  # two shares: no trend
     with open(tmp_path / "claims" / "claims.csv") as f:
         long = list(csv.DictReader(f))
     assert len(long) == 3 * 2
@@ -182,3 +183,38 @@ def test_the_claims_figure_colours_each_square_by_its_outcome(tmp_path):
     assert behind > 0.02 and ahead < behind / 10
     assert plot_claims(rows, "lineage", tmp_path / "c.png") is None
     assert plot_claims([r for r in rows if r["claim"] == 3], "paper", tmp_path / "d.png") is None
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.integers(-4, 4), min_size=3, max_size=6))
+def test_a_trends_p_is_exact_over_every_ordering_of_the_effects(effects):
+    """The exact p equals scipy's exhaustive permutation test of Spearman's rho (ties
+    included); rho is scipy's."""
+    shares = [0.1 * i for i in range(len(effects))]
+    values = [e / 4 for e in effects]
+    rho, p, n = effect_trend(shares, values)
+    assert n == len(effects)
+    if len(set(effects)) < 2:
+        assert rho is None and p is None
+        return
+    want = stats.permutation_test(
+        (np.array(values),), lambda y: stats.spearmanr(shares, y).statistic,
+        permutation_type="pairings", n_resamples=np.inf)
+    assert rho == pytest.approx(want.statistic, abs=1e-4)
+    assert p == pytest.approx(want.pvalue, abs=1e-6)
+
+
+def test_a_rising_effect_reads_rises_and_untested_shares_are_left_out():
+    """Evo-RL's lead over Q-learning grows share by share; a share without a baseline run is
+    not part of the trend."""
+    grid = {"envs": {"CartPole-v0": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6]},
+            "tables": GRID["tables"]}
+    cells = {}
+    for k, share in enumerate((0.0, 0.1, 0.2, 0.3, 0.4, 0.5)):
+        cells |= _cells(_cell("eq", share, [v + 2 * k for v in MIXED]),
+                        _cell("q", share, MIXED))
+    cells |= _cells(_cell("eq", 0.6, LOW))
+    row = _row(claim_rows(cells, grid), "eq", 1)
+    assert row["trend_rho"] > 0.9 and row["trend_p"] < 0.05
+    assert row["trend"].startswith("rises (rho +") and row["trend"].endswith("; 6 shares)")
+    assert effect_trend([0.0, 0.1], [0.1, 0.5]) == (None, None, 2)
