@@ -3,12 +3,20 @@
 A run folder says by itself what state it is in: ``summary.json`` is written last, so a folder
 with one is finished; a running run holds ``run.lock`` (the process id and start time of the
 process that runs it, removed when it stops), so a folder with a live lock is running and one
-with a stale lock (a killed process) or none but a logbook was stopped part way. The estimate
-of the time left comes from the runs themselves: seconds per training episode of the finished
-runs of the same environment, method and preset (or, for a running run with none finished,
-its own pace since it started; the runs of one lockstep group share that time), times the
-episodes each unfinished run has left. A run that ends when solved may stop well before its
-budget, so for such a grid the estimate is an upper bound.
+with a stale lock (a killed process) or none but a logbook was stopped part way.
+
+The estimate of the time left comes from the runs themselves, counted in env steps (training and
+evaluation alike, the logbook's ``steps`` and ``eval_steps``) rather than episodes: an episode's
+length changes by two orders of magnitude as a learner improves or collapses (a CartPole-v0
+learner that balances plays 200 steps, one that has collapsed 9), and a step's cost far less.
+A running run that has trained since it started goes by its own pace in this process: the
+machine's load and its lockstep group's size, which set a step's cost, are those it will finish
+under (the runs of one group share that time). Every other unfinished run goes by the finished
+runs of its environment, method and preset: their seconds per env step, times its episodes left
+at its own recent steps per episode (the last quarter of its logbook; a run not begun: the
+finished runs' average). Finished runs whose summaries hold no step counts pace by episode. A
+run that ends when solved may stop well before its budget, so for such a grid the estimate is
+an upper bound.
 """
 
 from __future__ import annotations
@@ -88,11 +96,35 @@ def _lock_owner(folder: Path) -> dict | None:
 
 def episodes_done(folder: str | os.PathLike) -> int:
     """Training episodes the logbook in ``folder`` has reached (0 without one)."""
+    return _progress(Path(folder))[0]
+
+
+def _steps(record: dict) -> int | None:
+    """Env steps a logbook row or summary counts, training and evaluation (``None`` if it
+    does not say)."""
+    try:
+        return int(record["steps"]) + int(record.get("eval_steps") or 0)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _progress(folder: Path) -> tuple[int, float | None]:
+    """``(episodes, steps per episode)`` of the logbook in ``folder``: the training episodes
+    it has reached and its env steps per training episode over its last quarter (``None``
+    where it cannot say); ``(0, None)`` without a logbook."""
     try:
         rows = fs.read_logbook(folder)
     except (OSError, ValueError, fs.FolderError):
-        return 0
-    return int(rows[-1].get("episodes", 0)) if rows else 0
+        return 0, None
+    if not rows:
+        return 0, None
+    last = rows[-1]
+    first = rows[min(len(rows) * 3 // 4, len(rows) - 2)] if len(rows) > 1 else {}
+    episodes = int(last.get("episodes", 0))
+    start, end = _steps(first) if first else 0, _steps(last)
+    span = episodes - int(first.get("episodes", 0))
+    rate = (end - start) / span if start is not None and end is not None and span > 0 else None
+    return episodes, rate
 
 
 @dataclass(frozen=True)
@@ -111,6 +143,10 @@ class RunStatus:
     episodes_at_start: int = 0
     #: The running process, ``(host, pid)``: the runs of a lockstep group share it.
     owner: tuple | None = None
+    #: Env steps (training and evaluation) per training episode: a finished run's over its
+    #: whole run, an unfinished one's lately, over its logbook's last quarter (``None``:
+    #: unknown).
+    steps_per_episode: float | None = None
 
     @property
     def left(self) -> int:
@@ -127,17 +163,20 @@ def _run_status(config: RunConfig, folder: Path, now: float) -> RunStatus:
         seconds = summary.get("wall_seconds")
         # A resumed run's wall time covers its last session only: so many episodes.
         trained = summary.get("session_episodes", config.budget)
+        steps, episodes = _steps(summary), summary.get("episodes")
+        per_episode = steps / episodes if steps is not None and episodes else None
         return RunStatus(config, "finished", config.budget,
                          None if seconds is None else float(seconds),
-                         config.budget - int(trained))
+                         config.budget - int(trained), steps_per_episode=per_episode)
     owner = _lock_owner(folder)
-    done = episodes_done(folder)
+    done, per_episode = _progress(folder)
     if owner is not None:
         return RunStatus(config, "running", done, max(now - owner["started"], 0.0),
                          min(owner["episodes"], done),
-                         (owner["host"], owner["pid"]))
+                         (owner["host"], owner["pid"]), per_episode)
     began = (folder / fs.CONFIG).exists() or done > 0
-    return RunStatus(config, "stopped" if began else "left", done, None)
+    return RunStatus(config, "stopped" if began else "left", done, None,
+                     steps_per_episode=per_episode)
 
 
 @dataclass(frozen=True)
@@ -232,12 +271,8 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
     root = Path(root)
     now = time.time() if now is None else now
     runs = tuple(_run_status(c, root / c.name, now) for c in configs)
-    pace: dict[tuple, list[float]] = defaultdict(list)
-    for r in runs:
-        key = (r.config.env_id, r.config.method, r.config.settings_name)
-        trained = r.episodes - r.episodes_at_start
-        if r.state == "finished" and r.seconds and trained > 0:
-            pace[key].append(r.seconds / trained)
+    paces = {key: _Pace(group) for key, group in _kinds(r for r in runs
+                                                        if r.state == "finished").items()}
     seconds, unestimated = 0.0, 0
     # A running run's own pace: the runs of one process (a lockstep group) share its wall
     # time, so the group's time left is that of its slowest member, counted once.
@@ -245,12 +280,46 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
     for r in runs:
         if r.state == "finished":
             continue
-        key = (r.config.env_id, r.config.method, r.config.settings_name)
-        if pace[key]:
-            seconds += sum(pace[key]) / len(pace[key]) * r.left
-        elif r.state == "running" and r.episodes > r.episodes_at_start and r.seconds:
+        pace = paces.get(_kind(r))
+        if r.state == "running" and r.episodes > r.episodes_at_start and r.seconds:
             own = r.seconds / (r.episodes - r.episodes_at_start) * r.left
             by_owner[r.owner] = max(by_owner.get(r.owner, 0.0), own)
+        elif pace is not None and pace.known:
+            seconds += pace.seconds_left(r)
         else:
             unestimated += 1
     return GridStatus(runs, seconds + sum(by_owner.values()), unestimated)
+
+
+def _kind(run: RunStatus) -> tuple[str, str, str]:
+    return run.config.env_id, run.config.method, run.config.settings_name
+
+
+def _kinds(runs: Iterable[RunStatus]) -> dict[tuple, list[RunStatus]]:
+    groups: dict[tuple, list[RunStatus]] = defaultdict(list)
+    for r in runs:
+        groups[_kind(r)].append(r)
+    return groups
+
+
+class _Pace:
+    """The finished runs of one kind as a pace: seconds per env step and env steps per
+    episode where their summaries count steps, else seconds per episode."""
+
+    def __init__(self, finished: list[RunStatus]) -> None:
+        timed = [(r.seconds, r.episodes - r.episodes_at_start, r.steps_per_episode)
+                 for r in finished if r.seconds and r.episodes > r.episodes_at_start]
+        self.known = bool(timed)
+        self.per_episode = (sum(t for t, _, _ in timed) / sum(e for _, e, _ in timed)
+                            if timed else 0.0)
+        counted = [(t, e * rate) for t, e, rate in timed if rate]
+        steps = sum(s for _, s in counted)
+        self.per_step = sum(t for t, _ in counted) / steps if counted and steps else None
+        self.steps_per_episode = (steps / sum(e for _, e, rate in timed if rate)
+                                  if self.per_step is not None else None)
+
+    def seconds_left(self, run: RunStatus) -> float:
+        if self.per_step is None:
+            return self.per_episode * run.left
+        rate = run.steps_per_episode or self.steps_per_episode
+        return self.per_step * rate * run.left

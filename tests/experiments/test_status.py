@@ -72,14 +72,70 @@ def test_states_of_a_grid(grid):
     assert [cell.count(s) for s in ("finished", "running", "stopped", "left")] == [1, 1, 1, 1]
 
 
-def test_estimate_is_the_finished_runs_pace_times_episodes_left(grid):
+def _steps(row) -> int:
+    return row["steps"] + row["eval_steps"]
+
+
+def test_estimate_is_the_finished_runs_pace_per_step_times_the_steps_left(grid):
+    """Seconds per env step of the finished run, times each unfinished run's episodes left at
+    its own recent steps per episode (the run not begun: the finished run's average); the
+    running run goes by its own pace (8 episodes in the 100 s since its lock: 12.5 s each)."""
     root, configs = grid
     status = grid_status(configs, root, now=1100.0)
-    finished = status.runs[0]
-    per_episode = finished.seconds / 20
-    assert status.seconds_left == pytest.approx(per_episode * (12 + 12 + 20))
+    finished = fs.read_summary(root / configs[0].name)
+    per_step = finished["wall_seconds"] / _steps(finished)
+    recent = []
+    for c in configs[1:3]:
+        rows = fs.read_logbook(root / c.name)
+        recent.append((_steps(rows[-1]) - _steps(rows[-2]))
+                      / (rows[-1]["episodes"] - rows[-2]["episodes"]))
+    assert [r.steps_per_episode for r in status.runs[1:3]] == pytest.approx(recent)
+    assert status.runs[3].steps_per_episode is None
+    average = _steps(finished) / 20
+    want = per_step * (recent[0] * 12 + average * 20) + 12.5 * 12
+    assert status.seconds_left == pytest.approx(want)
     assert status.unestimated == 0
     assert status.eta(workers=2) == pytest.approx(status.seconds_left / 2)
+
+
+def _stopped_run(root, config, rows) -> None:
+    """A stopped run folder whose logbook holds ``rows`` of ``(episodes, steps)``."""
+    folder = root / config.name
+    folder.mkdir(parents=True)
+    (folder / fs.LOGBOOK_JSONL).write_text("".join(
+        json.dumps({"episodes": e, "steps": st, "eval_steps": 0}) + "\n" for e, st in rows))
+
+
+def test_a_run_whose_episodes_shortened_is_estimated_by_its_recent_steps(tmp_path):
+    """Two stopped runs, one whose episodes fell from 200 steps to 10 (a collapsed learner):
+    its steps left, and so its time, are those of its short episodes, not of its first ones;
+    a finished run's steps per episode sets the pace of a run not begun."""
+    done, long, short, fresh = (tiny(method="eq", seed=s, budget=20) for s in range(4))
+    run_one(done, tmp_path / done.name, progress=False)
+    summary = fs.read_summary(tmp_path / done.name)
+    per_step = summary["wall_seconds"] / _steps(summary)
+    _stopped_run(tmp_path, long, [(4, 800), (8, 1600)])
+    _stopped_run(tmp_path, short, [(2, 400), (4, 800), (6, 820), (8, 840)])
+    status = grid_status([done, long, short, fresh], tmp_path)
+    assert [r.state for r in status.runs] == ["finished", "stopped", "stopped", "left"]
+    assert [r.steps_per_episode for r in status.runs[1:]] == [200.0, 10.0, None]
+    want = per_step * (200 * 12 + 10 * 12 + _steps(summary) / 20 * 20)
+    assert status.seconds_left == pytest.approx(want)
+
+
+def test_finished_runs_without_step_counts_pace_by_episode(grid):
+    """Summaries written before step counts (or by code that keeps none) still give a pace:
+    seconds per training episode."""
+    root, configs = grid
+    path = root / configs[0].name / fs.SUMMARY
+    summary = json.loads(path.read_text())
+    for key in ("steps", "eval_steps"):
+        summary.pop(key)
+    path.write_text(json.dumps(summary))
+    status = grid_status(configs, root, now=1100.0)
+    assert status.runs[0].steps_per_episode is None
+    per_episode = summary["wall_seconds"] / 20
+    assert status.seconds_left == pytest.approx(per_episode * (12 + 20) + 12.5 * 12)
 
 
 def test_a_running_run_alone_is_estimated_from_its_own_pace(grid):
