@@ -232,7 +232,8 @@ def write_claims_table(cells: dict[tuple, Cell], out: str | Path,
     """Write ``claims.md`` / ``claims.csv`` / ``claims_display.csv`` into ``out`` (nothing where
     no Evo-RL cell has finished and no preset is ``complete``).
 
-    ``claims.csv`` has one line per row and share: its outcome, and the row's verdict.
+    ``claims.csv`` has one line per row and share: its outcome and p, the row's verdict and
+    its effect's trend (``trend_rho``, ``trend_p``).
 
     :returns: ``{name: path}`` of the files written.
     """
