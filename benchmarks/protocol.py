@@ -89,14 +89,18 @@ def timed_run(env_id: str, method: str, budget: int, share: float, quick: bool) 
 
 
 def finished_costs(paths: list[str], budget: int) -> dict[tuple[str, str], list[float]]:
-    """``wall_seconds`` of the finished full-budget runs under ``paths``, per (env, method)."""
+    """``wall_seconds`` of the finished full-budget runs of the paper's grid under ``paths``,
+    per (env, method). Runs with settings of their own (the ``zoo`` grid's, any
+    ``learner_kwargs`` or ``env_kwargs``) are other cells and are left out."""
     out: dict[tuple[str, str], list[float]] = defaultdict(list)
     for folder in find_runs(paths):
         try:
             summary = read_summary(folder)
         except FolderError:
             continue
-        if summary.get("budget") == budget and summary.get("preset") == "paper":
+        own = summary.get("variant") or summary.get("learner_kwargs") or \
+            summary.get("env_kwargs")
+        if summary.get("budget") == budget and summary.get("preset") == "paper" and not own:
             out[(summary["env_id"], summary["method"])].append(float(summary["wall_seconds"]))
     return out
 
@@ -259,10 +263,12 @@ def checkpoint_cadence(env_id: str, learner: str, ngen: int, population: int = 3
 
 def cell_rows(grid: dict, envs, methods, quick: bool, measured: dict, lockstep: dict,
               say) -> tuple[list[dict], dict]:
-    """Seconds per run of every env and method: the mean of its finished full-budget runs
-    where ``measured`` has them, else the timed short run extrapolated to the budget; an
-    RL-only run trains in lockstep with its cell, so its extrapolation is divided by the
-    lockstep speed-up measured for its learner (``lockstep``)."""
+    """Seconds per run of every env and method: the mean over its grid's runs of the finished
+    full-budget runs' wall times (``measured``) and, for the runs not finished yet, the timed
+    short run extrapolated to the budget. An RL-only run trains in lockstep with its cell, so
+    its extrapolation is divided by the lockstep speed-up measured for its learner
+    (``lockstep``). The runs that finish first are those that stop early (solved), so a kind
+    whose finished runs alone set its cost would be projected far too cheap."""
     budget = int(grid["budget"])
     per_run, rows = {}, []
     for env_id in envs:
@@ -271,10 +277,13 @@ def cell_rows(grid: dict, envs, methods, quick: bool, measured: dict, lockstep: 
             run = timed_run(env_id, method, small if quick else full, SHARE, quick)
             extrapolated = run["s_per_episode"] * budget
             speedup = lockstep.get(method, 1.0)
-            done = measured.get((env_id, method), [])
-            seconds = sum(done) / len(done) if done else extrapolated / speedup
-            source = "finished runs" if done else (
-                f"extrapolated / lockstep {speedup}x" if method in lockstep else "extrapolated")
+            runs = cells_of(grid, method, env_id)
+            done = measured.get((env_id, method), [])[:runs]
+            rest = runs - len(done)
+            seconds = (sum(done) + rest * extrapolated / speedup) / runs
+            source = "extrapolated" + (f" / lockstep {speedup}x" if method in lockstep else "")
+            if done:
+                source = "finished runs" + (f" + {rest} {source}" if rest else "")
             per_run[(env_id, method)] = seconds
             row = {"env": env_id, "method": method, "timed_episodes": run["episodes"],
                    "timed_seconds": run["seconds"],
