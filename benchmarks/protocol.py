@@ -62,6 +62,7 @@ from evorl_deap.experiments import (  # noqa: E402
     read_summary,
     run_one,
 )
+from evorl_deap.experiments.folder import read_config  # noqa: E402
 
 SEED = 1
 SHARE = 0.3
@@ -90,18 +91,17 @@ def timed_run(env_id: str, method: str, budget: int, share: float, quick: bool) 
 
 def finished_costs(paths: list[str], budget: int) -> dict[tuple[str, str], list[float]]:
     """``wall_seconds`` of the finished full-budget runs of the paper's grid under ``paths``,
-    per (env, method). Runs with settings of their own (the ``zoo`` grid's, any
-    ``learner_kwargs`` or ``env_kwargs``) are other cells and are left out."""
+    per (env, method). Runs with settings of their own (the ``zoo`` grid's, any env kwargs,
+    bins or learner kwargs: a ``settings_name`` other than the preset's) are other cells and
+    are left out."""
     out: dict[tuple[str, str], list[float]] = defaultdict(list)
     for folder in find_runs(paths):
         try:
-            summary = read_summary(folder)
+            config, summary = read_config(folder), read_summary(folder)
         except FolderError:
             continue
-        own = summary.get("variant") or summary.get("learner_kwargs") or \
-            summary.get("env_kwargs")
-        if summary.get("budget") == budget and summary.get("preset") == "paper" and not own:
-            out[(summary["env_id"], summary["method"])].append(float(summary["wall_seconds"]))
+        if config.budget == budget and config.settings_name == "paper":
+            out[(config.env_id, config.method)].append(float(summary["wall_seconds"]))
     return out
 
 
