@@ -226,18 +226,16 @@ def against_text(row: dict[str, Any]) -> str:
         f"{text} ({row['b_preset']} preset)"
 
 
-def write_claims_table(cells: dict[tuple, Cell], out: str | Path,
-                       grid: dict[str, Any] | None = None,
-                       complete: Sequence[str] = ()) -> dict[str, Path]:
-    """Write ``claims.md`` / ``claims.csv`` / ``claims_display.csv`` into ``out`` (nothing where
-    no Evo-RL cell has finished and no preset is ``complete``).
+def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str, Path]:
+    """Write the :func:`claim_rows` ``rows`` as ``claims.md`` / ``claims.csv`` /
+    ``claims_display.csv`` into ``out`` (nothing where there are no rows: no Evo-RL cell has
+    finished and no preset is ``complete``).
 
     ``claims.csv`` has one line per row and share: its outcome and p, the row's verdict and
     its effect's trend (``trend_rho``, ``trend_p``).
 
     :returns: ``{name: path}`` of the files written.
     """
-    rows = claim_rows(cells, grid, complete)
     if not rows:
         return {}
     out = Path(out)

@@ -166,8 +166,8 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     envs = sorted({k[1] for k in cells})
     written = write_tables(cells, out, grid, complete)
     written.update(write_instinct_table(cells, out))
-    written.update(write_claims_table(cells, out, grid, complete))
     claims = claim_rows(cells, grid, complete)
+    written.update(write_claims_table(claims, out))
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:

@@ -139,9 +139,9 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
     """Real tiny runs: one display line per row, a column per share, and the long CSV holds a
     line per row and share; no Evo-RL cell and nothing complete: no files."""
     cells = pool(load_runs([two_cell_runs]))
-    written = write_claims_table(cells, tmp_path / "claims")
-    assert set(written) == {"claims.md", "claims.csv", "claims_display.csv"}
     rows = claim_rows(cells)
+    written = write_claims_table(rows, tmp_path / "claims")
+    assert set(written) == {"claims.md", "claims.csv", "claims_display.csv"}
     with open(tmp_path / "claims" / "claims_display.csv") as f:
         grid = list(csv.reader(f))
     assert grid[0] == ["Preset", "Environment", "Method", "Claim", "Against", "0%", "30%",
@@ -158,7 +158,7 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
     text = (tmp_path / "claims" / "claims.md").read_text()
     assert "4 tests of claims 1-2" in text  # 2 shares x (RL-only, EA-only), 2 trials each
     rl_only = {k: c for k, c in cells.items() if k[2] != "eq"}
-    assert write_claims_table(rl_only, tmp_path / "none") == {}
+    assert write_claims_table(claim_rows(rl_only), tmp_path / "none") == {}
 
 
 def _share_of_colour(pixels: np.ndarray, colour: str) -> float:
