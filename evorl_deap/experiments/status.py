@@ -11,12 +11,14 @@ length changes by two orders of magnitude as a learner improves or collapses (a 
 learner that balances plays 200 steps, one that has collapsed 9), and a step's cost far less.
 A running run that has trained since it started goes by its own pace in this process: the
 machine's load and its lockstep group's size, which set a step's cost, are those it will finish
-under (the runs of one group share that time). Every other unfinished run goes by the finished
-runs of its environment, method and preset: their seconds per env step, times its episodes left
-at its own recent steps per episode (the last quarter of its logbook; a run not begun: the
-finished runs' average). Finished runs whose summaries hold no step counts pace by episode. A
-run that ends when solved may stop well before its budget, so for such a grid the estimate is
-an upper bound.
+under (the runs of one group share that time). The pace is its episodes since the start over
+the time to its logbook's last write, when they were counted, so a process paused since then
+(SIGSTOP) does not look slower; its time left is counted from that write. Every other
+unfinished run goes by the finished runs of its environment, method and preset: their seconds
+per env step, times its episodes left at its own recent steps per episode (the last quarter of
+its logbook; a run not begun: the finished runs' average). Finished runs whose summaries hold
+no step counts pace by episode. A run that ends when solved may stop well before its budget, so
+for such a grid the estimate is an upper bound.
 """
 
 from __future__ import annotations
@@ -127,6 +129,14 @@ def _progress(folder: Path) -> tuple[int, float | None]:
     return episodes, rate
 
 
+def _written(folder: Path) -> float | None:
+    """When the logbook in ``folder`` was last written (``None`` without one)."""
+    for name in (fs.LOGBOOK_JSONL, fs.LOGBOOK_JSONL_GZ):
+        with contextlib.suppress(OSError):
+            return (folder / name).stat().st_mtime
+    return None
+
+
 @dataclass(frozen=True)
 class RunStatus:
     """One run of a grid: its configuration, state and progress."""
@@ -136,7 +146,8 @@ class RunStatus:
     state: str
     #: Training episodes done so far (the budget for a finished run).
     episodes: int
-    #: Wall seconds of a finished run; for a running one, seconds since its process started.
+    #: Wall seconds of a finished run; for a running one, seconds from its process's start to
+    #: its logbook's last write (when :attr:`episodes` was counted).
     seconds: float | None
     #: The training episodes done before :attr:`seconds` began (a resumed run's earlier
     #: sessions; 0 for a run that ran in one go).
@@ -171,7 +182,12 @@ def _run_status(config: RunConfig, folder: Path, now: float) -> RunStatus:
     owner = _lock_owner(folder)
     done, per_episode = _progress(folder)
     if owner is not None:
-        return RunStatus(config, "running", done, max(now - owner["started"], 0.0),
+        # Its progress as the logbook last counted it, over the time until that write: a
+        # process paused since (SIGSTOP) or between writes does not slow its pace.
+        counted = min(now, _written(folder) or now)
+        if counted <= owner["started"]:
+            counted = now
+        return RunStatus(config, "running", done, max(counted - owner["started"], 0.0),
                          min(owner["episodes"], done),
                          (owner["host"], owner["pid"]), per_episode)
     began = (folder / fs.CONFIG).exists() or done > 0

@@ -148,6 +148,21 @@ def test_a_running_run_alone_is_estimated_from_its_own_pace(grid):
     assert "at least: 2 runs have no estimate yet" in text
 
 
+def test_a_running_run_is_paced_to_its_logbooks_last_write(grid):
+    """The pace counts the episodes the logbook holds over the time until it was written, so
+    a process paused since (SIGSTOP: its lock stays live) keeps its pace."""
+    root, configs = grid
+    logbook = root / configs[2].name / fs.LOGBOOK_JSONL
+    os.utime(logbook, (1050.0, 1050.0))  # 8 episodes written 50 s after the lock
+    for now in (1100.0, 5000.0):  # just after, and long after: paused since the write
+        status = grid_status(configs[2:3], root, now=now)
+        assert status.runs[0].state == "running"
+        assert status.runs[0].seconds == pytest.approx(50.0)
+        assert status.seconds_left == pytest.approx(50.0 / 8 * 12)
+    os.utime(logbook, (900.0, 900.0))  # not written since the lock: the time since it
+    assert grid_status(configs[2:3], root, now=1100.0).runs[0].seconds == pytest.approx(100.0)
+
+
 def test_the_running_members_of_one_lockstep_group_count_its_time_once(grid):
     """Runs whose lock one process holds train together: the group's time left is that of its
     slowest member, not the sum over members."""
