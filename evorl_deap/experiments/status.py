@@ -130,11 +130,12 @@ def _progress(folder: Path) -> tuple[int, float | None]:
 
 
 def _written(folder: Path) -> float | None:
-    """When the logbook in ``folder`` was last written (``None`` without one)."""
-    for name in (fs.LOGBOOK_JSONL, fs.LOGBOOK_JSONL_GZ):
-        with contextlib.suppress(OSError):
-            return (folder / name).stat().st_mtime
-    return None
+    """When the run in ``folder`` last wrote its logbook (``None`` without one; a compact
+    export's packed copy is never a running run's)."""
+    try:
+        return (folder / fs.LOGBOOK_JSONL).stat().st_mtime
+    except OSError:
+        return None
 
 
 @dataclass(frozen=True)
