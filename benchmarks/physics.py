@@ -54,7 +54,8 @@ print(time.perf_counter() - t1)
 """
 
 
-def _rows_rate(step, start, actions: np.ndarray, n: int, window: float) -> float:
+def rows_rate(step, start, actions: np.ndarray, n: int, window: float) -> float:
+    """Rows per second of ``step(state, actions[k])`` over ``n`` rows for ``window`` seconds."""
     state, k, steps = start, len(actions), 0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < window:
@@ -93,10 +94,10 @@ def rows_per_s(env_id: str, window: float, sync_rows: int,
         if sync is not None:
             samples["sync"] = []
         for _ in range(repeats):
-            samples["ours"].append(_rows_rate(
+            samples["ours"].append(rows_rate(
                 lambda c, a: physics.step_cols(c, a)[0], cols, actions, n, window))
             if sync is not None:
-                samples["sync"].append(_rows_rate(
+                samples["sync"].append(rows_rate(
                     lambda s, a, env=sync: env.step(a), None, actions, n, window))
             samples["single"].append(_single_rate(single, actions[:, 0], window / 2))
         if sync is not None:

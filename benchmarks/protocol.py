@@ -28,9 +28,18 @@ Reported per env and method: seconds per run (and where it came from), core-hour
 method's cells; per table: core-hours and the wall time on ``--workers`` worker processes (the
 runs are independent, so the grid divides over workers up to the last, longest run).
 
+With ``--runs``, also each table's *floor*: the least its finished runs could have cost on
+this machine, their env steps (training and evaluation) at the env's batched step rate and,
+for RL-only DQN, their transitions at the gradient step's bare matrix products, both measured
+in this run. A table whose finished runs alone have a floor above the target's core-hours
+cannot meet the target here with these settings, whatever the code around the kernels does.
+The rates are this run's, so on a machine busy with other work the floors come out high:
+``--floors`` measures only them (seconds), to run on an idle machine.
+
     python benchmarks/protocol.py                    # every env and method, short runs
     python benchmarks/protocol.py --runs /path/to/reproduce/out
     python benchmarks/protocol.py --quick            # CartPole-v0 only, tiny runs (< 1 min)
+    python benchmarks/protocol.py --floors --runs /path/to/reproduce/out   # floors only
 
 The last line printed is one JSON object with every figure and the issue's targets.
 """
@@ -49,7 +58,12 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from benchmarks.physics import rows_rate  # noqa: E402
 from evorl_deap import evolve, make_toolbox  # noqa: E402
+from evorl_deap.envs.factory import row_physics  # noqa: E402
 from evorl_deap.evolution import evaluate_generation  # noqa: E402
 from evorl_deap.evolution.baselines import rl_only  # noqa: E402
 from evorl_deap.evolution.rl_lockstep import rl_only_lockstep  # noqa: E402
@@ -63,6 +77,7 @@ from evorl_deap.experiments import (  # noqa: E402
     run_one,
 )
 from evorl_deap.experiments.folder import read_config  # noqa: E402
+from evorl_deap.learners import DQNLearner  # noqa: E402
 
 SEED = 1
 SHARE = 0.3
@@ -73,6 +88,9 @@ QUICK_SIZES = {"population_size": 4, "infancy_episodes": 2, "eval_episodes": 5}
 FAMILY = {"ea": "ea", "q": "rl", "dqn": "rl", "ppo": "rl", "eq": "evo", "edqn": "evo",
           "eppo": "evo"}
 TARGET_HOURS = {"table1": 2.0, "table2": 6.0}
+#: Rows of the batched step whose rate sets the physics floor (a generation's maturity: 30
+#: individuals x 100 episodes).
+FLOOR_ROWS = 3_000
 
 
 def timed_run(env_id: str, method: str, budget: int, share: float, quick: bool) -> dict:
@@ -89,20 +107,27 @@ def timed_run(env_id: str, method: str, budget: int, share: float, quick: bool) 
             "s_per_episode": wall / max(episodes, 1)}
 
 
-def finished_costs(paths: list[str], budget: int) -> dict[tuple[str, str], list[float]]:
-    """``wall_seconds`` of the finished full-budget runs of the paper's grid under ``paths``,
-    per (env, method). Runs with settings of their own (the ``zoo`` grid's, any env kwargs,
-    bins or learner kwargs: a ``settings_name`` other than the preset's) are other cells and
-    are left out."""
-    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+def finished_runs(paths: list[str], budget: int) -> dict[tuple[str, str], list[tuple]]:
+    """``(config, summary)`` of the finished full-budget runs of the paper's grid under
+    ``paths``, per (env, method). Runs with settings of their own (the ``zoo`` grid's, any env
+    kwargs, bins or learner kwargs: a ``settings_name`` other than the preset's) are other
+    cells and are left out."""
+    out: dict[tuple[str, str], list[tuple]] = defaultdict(list)
     for folder in find_runs(paths):
         try:
             config, summary = read_config(folder), read_summary(folder)
         except FolderError:
             continue
         if config.budget == budget and config.settings_name == "paper":
-            out[(config.env_id, config.method)].append(float(summary["wall_seconds"]))
+            out[(config.env_id, config.method)].append((config, summary))
     return out
+
+
+def finished_costs(finished: dict[tuple[str, str], list[tuple]]) -> dict[tuple[str, str],
+                                                                         list[float]]:
+    """``wall_seconds`` of each of :func:`finished_runs`' runs."""
+    return {key: [float(summary["wall_seconds"]) for _, summary in runs]
+            for key, runs in finished.items()}
 
 
 def cells_of(grid: dict, method: str, env_id: str) -> int:
@@ -261,6 +286,86 @@ def checkpoint_cadence(env_id: str, learner: str, ngen: int, population: int = 3
             "same_logbook": len(set(logs.values())) == 1}
 
 
+def physics_rate(env_id: str, window: float) -> float:
+    """Env steps per second of ``env_id``'s batched step (its row physics over
+    ``FLOOR_ROWS`` rows, random actions, the best of three windows): the fastest this
+    machine's core steps the env, learning, ticks and bookkeeping left out."""
+    physics = row_physics(env_id)
+    actions = np.random.default_rng(SEED).integers(0, physics.n_actions, (16, FLOOR_ROWS))
+    cols, _ = physics.vector_reset(SEED, FLOOR_ROWS)
+    physics.step_cols(cols, actions[0])  # the first call loads the compiled kernel
+    return max(rows_rate(lambda c, a: physics.step_cols(c, a)[0], cols, actions, FLOOR_ROWS,
+                         window) for _ in range(3))
+
+
+def dqn_products(env_id: str, members: int, reps: int) -> dict:
+    """The matrix products of the paper grid's DQN gradient step (``DQNLearner()`` on
+    ``env_id``), batched over ``members`` stacked networks as the stacked learner runs them,
+    timed alone (the best of ``reps`` rounds): per layer, the forward product of the online and
+    of the target network and the backward products for the weights and (but the first
+    layer) the inputs. ``seconds_per_transition`` is their time per member and transition at
+    the config's gradient steps per transition: the least a DQN run's learning costs here."""
+    config = DQNLearner()
+    physics = row_physics(env_id)
+    _, obs = physics.vector_reset(SEED, 1)
+    dims = [obs.shape[1], *config.hidden, physics.n_actions]
+    b, gen = config.batch_size, torch.Generator().manual_seed(SEED)
+    shapes, flop = [], 0
+    for i, (d_in, d_out) in enumerate(zip(dims, dims[1:])):
+        products = [(b, d_in, d_out)] * 3 + ([(b, d_out, d_in)] if i else [])
+        shapes += products
+        flop += 2 * b * d_in * d_out * len(products)
+    pairs = [(torch.randn(members, m, k, generator=gen), torch.randn(members, k, n, generator=gen))
+             for m, k, n in shapes]
+    best, threads = float("inf"), torch.get_num_threads()
+    torch.set_num_threads(1)  # one core, as a stacked learner runs with --workers 2
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            for x, w in pairs:
+                torch.bmm(x, w)
+        best = min(best, (time.perf_counter() - t0) / 20)
+    torch.set_num_threads(threads)
+    per_grad_step = best / members
+    steps_per_transition = config.gradient_steps / config.train_freq
+    return {"env": env_id, "members": members, "mflop_per_gradient_step": round(flop / 1e6, 3),
+            "gflop_per_s": round(flop * members / best / 1e9, 1),
+            "seconds_per_transition": per_grad_step * steps_per_transition}
+
+
+def floors(grid: dict, finished: dict[tuple[str, str], list[tuple]], rates: dict[str, float],
+           products: dict[str, float], workers: int) -> dict:
+    """The least the finished runs could have cost here: their env steps (training and
+    evaluation, from their summaries) at the env's batched step rate (``rates``), plus, for
+    RL-only DQN (whose every training step is a learner transition), their transitions at
+    the gradient step's bare matrix products (``products``: seconds per transition). Against
+    the runs' own wall times, and per table against the target's core-hours: where the
+    floor of a table's finished runs alone is above the target's, no code on this machine
+    meets the target with these settings."""
+    cells, tables = [], {}
+    for table in grid["tables"]:
+        floor_s = wall_s = 0.0
+        for (env_id, method), runs in sorted(finished.items()):
+            if method not in table["methods"]:
+                continue
+            steps = sum(int(s["steps"]) + int(s["eval_steps"]) for _, s in runs)
+            floor = steps / rates[env_id]
+            if method == "dqn":
+                floor += sum(int(s["steps"]) for _, s in runs) * products[env_id]
+            wall = sum(float(s["wall_seconds"]) for _, s in runs)
+            floor_s, wall_s = floor_s + floor, wall_s + wall
+            cells.append({"env": env_id, "method": method, "runs": len(runs),
+                          "env_steps": steps, "floor_core_hours": round(floor / 3600, 3),
+                          "core_hours": round(wall / 3600, 3),
+                          "over_floor": round(wall / floor, 2) if floor else None})
+        target = TARGET_HOURS[table["name"]] * workers
+        tables[table["name"]] = {"floor_core_hours": round(floor_s / 3600, 2),
+                                 "core_hours": round(wall_s / 3600, 2),
+                                 "target_core_hours": target,
+                                 "floor_above_target": floor_s / 3600 > target}
+    return {"cells": cells, "tables": tables}
+
+
 def cell_rows(grid: dict, envs, methods, quick: bool, measured: dict, lockstep: dict,
               say) -> tuple[list[dict], dict]:
     """Seconds per run of every env and method: the mean over its grid's runs of the finished
@@ -298,6 +403,33 @@ def cell_rows(grid: dict, envs, methods, quick: bool, measured: dict, lockstep: 
     return rows, per_run
 
 
+def measure_floors(grid: dict, finished: dict[tuple[str, str], list[tuple]], workers: int,
+                   say) -> dict:
+    """:func:`floors` of ``finished`` with the rates measured now, each env's and the DQN
+    products'. They are this run's: on a machine busy with other work they come out slow and
+    the floors high, so measure on an idle one."""
+    seen = sorted({env_id for env_id, _ in finished})
+    rates = {env_id: physics_rate(env_id, 0.5) for env_id in seen}
+    products = {env_id: dqn_products(env_id, 60, 3) for env_id in seen}
+    floor = floors(grid, finished, rates,
+                   {env_id: p["seconds_per_transition"] for env_id, p in products.items()},
+                   workers)
+    for env_id in seen:
+        say(f"{env_id}: batched step {rates[env_id]:,.0f} env steps/s at {FLOOR_ROWS} rows; "
+            f"DQN gradient products {products[env_id]['gflop_per_s']} GFLOP/s, "
+            f"{products[env_id]['seconds_per_transition'] * 1e6:.0f} us a transition")
+    for row in floor["cells"]:
+        say(f"{row['env']:15s} {row['method']:5s} {row['runs']:3d} finished runs: "
+            f"{row['core_hours']:7.2f} core-h, floor {row['floor_core_hours']:7.3f} "
+            f"({row['over_floor']}x it)")
+    for name, t in floor["tables"].items():
+        say(f"{name}, finished runs only: {t['core_hours']} core-hours, floor "
+            f"{t['floor_core_hours']} against the target's {t['target_core_hours']} "
+            f"core-hours ({'above' if t['floor_above_target'] else 'below'} it)")
+    return {**floor, "env_steps_per_s": {e: round(r) for e, r in rates.items()},
+            "dqn_products": products}
+
+
 def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
             verbose: bool = True) -> dict:
     """Every figure of the benchmark (see the module docstring) as one dict."""
@@ -305,7 +437,8 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
     grid = load_grid()
     envs = envs or (["CartPole-v0"] if quick else list(grid["envs"]))
     methods = methods or list(grid["methods"])
-    measured = finished_costs(list(runs), int(grid["budget"])) if runs else {}
+    finished = finished_runs(list(runs), int(grid["budget"])) if runs else {}
+    measured = finished_costs(finished)
     lock = []
     for learner in ("q", "dqn", "ppo"):
         members = 6 if quick else 60
@@ -338,11 +471,13 @@ def measure(quick: bool, runs=(), workers: int = 2, envs=None, methods=None,
         f"{cadence['population']}: {cadence['every_generation_s']} s written every generation, "
         f"{cadence['cadence_s']} s at most every {CHECKPOINT_SECONDS:.0f} s: "
         f"{cadence['speedup']}x (same logbook: {cadence['same_logbook']})", flush=True)
+    floor = measure_floors(grid, finished, workers, say) if finished else None
     dqn = next(r["speedup_workers"] for r in lock if r["learner"] == "dqn")
     return {
         "benchmark": "protocol", "quick": quick, "workers": workers,
         "budget": grid["budget"], "trials": grid["trials"], "cells": rows, "tables": tables,
         "rl_only_lockstep": lock, "trial_batching": batching, "checkpoints": cadence,
+        "floors": floor,
         "targets_hours": TARGET_HOURS,
         "met": {**{name: t["wall_hours"] <= TARGET_HOURS[name] for name, t in tables.items()},
                 "dqn_lockstep_10x": dqn >= 10.0},
@@ -357,8 +492,18 @@ def main(argv=None) -> dict:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--envs", nargs="*", default=None)
     parser.add_argument("--methods", nargs="*", default=None)
+    parser.add_argument("--floors", action="store_true",
+                        help="only the floors of the finished runs under --runs (seconds)")
     args = parser.parse_args(argv)
-    result = measure(args.quick, args.runs, args.workers, args.envs, args.methods)
+    if args.floors:
+        if not args.runs:
+            parser.error("--floors needs --runs")
+        grid = load_grid()
+        result = {"benchmark": "protocol-floors", "workers": args.workers,
+                  "floors": measure_floors(grid, finished_runs(args.runs, int(grid["budget"])),
+                                           args.workers, print)}
+    else:
+        result = measure(args.quick, args.runs, args.workers, args.envs, args.methods)
     print(json.dumps(result))
     return result
 
