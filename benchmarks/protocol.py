@@ -88,6 +88,8 @@ QUICK_SIZES = {"population_size": 4, "infancy_episodes": 2, "eval_episodes": 5}
 FAMILY = {"ea": "ea", "q": "rl", "dqn": "rl", "ppo": "rl", "eq": "evo", "edqn": "evo",
           "eppo": "evo"}
 TARGET_HOURS = {"table1": 2.0, "table2": 6.0}
+#: Finished runs per (env, method): their ``(config, summary)`` (:func:`finished_runs`).
+Finished = dict[tuple[str, str], list[tuple]]
 #: Rows of the batched step whose rate sets the physics floor (a generation's maturity: 30
 #: individuals x 100 episodes).
 FLOOR_ROWS = 3_000
@@ -107,12 +109,12 @@ def timed_run(env_id: str, method: str, budget: int, share: float, quick: bool) 
             "s_per_episode": wall / max(episodes, 1)}
 
 
-def finished_runs(paths: list[str], budget: int) -> dict[tuple[str, str], list[tuple]]:
+def finished_runs(paths: list[str], budget: int) -> Finished:
     """``(config, summary)`` of the finished full-budget runs of the paper's grid under
     ``paths``, per (env, method). Runs with settings of their own (the ``zoo`` grid's, any env
     kwargs, bins or learner kwargs: a ``settings_name`` other than the preset's) are other
     cells and are left out."""
-    out: dict[tuple[str, str], list[tuple]] = defaultdict(list)
+    out: Finished = defaultdict(list)
     for folder in find_runs(paths):
         try:
             config, summary = read_config(folder), read_summary(folder)
@@ -123,8 +125,7 @@ def finished_runs(paths: list[str], budget: int) -> dict[tuple[str, str], list[t
     return out
 
 
-def finished_costs(finished: dict[tuple[str, str], list[tuple]]) -> dict[tuple[str, str],
-                                                                         list[float]]:
+def finished_costs(finished: Finished) -> dict[tuple[str, str], list[float]]:
     """``wall_seconds`` of each of :func:`finished_runs`' runs."""
     return {key: [float(summary["wall_seconds"]) for _, summary in runs]
             for key, runs in finished.items()}
@@ -333,8 +334,8 @@ def dqn_products(env_id: str, members: int, reps: int) -> dict:
             "seconds_per_transition": per_grad_step * steps_per_transition}
 
 
-def floors(grid: dict, finished: dict[tuple[str, str], list[tuple]], rates: dict[str, float],
-           products: dict[str, float], workers: int) -> dict:
+def floors(grid: dict, finished: Finished, rates: dict[str, float], products: dict[str, float],
+           workers: int) -> dict:
     """The least the finished runs could have cost here: their env steps (training and
     evaluation, from their summaries) at the env's batched step rate (``rates``), plus, for
     RL-only DQN (whose every training step is a learner transition), their transitions at
@@ -403,8 +404,7 @@ def cell_rows(grid: dict, envs, methods, quick: bool, measured: dict, lockstep: 
     return rows, per_run
 
 
-def measure_floors(grid: dict, finished: dict[tuple[str, str], list[tuple]], workers: int,
-                   say) -> dict:
+def measure_floors(grid: dict, finished: Finished, workers: int, say) -> dict:
     """:func:`floors` of ``finished`` with the rates measured now, each env's and the DQN
     products'. They are this run's: on a machine busy with other work they come out slow and
     the floors high, so measure on an idle one."""
