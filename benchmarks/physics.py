@@ -64,6 +64,16 @@ def rows_rate(step, start, actions: np.ndarray, n: int, window: float) -> float:
     return steps * n / (time.perf_counter() - t0)
 
 
+def kernel_rate(physics, actions: np.ndarray, window: float, seed: int = 0) -> float:
+    """Rows per second of ``physics.step_cols`` over ``actions.shape[1]`` rows reset with
+    ``seed``, stepping with ``actions[k]`` in turn for ``window`` seconds, after a first call
+    that loads the compiled kernel."""
+    n = actions.shape[1]
+    cols, _ = physics.vector_reset(seed, n)
+    physics.step_cols(cols, actions[0])
+    return rows_rate(lambda c, a: physics.step_cols(c, a)[0], cols, actions, n, window)
+
+
 def _single_rate(env, actions: np.ndarray, window: float) -> float:
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < window:
@@ -85,17 +95,14 @@ def rows_per_s(env_id: str, window: float, sync_rows: int,
     out = {}
     for n in ROWS:
         actions = rng.integers(0, physics.n_actions, (16, n))
-        cols, _ = physics.vector_reset(0, n)
         sync = gym.make_vec(env_id, n, vectorization_mode="sync") if n <= sync_rows else None
         if sync is not None:
             sync.reset(seed=0)
-        physics.step_cols(cols, actions[0])  # the first call loads the compiled kernel
         samples: dict[str, list[float]] = {"ours": [], "single": []}
         if sync is not None:
             samples["sync"] = []
         for _ in range(repeats):
-            samples["ours"].append(rows_rate(
-                lambda c, a: physics.step_cols(c, a)[0], cols, actions, n, window))
+            samples["ours"].append(kernel_rate(physics, actions, window))
             if sync is not None:
                 samples["sync"].append(rows_rate(
                     lambda s, a, env=sync: env.step(a), None, actions, n, window))

@@ -61,7 +61,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from benchmarks.physics import rows_rate  # noqa: E402
+from benchmarks.physics import kernel_rate  # noqa: E402
 from evorl_deap import evolve, make_toolbox  # noqa: E402
 from evorl_deap.envs.factory import row_physics  # noqa: E402
 from evorl_deap.evolution import evaluate_generation  # noqa: E402
@@ -293,10 +293,7 @@ def physics_rate(env_id: str, window: float) -> float:
     machine's core steps the env, learning, ticks and bookkeeping left out."""
     physics = row_physics(env_id)
     actions = np.random.default_rng(SEED).integers(0, physics.n_actions, (16, FLOOR_ROWS))
-    cols, _ = physics.vector_reset(SEED, FLOOR_ROWS)
-    physics.step_cols(cols, actions[0])  # the first call loads the compiled kernel
-    return max(rows_rate(lambda c, a: physics.step_cols(c, a)[0], cols, actions, FLOOR_ROWS,
-                         window) for _ in range(3))
+    return max(kernel_rate(physics, actions, window, SEED) for _ in range(3))
 
 
 def dqn_products(env_id: str, members: int, reps: int) -> dict:
