@@ -333,6 +333,32 @@ def test_show_films_the_best_agent(finished_run, tmp_path, capsys, name):
     assert (tmp_path / name).stat().st_size > 0
 
 
+@pytest.mark.parametrize("name", ["small.mp4", "small.gif"])
+def test_show_films_at_the_width_asked(finished_run, tmp_path, capsys, name):
+    pytest.importorskip("moviepy", reason="videos need the video extra")
+    pytest.importorskip("pygame", reason="rendering needs gymnasium[classic-control]")
+    from moviepy import VideoFileClip
+
+    code, out, _ = run_cli(capsys, "show", finished_run, "--video", tmp_path / name,
+                           "--video-width", "130")
+    assert code == 0 and f"video: {tmp_path / name}" in out
+    clip = VideoFileClip(str(tmp_path / name))
+    try:
+        # CartPole renders 600 x 400: the height scales to 86.7, the nearest even is 86.
+        assert tuple(clip.size) == (130, 86)
+    finally:
+        clip.close()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--video-width", "100"], "--video-width needs --video FILE"),
+    (["--video", "out.gif", "--video-width", "8"], "--video-width must be >= 16 pixels; got 8"),
+])
+def test_show_video_width_is_checked(finished_run, tmp_path, capsys, extra, message):
+    code, _, err = run_cli(capsys, "show", finished_run, *extra)
+    assert code == 2 and message in err
+
+
 def test_show_video_needs_a_film_format(finished_run, tmp_path, capsys):
     code, _, err = run_cli(capsys, "show", finished_run, "--video", tmp_path / "out.avi")
     assert code == 2 and "--video must name a .mp4 or .gif file" in err

@@ -22,6 +22,8 @@ def add_parser(sub) -> None:
     show.add_argument("--video", default=None, metavar="FILE",
                       help="film the roll-out (--episodes, default 1) into FILE.mp4 or "
                       "FILE.gif (needs the video extra)")
+    show.add_argument("--video-width", type=int, default=None, metavar="PX",
+                      help="the film's width in pixels (default: the env's render size)")
 
 
 def command(args) -> int:
@@ -34,6 +36,10 @@ def command(args) -> int:
         raise UsageError(f"--episodes must be >= 0; got {args.episodes}")
     if args.video is not None and Path(args.video).suffix.lower() not in (".mp4", ".gif"):
         raise UsageError(f"--video must name a .mp4 or .gif file; got {args.video!r}")
+    if args.video_width is not None and args.video is None:
+        raise UsageError("--video-width needs --video FILE")
+    if args.video_width is not None and args.video_width < 16:
+        raise UsageError(f"--video-width must be >= 16 pixels; got {args.video_width}")
     folder = Path(args.run)
     config = fs.read_config(folder)
     summary = fs.read_summary(folder)
@@ -47,7 +53,8 @@ def command(args) -> int:
     if render.exists():
         print(printable(render.read_text(encoding="utf-8", errors="replace")).rstrip())
     if args.video is not None:
-        result = load_policy(folder).record_video(args.video, max(args.episodes, 1))
+        result = load_policy(folder).record_video(args.video, max(args.episodes, 1),
+                                                  width=args.video_width)
         print_rollout(result)
         print(f"video: {result['path']}")
     elif args.episodes:

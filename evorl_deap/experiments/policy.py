@@ -183,12 +183,16 @@ class Policy:
             env.close()
         return {**result, "frames": frames}
 
-    def record_video(self, path: str | Path, episodes: int = 1, seed: int | None = 0) -> dict:
+    def record_video(self, path: str | Path, episodes: int = 1, seed: int | None = 0,
+                     width: int | None = None) -> dict:
         """Film ``episodes`` episodes of the true-reward environment into ``path``.
 
         Recorded through gymnasium's ``RecordVideo`` (needs the ``video`` extra: moviepy);
         ``.mp4`` is written as recorded, ``.gif`` converted from it.
 
+        :param width: the film's width in pixels (``None``: the env's render size), its
+            height scaled to match; both are rounded to even pixels, as video codecs need.
+            A smaller film is a smaller file, e.g. a GIF for a web page.
         :returns: the roll-out's ``{"returns": [...], "instinct_ratio": float, "path": str}``.
         """
         self._check_can_act()
@@ -202,6 +206,8 @@ class Policy:
             raise ValueError(f"video path must end in .mp4 or .gif; got {str(path)!r}")
         if int(episodes) != episodes or episodes < 1:
             raise ValueError(f"episodes must be an integer >= 1; got {episodes!r}")
+        if width is not None and (isinstance(width, bool) or int(width) != width or width < 16):
+            raise ValueError(f"width must be an integer >= 16 or None; got {width!r}")
         try:
             import moviepy  # noqa: F401  (RecordVideo's writer)
         except ImportError as exc:
@@ -218,13 +224,16 @@ class Policy:
             clips = sorted(frames.glob("episode-episode-*.mp4"),
                            key=lambda f: int(f.stem.rsplit("-", 1)[1]))
             path.parent.mkdir(parents=True, exist_ok=True)
-            if len(clips) == 1 and path.suffix.lower() == ".mp4":
+            if len(clips) == 1 and path.suffix.lower() == ".mp4" and width is None:
                 shutil.move(str(clips[0]), path)
             else:
                 from moviepy import VideoFileClip, concatenate_videoclips
 
                 parts = [VideoFileClip(str(c)) for c in clips]
                 video = concatenate_videoclips(parts)
+                if width is not None:
+                    w, h = video.size
+                    video = video.resized(new_size=(_even(width), _even(width * h / w)))
                 try:
                     if path.suffix.lower() == ".gif":
                         video.write_gif(str(path), logger=None)
@@ -255,6 +264,11 @@ class Policy:
                     frames.append(env.render())
             returns.append(total)
         return {"returns": returns, "instinct_ratio": by_instinct / max(steps, 1)}
+
+
+def _even(pixels: float) -> int:
+    """``pixels`` rounded to the nearest even count (at least 2)."""
+    return max(2, 2 * round(pixels / 2))
 
 
 def load_policy(folder: str | Path) -> Policy:
