@@ -79,3 +79,6 @@ def test_results_page_comes_from_a_real_run():
         for png in section.glob("*.png"):
             assert f"results/{section.name}/{png.name}" in text, f"{png} is not shown"
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        for gif in section.glob("*.gif"):
+            assert f"results/{section.name}/{gif.name}" in text, f"{gif} is not shown"
+            assert gif.read_bytes()[:6] == b"GIF89a"
