@@ -138,6 +138,6 @@ def test_record_video_refuses_other_formats(eq_run, tmp_path):
 
 @pytest.mark.parametrize("width", [8, 15, 100.5, True, "64"])
 def test_record_video_refuses_a_bad_width(eq_run, tmp_path, width):
-    with pytest.raises((ValueError, TypeError), match=r"width must be an integer >= 16 or None"):
+    with pytest.raises(ValueError, match=r"width must be an integer >= 16 or None"):
         load_policy(eq_run).record_video(tmp_path / "out.gif", width=width)
     assert not (tmp_path / "out.gif").exists()
