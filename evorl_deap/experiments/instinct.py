@@ -70,7 +70,9 @@ def instinct_trend(cells: dict[tuple, Cell]) -> list[dict[str, Any]]:
 def _trend_text(rho: float | None, p: float | None) -> str:
     if rho is None:
         return "n/a"
-    return f"{rho:+.2f} (p = {p:.3f}{' *' if p < 0.05 else ''})"
+    # The mark ends the cell, as in the significance table: "*)" would open an emphasis in
+    # reST (the results page's csv-table) and leave it unclosed.
+    return f"{rho:+.2f} (p = {p:.3f})" + (" *" if p < 0.05 else "")
 
 
 def _display(rows: list[dict[str, Any]]) -> list[list[str]]:

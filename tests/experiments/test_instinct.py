@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,25 @@ def test_a_rising_instinct_has_a_positive_rho_and_a_falling_one_a_negative():
     assert row["best_mean"] == [0.15, 0.35, 0.65]
     assert row["best_rho"] == pytest.approx(0.9562, abs=1e-4) and row["best_p"] < 0.05
     assert row["population_rho"] == pytest.approx(-0.9562, abs=1e-4)
+
+
+def test_a_significant_trend_is_marked_so_that_rest_reads_it_plainly(tmp_path):
+    """The display grid goes into a reST csv-table on the results page: the mark of a
+    significant trend ends its cell, so docutils reads it as text, not an open emphasis."""
+    docutils_core = pytest.importorskip("docutils.core")
+    cells = _cells(_cell("eq", 0.0, [0.1, 0.2], [0.5, 0.6]),
+                   _cell("eq", 0.3, [0.3, 0.4], [0.5, 0.6]),
+                   _cell("eq", 0.5, [0.6, 0.7], [0.5, 0.6]))
+    write_instinct_table(cells, tmp_path)
+    with open(tmp_path / "instinct_display.csv") as f:
+        row = list(csv.reader(f))[1]
+    assert row[-2] == "+0.96 (p = 0.003) *" and row[-1] == "+0.00 (p = 1.000)"
+    rst = (f".. csv-table:: t\n   :file: {tmp_path / 'instinct_display.csv'}\n"
+           "   :header-rows: 1\n")
+    warnings = io.StringIO()
+    docutils_core.publish_doctree(rst, settings_overrides={
+        "warning_stream": warnings, "file_insertion_enabled": True})
+    assert warnings.getvalue() == ""
 
 
 def test_no_trend_is_computed_where_it_cannot_be():
