@@ -8,8 +8,9 @@ per run; each run's results equal running it alone) and then writes each run's f
 re-scored final policy and summary, each run as soon as it stops (solved, or its budget
 trained), so a group that is stopped, or whose folders are lost, keeps the runs it finished.
 A summary's ``wall_seconds`` is the run's share of the group's time until it stopped (that
-time over the group's members); ``lockstep_members`` and ``lockstep_wall_seconds`` say how it
-was run.
+time over the group's members) in the sitting that finished it, and its ``session_episodes``
+the episodes it trained in that sitting, as for a resumed run alone; ``lockstep_members`` and
+``lockstep_wall_seconds`` say how it was run.
 
 The group checkpoints into its first member's folder (``lockstep-<digest of the members'
 names>.pkl``), once per generation's worth of training episodes as a single RL-only run does,
@@ -35,7 +36,7 @@ from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.families import check_runnable, resolved_config, rl_final
 from evorl_deap.experiments.progress import Progress
 from evorl_deap.experiments.spec import RunConfig
-from evorl_deap.experiments.status import LOCK, check_not_running, run_lock
+from evorl_deap.experiments.status import LOCK, check_not_running, episodes_done, run_lock
 from evorl_deap.experiments.summary import finished_summary
 
 __all__ = ["check_group_size", "group_checkpoint", "group_key", "lockstep_groups",
@@ -149,6 +150,9 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
     bars = [Progress(c.budget, c.name, enabled=False, folder=f, every=c.generation_cost,
                      report=None if on_progress is None else partial(on_progress, c.name))
             for c, f in zip(configs, folders)]
+    # A resumed group's time is this sitting's, so its summaries count this sitting's
+    # episodes: each member's from where its logbook stood, as a resumed run alone does.
+    before = [episodes_done(f) if ckpt.exists() else 0 for f in folders]
     start = time.perf_counter()
 
     def finish(m: int, state, logbook) -> None:
@@ -159,7 +163,7 @@ def run_lockstep(configs: Sequence[RunConfig], root: str | Path, *,
         best = rl_final(config, folder, state, logbook)
         fs.write_logbook(folder, logbook)
         summary = finished_summary(config, fs.flatten_logbook(logbook), best,
-                                   wall / len(configs))
+                                   wall / len(configs), before[m])
         summary.update(lockstep_members=len(configs), lockstep_wall_seconds=round(wall, 3))
         fs.write_json(folder / fs.SUMMARY, summary)
         if on_done is not None:

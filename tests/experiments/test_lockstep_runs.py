@@ -20,6 +20,7 @@ from evorl_deap.experiments.lockstep_runs import (
     run_lockstep,
 )
 from evorl_deap.experiments.runner import run_grid
+from evorl_deap.experiments.status import episodes_done
 from evorl_deap.learners import load_state
 
 from .conftest import tiny
@@ -73,11 +74,16 @@ def test_an_interrupted_group_resumes_to_the_same_runs(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         run_lockstep(configs, tmp_path / "lock")
     assert group_checkpoint(tmp_path / "lock", configs).exists()
+    before = {c.name: episodes_done(tmp_path / "lock" / c.name) for c in configs}
+    assert all(0 < n < 24 for n in before.values())
     monkeypatch.setattr(lockstep_runs.Progress, "on_eval", real)
     done = run_grid(configs, tmp_path / "lock")
     assert set(done.values()) == {"finished"}
     for config in configs:
         same_run(tmp_path / "alone" / config.name, tmp_path / "lock" / config.name)
+        # the sitting that finished it trained the rest, as its time says
+        summary = fs.read_summary(tmp_path / "lock" / config.name)
+        assert summary["session_episodes"] == 24 - before[config.name]
 
 
 def _low_threshold(monkeypatch):
