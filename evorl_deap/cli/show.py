@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
 def command(args) -> int:
     """Print the run, then roll it out or film it as asked; 0."""
     from evorl_deap.experiments import folder as fs
-    from evorl_deap.experiments.policy import load_policy
+    from evorl_deap.experiments.policy import MIN_VIDEO_WIDTH, load_policy
 
     check_paths(args)
     if args.episodes < 0:
@@ -38,8 +38,9 @@ def command(args) -> int:
         raise UsageError(f"--video must name a .mp4 or .gif file; got {args.video!r}")
     if args.video_width is not None and args.video is None:
         raise UsageError("--video-width needs --video FILE")
-    if args.video_width is not None and args.video_width < 16:
-        raise UsageError(f"--video-width must be >= 16 pixels; got {args.video_width}")
+    if args.video_width is not None and args.video_width < MIN_VIDEO_WIDTH:
+        raise UsageError(f"--video-width must be >= {MIN_VIDEO_WIDTH} pixels; got "
+                         f"{args.video_width}")
     folder = Path(args.run)
     config = fs.read_config(folder)
     summary = fs.read_summary(folder)

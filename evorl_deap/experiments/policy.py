@@ -24,6 +24,9 @@ from evorl_deap.learners import check_state, load_state
 
 __all__ = ["Policy", "decision_grid", "load_policy", "read_tree", "run_pset"]
 
+#: The narrowest film :meth:`Policy.record_video` makes, in pixels.
+MIN_VIDEO_WIDTH = 16
+
 
 def run_pset(config: RunConfig) -> gp.PrimitiveSetTyped:
     """The primitive set a run's trees were built from."""
@@ -206,8 +209,10 @@ class Policy:
             raise ValueError(f"video path must end in .mp4 or .gif; got {str(path)!r}")
         if int(episodes) != episodes or episodes < 1:
             raise ValueError(f"episodes must be an integer >= 1; got {episodes!r}")
-        if width is not None and (isinstance(width, bool) or int(width) != width or width < 16):
-            raise ValueError(f"width must be an integer >= 16 or None; got {width!r}")
+        if width is not None and (isinstance(width, bool) or int(width) != width
+                                  or width < MIN_VIDEO_WIDTH):
+            raise ValueError(f"width must be an integer >= {MIN_VIDEO_WIDTH} or None; got "
+                             f"{width!r}")
         try:
             import moviepy  # noqa: F401  (RecordVideo's writer)
         except ImportError as exc:
