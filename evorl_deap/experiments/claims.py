@@ -24,8 +24,13 @@ baseline) and a column per share of the grid.
   ``holds`` (rho > 0, p < 0.05), ``reversed`` (rho < 0, p < 0.05), ``fails`` (p >= 0.05) or
   ``n/a`` (not computable).
 
-Every p is one test, uncorrected; the legend counts the tests, so a reader can see how many
-``ahead`` or ``behind`` verdicts chance alone would give (one in twenty).
+Every verdict above reads its test's own p, uncorrected, and the legend counts the tests, so a
+reader can see how many ``ahead`` or ``behind`` readings chance alone would give (one in
+twenty). The table also holds the family-wise view a reviewer asks of so many tests: Holm's
+step-down correction (:func:`holm`) over every test the table reads (each share's test of claims
+1-2, their effect-vs-share trends, and claim 3's two trends), and a reading whose adjusted p is
+still under 0.05 is marked ``†``. With 10 trials a side the smallest two-sided p is about
+0.0002, so over a hundred tests only near-complete separations keep the mark.
 """
 
 from __future__ import annotations
@@ -49,13 +54,33 @@ from evorl_deap.experiments.tables import (
     significance,
 )
 
-__all__ = ["CLAIMS", "EXACT_SHARES", "against_text", "claim_rows", "effect_trend",
-           "write_claims_table"]
+__all__ = ["ALPHA", "CLAIMS", "EXACT_SHARES", "HOLM_MARK", "against_text", "claim_rows",
+           "effect_trend", "holm", "write_claims_table"]
 
 #: The claims, in the table's words.
 CLAIMS = {1: "1: beats RL-only", 2: "2: beats EA-only", 3: "3: instinct grows with the share"}
 
+#: The level every test of the table reads at (and Holm's family-wise error).
 ALPHA = 0.05
+
+#: Marks a reading that stays significant after :func:`holm` over the table's tests.
+HOLM_MARK = "†"
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values, in the order given: the i-th smallest of ``m``
+    p-values is multiplied by ``m - i`` (i from 0), each kept at least its predecessor's and
+    at most 1. An adjusted p under ``alpha`` rejects exactly the hypotheses Holm's procedure
+    rejects at family-wise error ``alpha``, whatever the tests' dependence.
+    """
+    ps = np.asarray(p_values, dtype=np.float64)
+    if ps.ndim != 1 or np.any(~np.isfinite(ps)) or np.any((ps < 0) | (ps > 1)):
+        raise ValueError(f"p-values must be a list of numbers in [0, 1], got {list(p_values)}")
+    order = np.argsort(ps, kind="stable")
+    scaled = ps[order] * (len(ps) - np.arange(len(ps)))
+    adjusted = np.empty_like(ps)
+    adjusted[order] = np.minimum(np.maximum.accumulate(scaled), 1.0)
+    return adjusted.tolist()
 
 
 def _outcome(test: dict[str, Any] | None) -> str:
@@ -100,12 +125,16 @@ def effect_trend(shares: list[float], effects: list[float | None]
     return round(rho, 4), round(p, 6), n
 
 
-def _trend_text(rho: float | None, p: float | None, n: int) -> str:
+def _kept(p_holm: float | None) -> str:
+    return f" {HOLM_MARK}" if p_holm is not None and p_holm < ALPHA else ""
+
+
+def _trend_text(rho: float | None, p: float | None, n: int, p_holm: float | None = None) -> str:
     if rho is None:
         return "n/a" if n < 3 else f"none (one effect at {n} shares)"
     word = "no trend" if p >= ALPHA else ("rises" if rho > 0 else "falls")
     approx = "" if n <= EXACT_SHARES else ", asymptotic"
-    return f"{word} (rho {rho:+.2f}, p = {p:.3f}{approx}; {n} shares)"
+    return f"{word}{_kept(p_holm)} (rho {rho:+.2f}, p = {p:.3f}{approx}; {n} shares)"
 
 
 def _shares_text(shares: list[float]) -> str:
@@ -131,26 +160,72 @@ def _verdict(outcomes: dict[float, str]) -> str:
     return f"fails ({of})"
 
 
-def _trend_verdict(rho: float | None, p: float | None) -> str:
+def _trend_verdict(rho: float | None, p: float | None, p_holm: float | None) -> str:
     if rho is None:
         return "n/a"
     word = "fails" if p >= ALPHA else ("holds" if rho > 0 else "reversed")
-    return f"{word} (rho {rho:+.2f}, p = {p:.3f})"
+    return f"{word}{_kept(p_holm)} (rho {rho:+.2f}, p = {p:.3f})"
 
 
 def _instinct_outcomes(trend: dict[str, Any] | None, shares: list[float]) -> dict[str, Any]:
-    """Claim 3's outcomes per share and verdict, from an :func:`instinct_trend` row."""
+    """Claim 3's outcomes per share and its two trends, from an :func:`instinct_trend` row."""
+    readings = {f"{name}_{key}": None if trend is None else trend[f"{name}_{key}"]
+                for name in ("best", "population") for key in ("rho", "p")}
     if trend is None:
-        return {"outcomes": ["not run"] * len(shares), "p": [None] * len(shares),
-                "verdict": "n/a"}
+        return {"outcomes": ["not run"] * len(shares), "p": [None] * len(shares), **readings}
     ran = {s: (b, p) for s, b, p in zip(trend["shares"], trend["best_mean"],
                                          trend["population_mean"])}
-    best = _trend_verdict(trend["best_rho"], trend["best_p"])
-    population = _trend_verdict(trend["population_rho"], trend["population_p"])
     return {"outcomes": [f"{ran[s][0]:.2f} / {ran[s][1]:.2f}" if s in ran else "not run"
                          for s in shares],
-            "p": [None] * len(shares),
-            "verdict": f"best agent: {best}; population: {population}"}
+            "p": [None] * len(shares), **readings}
+
+
+def _family(rows: list[dict[str, Any]]) -> list[tuple[dict[str, Any], str, int | None]]:
+    """Where each p the table reads sits in ``rows``: ``(row, key, index in a per-share list
+    or None)``, every share's test of claims 1-2, their trends and claim 3's two trends."""
+    places: list[tuple[dict[str, Any], str, int | None]] = []
+    for r in rows:
+        if r["claim"] == 3:
+            places += [(r, key, None) for key in ("best_p", "population_p")
+                       if r[key] is not None]
+            continue
+        places += [(r, "p", i) for i, p in enumerate(r["p"]) if p is not None]
+        if r["trend_p"] is not None:
+            places.append((r, "trend_p", None))
+    return places
+
+
+def _correct(rows: list[dict[str, Any]]) -> int:
+    """Give each row Holm's adjusted p beside each raw one (``p_holm``, ``trend_p_holm``,
+    ``best_p_holm``, ``population_p_holm``; ``None`` where the raw is) over the family of
+    :func:`_family`; returns the family's size."""
+    places = _family(rows)
+    for r in rows:
+        r["p_holm"] = [None] * len(r["p"])
+        for key in ("trend_p", "best_p", "population_p"):
+            if key in r:
+                r[f"{key}_holm"] = None
+    raw = [r[key] if i is None else r[key][i] for r, key, i in places]
+    for (r, key, i), adjusted in zip(places, holm(raw) if raw else []):
+        if i is None:
+            r[f"{key}_holm"] = adjusted
+        else:
+            r["p_holm"][i] = adjusted
+    return len(places)
+
+
+def _texts(r: dict[str, Any]) -> dict[str, str]:
+    """A corrected row's ``verdict`` and ``trend`` in words."""
+    if r["claim"] == 3:
+        if r["best_rho"] is None and r["population_rho"] is None and all(
+                o == "not run" for o in r["outcomes"]):
+            return {"verdict": "n/a", "trend": ""}
+        best = _trend_verdict(r["best_rho"], r["best_p"], r["best_p_holm"])
+        population = _trend_verdict(r["population_rho"], r["population_p"],
+                                    r["population_p_holm"])
+        return {"verdict": f"best agent: {best}; population: {population}", "trend": ""}
+    return {"verdict": _verdict(dict(zip(r["shares"], r["outcomes"]))),
+            "trend": _trend_text(r["trend_rho"], r["trend_p"], r["trend_n"], r["trend_p_holm"])}
 
 
 def _evo_methods(cells: dict[tuple, Cell], preset: str, env_id: str, grid: dict[str, Any],
@@ -173,9 +248,13 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
     none was computed; claim 3: ``None``), the row's ``verdict`` and, for claims 1-2, the
     effect's trend over the shares: ``trend_rho`` / ``trend_p``, Spearman's rho of the
     per-share rank-biserial effect size against the share and its two-sided p (exact up to
-    :data:`EXACT_SHARES` shares), and ``trend`` in words (``rises`` / ``falls`` at p < 0.05,
-    else ``no trend``; claim 1's "as rewardless states grow" is a rising effect). The shares
-    are every share a cell of the (preset, env) ran at and, for presets in ``complete``, every
+    :data:`EXACT_SHARES` shares), ``trend_n`` the shares it spans, and ``trend`` in words
+    (``rises`` / ``falls`` at p < 0.05, else ``no trend``; claim 1's "as rewardless states
+    grow" is a rising effect). Claim 3's rows hold its two trends' ``best_rho`` / ``best_p``
+    and ``population_rho`` / ``population_p``. Beside each p is Holm's adjusted one over every
+    test of the rows (``p_holm``, ``trend_p_holm``, ``best_p_holm``, ``population_p_holm``),
+    and the words mark a reading it keeps significant with :data:`HOLM_MARK`. The shares are
+    every share a cell of the (preset, env) ran at and, for presets in ``complete``, every
     share of ``grid`` (default: the paper's).
     """
     complete = check_complete(complete)
@@ -198,19 +277,19 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
                                              + [(2, "ea", (ea or [preset])[0])]):
                 found = [tests.get((preset, env_id, s, f"{evo} vs {against}", b_preset))
                          for s in shares]
-                outcomes = {s: _outcome(test) for s, test in zip(shares, found)}
                 rho, p, spanned = effect_trend(shares, [test and test["effect_r"]
                                                          for test in found])
                 rows.append({**base, "claim": claim, "against": against, "b_preset": b_preset,
-                             "outcomes": [outcomes[s] for s in shares],
+                             "outcomes": [_outcome(test) for test in found],
                              "p": [test and test["p"] for test in found],
-                             "trend_rho": rho, "trend_p": p,
-                             "trend": _trend_text(rho, p, spanned),
-                             "verdict": _verdict(outcomes)})
+                             "trend_rho": rho, "trend_p": p, "trend_n": spanned})
             trend = trends.get((preset, env_id, evo))
             rows.append({**base, "claim": 3, "against": None, "b_preset": None,
-                         "trend_rho": None, "trend_p": None, "trend": "",
+                         "trend_rho": None, "trend_p": None, "trend_n": 0,
                          **_instinct_outcomes(trend, shares)})
+    _correct(rows)
+    for r in rows:
+        r.update(_texts(r))
     return rows
 
 
@@ -231,8 +310,8 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
     ``claims_display.csv`` into ``out`` (nothing where there are no rows: no Evo-RL cell has
     finished and no preset is ``complete``).
 
-    ``claims.csv`` has one line per row and share: its outcome and p, the row's verdict and
-    its effect's trend (``trend_rho``, ``trend_p``).
+    ``claims.csv`` has one line per row and share: its outcome, p and Holm's adjusted p, the
+    row's verdict and its effect's trend (``trend_rho``, ``trend_p``, ``trend_p_holm``).
 
     :returns: ``{name: path}`` of the files written.
     """
@@ -244,19 +323,21 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
     display = [["Preset", "Environment", "Method", "Claim", "Against",
                 *[f"{s:.0%}" for s in shares], "Verdict", "Effect vs share"]]
     long = [["preset", "env_id", "method", "claim", "against", "b_preset", "rewardless",
-             "outcome", "p", "verdict", "trend_rho", "trend_p"]]
+             "outcome", "p", "p_holm", "verdict", "trend_rho", "trend_p", "trend_p_holm"]]
     for r in rows:
-        by_share = dict(zip(r["shares"], r["outcomes"]))
+        by_share = {s: o + _kept(q) for s, o, q in zip(r["shares"], r["outcomes"], r["p_holm"])}
         display.append([r["preset"], r["env_id"], METHOD_LABELS[r["method"]], CLAIMS[r["claim"]],
                         against_text(r), *[by_share.get(s, "n/a") for s in shares],
                         r["verdict"], r["trend"]])
         long += [[r["preset"], r["env_id"], r["method"], r["claim"], r["against"] or "",
-                  r["b_preset"] or "", s, o, "" if p is None else p, r["verdict"],
-                  "" if r["trend_rho"] is None else r["trend_rho"],
-                  "" if r["trend_p"] is None else r["trend_p"]]
-                 for s, o, p in zip(r["shares"], r["outcomes"], r["p"])]
-    tests = sum(o in ("ahead", "behind", "level") for r in rows if r["claim"] != 3
-                for o in r["outcomes"])
+                  r["b_preset"] or "", s, o, _blank(p), _blank(q), r["verdict"],
+                  _blank(r["trend_rho"]), _blank(r["trend_p"]), _blank(r.get("trend_p_holm"))]
+                 for s, o, p, q in zip(r["shares"], r["outcomes"], r["p"], r["p_holm"])]
+    places = _family(rows)
+    tests = sum(key == "p" for _, key, _ in places)
+    read = [(r, key, i) for r, key, i in places
+            if (r[key] if i is None else r[key][i]) < ALPHA]
+    kept = sum((r[f"{key}_holm"] if i is None else r["p_holm"][i]) < ALPHA for r, key, i in read)
     legend = (f"Claims 1-2, per share: Evo-RL's re-scored final values against the baseline's, "
               f"two-sided Mann-Whitney U: ahead / behind (p < {ALPHA}), level, `n < 2` (too few "
               f"trials to test), `not run`, or `n/a` (not a share of the env's grid). Claim 3, "
@@ -267,8 +348,15 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
               f"claim 1's \"as rewardless states grow\" is a rising effect. The {tests} tests "
               f"of claims 1-2 here are uncorrected: if Evo-RL and its baselines did not differ "
               f"anywhere, chance alone would make about {tests * ALPHA:.0f} of them read ahead "
-              f"or behind.")
+              f"or behind. Corrected: of all {len(places)} tests the table reads (those, the "
+              f"effect-vs-share trends and claim 3's trends), {len(read)} have p < {ALPHA}; "
+              f"{kept} of them stay under it after Holm's step-down correction over the "
+              f"{len(places)} (family-wise error {ALPHA}), marked {HOLM_MARK}.")
     md = _markdown("The paper's three claims, share by share", display, legend)
     files = {"claims.md": md, "claims.csv": _display_csv(long),
              "claims_display.csv": _display_csv(display)}
     return _write_files(out, files)
+
+
+def _blank(value: float | None) -> float | str:
+    return "" if value is None else value

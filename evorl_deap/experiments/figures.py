@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from evorl_deap.envs import make_env, plot_rewardless_mask
-from evorl_deap.experiments.claims import against_text
+from evorl_deap.experiments.claims import ALPHA, HOLM_MARK, against_text
 from evorl_deap.experiments.results import Cell, sem
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, METHODS
 
@@ -173,7 +173,8 @@ OUTCOME_COLORS = {"ahead": "#5aae61", "level": "#d9d9d9", "behind": "#d6604d"}
 def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     """Claims 1 and 2 of ``preset`` as a grid: a line per (env, Evo-RL method, baseline), a
     column per share, each square coloured by its test's outcome (Evo-RL ahead, level or
-    behind at p < 0.05) and labelled with its p; ``rows`` are
+    behind at p < 0.05) and labelled with its p, marked ``†`` where Holm's correction over the
+    table's tests keeps it under 0.05; ``rows`` are
     :func:`~evorl_deap.experiments.claims.claim_rows`'. Untested squares are white and say
     why (``not run``, ``n < 2``); shares outside an env's grid are left blank."""
     from matplotlib.colors import to_rgb
@@ -188,13 +189,15 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     ax = fig.add_subplot()
     image = np.ones((len(rows), len(shares), 3))
     for i, r in enumerate(rows):
-        by_share = dict(zip(r["shares"], zip(r["outcomes"], r["p"])))
+        by_share = dict(zip(r["shares"], zip(r["outcomes"], r["p"], r["p_holm"])))
         for j, share in enumerate(shares):
             if share not in by_share:
                 continue
-            outcome, p = by_share[share]
+            outcome, p, p_holm = by_share[share]
             image[i, j] = to_rgb(OUTCOME_COLORS.get(outcome, "white"))
             text = outcome if p is None else f"{p:.3f}" if p >= 0.001 else "< 0.001"
+            if p_holm is not None and p_holm < ALPHA:
+                text += f" {HOLM_MARK}"
             ax.text(j, i, text, ha="center", va="center",
                     fontsize=6.5, color="black" if p is not None else "0.45")
     ax.imshow(image, aspect="auto", interpolation="nearest")
@@ -210,7 +213,8 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     ax.legend(handles=[Patch(color=c, label=f"Evo-RL {o}") for o, c in OUTCOME_COLORS.items()],
               loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     _suptitle(fig, f"Claims 1-2 share by share: two-sided Mann-Whitney U p of the re-scored "
-                   f"final values, coloured at p < 0.05 (preset {preset})")
+                   f"final values, coloured at p < 0.05 ({HOLM_MARK}: also after Holm's "
+                   f"correction over the claims table's tests; preset {preset})")
     return _save(fig, path)
 
 

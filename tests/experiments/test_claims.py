@@ -12,7 +12,13 @@ from hypothesis import strategies as st
 from matplotlib import colors, image
 from scipy import stats
 
-from evorl_deap.experiments.claims import claim_rows, effect_trend, write_claims_table
+from evorl_deap.experiments.claims import (
+    HOLM_MARK,
+    claim_rows,
+    effect_trend,
+    holm,
+    write_claims_table,
+)
 from evorl_deap.experiments.figures import OUTCOME_COLORS, plot_claims
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
 
@@ -115,10 +121,10 @@ def test_claim_3_reads_spearmans_rho_of_both_readings():
                    _cell("eq", 0.3, HIGH, instinct=[0.6, 0.7, 0.6, 0.7, 0.6]))
     row = _row(claim_rows(cells, GRID), "eq", 3)
     assert row["outcomes"] == ["0.14 / 0.14", "0.34 / 0.34", "0.64 / 0.64"]
-    assert row["verdict"].startswith("best agent: holds (rho +0.9")
+    assert row["verdict"].startswith("best agent: holds † (rho +0.9")  # two tests: Holm keeps it
     falling = _cells(*(_cell("eq", s, HIGH, instinct=[1 - s - 0.01 * i for i in range(5)])
                        for s in (0.0, 0.1, 0.3)))
-    assert "reversed (rho -" in _row(claim_rows(falling, GRID), "eq", 3)["verdict"]
+    assert "reversed † (rho -" in _row(claim_rows(falling, GRID), "eq", 3)["verdict"]
 
 
 @settings(max_examples=40, deadline=None)
@@ -216,5 +222,69 @@ def test_a_rising_effect_reads_rises_and_untested_shares_are_left_out():
     cells |= _cells(_cell("eq", 0.6, LOW))
     row = _row(claim_rows(cells, grid), "eq", 1)
     assert row["trend_rho"] > 0.9 and row["trend_p"] < 0.05
-    assert row["trend"].startswith("rises (rho +") and row["trend"].endswith("; 6 shares)")
+    assert row["trend"].startswith("rises † (rho +") and row["trend"].endswith("; 6 shares)")
     assert effect_trend([0.0, 0.1], [0.1, 0.5]) == (None, None, 2)
+
+
+@pytest.mark.parametrize(("raw", "adjusted"), [
+    ([0.01, 0.04, 0.03], [0.03, 0.06, 0.06]),  # 3 x 0.01; 2 x 0.03; 1 x 0.04, kept >= 0.06
+    ([0.5, 0.001], [0.5, 0.002]),
+    ([0.02, 0.02], [0.04, 0.04]),              # ties: the running maximum
+    ([0.6, 0.9, 0.7], [1.0, 1.0, 1.0]),        # capped at 1
+    ([0.03], [0.03]),                          # one test: nothing to correct
+    ([], []),
+])
+def test_holms_adjusted_p_values(raw, adjusted):
+    assert holm(raw) == pytest.approx(adjusted)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=12), st.sampled_from([0.01, 0.05]))
+def test_holms_adjusted_p_rejects_what_the_step_down_procedure_rejects(ps, alpha):
+    """Holm's procedure: sort the p-values, reject while the i-th smallest (from 0) is under
+    alpha / (m - i), stop at the first that is not. The adjusted p is under alpha exactly for
+    the rejected, is never below the raw p and keeps the raw order."""
+    order = sorted(range(len(ps)), key=lambda i: ps[i])
+    rejected = set()
+    for rank, i in enumerate(order):
+        if not ps[i] < alpha / (len(ps) - rank):
+            break
+        rejected.add(i)
+    adjusted = holm(ps)
+    assert {i for i, q in enumerate(adjusted) if q < alpha} == rejected
+    assert all(q >= p for p, q in zip(ps, adjusted)) and max(adjusted) <= 1.0
+    assert all(adjusted[a] <= adjusted[b] for a, b in zip(order, order[1:]))
+
+
+@pytest.mark.parametrize("bad", [[0.1, 1.5], [-0.1], [float("nan")], [[0.1, 0.2]]])
+def test_holm_refuses_what_is_not_a_list_of_p_values(bad):
+    with pytest.raises(ValueError, match="p-values must be a list of numbers in"):
+        holm(bad)
+
+
+def test_a_reading_is_marked_where_holm_keeps_it_over_the_tables_tests(tmp_path):
+    """Four trials a side: a complete separation has exact p = 2/70 = 0.029. Alone in its
+    family it keeps the mark; beside a second such test Holm doubles both to 0.057, so the
+    marks go while the uncorrected readings stay ``ahead``."""
+    low, high = LOW[:4], HIGH[:4]
+    one = _cells(_cell("eq", 0.1, high), _cell("q", 0.1, low))
+    row = _row(claim_rows(one, GRID), "eq", 1)
+    assert row["outcomes"] == ["ahead"] and row["p"] == [pytest.approx(2 / 70, abs=1e-6)]
+    assert row["p_holm"] == row["p"]
+    written = write_claims_table(claim_rows(one, GRID), tmp_path / "one")
+    with open(written["claims_display.csv"]) as f:
+        [_, line, *_] = list(csv.reader(f))
+    assert line[5] == f"ahead {HOLM_MARK}"
+    assert "1 have p < 0.05; 1 of them stay under it" in written["claims.md"].read_text()
+    two = _cells(*(c for s in (0.1, 0.3) for c in (_cell("eq", s, high), _cell("q", s, low))))
+    rows = claim_rows(two, GRID)
+    row = _row(rows, "eq", 1)
+    assert row["outcomes"] == ["ahead", "ahead"] and row["verdict"].startswith("holds")
+    assert row["p_holm"] == [pytest.approx(4 / 70, abs=1e-6)] * 2
+    written = write_claims_table(rows, tmp_path / "two")
+    assert HOLM_MARK not in written["claims_display.csv"].read_text()
+    text = written["claims.md"].read_text()
+    assert "of all 2 tests the table reads" in text and "0 of them stay under it" in text
+    with open(written["claims.csv"]) as f:
+        long = [line for line in csv.DictReader(f) if line["claim"] == "1"]
+    assert [float(line["p_holm"]) for line in long] == [pytest.approx(4 / 70, abs=1e-6)] * 2
