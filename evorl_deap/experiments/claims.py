@@ -217,8 +217,7 @@ def _correct(rows: list[dict[str, Any]]) -> int:
 def _texts(r: dict[str, Any]) -> dict[str, str]:
     """A corrected row's ``verdict`` and ``trend`` in words."""
     if r["claim"] == 3:
-        if r["best_rho"] is None and r["population_rho"] is None and all(
-                o == "not run" for o in r["outcomes"]):
+        if all(o == "not run" for o in r["outcomes"]):
             return {"verdict": "n/a", "trend": ""}
         best = _trend_verdict(r["best_rho"], r["best_p"], r["best_p_holm"])
         population = _trend_verdict(r["population_rho"], r["population_p"],
