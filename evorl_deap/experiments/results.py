@@ -139,6 +139,14 @@ class Cell:
         return episodes, values.mean(axis=0), spread
 
     @property
+    def runs_solved(self) -> int | None:
+        """How many trials end solved (their own final value at or above the threshold; under
+        the stopping rule, the runs that stopped solved); ``None`` without a threshold."""
+        if self.threshold is None:
+            return None
+        return sum(bool(r.summary.get("solved")) for r in self.runs)
+
+    @property
     def solved(self) -> bool:
         """The paper's "solved": the mean final value reaches the reward threshold."""
         return self.threshold is not None and self.mean >= self.threshold

@@ -19,7 +19,9 @@ surprising.
 Beside each cell stands the paper's (``paper_tables.json``, transcribed from its Tables 1-2:
 mean ± SEM over its 10 trials, ``@ N`` and solved or not), ``n/a`` where the paper has no
 such cell (its Table 1 has no MountainCar-v0 rows, its EA-only no 40-50% rows), and each cell
-says over how many trials it pools (``n = 3``), so a cell of an unfinished grid reads as one.
+says over how many trials it pools and how many of them end solved (``2 of 3 runs solved``;
+``n = 3`` for an env without a threshold), so a cell of an unfinished grid reads as one and a
+solved mean is told from a cell of solved runs.
 """
 
 from __future__ import annotations
@@ -48,7 +50,8 @@ LEGEND = (
     "solved / ✗ not; in brackets the re-scored value: each run's final best agent (hall of fame; "
     "RL-only: the final policy) on 100 fresh episodes whose seeds no training or selection used. "
     "`re-scored n/a`: run folders from before re-scoring; `*`: some trials lack it and their "
-    "last-generation value stands in."
+    "last-generation value stands in. `k of n runs solved`: the cell's n trials, k of which end "
+    "at or above the threshold (under the stopping rule: stopped solved)."
 )
 
 @cache
@@ -174,6 +177,7 @@ def table_rows(cells: dict[tuple, Cell], methods: list[str], grid: dict[str, Any
                 "mean": round(cell.mean, 4) if cell else None,
                 "sem": round(cell.sem, 4) if cell else None,
                 "solved": cell.solved if cell else None,
+                "runs_solved": cell.runs_solved if cell else None,
                 "solved_at": cell.solved_at if cell else None,
                 "rescored_mean": round(cell.rescored_mean, 4) if cell else None,
                 "rescored_sem": round(cell.rescored_sem, 4) if cell else None,
@@ -249,10 +253,17 @@ def _display(rows: list[dict[str, Any]], methods: list[str]) -> list[list[str]]:
         cells = []
         for r in group:
             ours = "not run" if r["n"] == 0 else \
-                f"{r['cell']} (re-scored {r['rescored_cell']}; n = {r['n']})"
+                f"{r['cell']} (re-scored {r['rescored_cell']}; {_trials(r)})"
             cells += [ours, r["paper_cell"]]
         grid.append([first["preset"], first["env_id"], f"{first['rewardless']:.0%}"] + cells)
     return grid
+
+
+def _trials(row: dict[str, Any]) -> str:
+    """How many trials a cell pools and, where its env has a threshold, how many end solved."""
+    if row["runs_solved"] is None:
+        return f"n = {row['n']}"
+    return f"{row['runs_solved']} of {row['n']} run{'s' if row['n'] != 1 else ''} solved"
 
 
 def _markdown(title: str, grid: list[list[str]], legend: str | None = None) -> str:

@@ -13,7 +13,7 @@ from scipy import stats
 
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.report import write_report
-from evorl_deap.experiments.results import load_runs, pool, sem
+from evorl_deap.experiments.results import Cell, Run, load_runs, pool, sem
 from evorl_deap.experiments.runner import run_one
 from evorl_deap.experiments.tables import (
     format_cell,
@@ -21,6 +21,7 @@ from evorl_deap.experiments.tables import (
     format_rescored,
     paper_cell,
     rank_biserial,
+    write_tables,
 )
 
 from .conftest import tiny
@@ -88,8 +89,9 @@ def test_table_cells_hold_mean_sem_and_solved(report, two_cell_runs):
                           "Q-learning", "Q-learning (paper)", "eQ-learning",
                           "eQ-learning (paper)"]
     assert display[2][:3] == ["paper", "CartPole-v0", "30%"]
-    assert display[2][3::2] == [f"{r['cell']} (re-scored {r['rescored_cell']}; n = 2)"
-                                for r in rows[3:]]
+    assert display[2][3::2] == [f"{r['cell']} (re-scored {r['rescored_cell']}; 0 of 2 runs "
+                                f"solved)" for r in rows[3:]]
+    assert {r["runs_solved"] for r in rows} == {"0"}
     # The paper's CartPole-v0 30% cells: EA-only 155.1 ± 17.0, Q 63.9 ± 21.0, eQ 196.2 ± 0.4.
     assert display[2][4::2] == ["155.1 ± 17.0 ✗", "63.9 ± 21.0 ✗", "**196.2** ± 0.4 @ 31,200 ✓"]
     assert "in brackets the re-scored value" in md
@@ -186,7 +188,7 @@ def test_old_run_folders_report_with_the_last_generation_labelled(two_cell_runs,
     assert math.isclose(float(row["p"]),
                         stats.mannwhitneyu(a, b, alternative="two-sided").pvalue, abs_tol=1e-6)
     md = (tmp_path / "report" / "table1.md").read_text()
-    assert md.count("(re-scored n/a; n = 2)") == 6
+    assert md.count("(re-scored n/a; 0 of 2 runs solved)") == 6
     text = (tmp_path / "report" / "report.md").read_text()
     assert "10 of 10 runs predate re-scoring" in text
 
@@ -335,3 +337,24 @@ def test_settings_of_their_own_make_rows_only_in_their_own_table(two_cell_runs):
     assert {r["preset"] for r in table_rows(cells, ["ea", "q", "eq"],
                                             complete=["paper", "lineage"])} == {"paper",
                                                                                 "lineage"}
+
+
+@pytest.mark.parametrize(("solved", "threshold", "shown"), [
+    ([True, False, True], 195.0, "2 of 3 runs solved"),
+    ([False, False, False], 195.0, "0 of 3 runs solved"),
+    ([True, True, True], None, "n = 3"),  # no threshold: nothing is solved, the count alone
+    ([False], 195.0, "0 of 1 run solved"),
+])
+def test_a_cell_says_how_many_of_its_trials_end_solved(tmp_path, solved, threshold, shown):
+    """Each trial's own ``solved``, counted: a cell's mean can reach the threshold with a run
+    below it (the paper's "solved" is the mean's), and the count tells the two apart."""
+    runs = [Run(tmp_path, tiny(method="q", rewardless=0.3, seed=i),
+                {"final_best": 190.0 + 5 * i, "final_rescored": 190.0, "solved": s,
+                 "reward_threshold": threshold}, [{"episodes": 10, "fitness_max": 190.0}])
+            for i, s in enumerate(solved)]
+    cell = Cell("paper", "CartPole-v0", "q", 0.3, runs)
+    assert cell.runs_solved == (None if threshold is None else sum(solved))
+    write_tables({("paper", "CartPole-v0", "q", 0.3): cell}, tmp_path / "out")
+    with open(tmp_path / "out" / "table1_display.csv") as f:
+        [_, line] = list(csv.reader(f))
+    assert line[5].endswith(f"; {shown})")
