@@ -129,7 +129,7 @@ def _kept(p_holm: float | None) -> str:
     return f" {HOLM_MARK}" if p_holm is not None and p_holm < ALPHA else ""
 
 
-def _trend_text(rho: float | None, p: float | None, n: int, p_holm: float | None = None) -> str:
+def _trend_text(rho: float | None, p: float | None, n: int, p_holm: float | None) -> str:
     if rho is None:
         return "n/a" if n < 3 else f"none (one effect at {n} shares)"
     word = "no trend" if p >= ALPHA else ("rises" if rho > 0 else "falls")
@@ -195,23 +195,29 @@ def _family(rows: list[dict[str, Any]]) -> list[tuple[dict[str, Any], str, int |
     return places
 
 
-def _correct(rows: list[dict[str, Any]]) -> int:
+def _p_at(r: dict[str, Any], key: str, i: int | None, adjusted: bool = False) -> float:
+    """The p (or Holm's adjusted p) at a :func:`_family` place."""
+    if i is None:
+        return r[f"{key}_holm" if adjusted else key]
+    return r["p_holm" if adjusted else key][i]
+
+
+def _correct(rows: list[dict[str, Any]]) -> None:
     """Give each row Holm's adjusted p beside each raw one (``p_holm``, ``trend_p_holm``,
     ``best_p_holm``, ``population_p_holm``; ``None`` where the raw is) over the family of
-    :func:`_family`; returns the family's size."""
+    :func:`_family`."""
     places = _family(rows)
     for r in rows:
         r["p_holm"] = [None] * len(r["p"])
         for key in ("trend_p", "best_p", "population_p"):
             if key in r:
                 r[f"{key}_holm"] = None
-    raw = [r[key] if i is None else r[key][i] for r, key, i in places]
-    for (r, key, i), adjusted in zip(places, holm(raw) if raw else []):
+    raw = [_p_at(r, key, i) for r, key, i in places]
+    for (r, key, i), adjusted in zip(places, holm(raw)):
         if i is None:
             r[f"{key}_holm"] = adjusted
         else:
             r["p_holm"][i] = adjusted
-    return len(places)
 
 
 def _texts(r: dict[str, Any]) -> dict[str, str]:
@@ -334,9 +340,8 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
                  for s, o, p, q in zip(r["shares"], r["outcomes"], r["p"], r["p_holm"])]
     places = _family(rows)
     tests = sum(key == "p" for _, key, _ in places)
-    read = [(r, key, i) for r, key, i in places
-            if (r[key] if i is None else r[key][i]) < ALPHA]
-    kept = sum((r[f"{key}_holm"] if i is None else r["p_holm"][i]) < ALPHA for r, key, i in read)
+    read = [place for place in places if _p_at(*place) < ALPHA]
+    kept = sum(_p_at(*place, adjusted=True) < ALPHA for place in read)
     legend = (f"Claims 1-2, per share: Evo-RL's re-scored final values against the baseline's, "
               f"two-sided Mann-Whitney U: ahead / behind (p < {ALPHA}), level, `n < 2` (too few "
               f"trials to test), `not run`, or `n/a` (not a share of the env's grid). Claim 3, "
