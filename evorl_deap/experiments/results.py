@@ -139,12 +139,17 @@ class Cell:
         return episodes, values.mean(axis=0), spread
 
     @property
+    def trials_solved(self) -> np.ndarray:
+        """Per trial, whether it ends solved: its own final value at or above the threshold
+        (under the stopping rule, the runs that stopped solved)."""
+        return np.array([bool(r.summary.get("solved")) for r in self.runs], dtype=bool)
+
+    @property
     def runs_solved(self) -> int | None:
-        """How many trials end solved (their own final value at or above the threshold; under
-        the stopping rule, the runs that stopped solved); ``None`` without a threshold."""
+        """How many trials end solved (:attr:`trials_solved`); ``None`` without a threshold."""
         if self.threshold is None:
             return None
-        return sum(bool(r.summary.get("solved")) for r in self.runs)
+        return int(self.trials_solved.sum())
 
     @property
     def solved(self) -> bool:

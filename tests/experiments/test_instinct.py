@@ -19,10 +19,11 @@ from .conftest import tiny
 
 
 def _cell(method: str, share: float, best: list[float], population: list[float],
-          env_id: str = "CartPole-v0") -> Cell:
+          env_id: str = "CartPole-v0", solved: list[bool] | None = None) -> Cell:
+    solved = solved if solved is not None else [False] * len(best)
     runs = [Run(Path("."), tiny(method=method, rewardless=share, seed=i),
-                {"best_instinct_ratio": b, "final_instinct_ratio": p}, [])
-            for i, (b, p) in enumerate(zip(best, population))]
+                {"best_instinct_ratio": b, "final_instinct_ratio": p, "solved": s}, [])
+            for i, (b, p, s) in enumerate(zip(best, population, solved))]
     return Cell("paper", env_id, method, share, runs)
 
 
@@ -51,8 +52,9 @@ def test_a_significant_trend_is_marked_so_that_rest_reads_it_plainly(tmp_path):
                    _cell("eq", 0.5, [0.6, 0.7], [0.5, 0.6]))
     write_instinct_table(cells, tmp_path)
     with open(tmp_path / "instinct_display.csv") as f:
-        row = list(csv.reader(f))[1]
-    assert row[-2] == "+0.96 (p = 0.003) *" and row[-1] == "+0.00 (p = 1.000)"
+        row = dict(zip(*list(csv.reader(f))))
+    assert row["Spearman rho, best agent"] == "+0.96 (p = 0.003) *"
+    assert row["Spearman rho, population"] == "+0.00 (p = 1.000)"
     rst = (f".. csv-table:: t\n   :file: {tmp_path / 'instinct_display.csv'}\n"
            "   :header-rows: 1\n")
     warnings = io.StringIO()
@@ -121,3 +123,22 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
     assert "Claim 3" in (tmp_path / "instinct.md").read_text()
     rl_only = {k: c for k, c in cells.items() if k[2] != "eq"}
     assert write_instinct_table(rl_only, tmp_path / "none") == {}
+
+
+def test_who_solves_counts_the_best_agents_that_are_the_tree_alone(tmp_path):
+    """Of the runs that end solved, and of the others, those whose best agent's instinct ratio
+    is exactly 1.00 (a ratio of 0.999 is a learner that chose one step in a thousand)."""
+    cells = _cells(_cell("eq", 0.0, [1.0, 1.0, 0.4], [0.5] * 3, solved=[True, True, True]),
+                   _cell("eq", 0.3, [1.0, 0.999, 1.0], [0.5] * 3, solved=[True, False, False]))
+    [row] = instinct_trend(cells)
+    assert row["solved"] == [3, 1]
+    assert row["tree_alone_solved"] == [2, 1] and row["tree_alone_other"] == [0, 1]
+    write_instinct_table(cells, tmp_path)
+    with open(tmp_path / "instinct_display.csv") as f:
+        shown = dict(zip(*list(csv.reader(f))))
+    assert shown["Tree alone: solved runs"] == "3 of 4"
+    assert shown["Tree alone: other runs"] == "1 of 2"
+    with open(tmp_path / "instinct.csv") as f:
+        long = list(csv.DictReader(f))
+    assert [(r["solved"], r["tree_alone_solved"], r["tree_alone_other"]) for r in long] == [
+        ("3", "2", "0"), ("1", "1", "1")]
