@@ -4,8 +4,9 @@ Convergence curves with SEM bands per rewardless level (the paper's Figure 5), E
 (Figure 6), the instinct ratio against the rewardless share (Figure 7), the rewardless mask
 (Figure 4), and two figures the paper lacks: where the best instinct claims which action and
 where it leaves the decision to the learner, over two state dimensions, drawn on top of the
-rewardless mask; and claims 1-2 share by share, one coloured square per test. The best
-agent's tree is drawn by :func:`evorl_deap.render`.
+rewardless mask. The figures that read the tests (the claims grid, who does the solving) are
+in :mod:`~evorl_deap.experiments.verdict_figures`; the best agent's tree is drawn by
+:func:`evorl_deap.render`.
 """
 
 from __future__ import annotations
@@ -15,14 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from evorl_deap.envs import make_env, plot_rewardless_mask
-from evorl_deap.experiments.claims import ALPHA, HOLM_MARK, against_text
 from evorl_deap.experiments.results import Cell, sem
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, METHODS
 
 __all__ = [
-    "OUTCOME_COLORS",
     "PLOT_DIMS",
-    "plot_claims",
     "plot_convergence",
     "plot_coverage",
     "plot_ea_only",
@@ -163,58 +161,6 @@ def plot_instinct_ratio(cells: dict[tuple, Cell], preset: str, path: Path) -> Pa
         ax.set_ylim(-0.02, 1.02)
         ax.legend(fontsize=7)
     _suptitle(fig, f"Instinct ratio vs rewardless share (preset {preset})")
-    return _save(fig, path)
-
-
-#: The colour of a test's outcome in :func:`plot_claims` (white: not tested).
-OUTCOME_COLORS = {"ahead": "#5aae61", "level": "#d9d9d9", "behind": "#d6604d"}
-
-
-def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
-    """Claims 1 and 2 of ``preset`` as a grid: a line per (env, Evo-RL method, baseline), a
-    column per share, each square coloured by its test's outcome (Evo-RL ahead, level or
-    behind at p < 0.05) and labelled with its p, marked ``†`` where Holm's correction over the
-    table's tests keeps it under 0.05; ``rows`` are
-    :func:`~evorl_deap.experiments.claims.claim_rows`'. Untested squares are white and say
-    why (``not run``, ``n < 2``); shares outside an env's grid are left blank."""
-    from matplotlib.colors import to_rgb
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
-
-    rows = [r for r in rows if r["preset"] == preset and r["claim"] in (1, 2)]
-    if not rows:
-        return None
-    shares = sorted({s for r in rows for s in r["shares"]})
-    fig = Figure(figsize=(4.6 + 0.75 * len(shares), 1.5 + 0.3 * len(rows)), layout="constrained")
-    ax = fig.add_subplot()
-    image = np.ones((len(rows), len(shares), 3))
-    for i, r in enumerate(rows):
-        by_share = dict(zip(r["shares"], zip(r["outcomes"], r["p"], r["p_holm"])))
-        for j, share in enumerate(shares):
-            if share not in by_share:
-                continue
-            outcome, p, p_holm = by_share[share]
-            image[i, j] = to_rgb(OUTCOME_COLORS.get(outcome, "white"))
-            text = outcome if p is None else f"{p:.3f}" if p >= 0.001 else "< 0.001"
-            if p_holm is not None and p_holm < ALPHA:
-                text += f" {HOLM_MARK}"
-            ax.text(j, i, text, ha="center", va="center",
-                    fontsize=6.5, color="black" if p is not None else "0.45")
-    ax.imshow(image, aspect="auto", interpolation="nearest")
-    ax.set_xticks(range(len(shares)), [f"{s:.0%}" for s in shares])
-    ax.set_yticks(range(len(rows)), [
-        f"{r['env_id']}: {METHOD_LABELS[r['method']]} vs {against_text(r)}" for r in rows],
-        fontsize=7)
-    ax.set_xticks(np.arange(len(shares) + 1) - 0.5, minor=True)
-    ax.set_yticks(np.arange(len(rows) + 1) - 0.5, minor=True)
-    ax.grid(which="minor", color="white", linewidth=1.5)
-    ax.tick_params(which="minor", length=0)
-    ax.set_xlabel("rewardless share")
-    ax.legend(handles=[Patch(color=c, label=f"Evo-RL {o}") for o, c in OUTCOME_COLORS.items()],
-              loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
-    _suptitle(fig, f"Claims 1-2 share by share: two-sided Mann-Whitney U p of the re-scored "
-                   f"final values, coloured at p < 0.05 ({HOLM_MARK}: also after Holm's "
-                   f"correction over the claims table's tests; preset {preset})")
     return _save(fig, path)
 
 

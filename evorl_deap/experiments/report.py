@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from evorl_deap.bt import render as render_tree
-from evorl_deap.experiments import figures
+from evorl_deap.experiments import figures, verdict_figures
 from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.claims import claim_rows, write_claims_table
-from evorl_deap.experiments.instinct import write_instinct_table
+from evorl_deap.experiments.instinct import instinct_trend, write_instinct_table
 from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.rescoring import RESCORE_EPISODES
 from evorl_deap.experiments.results import Run, load_runs, pool
@@ -168,6 +168,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     written.update(write_instinct_table(cells, out))
     claims = claim_rows(cells, grid, complete)
     written.update(write_claims_table(claims, out))
+    solvers = instinct_trend(cells)
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:
@@ -184,7 +185,9 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
         add(f"Instinct ratio vs rewardless share ({preset})",
             figures.plot_instinct_ratio(cells, preset, out / f"instinct_ratio_{_safe(preset)}.png"))
         add(f"Claims 1-2 share by share ({preset})",
-            figures.plot_claims(claims, preset, out / f"claims_{_safe(preset)}.png"))
+            verdict_figures.plot_claims(claims, preset, out / f"claims_{_safe(preset)}.png"))
+        add(f"Who does the solving ({preset})",
+            verdict_figures.plot_solvers(solvers, preset, out / f"solvers_{_safe(preset)}.png"))
     trees: list[str] = []
     for env_id in envs:
         show = shows[env_id]

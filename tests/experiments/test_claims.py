@@ -19,8 +19,8 @@ from evorl_deap.experiments.claims import (
     holm,
     write_claims_table,
 )
-from evorl_deap.experiments.figures import OUTCOME_COLORS, plot_claims
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
+from evorl_deap.experiments.verdict_figures import OUTCOME_COLORS, plot_claims
 
 from .conftest import tiny
 
