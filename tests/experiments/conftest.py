@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
+from matplotlib import colors
 
 from evorl_deap.experiments.runner import run_one
 from evorl_deap.experiments.spec import RunConfig
 
 TINY = {"population_size": 4, "infancy_episodes": 1, "eval_episodes": 2, "budget": 12}
+
+
+def share_of_colour(pixels: np.ndarray, colour: str) -> float:
+    """The share of an image's pixels within 0.02 of ``colour`` on every channel."""
+    want = np.array(colors.to_rgb(colour))
+    return float((np.abs(pixels[..., :3] - want).max(axis=-1) < 0.02).mean())
 
 
 def tiny(**kwargs) -> RunConfig:

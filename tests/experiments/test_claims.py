@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from matplotlib import colors, image
+from matplotlib import image
 from scipy import stats
 
 from evorl_deap.experiments.claims import (
@@ -22,7 +22,7 @@ from evorl_deap.experiments.claims import (
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
 from evorl_deap.experiments.verdict_figures import OUTCOME_COLORS, plot_claims
 
-from .conftest import tiny
+from .conftest import share_of_colour, tiny
 
 GRID = {"envs": {"CartPole-v0": [0.0, 0.1, 0.3]},
         "tables": [{"name": "table1", "title": "t1", "methods": ["ea", "q", "eq"]},
@@ -167,10 +167,6 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
     assert write_claims_table(claim_rows(rl_only), tmp_path / "none") == {}
 
 
-def _share_of_colour(pixels: np.ndarray, colour: str) -> float:
-    want = np.array(colors.to_rgb(colour))
-    return float((np.abs(pixels[..., :3] - want).max(axis=-1) < 0.02).mean())
-
 
 def test_the_claims_figure_colours_each_square_by_its_outcome(tmp_path):
     """Ahead and level squares make their colours; with nothing behind, red is only the
@@ -180,12 +176,12 @@ def test_the_claims_figure_colours_each_square_by_its_outcome(tmp_path):
                    _cell("eq", 0.1, HIGH), _cell("q", 0.1, LOW))
     rows = claim_rows(cells, GRID)
     pixels = image.imread(plot_claims(rows, "paper", tmp_path / "a.png"))
-    ahead, level, behind = (_share_of_colour(pixels, OUTCOME_COLORS[o])
+    ahead, level, behind = (share_of_colour(pixels, OUTCOME_COLORS[o])
                             for o in ("ahead", "level", "behind"))
     assert ahead > 0.02 and level > 0.02 and behind < ahead / 10
     flipped = _cells(_cell("eq", 0.1, LOW), _cell("q", 0.1, HIGH))
     pixels = image.imread(plot_claims(claim_rows(flipped, GRID), "paper", tmp_path / "b.png"))
-    ahead, behind = (_share_of_colour(pixels, OUTCOME_COLORS[o]) for o in ("ahead", "behind"))
+    ahead, behind = (share_of_colour(pixels, OUTCOME_COLORS[o]) for o in ("ahead", "behind"))
     assert behind > 0.02 and ahead < behind / 10
     assert plot_claims(rows, "lineage", tmp_path / "c.png") is None
     assert plot_claims([r for r in rows if r["claim"] == 3], "paper", tmp_path / "d.png") is None

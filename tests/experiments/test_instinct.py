@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from matplotlib import colors, image
+from matplotlib import image
 from scipy import stats
 
 from evorl_deap.experiments.instinct import instinct_trend, write_instinct_table
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
 from evorl_deap.experiments.verdict_figures import SOLVER_KINDS, plot_solvers
 
-from .conftest import tiny
+from .conftest import share_of_colour, tiny
 
 
 def _cell(method: str, share: float, best: list[float], population: list[float],
@@ -146,10 +146,6 @@ def test_who_solves_counts_the_best_agents_that_are_the_tree_alone(tmp_path):
         ("3", "2", "0"), ("1", "1", "1")]
 
 
-def _share_of_colour(pixels: np.ndarray, colour: str) -> float:
-    want = np.array(colors.to_rgb(colour))
-    return float((np.abs(pixels[..., :3] - want).max(axis=-1) < 0.02).mean())
-
 
 def test_the_solvers_figure_draws_each_kind_of_run_in_proportion(tmp_path):
     """Nine runs solved by a tree alone against three solved with a learner: the first
@@ -157,7 +153,7 @@ def test_the_solvers_figure_draws_each_kind_of_run_in_proportion(tmp_path):
     colours are the legend's patches only; another preset has no bar, so no figure."""
     cells = _cells(_cell("eq", 0.0, [1.0] * 9 + [0.5] * 3, [0.5] * 12, solved=[True] * 12))
     pixels = image.imread(plot_solvers(instinct_trend(cells), "paper", tmp_path / "s.png"))
-    shares = [_share_of_colour(pixels, c) for _, c in SOLVER_KINDS]
+    shares = [share_of_colour(pixels, c) for _, c in SOLVER_KINDS]
     assert shares[0] == pytest.approx(3 * shares[1], rel=0.15)
     assert max(shares[2:]) < shares[1] / 10
     assert plot_solvers(instinct_trend(cells), "lineage", tmp_path / "t.png") is None
