@@ -22,7 +22,7 @@ from evorl_deap.experiments import folder as fs
 from evorl_deap.experiments.spec import RunConfig
 from evorl_deap.learners import check_state, load_state
 
-__all__ = ["Policy", "decision_grid", "load_policy", "read_tree", "run_pset"]
+__all__ = ["MIN_VIDEO_WIDTH", "Policy", "decision_grid", "load_policy", "read_tree", "run_pset"]
 
 #: The narrowest film :meth:`Policy.record_video` makes, in pixels.
 MIN_VIDEO_WIDTH = 16
