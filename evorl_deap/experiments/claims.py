@@ -336,7 +336,7 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
                         r["verdict"], r["trend"]])
         long += [[r["preset"], r["env_id"], r["method"], r["claim"], r["against"] or "",
                   r["b_preset"] or "", s, o, _blank(p), _blank(q), r["verdict"],
-                  _blank(r["trend_rho"]), _blank(r["trend_p"]), _blank(r.get("trend_p_holm"))]
+                  _blank(r["trend_rho"]), _blank(r["trend_p"]), _blank(r["trend_p_holm"])]
                  for s, o, p, q in zip(r["shares"], r["outcomes"], r["p"], r["p_holm"])]
     places = _family(rows)
     tests = sum(key == "p" for _, key, _ in places)
