@@ -14,7 +14,9 @@ the best of 30 noisy scores is biased upward against RL-only's single policy, a 
 agent is not. The effect size beside each p-value is the rank-biserial correlation
 ``r = 2 U / (n_a n_b) - 1`` (from -1: every trial of B above every trial of A, to +1: the
 reverse; 0: no tendency), which says how large a difference is where ``p`` only says how
-surprising.
+surprising. Beside it stands the difference in the values' own units: the Hodges-Lehmann shift
+of A over B with its 95% confidence interval (:mod:`~evorl_deap.experiments.shift`), so a
+"level" reading shows how large a difference its trials could have hidden.
 
 Beside each cell stands the paper's (``paper_tables.json``, transcribed from its Tables 1-2:
 mean ± SEM over its 10 trials, ``@ N`` and solved or not), ``n/a`` where the paper has no
@@ -38,6 +40,7 @@ from typing import Any
 
 from evorl_deap.evolution import PRESETS
 from evorl_deap.experiments.results import Cell
+from evorl_deap.experiments.shift import hodges_lehmann
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
 
 __all__ = ["LEGEND", "check_complete", "format_cell", "format_paper", "format_rescored",
@@ -194,7 +197,8 @@ def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
         return None
     out: dict[str, Any] = {"values": _values_label(a, b), "mean_a": round(a.rescored_mean, 4),
                            "mean_b": round(b.rescored_mean, 4), "n_a": a.n, "n_b": b.n,
-                           "u": None, "p": None, "effect_r": None, "significant": None}
+                           "u": None, "p": None, "effect_r": None, "significant": None,
+                           "shift": None, "shift_low": None, "shift_high": None}
     if a.n >= 2 and b.n >= 2:
         from scipy import stats  # imported on use: slow to import, only reports need it
         res = stats.mannwhitneyu(a.rescored, b.rescored, alternative="two-sided")
@@ -202,6 +206,11 @@ def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
         out.update(u=float(res.statistic), p=None if math.isnan(p) else round(p, 6),
                    effect_r=round(rank_biserial(float(res.statistic), a.n, b.n), 4))
         out["significant"] = out["p"] is not None and out["p"] < 0.05
+    if out["p"] is not None:  # a NaN value leaves no p, and no shift either
+        shift = hodges_lehmann(a.rescored, b.rescored)
+        out.update(shift=round(shift.estimate, 4),
+                   shift_low=None if shift.low is None else round(shift.low, 4),
+                   shift_high=None if shift.high is None else round(shift.high, 4))
     return out
 
 
@@ -300,6 +309,14 @@ def _p_text(row: dict[str, Any]) -> str:
     return f"{row['p']:.4f}" + (" *" if row["significant"] else "")
 
 
+def _shift_text(row: dict[str, Any]) -> str:
+    if row["shift"] is None:
+        return "n/a"
+    if row["shift_low"] is None:
+        return f"{row['shift']:+.1f} (too few trials for an interval)"
+    return f"{row['shift']:+.1f} ({row['shift_low']:+.1f} to {row['shift_high']:+.1f})"
+
+
 def write_tables(cells: dict[tuple, Cell], out: str | Path,
                  grid: dict[str, Any] | None = None,
                  complete: Sequence[str] = ()) -> dict[str, Path]:
@@ -333,14 +350,14 @@ def write_tables(cells: dict[tuple, Cell], out: str | Path,
         written.update(_write_files(out, files))
     sig = significance(cells)
     display = [["Preset", "Environment", "Rewardless", "Comparison", "Values", "Mean A",
-                "Mean B", "n A / n B", "p", "Effect r"]]
+                "Mean B", "n A / n B", "p", "Effect r", "Shift A - B (95% CI)"]]
     for r in sig:
         a, b = r["comparison"].split(" vs ")
         effect = "n/a" if r["effect_r"] is None else f"{r['effect_r']:+.2f}"
         display.append([r["preset"], r["env_id"], f"{r['rewardless']:.0%}",
                         _comparison_text(a, b, r["preset"], r["b_preset"]), r["values"],
                         f"{r['mean_a']:.1f}", f"{r['mean_b']:.1f}", f"{r['n_a']} / {r['n_b']}",
-                        _p_text(r), effect])
+                        _p_text(r), effect, _shift_text(r)])
     title = "Significance (two-sided Mann-Whitney U over trials' re-scored final values)"
     files = {"significance.md": _markdown(title, display), "significance.csv": _csv(sig),
              "significance_display.csv": _display_csv(display)}

@@ -114,7 +114,13 @@ def test_significance_is_mann_whitney(report, two_cell_runs):
     assert math.isclose(float(row["mean_a"]), np.mean(a), abs_tol=1e-4)
     u = stats.mannwhitneyu(a, b, alternative="two-sided").statistic
     assert math.isclose(float(row["effect_r"]), 2 * u / (len(a) * len(b)) - 1, abs_tol=1e-4)
+    pairs = np.subtract.outer(np.asarray(a), np.asarray(b))
+    assert math.isclose(float(row["shift"]), np.median(pairs), abs_tol=1e-4)
     assert "re-scored final values" in (out / "significance.md").read_text()
+    with open(out / "significance_display.csv") as f:
+        display = list(csv.reader(f))
+    assert display[0][-1] == "Shift A - B (95% CI)"
+    assert all(line[-1].startswith(("+", "-")) for line in display[1:])
 
 
 def test_rank_biserial_spans_minus_one_to_one():
