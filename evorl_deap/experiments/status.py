@@ -17,8 +17,10 @@ the time to its logbook's last write, when they were counted, so a process pause
 unfinished run goes by the finished runs of its environment, method and preset: their seconds
 per env step, times its episodes left at its own recent steps per episode (the last quarter of
 its logbook; a run not begun: the finished runs' average). Finished runs whose summaries hold
-no step counts pace by episode. A run that ends when solved may stop well before its budget, so
-for such a grid the estimate is an upper bound.
+no step counts pace by episode. Where no run of its kind has finished yet, the running ones
+pace it, each member of a lockstep group with its share of the group's time (so a run not
+begun is estimated as if it will train in a group like theirs). A run that ends when solved
+may stop well before its budget, so for such a grid the estimate is an upper bound.
 """
 
 from __future__ import annotations
@@ -288,8 +290,11 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
     root = Path(root)
     now = time.time() if now is None else now
     runs = tuple(_run_status(c, root / c.name, now) for c in configs)
-    paces = {key: _Pace(group) for key, group in _kinds(r for r in runs
-                                                        if r.state == "finished").items()}
+    paces = {key: _Pace.finished(group) for key, group in _kinds(r for r in runs
+                                                                 if r.state == "finished").items()}
+    for key, group in _kinds(r for r in runs if r.state == "running").items():
+        if key not in paces or not paces[key].known:
+            paces[key] = _Pace.running(group)
     seconds, unestimated = 0.0, 0
     # A running run's own pace: the runs of one process (a lockstep group) share its wall
     # time, so the group's time left is that of its slowest member, counted once.
@@ -319,13 +324,39 @@ def _kinds(runs: Iterable[RunStatus]) -> dict[tuple, list[RunStatus]]:
     return groups
 
 
-class _Pace:
-    """The finished runs of one kind as a pace: seconds per env step and env steps per
-    episode where their summaries count steps, else seconds per episode."""
+def _trained(run: RunStatus) -> int:
+    """The episodes its :attr:`RunStatus.seconds` cover."""
+    return run.episodes - run.episodes_at_start
 
-    def __init__(self, finished: list[RunStatus]) -> None:
-        timed = [(r.seconds, r.episodes - r.episodes_at_start, r.steps_per_episode)
-                 for r in finished if r.seconds and r.episodes > r.episodes_at_start]
+
+class _Pace:
+    """Runs of one kind as a pace: seconds per env step and env steps per episode where their
+    step counts are known, else seconds per episode; ``timed`` holds ``(seconds, episodes,
+    steps per episode)`` per run."""
+
+    @classmethod
+    def finished(cls, runs: list[RunStatus]) -> _Pace:
+        """Finished runs: a lockstep member's summary already holds its share of the time."""
+        return cls([(r.seconds, _trained(r), r.steps_per_episode) for r in runs
+                    if r.seconds and _trained(r) > 0])
+
+    @classmethod
+    def running(cls, runs: list[RunStatus]) -> _Pace:
+        """Running runs: the members of one process share its time, each in proportion to
+        the episodes it trained in it."""
+        by_owner: dict[tuple, list[RunStatus]] = defaultdict(list)
+        for r in runs:
+            if r.seconds and _trained(r) > 0:
+                by_owner[r.owner].append(r)
+        timed = []
+        for members in by_owner.values():
+            wall = max(r.seconds for r in members)
+            total = sum(_trained(r) for r in members)
+            timed += [(wall * _trained(r) / total, _trained(r), r.steps_per_episode)
+                      for r in members]
+        return cls(timed)
+
+    def __init__(self, timed: list[tuple[float, int, float | None]]) -> None:
         self.known = bool(timed)
         self.per_episode = (sum(t for t, _, _ in timed) / sum(e for _, e, _ in timed)
                             if timed else 0.0)

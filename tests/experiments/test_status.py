@@ -140,12 +140,48 @@ def test_finished_runs_without_step_counts_pace_by_episode(grid):
 
 def test_a_running_run_alone_is_estimated_from_its_own_pace(grid):
     root, configs = grid
-    status = grid_status(configs[1:], root, now=1100.0)  # no finished run of its kind
+    status = grid_status(configs[2:3], root, now=1100.0)  # no finished run of its kind
     # the running run did 8 episodes in 100 s since its lock: 12.5 s per episode
     assert status.seconds_left == pytest.approx(12.5 * 12)
-    assert status.unestimated == 2  # the stopped and the left run have no pace to go by
-    text = "\n".join(status.lines())
-    assert "at least: 2 runs have no estimate yet" in text
+    assert status.unestimated == 0
+
+
+def test_where_none_has_finished_the_running_runs_pace_the_others(grid):
+    root, configs = grid
+    status = grid_status(configs[1:], root, now=1100.0)  # no finished run of its kind
+    stopped, running, left = status.runs
+    assert [r.state for r in status.runs] == ["stopped", "running", "left"]
+    # 100 s over the running run's 8 episodes of its recent length, per env step
+    per_step = 100.0 / (8 * running.steps_per_episode)
+    expected = (12.5 * 12 + per_step * stopped.steps_per_episode * stopped.left
+                + per_step * running.steps_per_episode * left.left)
+    assert status.seconds_left == pytest.approx(expected)
+    assert status.unestimated == 0
+    assert "at least" not in "\n".join(status.lines())
+
+
+def test_a_run_of_a_kind_nobody_has_run_has_no_estimate(grid):
+    root, configs = grid
+    other = tiny(method="q", seed=0, budget=20)  # no run of Q-learning has begun
+    status = grid_status(configs[2:3] + [other], root, now=1100.0)
+    assert status.seconds_left == pytest.approx(12.5 * 12)
+    assert status.unestimated == 1
+    assert "at least: 1 runs have no estimate yet" in "\n".join(status.lines())
+
+
+def test_a_running_group_paces_a_run_not_begun_by_its_share_of_the_groups_time(grid):
+    """Two members of one process share its 100 s: a run not begun costs 100 s over the 12
+    episodes they trained in it, per episode (the members' own time left is the group's)."""
+    root, configs = grid
+    _write_lock(root / configs[1].name, os.getppid(), started=1000.0, episodes=4)
+    status = grid_status(configs[1:], root, now=1100.0)
+    first, second, left = status.runs
+    assert [r.state for r in status.runs] == ["running", "running", "left"]
+    trained = [r.episodes - r.episodes_at_start for r in (first, second)]
+    assert trained == [4, 8]
+    steps = sum(t * r.steps_per_episode for t, r in zip(trained, (first, second)))
+    rate = steps / 12
+    assert status.seconds_left == pytest.approx(25.0 * 12 + 100.0 / steps * rate * 20)
 
 
 def test_a_running_run_is_paced_to_its_logbooks_last_write(grid):
