@@ -28,7 +28,7 @@ from evorl_deap.experiments.policy import load_policy
 from evorl_deap.experiments.rescoring import RESCORE_EPISODES
 from evorl_deap.experiments.results import Run, load_runs, pool
 from evorl_deap.experiments.spec import METHOD_LABELS
-from evorl_deap.experiments.tables import check_complete, write_tables
+from evorl_deap.experiments.tables import check_complete, significance, write_tables
 
 __all__ = ["write_report"]
 
@@ -169,6 +169,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     claims = claim_rows(cells, grid, complete)
     written.update(write_claims_table(claims, out))
     solvers = instinct_trend(cells)
+    shifts = significance(cells)
     figs: list[tuple[str, Path]] = []
 
     def add(title: str, path: Path | None) -> None:
@@ -186,6 +187,8 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
             figures.plot_instinct_ratio(cells, preset, out / f"instinct_ratio_{_safe(preset)}.png"))
         add(f"Claims 1-2 share by share ({preset})",
             verdict_figures.plot_claims(claims, preset, out / f"claims_{_safe(preset)}.png"))
+        add(f"How large the differences are ({preset})",
+            verdict_figures.plot_shifts(shifts, preset, out / f"shifts_{_safe(preset)}.png"))
         add(f"Who does the solving ({preset})",
             verdict_figures.plot_solvers(solvers, preset, out / f"solvers_{_safe(preset)}.png"))
     trees: list[str] = []

@@ -1,9 +1,11 @@
 """The report's figures that read its tests, drawn with matplotlib's object API (headless).
 
-Claims 1-2 share by share (one coloured square per test) and who does the solving (per env
+Claims 1-2 share by share (one coloured square per test), how large each difference is (the
+Hodges-Lehmann shift with its interval, share by share) and who does the solving (per env
 and Evo-RL method, its runs split by solved or not and by whether the best agent is the tree
-alone). Neither is in the paper; both read rows the report's tables already hold
+alone). None is in the paper; each reads rows the report's tables already hold
 (:func:`~evorl_deap.experiments.claims.claim_rows`,
+:func:`~evorl_deap.experiments.tables.significance`,
 :func:`~evorl_deap.experiments.instinct.instinct_trend`).
 """
 
@@ -17,7 +19,8 @@ from evorl_deap.experiments.claims import ALPHA, HOLM_MARK, against_text
 from evorl_deap.experiments.figures import _save, _suptitle
 from evorl_deap.experiments.spec import METHOD_LABELS
 
-__all__ = ["OUTCOME_COLORS", "SOLVER_KINDS", "plot_claims", "plot_solvers"]
+__all__ = ["OUTCOME_COLORS", "SHIFT_COLORS", "SOLVER_KINDS", "plot_claims", "plot_shifts",
+           "plot_solvers"]
 
 
 #: The four kinds of run in :func:`plot_solvers`, with their colours.
@@ -111,4 +114,74 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     _suptitle(fig, f"Claims 1-2 share by share: two-sided Mann-Whitney U p of the re-scored "
                    f"final values, coloured at p < 0.05 ({HOLM_MARK}: also after Holm's "
                    f"correction over the claims table's tests; preset {preset})")
+    return _save(fig, path)
+
+
+#: The baselines of :func:`plot_shifts`: RL-only of the same preset, RL-only of other
+#: settings (another preset, the zoo), EA-only.
+SHIFT_COLORS = {"rl": "#2166ac", "rl-other": "#92c5de", "ea": "#e08214"}
+# A panel whose values reach beyond this many times _LINEAR_WITHIN is linear within
+# _LINEAR_WITHIN of 0 and logarithmic beyond, so a table's shift of hundreds and its
+# baseline's of a few points stay readable side by side; any other panel is linear.
+_LINEAR_WITHIN = 10.0
+_SYMLOG_BEYOND = 3.0
+
+
+def _baseline(row: dict) -> str:
+    if row["comparison"].endswith(" vs ea"):
+        return "ea"
+    return "rl" if row["b_preset"] == row["preset"] else "rl-other"
+
+
+def plot_shifts(rows: list[dict], preset: str, path: Path) -> Path | None:
+    """How far each Evo-RL method of ``preset`` lies above its baselines, share by share: a
+    panel per (env, method), a series per baseline, each point the Hodges-Lehmann shift of
+    the re-scored final values with its 95% interval as a bar (filled where the test has
+    p < 0.05), the axis linear within 10 of 0 and logarithmic beyond; ``rows`` are
+    :func:`~evorl_deap.experiments.tables.significance`'s."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    rows = [r for r in rows if r["preset"] == preset and r["shift"] is not None]
+    panels = sorted({(r["env_id"], r["comparison"].split(" vs ")[0]) for r in rows})
+    if not panels:
+        return None
+    cols = min(3, len(panels))
+    nrows = -(-len(panels) // cols)
+    fig = Figure(figsize=(3.6 * cols + 1.6, 2.6 * nrows + 0.9), layout="constrained")
+    axes = fig.subplots(nrows, cols, squeeze=False).reshape(-1)
+    offsets = dict(zip(SHIFT_COLORS, (-0.012, 0.0, 0.012)))
+    for ax, (env_id, method) in zip(axes, panels):
+        ax.axhline(0.0, color="0.3", linewidth=0.8)
+        mine = [r for r in rows if (r["env_id"], r["comparison"].split(" vs ")[0])
+                == (env_id, method)]
+        for r in mine:
+            kind = _baseline(r)
+            x, y = r["rewardless"] + offsets[kind], r["shift"]
+            if r["shift_low"] is not None:
+                ax.plot([x, x], [r["shift_low"], r["shift_high"]], color=SHIFT_COLORS[kind],
+                        linewidth=1.6)
+            ax.plot([x], [y], marker="o", markersize=5, color=SHIFT_COLORS[kind],
+                    markerfacecolor=SHIFT_COLORS[kind] if r["significant"] else "white")
+        reach = max(abs(v) for r in mine for v in (r["shift"], r["shift_low"], r["shift_high"])
+                    if v is not None)
+        if reach > _SYMLOG_BEYOND * _LINEAR_WITHIN:
+            ax.set_yscale("symlog", linthresh=_LINEAR_WITHIN)
+            ax.yaxis.set_major_formatter("{x:g}")
+        ax.set_xticks(sorted({r["rewardless"] for r in mine}))
+        ax.set_title(f"{env_id}: {METHOD_LABELS[method]}", fontsize=8)
+        ax.set_xlabel("rewardless share", fontsize=7)
+        ax.xaxis.set_major_formatter("{x:.0%}")
+        ax.tick_params(labelsize=7)
+    for ax in axes[len(panels):]:
+        ax.set_axis_off()
+    axes[0].set_ylabel("Evo-RL minus baseline (return)", fontsize=7)
+    labels = {"rl": "vs RL-only", "rl-other": "vs RL-only (other settings)",
+              "ea": "vs EA-only"}
+    handles = [Line2D([], [], color=c, marker="o", label=labels[k])
+               for k, c in SHIFT_COLORS.items()]
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=7)
+    _suptitle(fig, f"How far Evo-RL lies above each baseline: Hodges-Lehmann shift of the "
+                   f"re-scored final values with its 95% interval (filled: p < 0.05; "
+                   f"preset {preset})")
     return _save(fig, path)

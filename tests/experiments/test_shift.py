@@ -95,3 +95,41 @@ def test_three_trials_a_side_give_an_estimate_and_no_interval():
 def test_bad_input_is_named_in_one_line(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def _row(comparison, share, shift, low, high, significant, b_preset="paper"):
+    return {"preset": "paper", "env_id": "Acrobot-v1", "rewardless": share,
+            "comparison": comparison, "b_preset": b_preset, "shift": shift,
+            "shift_low": low, "shift_high": high, "significant": significant}
+
+
+def test_the_shifts_figure_draws_a_bar_per_test_in_its_baselines_colour(tmp_path):
+    """Q-learning well below eQ-learning and EA-only level with it, at three shares: both
+    colours cover more than their legend entries, the third baseline (another preset's
+    RL-only, absent) only its legend's; filling the points (p < 0.05) adds to their colour;
+    a shift of hundreds does not squash the small bars; another preset, or rows without a
+    shift, make no figure."""
+    from matplotlib import image
+
+    from evorl_deap.experiments.verdict_figures import SHIFT_COLORS, plot_shifts
+
+    from .conftest import share_of_colour
+
+    def figure(significant, name, scale=1.0):
+        rows = [_row("eq vs q", s, 20.0 * scale, 12.0 * scale, 28.0 * scale, significant)
+                for s in (0.0, 0.1, 0.2)]
+        rows += [_row("eq vs ea", s, -3.0, -12.0, 6.0, False) for s in (0.0, 0.1, 0.2)]
+        return image.imread(plot_shifts(rows, "paper", tmp_path / name))
+
+    hollow, filled = figure(False, "a.png"), figure(True, "b.png")
+    shares = {k: share_of_colour(hollow, c) for k, c in SHIFT_COLORS.items()}
+    assert shares["rl"] > 2 * shares["rl-other"] and shares["ea"] > 2 * shares["rl-other"]
+    assert share_of_colour(filled, SHIFT_COLORS["rl"]) > shares["rl"]
+    assert share_of_colour(filled, SHIFT_COLORS["ea"]) == pytest.approx(shares["ea"], rel=0.05)
+    # A shift of hundreds beside one of a few points: the axis turns logarithmic beyond 10,
+    # so the small bars keep most of their length.
+    far = figure(False, "e.png", scale=13.0)
+    assert share_of_colour(far, SHIFT_COLORS["ea"]) > 0.5 * shares["ea"]
+    rows = [_row("eq vs q", 0.0, 1.0, None, None, False)]
+    assert plot_shifts(rows, "lineage", tmp_path / "c.png") is None
+    assert plot_shifts([{**rows[0], "shift": None}], "paper", tmp_path / "d.png") is None
