@@ -22,6 +22,7 @@ from typing import Any
 from evorl_deap.bt import render as render_tree
 from evorl_deap.experiments import figures, verdict_figures
 from evorl_deap.experiments import folder as fs
+from evorl_deap.experiments.agreement import paper_agreement, write_agreement_table
 from evorl_deap.experiments.claims import claim_rows, write_claims_table
 from evorl_deap.experiments.instinct import instinct_trend, write_instinct_table
 from evorl_deap.experiments.policy import load_policy
@@ -168,6 +169,7 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     written.update(write_instinct_table(cells, out))
     claims = claim_rows(cells, grid, complete)
     written.update(write_claims_table(claims, out))
+    written.update(write_agreement_table(paper_agreement(cells), out))
     solvers = instinct_trend(cells)
     shifts = significance(cells)
     figs: list[tuple[str, Path]] = []
@@ -220,7 +222,8 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
 
     parts = ["# evorl-deap report", "", *_scale_lines(runs, cells), *_final_value_lines(runs),
              ""]
-    for name in ("table1.md", "table2.md", "claims.md", "significance.md", "instinct.md"):
+    for name in ("table1.md", "table2.md", "claims.md", "significance.md", "agreement.md",
+                 "instinct.md"):
         if name in written:
             parts += [written[name].read_text(), ""]
     parts += ["✓ solved (the mean last-generation value reaches the reward threshold), ✗ not "
