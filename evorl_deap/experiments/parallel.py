@@ -8,8 +8,10 @@ arguments, and ``finish(name, status)``, called for each run as its job ends, an
 their job ends (a lockstep group's members, written as each stops). Ctrl-C reaches
 only the main process (:func:`sigint_ignored`), which then stops the pool's workers with
 SIGTERM. A grid worker running a job takes SIGTERM as Ctrl-C (:func:`terminate_as_interrupt`):
-an evolving run writes its last generation before the worker ends; a lockstep group keeps its
-last checkpoint. Every checkpoint is written atomically, so a run stopped anywhere resumes.
+an evolving run writes its last generation before the worker ends (a second SIGTERM, which the
+standard library's pool sends the other workers once one has ended, does not cut that write
+short); a lockstep group keeps its last checkpoint. Every checkpoint is written atomically, so
+a run stopped anywhere resumes.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ def sigint_ignored():
 
 
 def _interrupt(signum, frame) -> None:
+    # The stop is under way: a second SIGTERM must not cut the checkpoint it writes short.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise KeyboardInterrupt
 
 
@@ -66,7 +70,10 @@ def _interrupt(signum, frame) -> None:
 def terminate_as_interrupt():
     """Inside this block SIGTERM (what ``kill`` and job schedulers send) stops the process as
     Ctrl-C does: ``KeyboardInterrupt``, so a run writes its checkpoint and says how to resume.
-    Outside the main thread it changes nothing."""
+    Further SIGTERMs are ignored until the block ends, so none cuts that checkpoint short: a
+    process pool whose worker has ended sends its other workers one, and a stopping grid
+    worker may still be writing its run's (SIGKILL still ends the process). Outside the main
+    thread it changes nothing."""
     try:
         old = signal.signal(signal.SIGTERM, _interrupt)
     except ValueError:  # not the main thread
@@ -151,5 +158,7 @@ def run_in_pool(job: Job, jobs: Sequence[tuple], finish: Finish, workers: int,
             proc.terminate()
         for proc in procs:
             proc.join(STOP_GRACE_SECONDS)
+            if proc.is_alive():  # it ignores SIGTERM while it stops: past the grace, kill it
+                proc.kill()
         raise
     pool.shutdown()
