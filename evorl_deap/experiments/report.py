@@ -169,7 +169,8 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
     written.update(write_instinct_table(cells, out))
     claims = claim_rows(cells, grid, complete)
     written.update(write_claims_table(claims, out))
-    written.update(write_agreement_table(paper_agreement(cells), out))
+    agreement = paper_agreement(cells)
+    written.update(write_agreement_table(agreement, out))
     solvers = instinct_trend(cells)
     shifts = significance(cells)
     figs: list[tuple[str, Path]] = []
@@ -193,6 +194,8 @@ def _write(runs: list[Run], cells: dict, shows: dict, agents: dict, out: Path,
             verdict_figures.plot_shifts(shifts, preset, out / f"shifts_{_safe(preset)}.png"))
         add(f"Who does the solving ({preset})",
             verdict_figures.plot_solvers(solvers, preset, out / f"solvers_{_safe(preset)}.png"))
+    add("Does each cell reproduce the paper's?",
+        verdict_figures.plot_agreement(agreement, out / "agreement.png"))
     trees: list[str] = []
     for env_id in envs:
         show = shows[env_id]

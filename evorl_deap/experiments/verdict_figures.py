@@ -1,12 +1,14 @@
 """The report's figures that read its tests, drawn with matplotlib's object API (headless).
 
 Claims 1-2 share by share (one coloured square per test), how large each difference is (the
-Hodges-Lehmann shift with its interval, share by share) and who does the solving (per env
-and Evo-RL method, its runs split by solved or not and by whether the best agent is the tree
-alone). None is in the paper; each reads rows the report's tables already hold
+Hodges-Lehmann shift with its interval, share by share), who does the solving (per env and
+Evo-RL method, its runs split by solved or not and by whether the best agent is the tree
+alone) and whether each cell reproduces the paper's (ours against the paper's, cell by
+cell). None is in the paper; each reads rows the report's tables already hold
 (:func:`~evorl_deap.experiments.claims.claim_rows`,
 :func:`~evorl_deap.experiments.tables.significance`,
-:func:`~evorl_deap.experiments.instinct.instinct_trend`).
+:func:`~evorl_deap.experiments.instinct.instinct_trend`,
+:func:`~evorl_deap.experiments.agreement.paper_agreement`).
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ from evorl_deap.experiments.claims import ALPHA, HOLM_MARK, against_text
 from evorl_deap.experiments.figures import _save, _suptitle
 from evorl_deap.experiments.spec import METHOD_LABELS
 
-__all__ = ["OUTCOME_COLORS", "SHIFT_COLORS", "SOLVER_KINDS", "plot_claims", "plot_shifts",
-           "plot_solvers"]
+__all__ = ["METHOD_COLORS", "OUTCOME_COLORS", "SHIFT_COLORS", "SOLVER_KINDS", "plot_agreement",
+           "plot_claims", "plot_shifts", "plot_solvers"]
 
 
 #: The four kinds of run in :func:`plot_solvers`, with their colours.
@@ -184,4 +186,49 @@ def plot_shifts(rows: list[dict], preset: str, path: Path) -> Path | None:
     _suptitle(fig, f"How far Evo-RL lies above each baseline: Hodges-Lehmann shift of the "
                    f"re-scored final values with its 95% interval (filled: p < 0.05; "
                    f"preset {preset})")
+    return _save(fig, path)
+
+
+#: A colour per method in :func:`plot_agreement` (an Evo-RL method and its RL-only learner
+#: share a hue, the Evo-RL one darker).
+METHOD_COLORS = {"ea": "#737373", "q": "#9ecae1", "eq": "#08519c", "dqn": "#a1d99b",
+                 "edqn": "#006d2c", "ppo": "#fdae6b", "eppo": "#a63603"}
+
+
+def plot_agreement(rows: list[dict], path: Path) -> Path | None:
+    """Ours against the paper's, cell by cell: a panel per env, a point per ``paper``-preset
+    cell at (the paper's mean, ours) with both SEMs as bars, coloured by method (Evo-RL
+    circles, baselines squares), on the diagonal where the two agree and above it where ours
+    is higher; ``rows`` are :func:`~evorl_deap.experiments.agreement.paper_agreement`'s."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    envs = sorted({r["env_id"] for r in rows})
+    if not envs:
+        return None
+    fig = Figure(figsize=(3.4 * len(envs) + 0.4, 4.0), layout="constrained")
+    axes = fig.subplots(1, len(envs), squeeze=False)[0]
+    for ax, env_id in zip(axes, envs):
+        mine = [r for r in rows if r["env_id"] == env_id]
+        values = [v for r in mine for v in (r["mean"], r["paper_mean"])]
+        low, high = min(values), max(values)
+        pad = 0.05 * (high - low or 1.0)
+        ax.plot([low - pad, high + pad], [low - pad, high + pad], color="0.5", linewidth=0.8,
+                linestyle="--")
+        for r in mine:
+            ax.errorbar(r["paper_mean"], r["mean"], xerr=r["paper_sem"], yerr=r["sem"],
+                        color=METHOD_COLORS[r["method"]], linewidth=1.0,
+                        marker="o" if r["method"].startswith("e") and r["method"] != "ea"
+                        else "s", markersize=5)
+        ax.set_title(env_id, fontsize=8)
+        ax.set_xlabel("the paper's cell", fontsize=7)
+        ax.tick_params(labelsize=7)
+    axes[0].set_ylabel("ours (paper preset)", fontsize=7)
+    present = [m for m in METHOD_COLORS if any(r["method"] == m for r in rows)]
+    fig.legend(handles=[Line2D([], [], color=METHOD_COLORS[m], linestyle="none",
+                               marker="o" if m.startswith("e") and m != "ea" else "s",
+                               label=METHOD_LABELS[m]) for m in present],
+               loc="outside lower center", ncols=len(present), fontsize=7)
+    _suptitle(fig, "Does each cell reproduce the paper's? Final value, mean ± SEM, ours "
+                   "against the paper's (dashed: equal; above it: ours higher)")
     return _save(fig, path)

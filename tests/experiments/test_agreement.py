@@ -100,3 +100,24 @@ def test_the_written_table_counts_its_verdicts(tmp_path):
     assert display[2][-2:] == ["above the paper", "✓ / ✗"]
     assert write_agreement_table([], tmp_path / "none") == {}
     assert not (tmp_path / "none").exists()
+
+
+def test_the_agreement_figure_draws_each_method_in_its_colour(tmp_path):
+    """A method's colour is in the figure where it has cells (points, bars, legend) and not
+    where it has none; two Q-learning cells with wide bars cover more than one eQ-learning
+    cell with a narrow one; no rows, no figure."""
+    from matplotlib import image
+
+    from evorl_deap.experiments.verdict_figures import METHOD_COLORS, plot_agreement
+
+    from .conftest import share_of_colour
+
+    eq = _cell("eq", 0.3, _spread(196.0, 1.5))
+    both = _cells(eq, _cell("q", 0.3, _spread(150.0, 30.0)), _cell("q", 0.0, _spread(190.0, 20.0)))
+    pixels = image.imread(plot_agreement(paper_agreement(both), tmp_path / "a.png"))
+    alone = image.imread(plot_agreement(paper_agreement(_cells(eq)), tmp_path / "b.png"))
+    q, e = (share_of_colour(pixels, METHOD_COLORS[m]) for m in ("q", "eq"))
+    assert q > 1.3 * e > 0
+    assert share_of_colour(alone, METHOD_COLORS["eq"]) > 0
+    assert share_of_colour(alone, METHOD_COLORS["q"]) == 0
+    assert plot_agreement([], tmp_path / "c.png") is None

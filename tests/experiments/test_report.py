@@ -44,7 +44,7 @@ def test_every_file_is_written_and_pngs_decode(report):
                 "significance.csv", "significance_display.csv", "report.md",
                 "instinct.md", "instinct.csv", "instinct_display.csv",
                 "claims.md", "claims.csv", "claims_display.csv", "claims_paper.png",
-                "agreement.md", "agreement.csv", "agreement_display.csv",
+                "agreement.md", "agreement.csv", "agreement_display.csv", "agreement.png",
                 "solvers_paper.png", "shifts_paper.png", "convergence_paper_CartPole-v0.png",
                 "ea_only_paper.png",
                 "instinct_ratio_paper.png", "mask_CartPole-v0.png",
