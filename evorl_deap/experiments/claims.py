@@ -15,6 +15,11 @@ baseline) and a column per share of the grid.
   tested), ``holds at ...`` (ahead at some, behind at none), ``fails`` (level at every share
   tested), ``reversed at ...`` (behind at some, ahead at none), ``mixed`` (both) or ``not
   tested``.
+* Claims 1 and 2, all shares at once: van Elteren's stratified test
+  (:func:`~evorl_deap.experiments.stratified.across_shares`) of Evo-RL against the baseline over
+  every share where both have 2+ trials, each share ranked on its own (EA-only, one cell for
+  every share, meets the shares' trials pooled): ``ahead`` / ``behind`` (p < 0.05) or
+  ``level``, the claim as the paper states it, for every share together.
 * Claims 1 and 2, over the shares: does Evo-RL's edge grow with the share? Spearman's rho of
   the per-share effect size (the tests' rank-biserial r) against the share, with an exact
   two-sided p (every ordering of the effects; a grid has 4-6 shares, too few for rho's usual
@@ -28,7 +33,8 @@ Every verdict above reads its test's own p, uncorrected, and the legend counts t
 reader can see how many ``ahead`` or ``behind`` readings chance alone would give (one in
 twenty). The table also holds the family-wise view a reviewer asks of so many tests: Holm's
 step-down correction (:func:`holm`) over every test the table reads (each share's test of claims
-1-2, their effect-vs-share trends, and claim 3's two trends), and a reading whose adjusted p is
+1-2, their all-shares tests and effect-vs-share trends, and claim 3's two trends), and a
+reading whose adjusted p is
 still under 0.05 is marked ``†``. With 10 trials a side the smallest two-sided p is about
 0.0002, so over a hundred tests only near-complete separations keep the mark.
 """
@@ -45,11 +51,13 @@ import numpy as np
 from evorl_deap.experiments.instinct import instinct_trend
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
+from evorl_deap.experiments.stratified import across_shares
 from evorl_deap.experiments.tables import (
     _display_csv,
     _markdown,
     _write_files,
     check_complete,
+    lookup,
     row_keys,
     significance,
 )
@@ -137,6 +145,25 @@ def _trend_text(rho: float | None, p: float | None, n: int, p_holm: float | None
     return f"{word}{_kept(p_holm)} (rho {rho:+.2f}, p = {p:.3f}{approx}; {n} shares)"
 
 
+def _overall_text(z: float | None, p: float | None, n: int, p_holm: float | None) -> str:
+    if z is None:
+        return "not tested"
+    word = "level" if p >= ALPHA else ("ahead" if z > 0 else "behind")
+    return f"{word}{_kept(p_holm)} (z = {z:+.2f}, p {_p_text(p)}; {n} shares)"
+
+
+def _p_text(p: float) -> str:
+    return f"= {p:.4f}" if p >= 1e-4 else "< 0.0001"
+
+
+def _overall(cells: dict[tuple, Cell], row: dict[str, Any]) -> dict[str, Any]:
+    """A claims 1-2 row's all-shares test (:func:`across_shares`) over its shares' cells."""
+    z, p, n = across_shares([(lookup(cells, row["preset"], row["env_id"], row["method"], s),
+                              lookup(cells, row["b_preset"], row["env_id"], row["against"], s))
+                             for s in row["shares"]])
+    return {"overall_z": z, "overall_p": p, "overall_n": n}
+
+
 def _shares_text(shares: list[float]) -> str:
     return ", ".join(f"{s:.0%}" for s in shares)
 
@@ -190,16 +217,14 @@ def _family(rows: list[dict[str, Any]]) -> list[tuple[dict[str, Any], str, int |
                        if r[key] is not None]
             continue
         places += [(r, "p", i) for i, p in enumerate(r["p"]) if p is not None]
-        if r["trend_p"] is not None:
-            places.append((r, "trend_p", None))
+        places += [(r, key, None) for key in ("overall_p", "trend_p") if r[key] is not None]
     return places
 
 
 def _p_at(r: dict[str, Any], key: str, i: int | None, adjusted: bool = False) -> float:
     """The p (or Holm's adjusted p) at a :func:`_family` place."""
-    if i is None:
-        return r[f"{key}_holm" if adjusted else key]
-    return r["p_holm" if adjusted else key][i]
+    name = ("p_holm" if i is not None else f"{key}_holm") if adjusted else key
+    return r[name] if i is None else r[name][i]
 
 
 def _correct(rows: list[dict[str, Any]]) -> None:
@@ -209,7 +234,7 @@ def _correct(rows: list[dict[str, Any]]) -> None:
     places = _family(rows)
     for r in rows:
         r["p_holm"] = [None] * len(r["p"])
-        for key in ("trend_p", "best_p", "population_p"):
+        for key in ("overall_p", "trend_p", "best_p", "population_p"):
             if key in r:
                 r[f"{key}_holm"] = None
     raw = [_p_at(r, key, i) for r, key, i in places]
@@ -224,12 +249,15 @@ def _texts(r: dict[str, Any]) -> dict[str, str]:
     """A corrected row's ``verdict`` and ``trend`` in words."""
     if r["claim"] == 3:
         if all(o == "not run" for o in r["outcomes"]):
-            return {"verdict": "n/a", "trend": ""}
+            return {"verdict": "n/a", "overall": "", "trend": ""}
         best = _trend_verdict(r["best_rho"], r["best_p"], r["best_p_holm"])
         population = _trend_verdict(r["population_rho"], r["population_p"],
                                     r["population_p_holm"])
-        return {"verdict": f"best agent: {best}; population: {population}", "trend": ""}
+        return {"verdict": f"best agent: {best}; population: {population}", "overall": "",
+                "trend": ""}
     return {"verdict": _verdict(dict(zip(r["shares"], r["outcomes"]))),
+            "overall": _overall_text(r["overall_z"], r["overall_p"], r["overall_n"],
+                                     r["overall_p_holm"]),
             "trend": _trend_text(r["trend_rho"], r["trend_p"], r["trend_n"], r["trend_p_holm"])}
 
 
@@ -284,13 +312,15 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
                          for s in shares]
                 rho, p, spanned = effect_trend(shares, [test and test["effect_r"]
                                                          for test in found])
-                rows.append({**base, "claim": claim, "against": against, "b_preset": b_preset,
-                             "outcomes": [_outcome(test) for test in found],
-                             "p": [test and test["p"] for test in found],
-                             "trend_rho": rho, "trend_p": p, "trend_n": spanned})
+                row = {**base, "claim": claim, "against": against, "b_preset": b_preset,
+                       "outcomes": [_outcome(test) for test in found],
+                       "p": [test and test["p"] for test in found],
+                       "trend_rho": rho, "trend_p": p, "trend_n": spanned}
+                rows.append({**row, **_overall(cells, row)})
             trend = trends.get((preset, env_id, evo))
             rows.append({**base, "claim": 3, "against": None, "b_preset": None,
                          "trend_rho": None, "trend_p": None, "trend_n": 0,
+                         "overall_z": None, "overall_p": None, "overall_n": 0,
                          **_instinct_outcomes(trend, shares)})
     _correct(rows)
     for r in rows:
@@ -326,16 +356,18 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
     out.mkdir(parents=True, exist_ok=True)
     shares = sorted({s for r in rows for s in r["shares"]})
     display = [["Preset", "Environment", "Method", "Claim", "Against",
-                *[f"{s:.0%}" for s in shares], "Verdict", "Effect vs share"]]
+                *[f"{s:.0%}" for s in shares], "Verdict", "All shares", "Effect vs share"]]
     long = [["preset", "env_id", "method", "claim", "against", "b_preset", "rewardless",
-             "outcome", "p", "p_holm", "verdict", "trend_rho", "trend_p", "trend_p_holm"]]
+             "outcome", "p", "p_holm", "verdict", "overall_z", "overall_p", "overall_p_holm",
+             "trend_rho", "trend_p", "trend_p_holm"]]
     for r in rows:
         by_share = {s: o + _kept(q) for s, o, q in zip(r["shares"], r["outcomes"], r["p_holm"])}
         display.append([r["preset"], r["env_id"], METHOD_LABELS[r["method"]], CLAIMS[r["claim"]],
                         against_text(r), *[by_share.get(s, "n/a") for s in shares],
-                        r["verdict"], r["trend"]])
+                        r["verdict"], r["overall"], r["trend"]])
         long += [[r["preset"], r["env_id"], r["method"], r["claim"], r["against"] or "",
                   r["b_preset"] or "", s, o, _blank(p), _blank(q), r["verdict"],
+                  _blank(r["overall_z"]), _blank(r["overall_p"]), _blank(r["overall_p_holm"]),
                   _blank(r["trend_rho"]), _blank(r["trend_p"]), _blank(r["trend_p_holm"])]
                  for s, o, p, q in zip(r["shares"], r["outcomes"], r["p"], r["p_holm"])]
     places = _family(rows)
@@ -347,13 +379,15 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
               f"trials to test), `not run`, or `n/a` (not a share of the env's grid). Claim 3, "
               f"per share: the instinct ratio of the final best agents / of the last "
               f"generation's population (mean over trials); its verdict is Spearman's rho of "
-              f"each against the share over every trial. Effect vs share: Spearman's rho of the "
-              f"per-share effect size (rank-biserial r) against the share, exact two-sided p; "
-              f"claim 1's \"as rewardless states grow\" is a rising effect. The {tests} tests "
+              f"each against the share over every trial. All shares: van Elteren's stratified "
+              f"test over the shares tested, each ranked on its own (normal two-sided p). Effect "
+              f"vs share: Spearman's rho of the per-share effect size (rank-biserial r) against "
+              f"the share, exact two-sided p; claim 1's \"as rewardless states grow\" is a "
+              f"rising effect. The {tests} tests "
               f"of claims 1-2 here are uncorrected: if Evo-RL and its baselines did not differ "
               f"anywhere, chance alone would make about {tests * ALPHA:.0f} of them read ahead "
               f"or behind. Corrected: of all {len(places)} tests the table reads (those, the "
-              f"effect-vs-share trends and claim 3's trends), {len(read)} have p < {ALPHA}; "
+              f"all-shares tests, the trends and claim 3's trends), {len(read)} have p < {ALPHA}; "
               f"{kept} of them stay under it after Holm's step-down correction over the "
               f"{len(places)} (family-wise error {ALPHA}), marked {HOLM_MARK}.")
     md = _markdown("The paper's three claims, share by share", display, legend)

@@ -20,6 +20,7 @@ from evorl_deap.experiments.claims import (
     write_claims_table,
 )
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
+from evorl_deap.experiments.stratified import van_elteren
 from evorl_deap.experiments.verdict_figures import OUTCOME_COLORS, plot_claims
 
 from .conftest import share_of_colour, tiny
@@ -151,10 +152,13 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
     with open(tmp_path / "claims" / "claims_display.csv") as f:
         grid = list(csv.reader(f))
     assert grid[0] == ["Preset", "Environment", "Method", "Claim", "Against", "0%", "30%",
-                       "Verdict", "Effect vs share"]
+                       "Verdict", "All shares", "Effect vs share"]
     assert [line[3] for line in grid[1:]] == ["1: beats RL-only", "2: beats EA-only",
                                               "3: instinct grows with the share"]
-    assert [line[-2] for line in grid[1:]] == [r["verdict"] for r in rows]
+    assert [line[-3] for line in grid[1:]] == [r["verdict"] for r in rows]
+    assert [line[-2] for line in grid[1:]] == [r["overall"] for r in rows]
+    assert all(line[-2].startswith(("ahead", "level", "behind")) for line in grid[1:3])
+    assert grid[3][-2] == ""  # claim 3 has no all-shares test
     assert [line[-1] for line in grid[1:]] == ["n/a", "n/a", ""]  # two shares: no trend
     with open(tmp_path / "claims" / "claims.csv") as f:
         long = list(csv.DictReader(f))
@@ -259,28 +263,41 @@ def test_holm_refuses_what_is_not_a_list_of_p_values(bad):
 
 
 def test_a_reading_is_marked_where_holm_keeps_it_over_the_tables_tests(tmp_path):
-    """Four trials a side: a complete separation has exact p = 2/70 = 0.029. Alone in its
-    family it keeps the mark; beside a second such test Holm doubles both to 0.057, so the
-    marks go while the uncorrected readings stay ``ahead``."""
+    """Four trials a side: a complete separation has exact p = 2/70 = 0.029 at its share, and
+    the all-shares test of that one share reads its normal p (0.021). The two are the family:
+    Holm makes both 0.042 and both keep the mark. At two such shares the per-share tests rise
+    to 0.057 and lose it, while the all-shares test, now pooling twice the trials, keeps it:
+    the claim stands for the shares together where no share's test stands alone."""
     low, high = LOW[:4], HIGH[:4]
     one = _cells(_cell("eq", 0.1, high), _cell("q", 0.1, low))
     row = _row(claim_rows(one, GRID), "eq", 1)
+    z, p_all = van_elteren([(high, low)])
     assert row["outcomes"] == ["ahead"] and row["p"] == [pytest.approx(2 / 70, abs=1e-6)]
-    assert row["p_holm"] == row["p"]
+    assert row["overall_z"] == pytest.approx(z) and z > 0
+    per_share, overall = holm([2 / 70, p_all])
+    assert row["p_holm"] == [pytest.approx(per_share, abs=1e-5)] and per_share < 0.05
+    assert row["overall_p_holm"] == pytest.approx(overall, abs=1e-5)
     written = write_claims_table(claim_rows(one, GRID), tmp_path / "one")
     with open(written["claims_display.csv"]) as f:
         [_, line, *_] = list(csv.reader(f))
-    assert line[5] == f"ahead {HOLM_MARK}"
-    assert "1 have p < 0.05; 1 of them stay under it" in written["claims.md"].read_text()
+    assert line[5] == f"ahead {HOLM_MARK}" and line[-2].startswith(f"ahead {HOLM_MARK}")
+    assert "2 have p < 0.05; 2 of them stay under it" in written["claims.md"].read_text()
     two = _cells(*(c for s in (0.1, 0.3) for c in (_cell("eq", s, high), _cell("q", s, low))))
     rows = claim_rows(two, GRID)
     row = _row(rows, "eq", 1)
     assert row["outcomes"] == ["ahead", "ahead"] and row["verdict"].startswith("holds")
-    assert row["p_holm"] == [pytest.approx(4 / 70, abs=1e-6)] * 2
+    _, p_all = van_elteren([(high, low)] * 2)
+    first, second, overall = holm([2 / 70, 2 / 70, p_all])
+    assert row["p_holm"] == [pytest.approx(first, abs=1e-5)] * 2 and first == second > 0.05
+    assert row["overall_p_holm"] == pytest.approx(overall, abs=1e-5) and overall < 0.05
     written = write_claims_table(rows, tmp_path / "two")
-    assert HOLM_MARK not in written["claims_display.csv"].read_text()
+    with open(written["claims_display.csv"]) as f:
+        [_, line, *_] = list(csv.reader(f))
+    assert line[5:7] == ["ahead", "ahead"] and line[-2].startswith(f"ahead {HOLM_MARK}")
     text = written["claims.md"].read_text()
-    assert "of all 2 tests the table reads" in text and "0 of them stay under it" in text
+    assert "of all 3 tests the table reads" in text and "1 of them stay under it" in text
     with open(written["claims.csv"]) as f:
         long = [line for line in csv.DictReader(f) if line["claim"] == "1"]
-    assert [float(line["p_holm"]) for line in long] == [pytest.approx(4 / 70, abs=1e-6)] * 2
+    assert [float(line["p_holm"]) for line in long] == [pytest.approx(first, abs=1e-5)] * 2
+    assert [float(line["overall_p_holm"]) for line in long] == [
+        pytest.approx(overall, abs=1e-5)] * 2
