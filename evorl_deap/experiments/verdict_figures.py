@@ -73,9 +73,9 @@ OUTCOME_COLORS = {"ahead": "#5aae61", "level": "#d9d9d9", "behind": "#d6604d"}
 
 def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     """Claims 1 and 2 of ``preset`` as a grid: a line per (env, Evo-RL method, baseline), a
-    column per share, each square coloured by its test's outcome (Evo-RL ahead, level or
-    behind at p < 0.05) and labelled with its p, marked ``†`` where Holm's correction over the
-    table's tests keeps it under 0.05; ``rows`` are
+    column per share and a last one for all shares at once, each square coloured by its
+    test's outcome (Evo-RL ahead, level or behind at p < 0.05) and labelled with its p, marked
+    ``†`` where Holm's correction over the table's tests keeps it under 0.05; ``rows`` are
     :func:`~evorl_deap.experiments.claims.claim_rows`'. Untested squares are white and say
     why (``not run``, ``n < 2``); shares outside an env's grid are left blank."""
     from matplotlib.colors import to_rgb
@@ -86,12 +86,15 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     if not rows:
         return None
     shares = sorted({s for r in rows for s in r["shares"]})
-    fig = Figure(figsize=(4.6 + 0.75 * len(shares), 1.5 + 0.3 * len(rows)), layout="constrained")
+    columns = len(shares) + 1  # the last: all shares at once
+    fig = Figure(figsize=(5.4 + 0.75 * len(shares), 1.5 + 0.3 * len(rows)), layout="constrained")
     ax = fig.add_subplot()
-    image = np.ones((len(rows), len(shares), 3))
+    image = np.ones((len(rows), columns, 3))
     for i, r in enumerate(rows):
         by_share = dict(zip(r["shares"], zip(r["outcomes"], r["p"], r["p_holm"])))
-        for j, share in enumerate(shares):
+        overall = r["overall"].split(" ")[0] if r["overall_p"] is not None else "not tested"
+        by_share[None] = (overall, r["overall_p"], r["overall_p_holm"])
+        for j, share in enumerate([*shares, None]):
             if share not in by_share:
                 continue
             outcome, p, p_holm = by_share[share]
@@ -102,11 +105,12 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
             ax.text(j, i, text, ha="center", va="center",
                     fontsize=6.5, color="black" if p is not None else "0.45")
     ax.imshow(image, aspect="auto", interpolation="nearest")
-    ax.set_xticks(range(len(shares)), [f"{s:.0%}" for s in shares])
+    ax.set_xticks(range(columns), [f"{s:.0%}" for s in shares] + ["all shares"])
     ax.set_yticks(range(len(rows)), [
         f"{r['env_id']}: {METHOD_LABELS[r['method']]} vs {against_text(r)}" for r in rows],
         fontsize=7)
-    ax.set_xticks(np.arange(len(shares) + 1) - 0.5, minor=True)
+    ax.set_xticks(np.arange(columns + 1) - 0.5, minor=True)
+    ax.axvline(len(shares) - 0.5, color="0.3", linewidth=1.5)
     ax.set_yticks(np.arange(len(rows) + 1) - 0.5, minor=True)
     ax.grid(which="minor", color="white", linewidth=1.5)
     ax.tick_params(which="minor", length=0)
@@ -114,8 +118,9 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     ax.legend(handles=[Patch(color=c, label=f"Evo-RL {o}") for o, c in OUTCOME_COLORS.items()],
               loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     _suptitle(fig, f"Claims 1-2 share by share: two-sided Mann-Whitney U p of the re-scored "
-                   f"final values, coloured at p < 0.05 ({HOLM_MARK}: also after Holm's "
-                   f"correction over the claims table's tests; preset {preset})")
+                   f"final values, and over all shares van Elteren's stratified test, coloured "
+                   f"at p < 0.05 ({HOLM_MARK}: also after Holm's correction over the claims "
+                   f"table's tests; preset {preset})")
     return _save(fig, path)
 
 

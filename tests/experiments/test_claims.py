@@ -173,16 +173,18 @@ def test_the_written_table_of_real_runs(two_cell_runs, tmp_path):
 
 
 def test_the_claims_figure_colours_each_square_by_its_outcome(tmp_path):
-    """Ahead and level squares make their colours; with nothing behind, red is only the
-    legend's patch (and likewise green); other presets' rows and claim 3 are not drawn; no
-    claim 1-2 row, no figure."""
+    """Ahead and level squares make their colours, the all-shares column too (level at 0%,
+    ahead at 10%, level over both: two grey squares to one green); with nothing behind, red is
+    only the legend's patch (and likewise green); other presets' rows and claim 3 are not
+    drawn; no claim 1-2 row, no figure."""
     cells = _cells(_cell("eq", 0.0, MIXED), _cell("q", 0.0, MIXED),
                    _cell("eq", 0.1, HIGH), _cell("q", 0.1, LOW))
     rows = claim_rows(cells, GRID)
     pixels = image.imread(plot_claims(rows, "paper", tmp_path / "a.png"))
     ahead, level, behind = (share_of_colour(pixels, OUTCOME_COLORS[o])
                             for o in ("ahead", "level", "behind"))
-    assert ahead > 0.02 and level > 0.02 and behind < ahead / 10
+    assert _row(rows, "eq", 1)["overall"].startswith("level")
+    assert ahead > 0.01 and level > 1.5 * ahead and behind < ahead / 10
     flipped = _cells(_cell("eq", 0.1, LOW), _cell("q", 0.1, HIGH))
     pixels = image.imread(plot_claims(claim_rows(flipped, GRID), "paper", tmp_path / "b.png"))
     ahead, behind = (share_of_colour(pixels, OUTCOME_COLORS[o]) for o in ("ahead", "behind"))
