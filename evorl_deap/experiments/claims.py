@@ -33,10 +33,10 @@ Every verdict above reads its test's own p, uncorrected, and the legend counts t
 reader can see how many ``ahead`` or ``behind`` readings chance alone would give (one in
 twenty). The table also holds the family-wise view a reviewer asks of so many tests: Holm's
 step-down correction (:func:`holm`) over every test the table reads (each share's test of claims
-1-2, their all-shares tests and effect-vs-share trends, and claim 3's two trends), and a
-reading whose adjusted p is
-still under 0.05 is marked ``†``. With 10 trials a side the smallest two-sided p is about
-0.0002, so over a hundred tests only near-complete separations keep the mark.
+1-2, their all-shares tests and effect-vs-share trends, and claim 3's two trends), and a reading
+whose adjusted p is still under 0.05 is marked ``†``. With 10 trials a side the smallest
+two-sided p of a share's test is about 0.0002, so over a hundred tests only near-complete
+separations keep the mark there; an all-shares test pools the trials and can go further.
 """
 
 from __future__ import annotations
@@ -246,7 +246,7 @@ def _correct(rows: list[dict[str, Any]]) -> None:
 
 
 def _texts(r: dict[str, Any]) -> dict[str, str]:
-    """A corrected row's ``verdict`` and ``trend`` in words."""
+    """A corrected row's ``verdict``, ``overall`` (all-shares test), ``trend`` in words."""
     if r["claim"] == 3:
         if all(o == "not run" for o in r["outcomes"]):
             return {"verdict": "n/a", "overall": "", "trend": ""}
