@@ -100,3 +100,28 @@ def test_after_the_first_sigterm_further_ones_wait_for_the_block_to_end(tmp_path
         proc.kill()
     assert proc.returncode == 130, stderr.decode()
     assert Path(tmp_path / "saved").exists()
+
+
+def test_a_worker_still_stopping_after_the_grace_is_killed(tmp_path):
+    """A worker that ignores further SIGTERMs while it stops cannot hold the grid up: past the
+    grace period (shortened here to 0.5 s) it is killed, its save unfinished."""
+    script = tmp_path / "grid.py"
+    script.write_text(POOL_SCRIPT.replace(
+        "[(0, 0.0), (1, 1.5)]", "[(0, 0.0), (1, 30.0)]").replace(
+        "from evorl_deap.experiments.parallel import run_in_pool, terminate_as_interrupt",
+        "from evorl_deap.experiments import parallel\n"
+        "from evorl_deap.experiments.parallel import run_in_pool, terminate_as_interrupt\n"
+        "parallel.STOP_GRACE_SECONDS = 0.5"))
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, str(script), str(out)], stderr=subprocess.PIPE)
+    try:
+        assert _wait_for([out / "running_0", out / "running_1"], 60)
+        proc.send_signal(signal.SIGTERM)
+        started = time.monotonic()
+        _, stderr = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stderr.decode()
+    assert time.monotonic() - started < 15
+    assert (out / "saved_0").exists() and not (out / "saved_1").exists()
