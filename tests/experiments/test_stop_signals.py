@@ -45,23 +45,31 @@ def _wait_for(paths, seconds):
     return all(p.exists() for p in paths)
 
 
-def test_a_slow_checkpoint_is_written_though_the_pool_sends_a_second_sigterm(tmp_path):
-    """Worker 0 saves at once and ends; the pool, finding it gone, sends worker 1 a second
-    SIGTERM while worker 1 still saves (1.5 s): worker 1's save must finish."""
-    script = tmp_path / "grid.py"
-    script.write_text(POOL_SCRIPT)
+def _stop_grid(tmp_path, script, timeout):
+    """Run ``script`` (a grid of two pool workers writing into ``out``), send it SIGTERM once
+    both workers run: ``(out, return code, stderr, seconds from the signal to the end)``."""
+    path = tmp_path / "grid.py"
+    path.write_text(script)
     out = tmp_path / "out"
     out.mkdir()
-    proc = subprocess.Popen([sys.executable, str(script), str(out)], stderr=subprocess.PIPE)
+    proc = subprocess.Popen([sys.executable, str(path), str(out)], stderr=subprocess.PIPE)
     try:
         assert _wait_for([out / "running_0", out / "running_1"], 60)
         proc.send_signal(signal.SIGTERM)
-        _, stderr = proc.communicate(timeout=60)
+        started = time.monotonic()
+        _, stderr = proc.communicate(timeout=timeout)
     finally:
         proc.kill()
-    assert proc.returncode == 130, stderr.decode()
+    return out, proc.returncode, stderr.decode(), time.monotonic() - started
+
+
+def test_a_slow_checkpoint_is_written_though_the_pool_sends_a_second_sigterm(tmp_path):
+    """Worker 0 saves at once and ends; the pool, finding it gone, sends worker 1 a second
+    SIGTERM while worker 1 still saves (1.5 s): worker 1's save must finish."""
+    out, code, stderr, _ = _stop_grid(tmp_path, POOL_SCRIPT, 60)
+    assert code == 130, stderr
     assert (out / "saved_0").exists()
-    assert (out / "saved_1").exists(), stderr.decode()
+    assert (out / "saved_1").exists(), stderr
 
 
 CHILD_SCRIPT = textwrap.dedent("""
@@ -105,23 +113,12 @@ def test_after_the_first_sigterm_further_ones_wait_for_the_block_to_end(tmp_path
 def test_a_worker_still_stopping_after_the_grace_is_killed(tmp_path):
     """A worker that ignores further SIGTERMs while it stops cannot hold the grid up: past the
     grace period (shortened here to 0.5 s) it is killed, its save unfinished."""
-    script = tmp_path / "grid.py"
-    script.write_text(POOL_SCRIPT.replace(
-        "[(0, 0.0), (1, 1.5)]", "[(0, 0.0), (1, 30.0)]").replace(
+    script = POOL_SCRIPT.replace("[(0, 0.0), (1, 1.5)]", "[(0, 0.0), (1, 30.0)]").replace(
         "from evorl_deap.experiments.parallel import run_in_pool, terminate_as_interrupt",
         "from evorl_deap.experiments import parallel\n"
         "from evorl_deap.experiments.parallel import run_in_pool, terminate_as_interrupt\n"
-        "parallel.STOP_GRACE_SECONDS = 0.5"))
-    out = tmp_path / "out"
-    out.mkdir()
-    proc = subprocess.Popen([sys.executable, str(script), str(out)], stderr=subprocess.PIPE)
-    try:
-        assert _wait_for([out / "running_0", out / "running_1"], 60)
-        proc.send_signal(signal.SIGTERM)
-        started = time.monotonic()
-        _, stderr = proc.communicate(timeout=20)
-    finally:
-        proc.kill()
-    assert proc.returncode == 130, stderr.decode()
-    assert time.monotonic() - started < 15
+        "parallel.STOP_GRACE_SECONDS = 0.5")
+    out, code, stderr, seconds = _stop_grid(tmp_path, script, 20)
+    assert code == 130, stderr
+    assert seconds < 15
     assert (out / "saved_0").exists() and not (out / "saved_1").exists()
