@@ -19,7 +19,7 @@ import numpy as np
 
 from evorl_deap.experiments.claims import ALPHA, HOLM_MARK, against_text
 from evorl_deap.experiments.figures import _save, _suptitle
-from evorl_deap.experiments.spec import METHOD_LABELS
+from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
 
 __all__ = ["METHOD_COLORS", "OUTCOME_COLORS", "SHIFT_COLORS", "SOLVER_KINDS", "plot_agreement",
            "plot_claims", "plot_shifts", "plot_solvers"]
@@ -200,6 +200,11 @@ METHOD_COLORS = {"ea": "#737373", "q": "#9ecae1", "eq": "#08519c", "dqn": "#a1d9
                  "edqn": "#006d2c", "ppo": "#fdae6b", "eppo": "#a63603"}
 
 
+def _marker(method: str) -> str:
+    """Evo-RL methods are circles, their baselines squares."""
+    return "o" if method in EVO_METHODS else "s"
+
+
 def plot_agreement(rows: list[dict], path: Path) -> Path | None:
     """Ours against the paper's, cell by cell: a panel per env, a point per ``paper``-preset
     cell at (the paper's mean, ours) with both SEMs as bars, coloured by method (Evo-RL
@@ -223,15 +228,14 @@ def plot_agreement(rows: list[dict], path: Path) -> Path | None:
         for r in mine:
             ax.errorbar(r["paper_mean"], r["mean"], xerr=r["paper_sem"], yerr=r["sem"],
                         color=METHOD_COLORS[r["method"]], linewidth=1.0,
-                        marker="o" if r["method"].startswith("e") and r["method"] != "ea"
-                        else "s", markersize=5)
+                        marker=_marker(r["method"]), markersize=5)
         ax.set_title(env_id, fontsize=8)
         ax.set_xlabel("the paper's cell", fontsize=7)
         ax.tick_params(labelsize=7)
     axes[0].set_ylabel("ours (paper preset)", fontsize=7)
     present = [m for m in METHOD_COLORS if any(r["method"] == m for r in rows)]
     fig.legend(handles=[Line2D([], [], color=METHOD_COLORS[m], linestyle="none",
-                               marker="o" if m.startswith("e") and m != "ea" else "s",
+                               marker=_marker(m),
                                label=METHOD_LABELS[m]) for m in present],
                loc="outside lower center", ncols=len(present), fontsize=7)
     _suptitle(fig, "Does each cell reproduce the paper's? Final value, mean ± SEM, ours "
