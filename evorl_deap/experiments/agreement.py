@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from evorl_deap.experiments.readings import ALPHA, direction
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import METHOD_LABELS, METHODS
 from evorl_deap.experiments.tables import (
@@ -63,9 +64,7 @@ def _welch_p(cell: Cell, paper: dict[str, Any]) -> float | None:
 def _verdict(p: float | None, difference: float) -> str:
     if p is None:
         return "not tested"
-    if p >= 0.05:
-        return "agrees"
-    return "above the paper" if difference > 0 else "below the paper"
+    return direction(p, difference, ("agrees", "above the paper", "below the paper"))
 
 
 def paper_agreement(cells: dict[tuple, Cell]) -> list[dict[str, Any]]:
@@ -123,7 +122,7 @@ def write_agreement_table(rows: list[dict[str, Any]], out: str | Path) -> dict[s
     legend = (f"Each `paper`-preset cell's final value (mean ± SEM over its trials) against the "
               f"paper's (over its {PAPER_TRIALS}), two-sided Welch t-test from the two cells' "
               f"summary statistics (the paper gives no trial values): {counts['agrees']} of "
-              f"{len(rows)} cells agree (p >= 0.05), {counts['above the paper']} are above "
+              f"{len(rows)} cells agree (p >= {ALPHA}), {counts['above the paper']} are above "
               f"the paper's and {counts['below the paper']} below; {counts['not tested']} "
               f"not tested (one trial, or no spread on either side and different means). "
               f"Solved or not: the same as the paper's in {same} of {len(rows)}. "

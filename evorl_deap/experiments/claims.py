@@ -32,23 +32,30 @@ baseline) and a column per share of the grid.
 Every verdict above reads its test's own p, uncorrected, and the legend counts the tests, so a
 reader can see how many ``ahead`` or ``behind`` readings chance alone would give (one in
 twenty). The table also holds the family-wise view a reviewer asks of so many tests: Holm's
-step-down correction (:func:`holm`) over every test the table reads (each share's test of claims
-1-2, their all-shares tests and effect-vs-share trends, and claim 3's two trends), and a reading
-whose adjusted p is still under 0.05 is marked ``†``. With 10 trials a side the smallest
+step-down correction (:func:`~evorl_deap.experiments.readings.holm`) over every test the
+table reads (each share's test of claims 1-2, their all-shares tests and effect-vs-share
+trends, and claim 3's two trends), and a reading whose adjusted p is still under 0.05 is marked
+``†``. Every reading's words follow one rule (:mod:`evorl_deap.experiments.readings`). With 10 trials a side the smallest
 two-sided p of a share's test is about 0.0002, so over a hundred tests only near-complete
 separations keep the mark there; an all-shares test pools the trials and can go further.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from evorl_deap.experiments.instinct import instinct_trend
+from evorl_deap.experiments.readings import (
+    ALPHA,
+    EXACT_SHARES,
+    HOLM_MARK,
+    direction,
+    effect_trend,
+    holm,
+    kept_mark,
+)
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
 from evorl_deap.experiments.stratified import across_shares
@@ -62,94 +69,39 @@ from evorl_deap.experiments.tables import (
     significance,
 )
 
-__all__ = ["ALPHA", "CLAIMS", "EXACT_SHARES", "HOLM_MARK", "against_text", "claim_rows",
-           "effect_trend", "holm", "write_claims_table"]
+# ALPHA, EXACT_SHARES, HOLM_MARK, effect_trend and holm live in readings; named here too,
+# where the table's readers have always imported them.
+__all__ = ["ALPHA", "CLAIMS", "EXACT_SHARES", "HOLM_MARK", "OUTCOMES", "against_text",
+           "claim_rows", "effect_trend", "holm", "write_claims_table"]
 
 #: The claims, in the table's words.
 CLAIMS = {1: "1: beats RL-only", 2: "2: beats EA-only", 3: "3: instinct grows with the share"}
 
-#: The level every test of the table reads at (and Holm's family-wise error).
-ALPHA = 0.05
-
-#: Marks a reading that stays significant after :func:`holm` over the table's tests.
-HOLM_MARK = "†"
-
-
-def holm(p_values: Sequence[float]) -> list[float]:
-    """Holm's step-down adjusted p-values, in the order given: the i-th smallest of ``m``
-    p-values is multiplied by ``m - i`` (i from 0), each kept at least its predecessor's and
-    at most 1. An adjusted p under ``alpha`` rejects exactly the hypotheses Holm's procedure
-    rejects at family-wise error ``alpha``, whatever the tests' dependence.
-    """
-    ps = np.asarray(p_values, dtype=np.float64)
-    if ps.ndim != 1 or np.any(~np.isfinite(ps)) or np.any((ps < 0) | (ps > 1)):
-        raise ValueError(f"p-values must be a list of numbers in [0, 1], got {list(p_values)}")
-    order = np.argsort(ps, kind="stable")
-    scaled = ps[order] * (len(ps) - np.arange(len(ps)))
-    adjusted = np.empty_like(ps)
-    adjusted[order] = np.minimum(np.maximum.accumulate(scaled), 1.0)
-    return adjusted.tolist()
-
+#: A test of claims 1-2 (a share's, or all shares' at once) reads (no difference, Evo-RL
+#: above, Evo-RL below) by :func:`~evorl_deap.experiments.readings.direction`.
+OUTCOMES = ("level", "ahead", "behind")
 
 def _outcome(test: dict[str, Any] | None) -> str:
     if test is None:
         return "not run"
     if test["p"] is None:
         return "level" if min(test["n_a"], test["n_b"]) >= 2 else "n < 2"
-    if not test["significant"]:
-        return "level"
-    return "ahead" if test["effect_r"] > 0 else "behind"
-
-
-#: Up to this many shares, a trend's p is exact (every ordering of the effects enumerated).
-EXACT_SHARES = 8
-
-
-def effect_trend(shares: list[float], effects: list[float | None]
-                  ) -> tuple[float | None, float | None, int]:
-    """Spearman's rho of the per-share effect sizes against the share, its two-sided p and how
-    many shares it spans; ``(None, None, n)`` under three shares or with every effect equal.
-
-    With few shares (a grid has 4-6), scipy's t approximation of rho's p is far off (rho +0.94
-    at 6 shares: 0.005 where the exact p is 0.017), so up to :data:`EXACT_SHARES` shares the
-    p is exact: the share of the orderings of the effects whose rho is at least as far from 0.
-    """
-    from scipy import stats  # imported on use: slow to import, only reports need it
-
-    pairs = [(s, e) for s, e in zip(shares, effects) if e is not None]
-    n = len(pairs)
-    if n < 3 or len({e for _, e in pairs}) < 2:
-        return None, None, n
-    x, y = (np.array(v, dtype=np.float64) for v in zip(*pairs))
-    res = stats.spearmanr(x, y)
-    rho, p = float(res.statistic), float(res.pvalue)
-    if n <= EXACT_SHARES:
-        rx, ry = stats.rankdata(x), stats.rankdata(y)
-        orderings = ry[np.array(list(itertools.permutations(range(n))))]
-        cx = rx - rx.mean()
-        cy = orderings - orderings.mean(axis=1, keepdims=True)
-        rhos = cy @ cx / np.sqrt((cx @ cx) * (cy * cy).sum(axis=1))
-        p = float(np.mean(np.abs(rhos) >= abs(rho) - 1e-12))
-    return round(rho, 4), round(p, 6), n
-
-
-def _kept(p_holm: float | None) -> str:
-    return f" {HOLM_MARK}" if p_holm is not None and p_holm < ALPHA else ""
+    return direction(test["p"], test["effect_r"], OUTCOMES)
 
 
 def _trend_text(rho: float | None, p: float | None, n: int, p_holm: float | None) -> str:
     if rho is None:
         return "n/a" if n < 3 else f"none (one effect at {n} shares)"
-    word = "no trend" if p >= ALPHA else ("rises" if rho > 0 else "falls")
+    word = direction(p, rho, ("no trend", "rises", "falls"))
     approx = "" if n <= EXACT_SHARES else ", asymptotic"
-    return f"{word}{_kept(p_holm)} (rho {rho:+.2f}, p = {p:.3f}{approx}; {n} shares)"
+    return f"{word}{kept_mark(p_holm)} (rho {rho:+.2f}, p = {p:.3f}{approx}; {n} shares)"
 
 
-def _overall_text(z: float | None, p: float | None, n: int, p_holm: float | None) -> str:
-    if z is None:
-        return "not tested"
-    word = "level" if p >= ALPHA else ("ahead" if z > 0 else "behind")
-    return f"{word}{_kept(p_holm)} (z = {z:+.2f}, p {_p_text(p)}; {n} shares)"
+def _overall_text(r: dict[str, Any]) -> str:
+    if r["overall_z"] is None:
+        return r["overall_outcome"]
+    return (f"{r['overall_outcome']}{kept_mark(r['overall_p_holm'])} (z = {r['overall_z']:+.2f}, "
+            f"p {_p_text(r['overall_p'])}; {r['overall_n']} shares)")
 
 
 def _p_text(p: float) -> str:
@@ -161,7 +113,8 @@ def _overall(cells: dict[tuple, Cell], row: dict[str, Any]) -> dict[str, Any]:
     z, p, n = across_shares([(lookup(cells, row["preset"], row["env_id"], row["method"], s),
                               lookup(cells, row["b_preset"], row["env_id"], row["against"], s))
                              for s in row["shares"]])
-    return {"overall_z": z, "overall_p": p, "overall_n": n}
+    outcome = "not tested" if z is None else direction(p, z, OUTCOMES)
+    return {"overall_z": z, "overall_p": p, "overall_n": n, "overall_outcome": outcome}
 
 
 def _shares_text(shares: list[float]) -> str:
@@ -190,8 +143,8 @@ def _verdict(outcomes: dict[float, str]) -> str:
 def _trend_verdict(rho: float | None, p: float | None, p_holm: float | None) -> str:
     if rho is None:
         return "n/a"
-    word = "fails" if p >= ALPHA else ("holds" if rho > 0 else "reversed")
-    return f"{word}{_kept(p_holm)} (rho {rho:+.2f}, p = {p:.3f})"
+    word = direction(p, rho, ("fails", "holds", "reversed"))
+    return f"{word}{kept_mark(p_holm)} (rho {rho:+.2f}, p = {p:.3f})"
 
 
 def _instinct_outcomes(trend: dict[str, Any] | None, shares: list[float]) -> dict[str, Any]:
@@ -256,8 +209,7 @@ def _texts(r: dict[str, Any]) -> dict[str, str]:
         return {"verdict": f"best agent: {best}; population: {population}", "overall": "",
                 "trend": ""}
     return {"verdict": _verdict(dict(zip(r["shares"], r["outcomes"]))),
-            "overall": _overall_text(r["overall_z"], r["overall_p"], r["overall_n"],
-                                     r["overall_p_holm"]),
+            "overall": _overall_text(r),
             "trend": _trend_text(r["trend_rho"], r["trend_p"], r["trend_n"], r["trend_p_holm"])}
 
 
@@ -321,6 +273,7 @@ def claim_rows(cells: dict[tuple, Cell], grid: dict[str, Any] | None = None,
             rows.append({**base, "claim": 3, "against": None, "b_preset": None,
                          "trend_rho": None, "trend_p": None, "trend_n": 0,
                          "overall_z": None, "overall_p": None, "overall_n": 0,
+                         "overall_outcome": "not tested",
                          **_instinct_outcomes(trend, shares)})
     _correct(rows)
     for r in rows:
@@ -361,7 +314,7 @@ def write_claims_table(rows: list[dict[str, Any]], out: str | Path) -> dict[str,
              "outcome", "p", "p_holm", "verdict", "overall_z", "overall_p", "overall_p_holm",
              "trend_rho", "trend_p", "trend_p_holm"]]
     for r in rows:
-        by_share = {s: o + _kept(q) for s, o, q in zip(r["shares"], r["outcomes"], r["p_holm"])}
+        by_share = {s: o + kept_mark(q) for s, o, q in zip(r["shares"], r["outcomes"], r["p_holm"])}
         display.append([r["preset"], r["env_id"], METHOD_LABELS[r["method"]], CLAIMS[r["claim"]],
                         against_text(r), *[by_share.get(s, "n/a") for s in shares],
                         r["verdict"], r["overall"], r["trend"]])

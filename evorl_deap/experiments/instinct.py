@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from evorl_deap.experiments.readings import ALPHA
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
 from evorl_deap.experiments.tables import _display_csv, _markdown, _write_files
@@ -85,7 +86,7 @@ def _trend_text(rho: float | None, p: float | None) -> str:
         return "n/a"
     # The mark ends the cell, as in the significance table: "*)" would open an emphasis in
     # reST (the results page's csv-table) and leave it unclosed.
-    return f"{rho:+.2f} (p = {p:.3f})" + (" *" if p < 0.05 else "")
+    return f"{rho:+.2f} (p = {p:.3f})" + (" *" if p < ALPHA else "")
 
 
 def _display(rows: list[dict[str, Any]]) -> list[list[str]]:
@@ -133,7 +134,7 @@ def write_instinct_table(cells: dict[tuple, Cell], out: str | Path) -> dict[str,
     legend = ("Each share: the instinct ratio (share of maturity steps whose action the tree "
               "chose) of the final best agent / of the last generation's population, mean over "
               "trials. Spearman rho: every trial's ratio against its share (positive: the "
-              "instinct takes more as rewards get scarcer), two-sided p; * p < 0.05. Tree "
+              f"instinct takes more as rewards get scarcer), two-sided p; * p < {ALPHA}. Tree "
               "alone, over every share: of the runs that end solved (and of the others), how "
               "many end with a best agent of instinct ratio 1.00, the tree alone.")
     md = _markdown("Claim 3: the instinct ratio against the rewardless share", display, legend)

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from evorl_deap.evolution import PRESETS
+from evorl_deap.experiments.readings import ALPHA
 from evorl_deap.experiments.results import Cell
 from evorl_deap.experiments.shift import hodges_lehmann
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS, load_grid
@@ -205,7 +206,7 @@ def _test(a: Cell | None, b: Cell | None) -> dict[str, Any] | None:
         p = float(res.pvalue)
         out.update(u=float(res.statistic), p=None if math.isnan(p) else round(p, 6),
                    effect_r=round(rank_biserial(float(res.statistic), a.n, b.n), 4))
-        out["significant"] = out["p"] is not None and out["p"] < 0.05
+        out["significant"] = out["p"] is not None and out["p"] < ALPHA
     if out["p"] is not None:  # a NaN value leaves no p, and no shift either
         shift = hodges_lehmann(a.rescored, b.rescored)
         out.update(shift=round(shift.estimate, 4),

@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from evorl_deap.experiments.claims import ALPHA, HOLM_MARK, against_text
+from evorl_deap.experiments.claims import against_text
 from evorl_deap.experiments.figures import _save, _suptitle
+from evorl_deap.experiments.readings import ALPHA, HOLM_MARK
 from evorl_deap.experiments.spec import EVO_METHODS, METHOD_LABELS
 
 __all__ = ["METHOD_COLORS", "OUTCOME_COLORS", "SHIFT_COLORS", "SOLVER_KINDS", "plot_agreement",
@@ -92,8 +93,7 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
     image = np.ones((len(rows), columns, 3))
     for i, r in enumerate(rows):
         by_share = dict(zip(r["shares"], zip(r["outcomes"], r["p"], r["p_holm"])))
-        overall = r["overall"].split(" ")[0] if r["overall_p"] is not None else "not tested"
-        by_share[None] = (overall, r["overall_p"], r["overall_p_holm"])
+        by_share[None] = (r["overall_outcome"], r["overall_p"], r["overall_p_holm"])
         for j, share in enumerate([*shares, None]):
             if share not in by_share:
                 continue
@@ -119,7 +119,7 @@ def plot_claims(rows: list[dict], preset: str, path: Path) -> Path | None:
               loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     _suptitle(fig, f"Claims 1-2 share by share: two-sided Mann-Whitney U p of the re-scored "
                    f"final values, and over all shares van Elteren's stratified test, coloured "
-                   f"at p < 0.05 ({HOLM_MARK}: also after Holm's correction over the claims "
+                   f"at p < {ALPHA} ({HOLM_MARK}: also after Holm's correction over the claims "
                    f"table's tests; preset {preset})")
     return _save(fig, path)
 
@@ -189,7 +189,7 @@ def plot_shifts(rows: list[dict], preset: str, path: Path) -> Path | None:
                for k, c in SHIFT_COLORS.items()]
     fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=7)
     _suptitle(fig, f"How far Evo-RL lies above each baseline: Hodges-Lehmann shift of the "
-                   f"re-scored final values with its 95% interval (filled: p < 0.05; "
+                   f"re-scored final values with its 95% interval (filled: p < {ALPHA}; "
                    f"preset {preset})")
     return _save(fig, path)
 

@@ -12,13 +12,9 @@ from hypothesis import strategies as st
 from matplotlib import image
 from scipy import stats
 
-from evorl_deap.experiments.claims import (
-    HOLM_MARK,
-    claim_rows,
-    effect_trend,
-    holm,
-    write_claims_table,
-)
+from evorl_deap.experiments import claims, readings
+from evorl_deap.experiments.claims import claim_rows, write_claims_table
+from evorl_deap.experiments.readings import HOLM_MARK, effect_trend, holm
 from evorl_deap.experiments.results import Cell, Run, load_runs, pool
 from evorl_deap.experiments.stratified import van_elteren
 from evorl_deap.experiments.verdict_figures import OUTCOME_COLORS, plot_claims
@@ -184,32 +180,17 @@ def test_the_claims_figure_colours_each_square_by_its_outcome(tmp_path):
     ahead, level, behind = (share_of_colour(pixels, OUTCOME_COLORS[o])
                             for o in ("ahead", "level", "behind"))
     assert _row(rows, "eq", 1)["overall"].startswith("level")
+    assert _row(rows, "eq", 1)["overall_outcome"] == "level"
     assert ahead > 0.01 and level > 1.5 * ahead and behind < ahead / 10
+    # The figure reads each outcome, not the words the table prints for it.
+    reworded = [{**r, "overall": "(reworded)"} for r in rows]
+    assert np.array_equal(pixels, image.imread(plot_claims(reworded, "paper", tmp_path / "w.png")))
     flipped = _cells(_cell("eq", 0.1, LOW), _cell("q", 0.1, HIGH))
     pixels = image.imread(plot_claims(claim_rows(flipped, GRID), "paper", tmp_path / "b.png"))
     ahead, behind = (share_of_colour(pixels, OUTCOME_COLORS[o]) for o in ("ahead", "behind"))
     assert behind > 0.02 and ahead < behind / 10
     assert plot_claims(rows, "lineage", tmp_path / "c.png") is None
     assert plot_claims([r for r in rows if r["claim"] == 3], "paper", tmp_path / "d.png") is None
-
-
-@settings(max_examples=30, deadline=None)
-@given(st.lists(st.integers(-4, 4), min_size=3, max_size=6))
-def test_a_trends_p_is_exact_over_every_ordering_of_the_effects(effects):
-    """The exact p equals scipy's exhaustive permutation test of Spearman's rho (ties
-    included); rho is scipy's."""
-    shares = [0.1 * i for i in range(len(effects))]
-    values = [e / 4 for e in effects]
-    rho, p, n = effect_trend(shares, values)
-    assert n == len(effects)
-    if len(set(effects)) < 2:
-        assert rho is None and p is None
-        return
-    want = stats.permutation_test(
-        (np.array(values),), lambda y: stats.spearmanr(shares, y).statistic,
-        permutation_type="pairings", n_resamples=np.inf)
-    assert rho == pytest.approx(want.statistic, abs=1e-4)
-    assert p == pytest.approx(want.pvalue, abs=1e-6)
 
 
 def test_a_rising_effect_reads_rises_and_untested_shares_are_left_out():
@@ -226,42 +207,6 @@ def test_a_rising_effect_reads_rises_and_untested_shares_are_left_out():
     assert row["trend_rho"] > 0.9 and row["trend_p"] < 0.05
     assert row["trend"].startswith("rises † (rho +") and row["trend"].endswith("; 6 shares)")
     assert effect_trend([0.0, 0.1], [0.1, 0.5]) == (None, None, 2)
-
-
-@pytest.mark.parametrize(("raw", "adjusted"), [
-    ([0.01, 0.04, 0.03], [0.03, 0.06, 0.06]),  # 3 x 0.01; 2 x 0.03; 1 x 0.04, kept >= 0.06
-    ([0.5, 0.001], [0.5, 0.002]),
-    ([0.02, 0.02], [0.04, 0.04]),              # ties: the running maximum
-    ([0.6, 0.9, 0.7], [1.0, 1.0, 1.0]),        # capped at 1
-    ([0.03], [0.03]),                          # one test: nothing to correct
-    ([], []),
-])
-def test_holms_adjusted_p_values(raw, adjusted):
-    assert holm(raw) == pytest.approx(adjusted)
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=12), st.sampled_from([0.01, 0.05]))
-def test_holms_adjusted_p_rejects_what_the_step_down_procedure_rejects(ps, alpha):
-    """Holm's procedure: sort the p-values, reject while the i-th smallest (from 0) is under
-    alpha / (m - i), stop at the first that is not. The adjusted p is under alpha exactly for
-    the rejected, is never below the raw p and keeps the raw order."""
-    order = sorted(range(len(ps)), key=lambda i: ps[i])
-    rejected = set()
-    for rank, i in enumerate(order):
-        if not ps[i] < alpha / (len(ps) - rank):
-            break
-        rejected.add(i)
-    adjusted = holm(ps)
-    assert {i for i, q in enumerate(adjusted) if q < alpha} == rejected
-    assert all(q >= p for p, q in zip(ps, adjusted)) and max(adjusted) <= 1.0
-    assert all(adjusted[a] <= adjusted[b] for a, b in zip(order, order[1:]))
-
-
-@pytest.mark.parametrize("bad", [[0.1, 1.5], [-0.1], [float("nan")], [[0.1, 0.2]]])
-def test_holm_refuses_what_is_not_a_list_of_p_values(bad):
-    with pytest.raises(ValueError, match="p-values must be a list of numbers in"):
-        holm(bad)
 
 
 def test_a_reading_is_marked_where_holm_keeps_it_over_the_tables_tests(tmp_path):
@@ -303,3 +248,8 @@ def test_a_reading_is_marked_where_holm_keeps_it_over_the_tables_tests(tmp_path)
     assert [float(line["p_holm"]) for line in long] == [pytest.approx(first, abs=1e-5)] * 2
     assert [float(line["overall_p_holm"]) for line in long] == [
         pytest.approx(overall, abs=1e-5)] * 2
+
+
+def test_the_readings_the_claims_table_has_always_exported_are_the_same_objects():
+    for name in ("ALPHA", "EXACT_SHARES", "HOLM_MARK", "effect_trend", "holm"):
+        assert getattr(claims, name) is getattr(readings, name)
