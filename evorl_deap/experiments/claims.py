@@ -35,9 +35,10 @@ twenty). The table also holds the family-wise view a reviewer asks of so many te
 step-down correction (:func:`~evorl_deap.experiments.readings.holm`) over every test the
 table reads (each share's test of claims 1-2, their all-shares tests and effect-vs-share
 trends, and claim 3's two trends), and a reading whose adjusted p is still under 0.05 is marked
-``†``. Every reading's words follow one rule (:mod:`evorl_deap.experiments.readings`). With 10 trials a side the smallest
-two-sided p of a share's test is about 0.0002, so over a hundred tests only near-complete
-separations keep the mark there; an all-shares test pools the trials and can go further.
+``†``. Every reading's words follow one rule (:mod:`evorl_deap.experiments.readings`). With 10
+trials a side the smallest two-sided p of a share's test is about 0.0002, so over a hundred
+tests only near-complete separations keep the mark there; an all-shares test pools the trials
+and can go further.
 """
 
 from __future__ import annotations

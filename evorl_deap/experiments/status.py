@@ -14,13 +14,17 @@ machine's load and its lockstep group's size, which set a step's cost, are those
 under (the runs of one group share that time). The pace is its episodes since the start over
 the time to its logbook's last write, when they were counted, so a process paused since then
 (SIGSTOP) does not look slower; its time left is counted from that write. Every other
-unfinished run goes by the finished runs of its environment, method and preset: their seconds
-per env step, times its episodes left at its own recent steps per episode (the last quarter of
-its logbook; a run not begun: the finished runs' average). Finished runs whose summaries hold
-no step counts pace by episode. Where no run of its kind has finished yet, the running ones
-pace it, each member of a lockstep group with its share of the group's time (so a run not
-begun is estimated as if it will train in a group like theirs). A run that ends when solved
-may stop well before its budget, so for such a grid the estimate is an upper bound.
+unfinished run goes by the runs of its environment, method and preset timed under the present
+load, since a step's cost moves with the load (one sitting's Evo-RL runs on MountainCar-v0
+stepped at a third of the pace of the next's, which had the machine to themselves): the runs
+that finished since the earliest running process began (by their summaries' modification
+times), else the running ones, each member of a lockstep group with its share of the group's
+time (so a run not begun is estimated as if it will train in a group like theirs), else, with
+nothing running, every finished run. A pace is seconds per env step, times the run's episodes
+left at its own recent steps per episode (the last quarter of its logbook; a run not begun:
+the pacing runs' average); finished runs whose summaries hold no step counts pace by episode.
+A run that ends when solved may stop well before its budget, so for such a grid the estimate
+is an upper bound.
 """
 
 from __future__ import annotations
@@ -140,6 +144,13 @@ def _written(folder: Path) -> float | None:
         return None
 
 
+def _ended(folder: Path) -> float | None:
+    try:
+        return (folder / fs.SUMMARY).stat().st_mtime
+    except OSError:
+        return None
+
+
 @dataclass(frozen=True)
 class RunStatus:
     """One run of a grid: its configuration, state and progress."""
@@ -161,6 +172,10 @@ class RunStatus:
     #: whole run, an unfinished one's lately, over its logbook's last quarter (``None``:
     #: unknown).
     steps_per_episode: float | None = None
+    #: When a finished run wrote its summary (``None``: unknown, or not finished).
+    ended: float | None = None
+    #: When a running run's process began (``None``: not running).
+    started: float | None = None
 
     @property
     def left(self) -> int:
@@ -181,7 +196,8 @@ def _run_status(config: RunConfig, folder: Path, now: float) -> RunStatus:
         per_episode = steps / episodes if steps is not None and episodes else None
         return RunStatus(config, "finished", config.budget,
                          None if seconds is None else float(seconds),
-                         config.budget - int(trained), steps_per_episode=per_episode)
+                         config.budget - int(trained), steps_per_episode=per_episode,
+                         ended=_ended(folder))
     owner = _lock_owner(folder)
     done, per_episode = _progress(folder)
     if owner is not None:
@@ -192,7 +208,7 @@ def _run_status(config: RunConfig, folder: Path, now: float) -> RunStatus:
             counted = now
         return RunStatus(config, "running", done, max(counted - owner["started"], 0.0),
                          min(owner["episodes"], done),
-                         (owner["host"], owner["pid"]), per_episode)
+                         (owner["host"], owner["pid"]), per_episode, started=owner["started"])
     began = (folder / fs.CONFIG).exists() or done > 0
     return RunStatus(config, "stopped" if began else "left", done, None,
                      steps_per_episode=per_episode)
@@ -290,11 +306,7 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
     root = Path(root)
     now = time.time() if now is None else now
     runs = tuple(_run_status(c, root / c.name, now) for c in configs)
-    paces = {key: _Pace.finished(group) for key, group in _kinds(r for r in runs
-                                                                 if r.state == "finished").items()}
-    for key, group in _kinds(r for r in runs if r.state == "running").items():
-        if key not in paces or not paces[key].known:
-            paces[key] = _Pace.running(group)
+    paces = _paces(runs)
     seconds, unestimated = 0.0, 0
     # A running run's own pace: the runs of one process (a lockstep group) share its wall
     # time, so the group's time left is that of its slowest member, counted once.
@@ -311,6 +323,26 @@ def grid_status(configs: Iterable[RunConfig], root: str | os.PathLike,
         else:
             unestimated += 1
     return GridStatus(runs, seconds + sum(by_owner.values()), unestimated)
+
+
+def _paces(runs: tuple[RunStatus, ...]) -> dict[tuple, _Pace]:
+    """Each kind's pace under the present load, where one can be read: the runs that finished
+    since the earliest running process began, else the running runs, else every finished run
+    (a load that ended: a grid with nothing running goes by its history)."""
+    starts = [r.started for r in runs if r.state == "running" and r.started is not None]
+    began = min(starts) if starts else None
+    paces: dict[tuple, _Pace] = {}
+    for key, group in _kinds(runs).items():
+        finished = [r for r in group if r.state == "finished"]
+        present = [r for r in finished if began is not None and r.ended is not None
+                   and r.ended >= began]
+        for pace in (_Pace.finished(present),
+                     _Pace.running([r for r in group if r.state == "running"]),
+                     _Pace.finished(finished)):
+            if pace.known:
+                paces[key] = pace
+                break
+    return paces
 
 
 def _kind(run: RunStatus) -> tuple[str, str, str]:

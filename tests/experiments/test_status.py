@@ -160,6 +160,30 @@ def test_where_none_has_finished_the_running_runs_pace_the_others(grid):
     assert "at least" not in "\n".join(status.lines())
 
 
+def test_runs_finished_before_the_running_process_began_do_not_pace_the_others(grid):
+    """A load that changed: the finished run's summary predates the running process (started
+    at 1000), so the running run paces the stopped and the left run, as if none had finished;
+    finished once the process ran (its summary written at 1050), it paces them again."""
+    root, configs = grid
+    summary = root / configs[0].name / fs.SUMMARY
+    os.utime(summary, (900.0, 900.0))
+    status = grid_status(configs, root, now=1100.0)
+    assert status.runs[0].ended == 900.0 and status.runs[2].started == 1000.0
+    assert status.seconds_left == pytest.approx(
+        grid_status(configs[1:], root, now=1100.0).seconds_left)
+    os.utime(summary, (1050.0, 1050.0))
+    finished = fs.read_summary(root / configs[0].name)
+    per_step = finished["wall_seconds"] / _steps(finished)
+    stopped, running, left = grid_status(configs, root, now=1100.0).runs[1:]
+    want = (per_step * (stopped.steps_per_episode * 12 + _steps(finished) / 20 * 20)
+            + 12.5 * 12)
+    assert grid_status(configs, root, now=1100.0).seconds_left == pytest.approx(want)
+    # Nothing running: every finished run is the history to go by, however old.
+    os.utime(summary, (900.0, 900.0))
+    assert grid_status(configs[:2], root, now=1100.0).seconds_left == pytest.approx(
+        per_step * stopped.steps_per_episode * 12)
+
+
 def test_a_run_of_a_kind_nobody_has_run_has_no_estimate(grid):
     root, configs = grid
     other = tiny(method="q", seed=0, budget=20)  # no run of Q-learning has begun
