@@ -5,26 +5,18 @@ with one is finished; a running run holds ``run.lock`` (the process id and start
 process that runs it, removed when it stops), so a folder with a live lock is running and one
 with a stale lock (a killed process) or none but a logbook was stopped part way.
 
-The estimate of the time left comes from the runs themselves, counted in env steps (training and
-evaluation alike, the logbook's ``steps`` and ``eval_steps``) rather than episodes: an episode's
-length changes by two orders of magnitude as a learner improves or collapses (a CartPole-v0
-learner that balances plays 200 steps, one that has collapsed 9), and a step's cost far less.
-A running run that has trained since it started goes by its own pace in this process: the
-machine's load and its lockstep group's size, which set a step's cost, are those it will finish
-under (the runs of one group share that time). The pace is its episodes since the start over
-the time to its logbook's last write, when they were counted, so a process paused since then
-(SIGSTOP) does not look slower; its time left is counted from that write. Every other
-unfinished run goes by the runs of its environment, method and preset timed under the present
-load, since a step's cost moves with the load (one sitting's Evo-RL runs on MountainCar-v0
-stepped at a third of the pace of the next's, which had the machine to themselves): the runs
-that finished since the earliest running process began (by their summaries' modification
-times), else the running ones, each member of a lockstep group with its share of the group's
-time (so a run not begun is estimated as if it will train in a group like theirs), else, with
-nothing running, every finished run. A pace is seconds per env step, times the run's episodes
-left at its own recent steps per episode (the last quarter of its logbook; a run not begun:
-the pacing runs' average); finished runs whose summaries hold no step counts pace by episode.
-A run that ends when solved may stop well before its budget, so for such a grid the estimate
-is an upper bound.
+The estimate of the time left counts env steps (training and evaluation alike, the logbook's
+``steps`` and ``eval_steps``), not episodes: an episode's length changes a hundredfold as a
+learner improves or collapses, a step's cost far less. A running run goes by its own pace in
+its process (its episodes since the start over the time to its logbook's last write, so a
+process paused since, SIGSTOP, does not look slower; the runs of a lockstep group share that
+time). Every other unfinished run goes by the runs of its environment, method and preset timed
+under the present load, since a step's cost moves with it: those finished since the earliest
+running process began (by their summaries' modification times), else the running ones (each
+member of a lockstep group with its share of the group's time), else, with nothing running,
+every finished run. Their seconds per env step times the run's episodes left at its own recent
+steps per episode (its logbook's last quarter; a run not begun: theirs) is its time left. A run
+that ends when solved may stop well before its budget: for such a grid, an upper bound.
 """
 
 from __future__ import annotations
