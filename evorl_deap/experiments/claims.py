@@ -82,6 +82,7 @@ CLAIMS = {1: "1: beats RL-only", 2: "2: beats EA-only", 3: "3: instinct grows wi
 #: above, Evo-RL below) by :func:`~evorl_deap.experiments.readings.direction`.
 OUTCOMES = ("level", "ahead", "behind")
 
+
 def _outcome(test: dict[str, Any] | None) -> str:
     if test is None:
         return "not run"

@@ -15,8 +15,9 @@ under the present load, since a step's cost moves with it: those finished since 
 running process began (by their summaries' modification times), else the running ones (each
 member of a lockstep group with its share of the group's time), else, with nothing running,
 every finished run. Their seconds per env step times the run's episodes left at its own recent
-steps per episode (its logbook's last quarter; a run not begun: theirs) is its time left. A run
-that ends when solved may stop well before its budget: for such a grid, an upper bound.
+steps per episode (its logbook's last quarter; a run not begun: theirs) is its time left (per
+episode, where their summaries hold no step counts). A run that ends when solved may stop well
+before its budget: for such a grid, an upper bound.
 """
 
 from __future__ import annotations
