@@ -211,6 +211,7 @@ def run_generations(
             run.live(gen, offspring)
             population[:] = offspring if survive is None else survive(population, offspring)
             run.close_generation(gen, offspring, save=gen % checkpoint_every == 0)
+        run.save_last()  # a stop while it writes is met below, so the end is kept either way
     except KeyboardInterrupt:
         if run.save_last() and verbose:
             print(f"interrupted: checkpoint of generation {run.last['gen']} in {checkpoint}")
@@ -221,7 +222,6 @@ def run_generations(
     finally:
         if board is not None:
             board.close()
-    run.save_last()
     return population, run.logbook
 
 
@@ -294,9 +294,11 @@ class _Run:
             hook(gen, self.population, self.logbook)
 
     def snapshot(self, gen: int) -> dict:
+        """What a checkpoint of generation ``gen`` holds, as it is now. The population is
+        copied: the loop replaces its members in place before the next generation closes."""
         return {
             "gen": gen,
-            "population": self.population,
+            "population": list(self.population),
             "halloffame": list(self.halloffame) if self.halloffame is not None else None,
             "logbook": self.logbook,
             **self.counters,
@@ -313,9 +315,33 @@ class _Run:
         return True
 
     def _write(self) -> None:
-        save_checkpoint(self.checkpoint, self.last, self.digest)
+        save_checkpoint(self.checkpoint, _rows_until(self.last), self.digest)
         self.saved_gen, self.saved_at = self.last["gen"], time.monotonic()
 
     def solved(self) -> bool:
         return any((getattr(ind, "stats", None) or {}).get("solved", False)
                    for ind in self.population)
+
+
+def _rows_until(snapshot: dict) -> dict:
+    """``snapshot`` with its logbook cut to the rows up to its generation: the logbook is the
+    run's own, so a stop after the next generation's row went in but before that generation
+    closed leaves the row there (cut only then, so a checkpoint copies nothing otherwise)."""
+    logbook, gen = snapshot["logbook"], snapshot["gen"]
+    keep = len(logbook)
+    while keep and logbook[keep - 1]["gen"] > gen:
+        keep -= 1
+    if keep == len(logbook):
+        return snapshot
+    return {**snapshot, "logbook": _head(logbook, keep)}
+
+
+def _head(logbook: tools.Logbook, rows: int) -> tools.Logbook:
+    """A new logbook of the first ``rows`` rows of ``logbook`` and of each of its chapters."""
+    head = tools.Logbook()
+    head.header = logbook.header
+    head.log_header = logbook.log_header
+    head.extend(logbook[:rows])
+    for name, chapter in logbook.chapters.items():
+        head.chapters[name] = _head(chapter, rows)
+    return head

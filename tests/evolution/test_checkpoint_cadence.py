@@ -4,6 +4,7 @@ import random
 from functools import partial
 
 import pytest
+from deap import tools
 
 from evorl_deap import algorithms
 from evorl_deap.evolution import generations
@@ -73,3 +74,69 @@ def test_deaps_loops_take_the_wait_too(tiny_toolbox, tmp_path, writes, algorithm
     getattr(algorithms, algorithm)(pop, tb, 4, 6, 0.5, 0.3, 3, verbose=False, seed=1,
                                    checkpoint=tmp_path / "c.pkl", checkpoint_seconds=3600)
     assert writes == [0, 3]
+
+
+class _StatsStoppedAt(tools.MultiStatistics):
+    """The default statistics, with Ctrl-C arriving as generation ``gen``'s row is compiled:
+    after the population became that generation's, before its row is in the logbook."""
+
+    def __init__(self, gen):
+        super().__init__(**generations.default_stats())
+        self.calls, self.stop = 0, gen + 1
+
+    def compile(self, data):
+        self.calls += 1
+        if self.calls == self.stop:
+            raise KeyboardInterrupt
+        return super().compile(data)
+
+
+def _record_stopped_at(gen):
+    """``Logbook.record`` with Ctrl-C arriving just after generation ``gen``'s row is in the
+    logbook, before the generation is closed."""
+    real = tools.Logbook.record
+
+    def stopped(self, **infos):
+        real(self, **infos)
+        if self.chapters and infos.get("gen") == gen:
+            raise KeyboardInterrupt
+
+    return stopped
+
+
+@pytest.mark.parametrize("where", ["row compiled", "row recorded"])
+def test_an_interrupt_inside_a_generation_resumes_exactly(tiny_toolbox, tmp_path, monkeypatch,
+                                                          where):
+    """A Ctrl-C between the population's replacement and the generation's close writes the
+    previous generation as it was: its population and its logbook, not the half-closed one's."""
+    ckpt = tmp_path / "c.pkl"
+    kwargs = {"stats": _StatsStoppedAt(2)} if where == "row compiled" else {}
+    if where == "row recorded":
+        monkeypatch.setattr(tools.Logbook, "record", _record_stopped_at(2))
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny_toolbox(), ngen=3, checkpoint=ckpt, checkpoint_seconds=3600, **kwargs)
+    monkeypatch.undo()
+    state = load_checkpoint(ckpt)
+    assert state["gen"] == 1 and [row["gen"] for row in state["logbook"]] == [0, 1]
+    pop, log = run(tiny_toolbox(), ngen=3, checkpoint=ckpt, resume=True)
+    full_pop, full_log = run(tiny_toolbox(), ngen=3)
+    assert log == full_log
+    same_populations(full_pop, pop)
+
+
+def test_an_interrupt_while_the_end_is_written_still_keeps_the_end(tiny_toolbox, tmp_path,
+                                                                   monkeypatch):
+    """Ctrl-C (or a grid's SIGTERM) cutting the last generation's write short: it is written
+    again before the stop goes on, so the file does not fall back to an earlier generation."""
+    ckpt, real, cut = tmp_path / "c.pkl", generations.save_checkpoint, []
+
+    def cut_once(path, payload, digest):
+        if payload["gen"] == 3 and not cut:
+            cut.append(payload["gen"])
+            raise KeyboardInterrupt
+        real(path, payload, digest)
+
+    monkeypatch.setattr(generations, "save_checkpoint", cut_once)
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny_toolbox(), ngen=3, checkpoint=ckpt, checkpoint_seconds=3600)
+    assert cut == [3] and load_checkpoint(ckpt)["gen"] == 3
