@@ -19,10 +19,12 @@ import numpy as np
 from numba import njit
 
 from evorl_deap.bt.compile import Instinct
+from evorl_deap.kernels import interruptible
 
 __all__ = ["PopulationInstinct", "Ticker"]
 
 
+@interruptible
 @njit(cache=True)
 def _decide_kernel(obs, feat, sign, bound, offset, table):
     # Per row: bit j is (obs[feat[j]] * sign[j] < bound[j]) in the observation's dtype, the

@@ -33,6 +33,7 @@ from numba import njit
 
 from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
+from evorl_deap.kernels import interruptible
 
 __all__ = [
     "AVAIL_TORQUE",
@@ -126,6 +127,7 @@ def _terminal(theta1, theta2):
     return -cos(theta1) - cos(theta2 + theta1) > 1.0
 
 
+@interruptible
 @njit(cache=True)
 def _step_kernel(cols, actions, book, two):
     # One reference step per row: rk4 over [0, DT] on the torque-augmented state (whose
@@ -157,6 +159,7 @@ def _step_kernel(cols, actions, book, two):
     return out, terminated, obs
 
 
+@interruptible
 @njit(cache=True)
 def _terminal_kernel(cols):
     n = cols.shape[1]
@@ -166,6 +169,7 @@ def _terminal_kernel(cols):
     return terminated
 
 
+@interruptible
 @njit(cache=True)
 def _observe_kernel(cols):
     n = cols.shape[1]

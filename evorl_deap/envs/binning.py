@@ -19,6 +19,8 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+from evorl_deap.kernels import interruptible
+
 __all__ = [
     "Binning",
     "DEFAULT_BINS",
@@ -73,6 +75,7 @@ def default_ranges(env_id: str | None) -> tuple[tuple[float, float], ...] | None
     return DEFAULT_RANGES.get(_family(env_id) or "")
 
 
+@interruptible
 @njit(cache=True)
 def _index_kernel(obs, low, scale, top, strides):
     # Per element: shift, scale, floor, clip below at 0 (NaN too) and above at the last cell,

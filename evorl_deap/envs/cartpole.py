@@ -28,6 +28,7 @@ from numba import njit
 
 from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
+from evorl_deap.kernels import interruptible
 
 __all__ = [
     "CartPolePhysics",
@@ -96,6 +97,7 @@ def observe_row(x, x_dot, theta, theta_dot) -> tuple[float, float, float, float]
 _step_row_compiled = njit(cache=True, inline="always")(step_row)
 
 
+@interruptible
 @njit(cache=True)
 def _step_kernel(cols, actions):
     # step_row on each row of states stored as columns, shape (4, n); the observation (the new

@@ -23,6 +23,7 @@ from numba import njit
 
 from evorl_deap.envs.rows import RowPhysics
 from evorl_deap.envs.vector import BatchedVectorEnv
+from evorl_deap.kernels import interruptible
 
 __all__ = [
     "MountainCarPhysics",
@@ -48,6 +49,7 @@ GRAVITY = 0.0025
 _DEFAULT_LOW, _DEFAULT_HIGH = -0.6, -0.4
 
 
+@interruptible
 @njit(cache=True)
 def _step_kernel(cols, actions, goal_velocity):
     # MountainCarEnv.step per row, statement for statement.

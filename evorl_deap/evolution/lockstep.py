@@ -40,6 +40,7 @@ from numba import njit
 from evorl_deap.bt import PopulationInstinct
 from evorl_deap.envs import Binning, CartPolePhysics, RowPhysics
 from evorl_deap.evolution.cartpole_q import cartpole_q_infancy
+from evorl_deap.kernels import interruptible
 from evorl_deap.learners import StackedQ
 
 __all__ = ["PLAIN_FLOAT_ROWS", "InfancyStats", "World", "infancy_loop", "maturity_loop"]
@@ -138,6 +139,7 @@ def _claimed_infancies(world: World, pinst: PopulationInstinct, stacked, total: 
         stacked.finish(total)
 
 
+@interruptible
 @njit(cache=True)
 def _account(reward, masks, mask_row, cells, terminated, ep_t, ep_ret, acc, disc, tainted,
              gamma, max_steps):

@@ -60,10 +60,22 @@ def sigint_ignored():
         signal.signal(signal.SIGINT, old)
 
 
-def _interrupt(signum, frame) -> None:
-    # The stop is under way: a second SIGTERM must not cut the checkpoint it writes short.
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise KeyboardInterrupt
+def _interrupt_once():
+    """A SIGTERM handler that raises ``KeyboardInterrupt`` the first time it runs and then
+    ignores SIGTERM. Python clears a signal's pending flag before it calls the handler, so a
+    second SIGTERM that lands before the first call has set the ignore (a process pool's,
+    sent as another worker ends) calls it again, inside the stop's own ``except``: that call
+    must not raise again and cut the checkpoint being written short."""
+    stopping = []
+
+    def interrupt(signum, frame) -> None:
+        if stopping:
+            return
+        stopping.append(signum)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise KeyboardInterrupt
+
+    return interrupt
 
 
 @contextlib.contextmanager
@@ -75,7 +87,7 @@ def terminate_as_interrupt():
     worker may still be writing its run's (SIGKILL still ends the process). Outside the main
     thread it changes nothing."""
     try:
-        old = signal.signal(signal.SIGTERM, _interrupt)
+        old = signal.signal(signal.SIGTERM, _interrupt_once())
     except ValueError:  # not the main thread
         yield
         return

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from numba import njit
 
+from evorl_deap.kernels import interruptible
 from evorl_deap.learners._torch import ObsEncoder, torch_generator
 from evorl_deap.learners.base import discrete_actions
 from evorl_deap.learners.member import Stack
@@ -120,6 +121,7 @@ def clipped_adam_step(params: torch.Tensor, grad: torch.Tensor, m: torch.Tensor,
                 np.broadcast_to(step_size, steps.shape), bc2_sqrt, np.float32(eps))
 
 
+@interruptible
 @njit(cache=True, error_model="numpy")
 def _adam_apply(params, m, v, root, step_size, bc2_sqrt, eps):
     # params -= step_size * (m / (sqrt(v) / bc2_sqrt + eps)) per row, root = sqrt(v) where v is

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from evorl_deap.envs.binning import Binning
+from evorl_deap.kernels import interruptible
 from evorl_deap.learners.base import check_int
 from evorl_deap.learners.member import Stack
 from evorl_deap.learners.qlearning import QLearner
@@ -243,6 +244,7 @@ class StackedQ(Stack):
         self.epsilon[member] = self._schedule(self.age[member])
 
 
+@interruptible
 @njit(cache=True)
 def _observe(q, visits, members, cells, actions, rewards, next_cells, discounts, terminated,
              feedback, skip, lr):  # pragma: no cover - compiled
@@ -265,6 +267,7 @@ def _observe(q, visits, members, cells, actions, rewards, next_cells, discounts,
         visits[m, c, a] += 1.0
 
 
+@interruptible
 @njit(cache=True)
 def _epsilon_greedy(q, members, cells, epsilon, buf, pos, actions, deferred
                     ):  # pragma: no cover - compiled

@@ -11,6 +11,8 @@ import textwrap
 import time
 from pathlib import Path
 
+import pytest
+
 POOL_SCRIPT = textwrap.dedent("""
     import sys, time
     from pathlib import Path
@@ -122,3 +124,24 @@ def test_a_worker_still_stopping_after_the_grace_is_killed(tmp_path):
     assert code == 130, stderr
     assert seconds < 15
     assert (out / "saved_0").exists() and not (out / "saved_1").exists()
+
+
+def test_a_second_sigterm_seen_before_the_ignore_took_hold_does_not_stop_the_stop():
+    """Python calls a SIGTERM handler once per delivery it has seen. A second SIGTERM that
+    lands after Python took the first but before the handler set the ignore (a pool's, sent
+    as another worker ends) makes a second call, which comes while the stop writes its
+    checkpoint: only the first call raises."""
+    from evorl_deap.experiments.parallel import terminate_as_interrupt
+
+    with terminate_as_interrupt():
+        handler = signal.getsignal(signal.SIGTERM)
+        with pytest.raises(KeyboardInterrupt):
+            handler(signal.SIGTERM, None)
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_IGN
+        try:
+            handler(signal.SIGTERM, None)  # the late second delivery
+        except KeyboardInterrupt:
+            pytest.fail("a second call of the handler raised again")
+    with terminate_as_interrupt():  # a new block stops on its first SIGTERM again
+        with pytest.raises(KeyboardInterrupt):
+            signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
