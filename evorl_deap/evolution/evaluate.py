@@ -18,6 +18,7 @@ from deap import gp
 
 from evorl_deap.evolution.carry import FitnessValues
 from evorl_deap.evolution.life import EvaluationResult, LifeSettings, lives, maturity
+from evorl_deap.kernels import interrupt_in
 
 __all__ = ["EvaluationError", "EvaluationResult", "Newborn", "evaluate", "evaluate_chunk",
            "evaluate_each", "evaluate_population", "maturity"]
@@ -129,7 +130,10 @@ def evaluate_chunk(evaluate_population_fn, job) -> list[EvaluationResult]:
     ``job`` is ``(generation, start, newborns, seeds)``: the batch holds the individuals
     ``start, start + 1, ...`` of the generation. Any exception is re-raised as an
     :class:`EvaluationError` naming the generation and, where
-    the failure belongs to one individual, its index and tree.
+    the failure belongs to one individual, its index and tree; but a ``KeyboardInterrupt``
+    that compiled code (a user's numba env, say) handed back inside a ``SystemError``
+    (:func:`~evorl_deap.kernels.interrupt_in`) is raised as itself, so the run stops as on
+    Ctrl-C anywhere else.
     """
     generation, start, newborns, seeds = job
     try:
@@ -139,6 +143,9 @@ def evaluate_chunk(evaluate_population_fn, job) -> list[EvaluationResult]:
                              f"{len(newborns)} newborns")
         return results
     except Exception as exc:
+        stop = interrupt_in(exc)  # Ctrl-C inside compiled code is a stop, not a failure
+        if stop is not None:
+            raise stop from None
         member = getattr(exc, "member", None)
         if member is not None and 0 <= member < len(newborns):
             who = f"individual {start + member} ({newborns[member]})"

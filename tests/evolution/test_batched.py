@@ -363,6 +363,21 @@ def test_chunk_errors_name_generation_individual_and_tree():
         evaluate_chunk(short_batch, (4, 7, nbs, [0, 1]))
 
 
+def interrupted_in_compiled_code(newborns, seeds):
+    """A user's evaluation whose own compiled code met Ctrl-C: the interrupt arrives as the
+    cause of a ``SystemError``, as numba's dispatcher leaves it."""
+    error = SystemError("CPUDispatcher(<function step>) returned a result with an exception set")
+    error.__cause__ = KeyboardInterrupt()
+    raise error
+
+
+def test_an_interrupt_inside_an_evaluation_is_a_stop_not_a_failure():
+    pset = pset_of("CartPole-v0")
+    nbs = [Newborn(gp.PrimitiveTree.from_string("a0", pset))]
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_chunk(interrupted_in_compiled_code, (4, 7, nbs, [0]))
+
+
 def failing_evaluate(individual, seed=None):
     if str(individual) == "learn":
         raise ValueError(f"no learner for seed {seed}")
