@@ -342,6 +342,9 @@ def _head(logbook: tools.Logbook, rows: int) -> tools.Logbook:
     head.header = logbook.header
     head.log_header = logbook.log_header
     head.extend(logbook[:rows])
+    # ``stream`` goes on from where it was, in the columns' widths so far.
+    head.buffindex = min(logbook.buffindex, rows)
+    head.columns_len = None if logbook.columns_len is None else list(logbook.columns_len)
     for name, chapter in logbook.chapters.items():
         head.chapters[name] = _head(chapter, rows)
     return head

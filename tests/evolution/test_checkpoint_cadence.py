@@ -7,7 +7,7 @@ import pytest
 from deap import tools
 
 from evorl_deap import algorithms
-from evorl_deap.evolution import generations
+from evorl_deap.evolution import ea_evorl, generations
 from evorl_deap.evolution.checkpoint import load_checkpoint
 
 from .test_loop import interrupt_at, run, same_populations
@@ -140,3 +140,29 @@ def test_an_interrupt_while_the_end_is_written_still_keeps_the_end(tiny_toolbox,
     with pytest.raises(KeyboardInterrupt):
         run(tiny_toolbox(), ngen=3, checkpoint=ckpt, checkpoint_seconds=3600)
     assert cut == [3] and load_checkpoint(ckpt)["gen"] == 3
+
+
+def _verbose_run(toolbox, **kwargs):
+    random.seed(0)
+    s = toolbox.settings.params
+    pop = toolbox.population(n=s.population_size)
+    return ea_evorl(pop, toolbox, s.cxpb, s.mutpb, 3, verbose=True, seed=11, **kwargs)
+
+
+def test_a_verbose_run_stopped_with_a_cut_logbook_prints_each_row_once(tiny_toolbox, tmp_path,
+                                                                       monkeypatch, capsys):
+    """Stopped just after generation 2's row went in (before it was printed): the resumed
+    run prints on from there, so the two runs' lines are the uninterrupted run's."""
+    ckpt = tmp_path / "c.pkl"
+    _verbose_run(tiny_toolbox())
+    whole = capsys.readouterr().out
+    with monkeypatch.context() as patch:
+        patch.setattr(tools.Logbook, "record", _record_stopped_at(2))
+        with pytest.raises(KeyboardInterrupt):
+            _verbose_run(tiny_toolbox(), checkpoint=ckpt, checkpoint_seconds=3600)
+    first = capsys.readouterr().out
+    _verbose_run(tiny_toolbox(), checkpoint=ckpt, resume=True)
+    resumed = capsys.readouterr().out
+    lines = [ln for ln in (first + resumed).splitlines() if not ln.startswith(("interrupted",
+                                                                                "resumed"))]
+    assert lines == whole.splitlines()
