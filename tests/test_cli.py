@@ -464,3 +464,26 @@ def _alive(group: int) -> bool:
             if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
                 return True
     return False
+
+
+@pytest.mark.parametrize("wrapped", [True, False])
+def test_an_interrupt_compiled_code_hands_back_ends_as_ctrl_c(capsys, monkeypatch, wrapped):
+    """A ``SystemError`` whose cause is a ``KeyboardInterrupt`` (how numba's dispatcher hands
+    back a Ctrl-C in a user's compiled env) ends the command as Ctrl-C does: status 130, one
+    line; any other ``SystemError`` is a bug and is raised."""
+    from evorl_deap.cli import run as run_command
+
+    def interrupted(args):
+        error = SystemError("CPUDispatcher(<function step>) returned a result with an "
+                            "exception set")
+        if wrapped:
+            error.__cause__ = KeyboardInterrupt()
+        raise error
+
+    monkeypatch.setattr(run_command, "command", interrupted)
+    if not wrapped:
+        with pytest.raises(SystemError):
+            main(["run"])
+        return
+    code, _, err = run_cli(capsys, "run")
+    assert code == 130 and err.strip() == "evorl-deap: interrupted"

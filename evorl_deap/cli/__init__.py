@@ -27,6 +27,7 @@ from evorl_deap.cli.options import PROG, Parser, UsageError
 from evorl_deap.cli.output import print_error
 from evorl_deap.experiments.parallel import exit_now, terminate_as_interrupt
 from evorl_deap.experiments.spec import DEFAULT_BUDGET
+from evorl_deap.kernels import interrupt_in
 
 __all__ = ["DEFAULT_BUDGET", "EXIT_GRACE_SECONDS", "build_parser", "entry", "main"]
 
@@ -72,7 +73,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:  # e.g. rendering without pygame
         print_error(exc)
         return 1
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        # A SystemError can be a Ctrl-C that compiled code (a user's env) handed back.
+        if isinstance(exc, SystemError) and interrupt_in(exc) is None:
+            raise
         print(f"\n{PROG}: interrupted", file=sys.stderr)
         return 130
 
