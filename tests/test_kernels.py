@@ -72,8 +72,9 @@ def test_a_signal_during_a_real_kernel_is_a_keyboard_interrupt():
     old = signal.signal(signal.SIGALRM, stop)
     try:
         for delay in (0.0005, 0.001, 0.002, 0.004):
-            signal.setitimer(signal.ITIMER_REAL, delay)
+            # Armed inside the block: on a loaded machine it may fire before the loop starts.
             with pytest.raises(KeyboardInterrupt):
+                signal.setitimer(signal.ITIMER_REAL, delay)
                 deadline = time.monotonic() + 30
                 while time.monotonic() < deadline:
                     physics.step_cols(cols, actions)

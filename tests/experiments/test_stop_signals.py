@@ -127,10 +127,10 @@ def test_a_worker_still_stopping_after_the_grace_is_killed(tmp_path):
 
 
 def test_a_second_sigterm_seen_before_the_ignore_took_hold_does_not_stop_the_stop():
-    """Python calls a SIGTERM handler once per delivery it has seen. A second SIGTERM that
-    lands after Python took the first but before the handler set the ignore (a pool's, sent
-    as another worker ends) makes a second call, which comes while the stop writes its
-    checkpoint: only the first call raises."""
+    """Python clears a signal's pending flag before it calls the handler, so a second SIGTERM
+    that lands after that but before the handler set the ignore (a pool's, sent as another
+    worker ends) makes a second call, which comes while the stop writes its checkpoint: only
+    the first call raises."""
     from evorl_deap.experiments.parallel import terminate_as_interrupt
 
     with terminate_as_interrupt():
