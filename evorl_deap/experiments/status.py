@@ -128,18 +128,10 @@ def _progress(folder: Path) -> tuple[int, float | None]:
     return episodes, rate
 
 
-def _written(folder: Path) -> float | None:
-    """When the run in ``folder`` last wrote its logbook (``None`` without one; a compact
-    export's packed copy is never a running run's)."""
+def _modified(path: Path) -> float | None:
+    """When ``path`` was last written (``None``: there is no such file)."""
     try:
-        return (folder / fs.LOGBOOK_JSONL).stat().st_mtime
-    except OSError:
-        return None
-
-
-def _ended(folder: Path) -> float | None:
-    try:
-        return (folder / fs.SUMMARY).stat().st_mtime
+        return path.stat().st_mtime
     except OSError:
         return None
 
@@ -190,13 +182,14 @@ def _run_status(config: RunConfig, folder: Path, now: float) -> RunStatus:
         return RunStatus(config, "finished", config.budget,
                          None if seconds is None else float(seconds),
                          config.budget - int(trained), steps_per_episode=per_episode,
-                         ended=_ended(folder))
+                         ended=_modified(folder / fs.SUMMARY))
     owner = _lock_owner(folder)
     done, per_episode = _progress(folder)
     if owner is not None:
         # Its progress as the logbook last counted it, over the time until that write: a
-        # process paused since (SIGSTOP) or between writes does not slow its pace.
-        counted = min(now, _written(folder) or now)
+        # process paused since (SIGSTOP) or between writes does not slow its pace. (The
+        # JSONL logbook: a compact export's packed copy is never a running run's.)
+        counted = min(now, _modified(folder / fs.LOGBOOK_JSONL) or now)
         if counted <= owner["started"]:
             counted = now
         return RunStatus(config, "running", done, max(counted - owner["started"], 0.0),
