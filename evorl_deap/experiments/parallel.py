@@ -60,22 +60,16 @@ def sigint_ignored():
         signal.signal(signal.SIGINT, old)
 
 
-def _interrupt_once():
-    """A SIGTERM handler that raises ``KeyboardInterrupt`` the first time it runs and then
-    ignores SIGTERM. Python clears a signal's pending flag before it calls the handler, so a
-    second SIGTERM that lands before the first call has set the ignore (a process pool's,
-    sent as another worker ends) calls it again, inside the stop's own ``except``: that call
-    must not raise again and cut the checkpoint being written short."""
-    stopping = []
-
-    def interrupt(signum, frame) -> None:
-        if stopping:
-            return
-        stopping.append(signum)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        raise KeyboardInterrupt
-
-    return interrupt
+def _interrupt(signum, frame) -> None:
+    """Raise ``KeyboardInterrupt`` and ignore SIGTERM from then on, once: Python clears a
+    signal's pending flag before it calls the handler, so a second SIGTERM that lands before
+    the first call has set the ignore (a process pool's, sent as another worker ends) calls
+    it again, inside the stop's own ``except``, where it must not raise again and cut the
+    checkpoint being written short. The ignore it finds then says the stop is under way."""
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_IGN:
+        return
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt
 
 
 @contextlib.contextmanager
@@ -87,7 +81,7 @@ def terminate_as_interrupt():
     worker may still be writing its run's (SIGKILL still ends the process). Outside the main
     thread it changes nothing."""
     try:
-        old = signal.signal(signal.SIGTERM, _interrupt_once())
+        old = signal.signal(signal.SIGTERM, _interrupt)
     except ValueError:  # not the main thread
         yield
         return
