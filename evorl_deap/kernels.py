@@ -25,8 +25,7 @@ def interruptible(kernel: F) -> F:
     raising the ``KeyboardInterrupt`` a signal handler raised during the call as itself
     rather than as the ``SystemError`` it arrives in. Any other error passes unchanged."""
 
-    @functools.wraps(kernel, assigned=("__module__", "__name__", "__qualname__", "__doc__"),
-                     updated=())
+    @functools.wraps(kernel, updated=())  # not the dispatcher's own __dict__
     def call(*args):
         try:
             return kernel(*args)
